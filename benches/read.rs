@@ -1,0 +1,2 @@
+//! Reading benchmark (placeholder until the reader lands).
+fn main() {}

@@ -1,0 +1,62 @@
+//! The command line (SPEC §6): argument parsing and the subcommands.
+
+pub mod bench;
+pub mod info;
+pub mod probe;
+pub mod render;
+
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+
+/// sfpview: explore confocal TIFF stacks in 3D with shadows, on the CPU.
+#[derive(Debug, Parser)]
+#[command(
+    name = "sfpview",
+    version,
+    about,
+    args_conflicts_with_subcommands = true
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Option<Command>,
+    /// Stack to open in the GUI (a TIFF file or a folder of single-plane TIFFs); the bundled
+    /// sample when none is given.
+    pub path: Option<PathBuf>,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Describe a file: dims, channels, sample type, voxel size, format, statistics.
+    Info(info::InfoArgs),
+    /// Render a view to PNG (8-bit display) or TIFF (32-bit float linear radiance).
+    Render(Box<render::RenderArgs>),
+    /// Print the probe's measurements (SPEC §3.6) as JSON.
+    Probe(probe::ProbeArgs),
+    /// Benchmarks: CSV files and PNG charts of speed against accuracy.
+    Bench(bench::BenchArgs),
+}
+
+/// A volume source: a path, or the bundled sample.
+#[derive(Debug, Clone, Args)]
+pub struct VolumeSource {
+    /// TIFF file or folder of single-plane TIFFs.
+    #[arg(required_unless_present = "sample", conflicts_with = "sample")]
+    pub path: Option<PathBuf>,
+    /// Use the bundled two-channel retina-like sample instead of a file.
+    #[arg(long)]
+    pub sample: bool,
+}
+
+/// Run the parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Some(Command::Info(args)) => info::run(&args),
+        Some(Command::Render(args)) => render::run(&args),
+        Some(Command::Probe(args)) => probe::run(&args),
+        Some(Command::Bench(args)) => bench::run(&args),
+        None => anyhow::bail!(
+            "the GUI is not built yet; use `sfpview info`, `sfpview render` or `sfpview bench` (see README.md)"
+        ),
+    }
+}

@@ -1,0 +1,26 @@
+//! # sfpview
+//!
+//! Shadowed volume rendering of confocal microscopy stacks on the CPU, after Noordmans,
+//! Smeulders & van der Voort (1997): the simulated fluorescence process (SFP).
+//!
+//! ## Brief overview
+//! * [`volume`]: the multi-channel voxel grid and the TIFF reader.
+//! * [`scene`]: materials, light, camera, table and probe (the scene file).
+//! * [`illumination`]: light fields (template rays, back sampling, layers).
+//! * [`viewing`]: view rays for any set of pixels (template, nearest, bilinear, trilinear,
+//!   reference).
+//! * [`render`]: the prepared model tying these together.
+//! * [`refine`]: successive adaptive refinement on a refresh surface.
+//! * [`cli`]: the command line.
+
+pub mod cli;
+pub mod error;
+pub mod illumination;
+pub mod image_error;
+pub mod probe;
+pub mod refine;
+pub mod render;
+pub mod sample;
+pub mod scene;
+pub mod viewing;
+pub mod volume;

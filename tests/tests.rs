@@ -1,0 +1,4 @@
+//! All integration tests, one binary (STYLE habit 10).
+
+// Shared helpers: tiny volumes, temp dirs, the path to ../shared.
+mod util;
