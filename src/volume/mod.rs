@@ -6,6 +6,7 @@
 //! all materials at one voxel sit in one cache line.
 
 pub mod folder;
+pub mod grid;
 pub mod imagej;
 pub mod ome;
 pub mod stats;
@@ -297,4 +298,22 @@ impl CancelToken {
     pub fn is_cancelled(&self) -> bool {
         self.0.load(Ordering::Relaxed)
     }
+}
+
+/// How to load: a memory budget, progress reporting and cancellation.
+pub struct LoadOptions<'a> {
+    /// Refuse (before allocating) any volume whose decoded size exceeds this many bytes.
+    pub memory_budget_bytes: u64,
+    /// Called after each plane with planes done of total.
+    pub progress: Option<&'a (dyn Fn(Progress) + Sync)>,
+    /// Checked between planes; a raised flag ends the load with `LoadError::Cancelled`.
+    pub cancel: Option<&'a CancelToken>,
+}
+
+/// Load a TIFF file, or a folder of single-plane TIFFs, as one volume (first time point).
+pub fn load(
+    path: &std::path::Path,
+    options: &LoadOptions<'_>,
+) -> Result<Volume, crate::error::LoadError> {
+    tiff_io::load(path, options)
 }
