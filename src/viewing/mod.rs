@@ -1,4 +1,23 @@
 //! The viewing phase (SPEC §3.3), driven from the screen: any set of pixels.
+//!
+//! Every mode cuts a view ray into segments and feeds them to the one integrator
+//! ([`integrator::add_segment`]); the modes differ only in where they sample. Labels are
+//! nearest-neighbour in every mode (the density grid samples them so).
+
+pub mod integrator;
+pub mod reference;
+pub mod table;
+pub mod trilinear;
+
+use crate::error::RenderError;
+use crate::illumination::LightFields;
+use crate::illumination::back::reference_step_um;
+use crate::render::coeffs::Coeffs;
+use crate::render::grid::DensityGrid;
+use crate::scene::camera::box_interval;
+use crate::scene::{Ray, Table};
+use glam::DVec3;
+use integrator::Scratch;
 
 /// Sampling along view rays (`--interp`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -14,4 +33,188 @@ pub enum Interp {
     Trilinear,
     /// Trilinear samples every `0.1·min(s)` µm (SPEC §5).
     Reference,
+}
+
+impl Interp {
+    /// Check the mode; modes not built yet are a clear error, never a fallback.
+    pub fn validate(self) -> Result<(), RenderError> {
+        match self {
+            Self::Trilinear | Self::Reference => Ok(()),
+            Self::Template | Self::Nearest | Self::Bilinear => {
+                Err(RenderError::InvalidOptions(format!(
+                    "--interp {} is not implemented yet; use --interp trilinear or --interp reference",
+                    self.name()
+                )))
+            }
+        }
+    }
+
+    /// The CLI name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Template => "template",
+            Self::Nearest => "nearest",
+            Self::Bilinear => "bilinear",
+            Self::Trilinear => "trilinear",
+            Self::Reference => "reference",
+        }
+    }
+}
+
+/// The bounds adaptive ray termination compares with (see [`integrator`]).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TerminationBounds {
+    /// `(g, B_g)`: what group `g` can still add per unit `T_g`, display units, including the
+    /// mirror's second view; groups without self-absorption are absent only when they emit
+    /// nothing (an unbounded group has `B_g = ∞`).
+    pub emission_bounds: Vec<(usize, f64)>,
+    /// What the background and the table can add per unit `T̄`, display units.
+    pub background_bound: f64,
+}
+
+/// Everything a view ray needs to read: the prepared model's parts and the scene's constants.
+#[derive(Clone, Copy, Debug)]
+pub struct ViewContext<'a> {
+    /// The densities.
+    pub grid: &'a DensityGrid,
+    /// The material coefficients.
+    pub coeffs: &'a Coeffs,
+    /// The light fields.
+    pub light: &'a LightFields,
+    /// Half the box extent, µm (world = volume − half).
+    pub half_extent_um: DVec3,
+    /// The table, if any.
+    pub table: Option<&'a Table>,
+    /// Background colour.
+    pub background: [f64; 3],
+    /// `exposure`.
+    pub exposure: f64,
+    /// The sampling mode.
+    pub interp: Interp,
+    /// Bounds for adaptive termination.
+    pub termination: &'a TerminationBounds,
+}
+
+/// The result of one view ray.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RayResult {
+    /// `exposure · I`, linear RGB.
+    pub rgb: [f64; 3],
+    /// Did the ray meet the box or the table?
+    pub met: bool,
+    /// Density samples taken.
+    pub samples: u64,
+}
+
+impl ViewContext<'_> {
+    /// March `ray` over `span` with this context's mode.
+    fn march(&self, ray: &Ray, span: (f64, f64), scratch: &mut Scratch) -> u64 {
+        match self.interp {
+            Interp::Reference => reference::march(self, ray, span, scratch),
+            // Validated away before a context exists; trilinear is the nearest exact mode.
+            Interp::Trilinear | Interp::Template | Interp::Nearest | Interp::Bilinear => {
+                trilinear::march(self, ray, span, scratch)
+            }
+        }
+    }
+
+    /// The step of light marches towards the table: the reference spacing for `reference`,
+    /// else one voxel along `ℓ`.
+    fn table_light_step_um(&self) -> f64 {
+        match self.interp {
+            Interp::Reference => reference_step_um(self.grid.spacing_um),
+            _ => trilinear::one_voxel_step_um(self.grid.spacing_um, self.light.direction),
+        }
+    }
+
+    /// SPEC §3.3 + §3.5 for one view ray: the volume, then the table (with its mirror's
+    /// second view) or the background attenuated by `T̄`; everything times `exposure`.
+    pub fn trace(&self, ray: &Ray, scratch: &mut Scratch) -> RayResult {
+        scratch.state.reset();
+        let mut result = RayResult::default();
+        // 1. Through the volume.
+        if let Some(span) = box_interval(ray, self.half_extent_um) {
+            result.met = true;
+            result.samples += self.march(ray, span, scratch);
+        }
+        let direct = scratch.state.radiance;
+        let t_bar = scratch.state.mean_transmission(self);
+        let mut rgb = direct;
+        // 2. The table, or the background.
+        match self
+            .table
+            .and_then(|t| table::hit(t, ray, self.half_extent_um).map(|h| (t, h)))
+        {
+            Some((tbl, (_, p))) => {
+                result.met = true;
+                let (l_bar, n) = table::mean_light(self, p, self.table_light_step_um(), scratch);
+                result.samples += n;
+                for (c, albedo) in rgb.iter_mut().zip(tbl.albedo) {
+                    *c += albedo * l_bar * t_bar;
+                }
+                if tbl.mirror > 0.0 {
+                    // The second view: the reflected ray, with the accumulated transmissions,
+                    // through the volume again and on to the background.
+                    let reflected = table::reflect(ray, p);
+                    if let Some((a, b)) = box_interval(&reflected, self.half_extent_um) {
+                        let span = (a.max(0.0), b);
+                        if span.1 > span.0 {
+                            result.samples += self.march(&reflected, span, scratch);
+                        }
+                    }
+                    let t_bar2 = scratch.state.mean_transmission(self);
+                    let seen = scratch.state.radiance;
+                    for (c, out) in rgb.iter_mut().enumerate() {
+                        *out += tbl.mirror * (seen[c] - direct[c] + self.background[c] * t_bar2);
+                    }
+                }
+            }
+            None => {
+                for (c, bg) in rgb.iter_mut().zip(self.background) {
+                    *c += bg * t_bar;
+                }
+            }
+        }
+        result.rgb = rgb.map(|x| x * self.exposure);
+        result
+    }
+}
+
+/// The termination bounds of a scene (see [`integrator`]): `B_g = (1 + mirror) · exposure ·
+/// L0 · max_j(max_c color_jc·η_j) / min_j α^em[j][g]` over the emitters `j` of group `g`,
+/// and `T̄`'s bound `exposure · (max albedo · L0 + (1 + mirror) · max background)`.
+pub fn termination_bounds(
+    coeffs: &Coeffs,
+    l0: f64,
+    table: Option<&Table>,
+    background: [f64; 3],
+    exposure: f64,
+) -> TerminationBounds {
+    let mirror = table.map_or(0.0, |t| t.mirror);
+    let scale = (1.0 + mirror) * exposure.abs() * l0.abs();
+    let mut emission_bounds = Vec::new();
+    for &g in &coeffs.emitting_groups {
+        let mut max_emit: f64 = 0.0;
+        let mut min_self: f64 = f64::INFINITY;
+        for (j, e) in coeffs.emit.iter().enumerate() {
+            if let Some(e) = e
+                && e.group == g
+            {
+                max_emit = max_emit.max(e.rgb.iter().copied().fold(0.0, f64::max));
+                min_self = min_self.min(coeffs.em[j * coeffs.groups + g]);
+            }
+        }
+        let bound = if min_self > 0.0 {
+            scale * max_emit / min_self
+        } else {
+            f64::INFINITY
+        };
+        emission_bounds.push((g, bound));
+    }
+    let max_bg = background.iter().copied().fold(0.0, f64::max);
+    let max_albedo = table.map_or(0.0, |t| t.albedo.iter().copied().fold(0.0, f64::max));
+    TerminationBounds {
+        emission_bounds,
+        background_bound: exposure.abs() * (max_albedo * l0.abs() + (1.0 + mirror) * max_bg),
+    }
 }

@@ -1,0 +1,87 @@
+//! Back sampling (SPEC §5's reference light): from every light-field point march towards
+//! the light (along `−ℓ`) to the box face with trilinear `σ^ex` samples every `0.1·min(s)`
+//! µm. Exact up to the quadrature; O(n⁴). All fields are marched together (one density
+//! sample serves every field).
+
+use super::{LightField, LightLattice, optical_depth};
+use crate::render::coeffs::Coeffs;
+use crate::render::counters::Counters;
+use crate::render::grid::{DensityGrid, DensitySample};
+use crate::volume::grid;
+use glam::DVec3;
+use rayon::prelude::*;
+
+/// The sample spacing of back sampling and of the reference: `0.1·min(sx, sy, sz)` µm.
+pub fn reference_step_um(spacing_um: [f64; 3]) -> f64 {
+    0.1 * spacing_um[0].min(spacing_um[1]).min(spacing_um[2])
+}
+
+/// SPEC §3.1 at every lattice point `x`: `L_f(x) = L0·exp(−∫_0^∞ σ^ex_f(x − s·ℓ) ds)`, with
+/// `ℓ` = `direction`, `L0` = `l0`, `σ^ex_f` from `coeffs`; one field per light group.
+pub fn build(
+    grid: &DensityGrid,
+    coeffs: &Coeffs,
+    direction: DVec3,
+    l0: f64,
+    lattice: &LightLattice,
+    counters: &Counters,
+) -> Vec<LightField> {
+    let f_n = coeffs.fields;
+    if f_n == 0 {
+        return Vec::new();
+    }
+    let [nx, ny, _] = lattice.dims;
+    let extent_um = [0, 1, 2].map(|a| grid.dims[a] as f64 * grid.spacing_um[a]);
+    let step_um = reference_step_um(grid.spacing_um);
+    let towards_light = -direction;
+    let mut interleaved = vec![0f32; lattice.len() * f_n];
+    let samples: u64 = interleaved
+        .par_chunks_mut(nx * ny * f_n)
+        .enumerate()
+        .map_init(
+            || {
+                (
+                    DensitySample::for_grid(grid),
+                    vec![0.0; f_n],
+                    vec![0.0; f_n],
+                )
+            },
+            |(sample, sigma, tau), (k, slice)| {
+                let mut taken = 0;
+                for j in 0..ny {
+                    for i in 0..nx {
+                        let q = lattice.voxel_coords(i, j, k);
+                        let p = DVec3::from(grid::pos_from_index(q, grid.spacing_um));
+                        tau.iter_mut().for_each(|t| *t = 0.0);
+                        if let Some((_, s_out)) = super::box_span(p, towards_light, extent_um) {
+                            taken += optical_depth(
+                                grid,
+                                coeffs,
+                                p,
+                                towards_light,
+                                s_out,
+                                step_um,
+                                sample,
+                                sigma,
+                                tau,
+                            );
+                        }
+                        let base = (j * nx + i) * f_n;
+                        for (f, &t) in tau.iter().enumerate() {
+                            slice[base + f] = (l0 * (-t).exp()) as f32;
+                        }
+                    }
+                }
+                taken
+            },
+        )
+        .sum();
+    Counters::add(&counters.samples, samples);
+    Counters::add(&counters.light_rays, lattice.len() as u64);
+    Counters::add(&counters.light_fields_built, f_n as u64);
+    (0..f_n)
+        .map(|f| LightField {
+            values: interleaved.iter().skip(f).step_by(f_n).copied().collect(),
+        })
+        .collect()
+}

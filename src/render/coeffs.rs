@@ -1,0 +1,117 @@
+//! Per-material coefficients laid out for the inner loops: for material `k`, its excitation
+//! absorption towards each light field, its emission absorption towards each emission group,
+//! and what it emits.
+
+use super::grid::{DensityGrid, DensitySample};
+use crate::scene::material::MaterialList;
+
+/// What an emitting material `j` adds per unit length: `color_j · η_j · ρ_j · L_f · T_g`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Emitter {
+    /// `color_j · η_j`.
+    pub rgb: [f64; 3],
+    /// The light field `f` of material `j`.
+    pub field: usize,
+    /// The emission group `g` of material `j`.
+    pub group: usize,
+}
+
+/// The coefficient tables of a material list.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Coeffs {
+    /// Number of light fields `F`.
+    pub fields: usize,
+    /// Number of emission groups `G`.
+    pub groups: usize,
+    /// `ex[k·F + f] = α^ex[k][j]` for the materials `j` of field `f` (0 for invisible `k`).
+    pub ex: Vec<f64>,
+    /// `em[k·G + g] = α^em[k][j]` for the materials `j` of group `g` (0 for invisible `k`).
+    pub em: Vec<f64>,
+    /// The emitter of each material, `None` when it emits nothing.
+    pub emit: Vec<Option<Emitter>>,
+    /// The light field of each visible material (for `L̄ = mean_j L_j`), when it has one.
+    pub visible_fields: Vec<usize>,
+    /// The emission groups that carry emission (their `T_g` can still add light).
+    pub emitting_groups: Vec<usize>,
+    /// The group of `T̄`, when needed.
+    pub mean_group: Option<usize>,
+}
+
+impl Coeffs {
+    /// Lay out the coefficients of `materials`.
+    pub fn new(materials: &MaterialList) -> Self {
+        let n = materials.materials.len();
+        let fields = materials.light.len();
+        let groups = materials.emission.len();
+        let mut ex = vec![0.0; n * fields];
+        let mut em = vec![0.0; n * groups];
+        for k in 0..n {
+            for (f, col) in materials.light.columns.iter().enumerate() {
+                ex[k * fields + f] = col[k];
+            }
+            for (g, col) in materials.emission.columns.iter().enumerate() {
+                em[k * groups + g] = col[k];
+            }
+        }
+        let emit: Vec<Option<Emitter>> = materials
+            .materials
+            .iter()
+            .enumerate()
+            .map(|(j, m)| {
+                let field = materials.light.of_material[j]?;
+                let group = materials.emission.of_material[j]?;
+                m.emits().then(|| Emitter {
+                    rgb: m.color.map(|c| c * m.scatter),
+                    field,
+                    group,
+                })
+            })
+            .collect();
+        let visible_fields = materials
+            .materials
+            .iter()
+            .enumerate()
+            .filter(|(_, m)| m.visible)
+            .filter_map(|(j, _)| materials.light.of_material[j])
+            .collect();
+        let mut emitting_groups: Vec<usize> = emit.iter().flatten().map(|e| e.group).collect();
+        emitting_groups.sort_unstable();
+        emitting_groups.dedup();
+        Self {
+            fields,
+            groups,
+            ex,
+            em,
+            emit,
+            visible_fields,
+            emitting_groups,
+            mean_group: materials.mean_group,
+        }
+    }
+
+    /// SPEC §3.1: `σ^ex_f = Σ_k α^ex[k][f]·ρ_k` for every light field `f`, into `sigma_ex`.
+    #[inline]
+    pub fn sigma_ex(&self, grid: &DensityGrid, sample: &DensitySample, sigma_ex: &mut [f64]) {
+        sigma_ex.iter_mut().for_each(|s| *s = 0.0);
+        let f_n = self.fields;
+        sample.for_each(grid, |k, rho| {
+            let row = &self.ex[k * f_n..(k + 1) * f_n];
+            for (s, &a) in sigma_ex.iter_mut().zip(row) {
+                *s += a * rho;
+            }
+        });
+    }
+
+    /// SPEC §3.3: `σ^em_g = Σ_k α^em[k][g]·ρ_k` for every emission group `g`, into `sigma_em`.
+    #[inline]
+    pub fn sigma_em(&self, grid: &DensityGrid, sample: &DensitySample, sigma_em: &mut [f64]) {
+        sigma_em.iter_mut().for_each(|s| *s = 0.0);
+        let g_n = self.groups;
+        sample.for_each(grid, |k, rho| {
+            let row = &self.em[k * g_n..(k + 1) * g_n];
+            for (s, &a) in sigma_em.iter_mut().zip(row) {
+                *s += a * rho;
+            }
+        });
+    }
+}
