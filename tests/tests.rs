@@ -2,3 +2,6 @@
 
 // Shared helpers: tiny volumes, temp dirs, the path to ../shared.
 mod util;
+
+// Closed forms of the SFP model on synthetic volumes (slabs, chords, table, mirror).
+mod analytic;

@@ -1,10 +1,16 @@
 //! `sfpview render`.
 
 use super::VolumeSource;
-use crate::illumination::IllumMethod;
+use crate::illumination::{IllumMethod, IllumOptions};
+use crate::render::{Counters, Image, Model, Renderer};
+use crate::scene::Scene;
 use crate::viewing::Interp;
+use crate::volume::Volume;
+use anyhow::Context as _;
 use clap::{Args, ValueEnum};
-use std::path::PathBuf;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// `--interp` values.
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -94,7 +100,169 @@ pub struct RenderArgs {
     pub progressive: bool,
 }
 
+/// What `-o` asks for, from its extension.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OutputFormat {
+    /// `.png`: the 8-bit display image.
+    Png,
+    /// `.tif` / `.tiff`: linear `exposure · I` as 32-bit float RGB.
+    Tiff,
+}
+
+impl OutputFormat {
+    /// The format of `path` by its extension (case-insensitive); anything else is an error
+    /// naming the extension.
+    pub fn from_path(path: &Path) -> anyhow::Result<Self> {
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase);
+        match ext.as_deref() {
+            Some("png") => Ok(Self::Png),
+            Some("tif" | "tiff") => Ok(Self::Tiff),
+            Some(other) => anyhow::bail!(
+                "{}: unsupported output extension `.{other}` (use .png or .tif)",
+                path.display()
+            ),
+            None => anyhow::bail!(
+                "{}: the output needs an extension, .png or .tif",
+                path.display()
+            ),
+        }
+    }
+}
+
+/// The memory budget for loading a stack from the command line.
+const LOAD_BUDGET_BYTES: u64 = 8 << 30;
+
 /// Run `sfpview render`.
-pub fn run(_args: &RenderArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`sfpview render` is not implemented yet")
+pub fn run(args: &RenderArgs) -> anyhow::Result<()> {
+    // Refuse a bad output before doing any work.
+    OutputFormat::from_path(&args.output)?;
+    if args.progressive {
+        anyhow::bail!(
+            "--progressive is not available yet (the adaptive refiner is not built); render without it"
+        );
+    }
+    let volume = if args.source.sample {
+        crate::sample::bundled()
+    } else {
+        let path = args
+            .source
+            .path
+            .as_deref()
+            .context("give a stack to render, or --sample")?;
+        let options = crate::volume::LoadOptions {
+            memory_budget_bytes: LOAD_BUDGET_BYTES,
+            progress: None,
+            cancel: None,
+        };
+        crate::volume::load(path, &options).with_context(|| path.display().to_string())?
+    };
+    render_volume(args, volume)
+}
+
+/// The scene of `args` on `volume`: the scene file (or the defaults), then the CLI overrides.
+pub fn scene_for(args: &RenderArgs, volume: &Volume) -> anyhow::Result<Scene> {
+    let mut scene = match &args.scene {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("{}: cannot read the scene file", path.display()))?;
+            crate::scene::json::parse(&text, volume).with_context(|| path.display().to_string())?
+        }
+        None => crate::scene::json::default_scene(volume),
+    };
+    let cam = &mut scene.camera;
+    if let Some(w) = args.width {
+        cam.width = w;
+    }
+    if let Some(h) = args.height {
+        cam.height = h;
+    }
+    if let Some(y) = args.yaw {
+        cam.yaw_deg = y;
+    }
+    if let Some(p) = args.pitch {
+        cam.pitch_deg = p;
+    }
+    if let Some(z) = args.zoom {
+        cam.zoom = z;
+    }
+    if let Some(x) = args.pan_x {
+        cam.pan_x_px = x;
+    }
+    if let Some(y) = args.pan_y {
+        cam.pan_y_px = y;
+    }
+    Ok(scene)
+}
+
+/// Render `volume` as `args` say and write `args.output` atomically (a temp file in the same
+/// folder, renamed at the end: nothing is left behind on error).
+pub fn render_volume(args: &RenderArgs, volume: Volume) -> anyhow::Result<()> {
+    let format = OutputFormat::from_path(&args.output)?;
+    let out = &args.output;
+    let scene = scene_for(args, &volume)?;
+    let camera = scene.camera;
+    let illum = IllumOptions {
+        method: args.illum.into(),
+        rho: args.rho,
+        light_reduce: args.light_reduce,
+    };
+    let model = Model::new(
+        Arc::new(volume),
+        scene,
+        illum,
+        Arc::new(Counters::default()),
+    )
+    .with_context(|| format!("{}: cannot render", out.display()))?;
+    let renderer = Renderer::new(Arc::new(model), &camera, args.interp.into())
+        .with_context(|| format!("{}: cannot render", out.display()))?;
+    let image = renderer.render_image();
+    write_image(&image, out, format).with_context(|| out.display().to_string())
+}
+
+/// Write `image` to `path` as `format`, atomically.
+pub fn write_image(image: &Image, path: &Path, format: OutputFormat) -> anyhow::Result<()> {
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    let mut tmp = tempfile::Builder::new()
+        .prefix(".sfpview-")
+        .suffix(".part")
+        .tempfile_in(dir)
+        .context("cannot create the output file")?;
+    {
+        let mut w = std::io::BufWriter::new(tmp.as_file_mut());
+        match format {
+            OutputFormat::Png => {
+                let encoder = image::codecs::png::PngEncoder::new(&mut w);
+                image::ImageEncoder::write_image(
+                    encoder,
+                    &image.to_rgb8(),
+                    image.width,
+                    image.height,
+                    image::ExtendedColorType::Rgb8,
+                )
+                .context("cannot encode PNG")?;
+            }
+            OutputFormat::Tiff => {
+                let data: Vec<f32> = image.rgb.iter().flatten().copied().collect();
+                let mut enc =
+                    tiff::encoder::TiffEncoder::new(&mut w).context("cannot encode TIFF")?;
+                enc.write_image::<tiff::encoder::colortype::RGB32Float>(
+                    image.width,
+                    image.height,
+                    &data,
+                )
+                .context("cannot encode TIFF")?;
+            }
+        }
+        w.flush().context("cannot write the output file")?;
+    }
+    tmp.persist(path)
+        .map_err(|e| e.error)
+        .context("cannot write the output file")?;
+    Ok(())
 }

@@ -1,0 +1,419 @@
+//! Closed forms of the SFP model (SPEC §3) on small synthetic volumes: slabs, chords, the
+//! table's shadow, the mirror, exposure, the background; and where a bright voxel lands.
+
+use glam::DVec3;
+use sfpview::illumination::{IllumMethod, IllumOptions};
+use sfpview::render::{Counters, Image, Model, Renderer};
+use sfpview::scene::{
+    Absorb, Camera, ChannelStyle, Light, MaterialStyle, Scene, Table, ViewGeometry,
+};
+use sfpview::viewing::Interp;
+use sfpview::volume::{Channel, ChannelData, ChannelKind, SourceInfo, Volume};
+use std::sync::Arc;
+
+/// A volume of float channels, each given by `f(i, j, k)`.
+pub fn volume(
+    dims: [usize; 3],
+    spacing_um: [f64; 3],
+    channels: &[&dyn Fn(usize, usize, usize) -> f32],
+) -> Volume {
+    let mut chans = Vec::new();
+    for f in channels {
+        let mut data = Vec::with_capacity(dims.iter().product());
+        for k in 0..dims[2] {
+            for j in 0..dims[1] {
+                for i in 0..dims[0] {
+                    data.push(f(i, j, k));
+                }
+            }
+        }
+        chans.push(Channel {
+            name: None,
+            kind: ChannelKind::Grey,
+            data: ChannelData::F32(data),
+        });
+    }
+    Volume {
+        dims,
+        voxel_size_um: Some(spacing_um),
+        channels: chans,
+        source: SourceInfo::generated(),
+    }
+}
+
+/// A material.
+pub fn material(color: [f64; 3], scatter: f64, ex: f64, em: f64) -> MaterialStyle {
+    MaterialStyle {
+        color,
+        scatter,
+        absorb_ex: Absorb::Scalar(ex),
+        absorb_em: Absorb::Scalar(em),
+        visible: true,
+    }
+}
+
+/// A scene of grey channels with window `[0, 1]`, light along `light`, camera along +z.
+pub fn scene(materials: Vec<MaterialStyle>, light: DVec3) -> Scene {
+    Scene {
+        channels: materials
+            .into_iter()
+            .map(|material| ChannelStyle {
+                window: [0.0, 1.0],
+                material,
+            })
+            .collect(),
+        labels: None,
+        light: Light {
+            direction: light.normalize_or_zero(),
+            intensity: 1.0,
+        },
+        camera: Camera {
+            width: 32,
+            height: 32,
+            ..Camera::default()
+        },
+        exposure: 1.0,
+        background: [0.0; 3],
+        table: None,
+        probe: None,
+    }
+}
+
+/// A renderer of `scene` on `volume`.
+pub fn renderer(volume: &Volume, scene: &Scene, illum: IllumMethod, interp: Interp) -> Renderer {
+    let options = IllumOptions {
+        method: illum,
+        ..IllumOptions::default()
+    };
+    let model = Model::new(
+        Arc::new(volume.clone()),
+        scene.clone(),
+        options,
+        Arc::new(Counters::default()),
+    )
+    .unwrap();
+    Renderer::new(Arc::new(model), &scene.camera, interp).unwrap()
+}
+
+/// The linear value of pixel `(px, py)`.
+pub fn pixel(image: &Image, px: u32, py: u32) -> [f32; 3] {
+    image.rgb[(py * image.width + px) as usize]
+}
+
+/// The pixel a world point projects into.
+pub fn pixel_of(scene: &Scene, volume: &Volume, p_world: DVec3) -> (u32, u32) {
+    let g = ViewGeometry::new(&scene.camera, volume.extent_um());
+    let (x, y) = g.project(p_world);
+    (x.floor() as u32, y.floor() as u32)
+}
+
+/// One closed-form case: a description, the measured and the expected value.
+struct Case {
+    what: String,
+    got: f64,
+    expected: f64,
+}
+
+/// Assert every case within `rel` of its expected value, naming the failures.
+fn check(cases: &[Case], rel: f64) {
+    let failures: Vec<String> = cases
+        .iter()
+        .filter(|c| (c.got - c.expected).abs() > rel * c.expected.abs().max(1e-9))
+        .map(|c| format!("{}: got {:.6}, expected {:.6}", c.what, c.got, c.expected))
+        .collect();
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+const TOL: f64 = 0.005;
+
+#[test]
+fn slab_lit_along_the_view_is_beer_lambert() {
+    // I = c·η·L0·(1 − e^{−(α_ex+α_em)D})/(α_ex+α_em) for a ray through the slab.
+    let mut cases = Vec::new();
+    for (depth, sz, a_ex, a_em, eta) in [
+        (20usize, 1.0, 0.05, 0.1, 1.0),
+        (10, 2.0, 0.1, 0.02, 0.5),
+        (16, 0.5, 0.3, 0.3, 2.0),
+    ] {
+        let vol = volume([4, 4, depth], [1.0, 1.0, sz], &[&|_, _, _| 1.0]);
+        let sc = scene(vec![material([1.0, 0.5, 0.25], eta, a_ex, a_em)], DVec3::Z);
+        for interp in [Interp::Reference, Interp::Trilinear] {
+            let img = renderer(&vol, &sc, IllumMethod::Back, interp).render_image();
+            let d = depth as f64 * sz;
+            let a = a_ex + a_em;
+            let expected = eta * (1.0 - (-a * d).exp()) / a;
+            for (c, colour) in [1.0, 0.5, 0.25].into_iter().enumerate() {
+                cases.push(Case {
+                    what: format!("{interp:?} D={d} α_ex={a_ex} α_em={a_em} η={eta} channel {c}"),
+                    got: f64::from(pixel(&img, 16, 16)[c]),
+                    expected: colour * expected,
+                });
+            }
+        }
+    }
+    check(&cases, TOL);
+}
+
+#[test]
+fn slab_lit_from_the_side_decays_with_depth_along_x() {
+    // Light along +x: L(x) = L0·e^{−α_ex·x}; viewing along z through depth D:
+    // I = c·η·L(x)·(1 − e^{−α_em D})/α_em.
+    let (a_ex, a_em) = (0.08, 0.05);
+    let vol = volume([24, 4, 8], [1.0; 3], &[&|_, _, _| 1.0]);
+    let sc = scene(vec![material([1.0; 3], 1.0, a_ex, a_em)], DVec3::X);
+    let geometry = ViewGeometry::new(&sc.camera, vol.extent_um());
+    let mut cases = Vec::new();
+    for interp in [Interp::Reference, Interp::Trilinear] {
+        let img = renderer(&vol, &sc, IllumMethod::Back, interp).render_image();
+        for px in [5u32, 10, 16, 22, 27] {
+            let ray = geometry.ray(px, 16);
+            let x_um = ray.origin_in_world.x + 12.0;
+            let expected = (-a_ex * x_um).exp() * (1.0 - (-a_em * 8.0f64).exp()) / a_em;
+            cases.push(Case {
+                what: format!("{interp:?} column {px} (x = {x_um:.2} µm)"),
+                got: f64::from(pixel(&img, px, 16)[0]),
+                expected,
+            });
+        }
+    }
+    check(&cases, TOL);
+}
+
+#[test]
+fn chord_through_a_rotated_box_with_no_illumination() {
+    // --illum none, α_em = 0: I = c·η·L0·chord.
+    let vol = volume([10, 6, 8], [1.0, 1.5, 0.75], &[&|_, _, _| 1.0]);
+    let mut sc = scene(vec![material([1.0; 3], 0.1, 0.5, 0.0)], DVec3::Z);
+    sc.camera.yaw_deg = 35.0;
+    sc.camera.pitch_deg = -20.0;
+    let geometry = ViewGeometry::new(&sc.camera, vol.extent_um());
+    let half = DVec3::from(vol.extent_um()) * 0.5;
+    let mut cases = Vec::new();
+    for interp in [Interp::Reference, Interp::Trilinear] {
+        let img = renderer(&vol, &sc, IllumMethod::None, interp).render_image();
+        for (px, py) in [(16, 16), (10, 12), (20, 22), (13, 19)] {
+            let ray = geometry.ray(px, py);
+            let (t0, t1) = sfpview::scene::camera::box_interval(&ray, half).unwrap();
+            cases.push(Case {
+                what: format!("{interp:?} pixel ({px}, {py}), chord {:.3} µm", t1 - t0),
+                got: f64::from(pixel(&img, px, py)[1]),
+                expected: 0.1 * (t1 - t0),
+            });
+        }
+    }
+    check(&cases, TOL);
+}
+
+#[test]
+fn illum_none_is_l0_everywhere() {
+    // Strong excitation absorption has no effect with --illum none: I = c·η·L0·(1 − e^{−α_em D})/α_em.
+    let vol = volume([4, 4, 12], [1.0; 3], &[&|_, _, _| 1.0]);
+    let mut sc = scene(vec![material([1.0; 3], 1.0, 2.0, 0.1)], DVec3::Z);
+    sc.light.intensity = 0.7;
+    let img = renderer(&vol, &sc, IllumMethod::None, Interp::Reference).render_image();
+    let expected = 0.7 * (1.0 - (-0.1f64 * 12.0).exp()) / 0.1;
+    check(
+        &[Case {
+            what: "none, α_ex = 2, L0 = 0.7".into(),
+            got: f64::from(pixel(&img, 16, 16)[0]),
+            expected,
+        }],
+        TOL,
+    );
+}
+
+#[test]
+fn background_is_attenuated_by_the_mean_transmission() {
+    // Two non-emitting materials with α_em 0.1 and 0.3: σ̄^em = 0.4 per unit depth.
+    let vol = volume([4, 4, 5], [1.0; 3], &[&|_, _, _| 1.0, &|_, _, _| 1.0]);
+    let mut sc = scene(
+        vec![
+            material([1.0; 3], 0.0, 0.0, 0.1),
+            material([1.0; 3], 0.0, 0.0, 0.3),
+        ],
+        DVec3::Z,
+    );
+    sc.background = [0.2, 0.4, 0.6];
+    let img = renderer(&vol, &sc, IllumMethod::None, Interp::Reference).render_image();
+    let t_bar = (-0.4f64 * 5.0).exp();
+    let mut cases = Vec::new();
+    for (c, bg) in sc.background.iter().enumerate() {
+        cases.push(Case {
+            what: format!("through the box, channel {c}"),
+            got: f64::from(pixel(&img, 16, 16)[c]),
+            expected: bg * t_bar,
+        });
+        cases.push(Case {
+            what: format!("beside the box, channel {c}"),
+            got: f64::from(pixel(&img, 0, 0)[c]),
+            expected: *bg,
+        });
+    }
+    check(&cases, TOL);
+}
+
+#[test]
+fn exposure_scales_everything() {
+    let vol = volume([6, 6, 6], [1.0; 3], &[&|i, j, _| (i + j) as f32 / 10.0]);
+    let mut sc = scene(
+        vec![material([1.0, 0.7, 0.2], 1.0, 0.1, 0.1)],
+        DVec3::new(0.3, 0.2, 1.0),
+    );
+    sc.background = [0.1, 0.2, 0.3];
+    sc.table = Some(Table {
+        gap_um: 1.0,
+        extent: 1.5,
+        albedo: [0.5; 3],
+        mirror: 0.3,
+    });
+    sc.camera.yaw_deg = 20.0;
+    let base = renderer(&vol, &sc, IllumMethod::Back, Interp::Trilinear).render_image();
+    sc.exposure = 2.5;
+    let bright = renderer(&vol, &sc, IllumMethod::Back, Interp::Trilinear).render_image();
+    for (i, (a, b)) in base.rgb.iter().zip(&bright.rgb).enumerate() {
+        for c in 0..3 {
+            let want = 2.5 * f64::from(a[c]);
+            assert!(
+                (f64::from(b[c]) - want).abs() <= 1e-5 * want.max(1e-6),
+                "pixel {i} channel {c}: exposure 2.5 gave {}, 2.5× exposure 1 is {want}",
+                b[c]
+            );
+        }
+    }
+}
+
+/// A thin slab over a table, lit obliquely from the front: `(volume, scene)`.
+fn slab_over_table(light: DVec3) -> (Volume, Scene) {
+    let vol = volume([8, 8, 2], [1.0; 3], &[&|_, _, _| 1.0]);
+    let mut sc = scene(vec![material([1.0; 3], 0.0, 0.4, 0.2)], light);
+    sc.table = Some(Table {
+        gap_um: 2.0,
+        extent: 3.0,
+        albedo: [0.8, 0.6, 0.4],
+        mirror: 0.0,
+    });
+    sc.camera.zoom = 0.45;
+    sc.camera.width = 64;
+    sc.camera.height = 64;
+    (vol, sc)
+}
+
+#[test]
+fn table_shows_the_shadow_of_a_slab() {
+    // Light (0.5, 0, 1)/|·|: a table point at x_t (z = 1 + 2) sees the light through the
+    // slab (z ∈ [−1, 1]) over x ∈ [x_t − 2, x_t − 1]: fully shadowed for x_t ∈ [−2, 5].
+    let light = DVec3::new(0.5, 0.0, 1.0).normalize();
+    let (vol, sc) = slab_over_table(light);
+    let path = 2.0 / light.z;
+    let shadow = (-0.4 * path).exp();
+    let t_bar = (-0.2f64 * 2.0).exp();
+    let mut cases = Vec::new();
+    for interp in [Interp::Reference, Interp::Trilinear] {
+        let img = renderer(&vol, &sc, IllumMethod::Back, interp).render_image();
+        for (what, x, expected) in [
+            ("under the slab", 0.5, shadow * t_bar),
+            ("shadow beside the slab", 4.6, shadow),
+            ("lit table", 8.5, 1.0),
+        ] {
+            let (px, py) = pixel_of(&sc, &vol, DVec3::new(x, 0.3, 3.0));
+            for (c, albedo) in [0.8, 0.6, 0.4].into_iter().enumerate() {
+                cases.push(Case {
+                    what: format!("{interp:?} {what} (x = {x}), channel {c}"),
+                    got: f64::from(pixel(&img, px, py)[c]),
+                    expected: albedo * expected,
+                });
+            }
+        }
+    }
+    check(&cases, TOL);
+}
+
+#[test]
+fn table_lit_from_behind_receives_nothing() {
+    let (vol, mut sc) = slab_over_table(DVec3::new(0.0, 0.3, -1.0));
+    sc.background = [0.5; 3];
+    let img = renderer(&vol, &sc, IllumMethod::Back, Interp::Reference).render_image();
+    let (px, py) = pixel_of(&sc, &vol, DVec3::new(8.5, 0.3, 3.0));
+    assert_eq!(
+        pixel(&img, px, py),
+        [0.0; 3],
+        "table lit from behind shows black"
+    );
+    // Beside the table: the background.
+    assert_eq!(pixel(&img, 0, 0), [0.5; 3]);
+}
+
+#[test]
+fn mirror_adds_the_second_view() {
+    // --illum none, view along z: direct I1 = c·η·L0·(1 − e^{−σD})/σ; the table adds
+    // albedo·L0·e^{−σD}; the mirror adds m·(I1·e^{−σD} + background·e^{−2σD}).
+    let (sigma, d, eta, m, albedo, bg) = (0.15, 6.0, 0.8, 0.6, 0.5, 0.3);
+    let vol = volume([6, 6, 6], [1.0; 3], &[&|_, _, _| 1.0]);
+    let mut sc = scene(vec![material([1.0; 3], eta, 0.0, sigma)], DVec3::Z);
+    sc.background = [bg; 3];
+    sc.table = Some(Table {
+        gap_um: 1.0,
+        extent: 2.0,
+        albedo: [albedo; 3],
+        mirror: m,
+    });
+    let i1 = eta * (1.0 - (-sigma * d).exp()) / sigma;
+    let t = (-sigma * d).exp();
+    let expected = i1 + albedo * t + m * (i1 * t + bg * t * t);
+    let mut cases = Vec::new();
+    for interp in [Interp::Reference, Interp::Trilinear] {
+        let img = renderer(&vol, &sc, IllumMethod::None, interp).render_image();
+        cases.push(Case {
+            what: format!("{interp:?} mirror {m}"),
+            got: f64::from(pixel(&img, 16, 16)[0]),
+            expected,
+        });
+    }
+    check(&cases, TOL);
+}
+
+#[test]
+fn a_bright_voxel_lands_in_its_projected_pixel() {
+    let voxel = [5usize, 9, 7];
+    let vol = volume(
+        [16, 16, 16],
+        [1.0; 3],
+        &[&|i, j, k| {
+            if [i, j, k] == voxel { 1.0 } else { 0.0 }
+        }],
+    );
+    let centre_world = DVec3::new(5.5 - 8.0, 9.5 - 8.0, 7.5 - 8.0);
+    for (yaw, pitch, zoom, pan_x, pan_y) in [
+        (0.0, 0.0, 1.0, 0.0, 0.0),
+        (30.0, 0.0, 1.5, 0.0, 0.0),
+        (-50.0, 25.0, 2.0, 3.0, -5.0),
+        (120.0, -40.0, 1.2, -7.0, 4.0),
+        (10.0, 70.0, 3.0, 0.0, 9.0),
+    ] {
+        let mut sc = scene(vec![material([1.0; 3], 1.0, 0.0, 0.0)], DVec3::Z);
+        sc.camera = Camera {
+            yaw_deg: yaw,
+            pitch_deg: pitch,
+            zoom,
+            pan_x_px: pan_x,
+            pan_y_px: pan_y,
+            width: 48,
+            height: 40,
+        };
+        let img = renderer(&vol, &sc, IllumMethod::None, Interp::Reference).render_image();
+        let (best, _) = img
+            .rgb
+            .iter()
+            .enumerate()
+            .fold(
+                (0, f32::MIN),
+                |(bi, bv), (i, p)| if p[0] > bv { (i, p[0]) } else { (bi, bv) },
+            );
+        let got = ((best as u32) % 48, (best as u32) / 48);
+        let want = pixel_of(&sc, &vol, centre_world);
+        assert_eq!(
+            got, want,
+            "yaw {yaw} pitch {pitch} zoom {zoom} pan ({pan_x}, {pan_y}): brightest pixel"
+        );
+    }
+}
