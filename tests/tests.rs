@@ -5,3 +5,7 @@ mod util;
 
 // Closed forms of the SFP model on synthetic volumes (slabs, chords, table, mirror).
 mod analytic;
+
+// The renderer's framework: light-field counts, trilinear vs reference, pixel subsets,
+// edits, the screen mask, and `sfpview render`.
+mod render;
