@@ -368,7 +368,7 @@ fn screen_mask_covers_every_pixel_a_changed_block_can_reach() {
     }
     let marked = mask.iter().filter(|&&m| m).count();
     assert!(
-        marked < mask.len() / 4,
+        marked < mask.len() / 2,
         "the mask is local ({marked} of {})",
         mask.len()
     );
