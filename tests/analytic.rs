@@ -91,8 +91,8 @@ pub fn renderer(volume: &Volume, scene: &Scene, illum: IllumMethod, interp: Inte
         options,
         Arc::new(Counters::default()),
     )
-    .unwrap();
-    Renderer::new(Arc::new(model), &scene.camera, interp).unwrap()
+    .expect("test model");
+    Renderer::new(Arc::new(model), &scene.camera, interp).expect("test renderer")
 }
 
 /// The linear value of pixel `(px, py)`.
@@ -302,7 +302,7 @@ fn slab_over_table(light: DVec3) -> (Volume, Scene) {
 fn table_shows_the_shadow_of_a_slab() {
     // Light (0.5, 0, 1)/|·|: a table point at x_t (z = 1 + 2) sees the light through the
     // slab (z ∈ [−1, 1]) over x ∈ [x_t − 2, x_t − 1]: fully shadowed for x_t ∈ [−2, 5].
-    let light = DVec3::new(0.5, 0.0, 1.0).normalize();
+    let light = DVec3::new(0.5, 0.0, 1.0).try_normalize().unwrap();
     let (vol, sc) = slab_over_table(light);
     let path = 2.0 / light.z;
     let shadow = (-0.4 * path).exp();

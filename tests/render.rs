@@ -23,7 +23,7 @@ fn model(vol: &Volume, sc: &sfpview::scene::Scene, method: IllumMethod) -> Model
         options,
         Arc::new(Counters::default()),
     )
-    .unwrap()
+    .expect("test model")
 }
 
 /// A small blobby two-channel volume: a few Gaussian blobs per channel.
@@ -295,7 +295,7 @@ fn edits_rebuild_only_what_depends_on_them() {
     // An excitation absorption or the light: relight, same grid.
     let mut ex = sc.clone();
     ex.channels[0].material.absorb_ex = Absorb::Scalar(0.6);
-    ex.light.direction = DVec3::new(-0.3, 0.2, 1.0).normalize();
+    ex.light.direction = DVec3::new(-0.3, 0.2, 1.0).try_normalize().unwrap();
     let (m, rebuilt) = base.edit(ex.clone(), options).unwrap();
     assert!(rebuilt.light && !rebuilt.grid, "{rebuilt:?}");
     assert!(Arc::ptr_eq(m.grid(), base.grid()));
@@ -403,7 +403,10 @@ fn methods_not_built_yet_are_clear_errors() {
 fn render_args(argv: &[&str]) -> sfpview::cli::render::RenderArgs {
     let mut full = vec!["sfpview", "render", "--sample"];
     full.extend_from_slice(argv);
-    match sfpview::cli::Cli::try_parse_from(full).unwrap().command {
+    match sfpview::cli::Cli::try_parse_from(full)
+        .expect("render arguments")
+        .command
+    {
         Some(sfpview::cli::Command::Render(args)) => *args,
         other => panic!("not a render command: {other:?}"),
     }
@@ -411,8 +414,13 @@ fn render_args(argv: &[&str]) -> sfpview::cli::render::RenderArgs {
 
 fn files_in(dir: &std::path::Path) -> Vec<String> {
     let mut v: Vec<String> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .expect("read dir")
+        .map(|e| {
+            e.expect("dir entry")
+                .file_name()
+                .to_string_lossy()
+                .into_owned()
+        })
         .collect();
     v.sort();
     v
