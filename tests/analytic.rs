@@ -417,3 +417,38 @@ fn a_bright_voxel_lands_in_its_projected_pixel() {
         );
     }
 }
+
+#[test]
+fn a_label_slab_is_beer_lambert_with_density_one() {
+    // A label channel: value 2 in the front half (nearest neighbour, density 1), 0 behind; a
+    // grey channel of zeros. Lit and viewed along z: the label slab of depth D gives
+    // I = c·η·L0·(1 − e^{−(α_ex+α_em)D})/(α_ex+α_em).
+    let (a_ex, a_em, eta) = (0.1, 0.15, 0.9);
+    let mut vol = volume(
+        [4, 4, 16],
+        [1.0; 3],
+        &[&|_, _, _| 0.0, &|_, _, k| if k < 8 { 2.0 } else { 0.0 }],
+    );
+    vol.channels[1].kind = ChannelKind::Label;
+    let mut sc = scene(vec![material([1.0; 3], 1.0, 0.0, 0.0)], DVec3::Z);
+    let mut materials = std::collections::BTreeMap::new();
+    materials.insert(2, material([0.0, 1.0, 0.5], eta, a_ex, a_em));
+    sc.labels = Some(sfpview::scene::LabelStyle {
+        channel: 1,
+        materials,
+    });
+    let a = a_ex + a_em;
+    let expected = eta * (1.0 - (-a * 8.0f64).exp()) / a;
+    let mut cases = Vec::new();
+    for interp in [Interp::Reference, Interp::Trilinear] {
+        let img = renderer(&vol, &sc, IllumMethod::Back, interp).render_image();
+        for (c, colour) in [0.0, 1.0, 0.5].into_iter().enumerate().skip(1) {
+            cases.push(Case {
+                what: format!("{interp:?} label slab, channel {c}"),
+                got: f64::from(pixel(&img, 16, 16)[c]),
+                expected: colour * expected,
+            });
+        }
+    }
+    check(&cases, TOL);
+}
