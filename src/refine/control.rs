@@ -1,0 +1,185 @@
+//! The control loop: the threshold `a` of each refinement iteration, and how `a₀` and `Δa` are
+//! tuned from measured times.
+//!
+//! Iteration 0 after an edit uses `a = a₀` (the first response); each later iteration lowers
+//! `a` by `Δa`; once `a` would fall below zero the last iteration uses `a = −1`, where every
+//! variation `v ≥ 0` exceeds the threshold, so every pixel left is traced.
+//!
+//! **Tuning rule** ([`Schedule::Timed`]): the active time of an iteration (the time spent inside
+//! `step`, not the pauses between calls) is scaled to the whole view — multiplied by
+//! `view pixels / pixels of the work region` — and compared with the target:
+//! * after the first response, when it took more than 5/4 of the target `a₀` rises by
+//!   `max(1, a₀/4)` (fewer rays next time), when it took less than 4/5 of it `a₀` falls by
+//!   as much; `a₀` stays in `1..=254`. The new `a₀` applies from the next edit on.
+//! * after each later iteration, `Δa` falls by `max(1, Δa/4)` when the iteration was slower
+//!   than 5/4 of the target and rises by as much when faster than 4/5; `Δa` stays in `1..=128`
+//!   and applies from the next iteration on.
+//!
+//! The threshold only decides the order of work; the converged image never depends on it.
+
+use std::time::Duration;
+
+/// The highest `a₀`: below the variation of pixels without known neighbours (255), so that
+/// those are always traced in the first response.
+pub const A0_MAX: u8 = 254;
+
+/// The largest `Δa`.
+pub const DA_MAX: u8 = 128;
+
+/// How the thresholds are chosen.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Schedule {
+    /// Fixed `a₀` and `Δa`: the same sequence of work on every run (tests, benches).
+    Fixed { a0: u8, da: u8 },
+    /// Start from `a0`, `da` and tune both so each iteration takes about `target` of active
+    /// time (see the module docs for the rule).
+    Timed { a0: u8, da: u8, target: Duration },
+}
+
+impl Default for Schedule {
+    fn default() -> Self {
+        Self::Timed {
+            a0: 24,
+            da: 8,
+            target: Duration::from_millis(40),
+        }
+    }
+}
+
+/// The running state of the control loop.
+#[derive(Clone, Debug)]
+pub struct Control {
+    schedule: Schedule,
+    a0: u8,
+    da: u8,
+    iteration: u32,
+    threshold: i16,
+    elapsed: Duration,
+}
+
+impl Control {
+    /// A control loop at the start of the first iteration.
+    pub fn new(schedule: Schedule) -> Self {
+        let (a0, da) = match schedule {
+            Schedule::Fixed { a0, da } | Schedule::Timed { a0, da, .. } => {
+                (a0.clamp(1, A0_MAX), da.clamp(1, DA_MAX))
+            }
+        };
+        Self {
+            schedule,
+            a0,
+            da,
+            iteration: 0,
+            threshold: i16::from(a0),
+            elapsed: Duration::ZERO,
+        }
+    }
+
+    /// Start again from iteration 0 with `a = a₀` (after an edit).
+    pub fn restart(&mut self) {
+        self.iteration = 0;
+        self.threshold = i16::from(self.a0);
+        self.elapsed = Duration::ZERO;
+    }
+
+    /// The threshold `a` of the current iteration: a pixel whose variation `v > a` is traced.
+    pub fn threshold(&self) -> i16 {
+        self.threshold
+    }
+
+    /// The current iteration, 0 for the first response after an edit.
+    pub fn iteration(&self) -> u32 {
+        self.iteration
+    }
+
+    /// `(a₀, Δa)` as tuned so far.
+    pub fn a0_da(&self) -> (u8, u8) {
+        (self.a0, self.da)
+    }
+
+    /// Adds active time spent in the current iteration.
+    pub fn add_time(&mut self, dt: Duration) {
+        self.elapsed += dt;
+    }
+
+    /// Ends the current iteration: tunes `a₀` or `Δa` from its time (scaled by
+    /// `view_px / work_px`) and lowers the threshold.
+    pub fn end_iteration(&mut self, view_px: usize, work_px: usize) {
+        if let Schedule::Timed { target, .. } = self.schedule {
+            let scale = view_px.max(1) as f64 / work_px.max(1) as f64;
+            let spent = self.elapsed.as_secs_f64() * scale;
+            let target = target.as_secs_f64();
+            let slow = spent > target * 1.25;
+            let fast = spent < target * 0.8;
+            if self.iteration == 0 {
+                let step = (self.a0 / 4).max(1);
+                if slow {
+                    self.a0 = self.a0.saturating_add(step).min(A0_MAX);
+                } else if fast {
+                    self.a0 = self.a0.saturating_sub(step).max(1);
+                }
+            } else {
+                let step = (self.da / 4).max(1);
+                if slow {
+                    self.da = self.da.saturating_sub(step).max(1);
+                } else if fast {
+                    self.da = self.da.saturating_add(step).min(DA_MAX);
+                }
+            }
+        }
+        let next = self.threshold - i16::from(self.da);
+        self.threshold = if next < 0 { -1 } else { next };
+        self.iteration += 1;
+        self.elapsed = Duration::ZERO;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fixed_schedule_lowers_a_by_da_down_to_minus_one() {
+        let mut c = Control::new(Schedule::Fixed { a0: 20, da: 8 });
+        let mut seen = vec![c.threshold()];
+        for _ in 0..4 {
+            c.end_iteration(100, 100);
+            seen.push(c.threshold());
+        }
+        assert_eq!(seen, vec![20, 12, 4, -1, -1]);
+        c.restart();
+        assert_eq!((c.threshold(), c.iteration()), (20, 0));
+    }
+
+    #[test]
+    fn timed_schedule_raises_a0_when_slow_and_da_when_fast() {
+        let target = Duration::from_millis(10);
+        let mut c = Control::new(Schedule::Timed {
+            a0: 16,
+            da: 8,
+            target,
+        });
+        // First response 4× too slow on a quarter of the view: 16× too slow.
+        c.add_time(Duration::from_millis(10));
+        c.end_iteration(400, 100);
+        assert_eq!(c.a0_da(), (20, 8));
+        // A later iteration far too fast: Δa grows.
+        c.add_time(Duration::from_micros(10));
+        c.end_iteration(400, 400);
+        assert_eq!(c.a0_da(), (20, 10));
+        // Within the band: nothing changes.
+        c.add_time(Duration::from_millis(10));
+        c.end_iteration(400, 400);
+        assert_eq!(c.a0_da(), (20, 10));
+        c.restart();
+        assert_eq!(c.threshold(), 20);
+        // A fast first response lowers a₀, never below 1.
+        let mut c = Control::new(Schedule::Timed {
+            a0: 1,
+            da: 1,
+            target,
+        });
+        c.end_iteration(1, 1);
+        assert_eq!(c.a0_da(), (1, 1));
+    }
+}

@@ -1,0 +1,519 @@
+//! The refiner: budgeted passes over the refresh surface, and the four edits.
+
+use super::control::{Control, Schedule};
+use super::passes::PassGeometry;
+use super::refresh_surface::{Refresh, RefreshSurface, VARIATION_MAX};
+use super::{Budget, PixelMask, Rect, StepProgress, Tracer, differs_noticeably};
+use std::time::{Duration, Instant};
+
+/// The largest batch handed to [`Tracer::trace`] at once.
+pub const MAX_BATCH: usize = 1 << 14;
+
+/// The smallest batch under a [`Budget::Micros`] budget (when that many rays are due in the
+/// pass), so that a parallel tracer has enough work per call.
+pub const MIN_TIMED_BATCH: usize = 32;
+
+/// Under [`Budget::Micros`] the clock is read every this many visited pixels.
+pub const DEADLINE_CHECK_VISITS: u32 = 1024;
+
+/// Options of a [`Refiner`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RefinerOptions {
+    /// Raster spacing `d` of pass 0 (rounded down to a power of two, at most
+    /// [`super::passes::MAX_SPACING_PX`]).
+    pub spacing_px: u32,
+    /// The threshold schedule.
+    pub schedule: Schedule,
+    /// Blur prevention: a re-traced or re-interpolated pixel within 1.5 % (Eq. 1) of its old
+    /// colour does not broadcast. Without it every change broadcasts.
+    pub blur_prevention: bool,
+}
+
+impl Default for RefinerOptions {
+    fn default() -> Self {
+        Self {
+            spacing_px: 8,
+            schedule: Schedule::default(),
+            blur_prevention: true,
+        }
+    }
+}
+
+/// Where the scan stands: the next pixel to visit is the first of pass `pass` at or after
+/// row `y`, column `x` (row-major).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Cursor {
+    pass: u32,
+    y: u64,
+    x: u64,
+}
+
+impl Cursor {
+    fn start_of(pass: u32) -> Self {
+        Self { pass, y: 0, x: 0 }
+    }
+}
+
+/// Why a scan stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum ScanEnd {
+    BatchFull,
+    PassEnd,
+    Deadline,
+}
+
+/// Successive adaptive refinement of one view (see the module docs of [`super`]).
+#[derive(Debug)]
+pub struct Refiner {
+    options: RefinerOptions,
+    surface: RefreshSurface,
+    geometry: PassGeometry,
+    control: Control,
+    cursor: Cursor,
+    /// Bounding box of the pixels not yet traced; the passes scan only this.
+    work: Rect,
+    untraced: usize,
+    rays_total: u64,
+    dirty: Rect,
+    /// Measured cost of a ray, for sizing batches under a time budget.
+    ns_per_ray: Option<f64>,
+    batch: Vec<(u32, u32)>,
+    batch_variation: Vec<u8>,
+    traced: Vec<[f32; 3]>,
+}
+
+impl Refiner {
+    /// A refiner for `tracer`'s view with default options; nothing traced yet.
+    pub fn new<T: Tracer + ?Sized>(tracer: &T) -> Self {
+        Self::with_options(tracer, RefinerOptions::default())
+    }
+
+    /// A refiner for `tracer`'s view; nothing traced yet.
+    pub fn with_options<T: Tracer + ?Sized>(tracer: &T, options: RefinerOptions) -> Self {
+        let (width, height) = tracer.size();
+        let mut refiner = Self {
+            options,
+            surface: RefreshSurface::new(width, height),
+            geometry: PassGeometry::new(options.spacing_px, 0, 0),
+            control: Control::new(options.schedule),
+            cursor: Cursor::start_of(0),
+            work: Rect::default(),
+            untraced: 0,
+            rays_total: 0,
+            dirty: Rect::default(),
+            ns_per_ray: None,
+            batch: Vec::new(),
+            batch_variation: Vec::new(),
+            traced: Vec::new(),
+        };
+        refiner.begin_edit();
+        refiner
+    }
+
+    // -----------------------------------------------------------------------------------
+    // State.
+
+    /// `(width, height)` of the view.
+    pub fn size(&self) -> (u32, u32) {
+        self.surface.size()
+    }
+
+    /// The options in use.
+    pub fn options(&self) -> RefinerOptions {
+        self.options
+    }
+
+    /// The current image, linear RGB, row-major.
+    pub fn linear(&self) -> &[[f32; 3]] {
+        &self.surface.linear
+    }
+
+    /// The current image as display values ([`super::display_u8`]), row-major.
+    pub fn display(&self) -> &[[u8; 3]] {
+        &self.surface.display
+    }
+
+    /// The display values of `rect` (clipped to the view) as packed RGBA, alpha 255 — what a
+    /// texture's partial update takes.
+    pub fn rgba8(&self, rect: Rect) -> Vec<u8> {
+        let (w, h) = self.size();
+        let r = rect.clipped(w, h);
+        let mut out = Vec::with_capacity(4 * r.area());
+        for y in r.y..r.y + r.height {
+            let row = self.surface.index(r.x, y);
+            for rgb in &self.surface.display[row..row + r.width as usize] {
+                out.extend_from_slice(&[rgb[0], rgb[1], rgb[2], 255]);
+            }
+        }
+        out
+    }
+
+    /// The refresh surface (refresh values beside the colours).
+    pub fn surface(&self) -> &RefreshSurface {
+        &self.surface
+    }
+
+    /// The raster lattice: spacing and offsets.
+    pub fn geometry(&self) -> PassGeometry {
+        self.geometry
+    }
+
+    /// Rays traced since the refiner was made.
+    pub fn rays_total(&self) -> u64 {
+        self.rays_total
+    }
+
+    /// Pixels not yet traced with the current tracer.
+    pub fn untraced(&self) -> usize {
+        self.untraced
+    }
+
+    /// True when every pixel is traced: the image is exact.
+    pub fn is_done(&self) -> bool {
+        self.untraced == 0
+    }
+
+    /// `(a₀, Δa)` of the control loop as tuned so far.
+    pub fn a0_da(&self) -> (u8, u8) {
+        self.control.a0_da()
+    }
+
+    // -----------------------------------------------------------------------------------
+    // Edits.
+
+    /// The whole view changed (angle, zoom, interpolation, size): every pixel is unknown and the
+    /// raster starts again at offsets (0, 0). The old colours stay on screen until overwritten.
+    pub fn restart<T: Tracer + ?Sized>(&mut self, tracer: &T) {
+        let (width, height) = tracer.size();
+        if (width, height) == self.size() {
+            self.surface.refresh.fill(Refresh::Empty);
+        } else {
+            self.surface = RefreshSurface::new(width, height);
+            self.dirty = Rect::full(width, height);
+        }
+        self.geometry = PassGeometry::new(self.options.spacing_px, 0, 0);
+        self.begin_edit();
+    }
+
+    /// A part of the scene that no pixel's refresh value can predict changed (a colour, a
+    /// visibility, a viewing absorption, the exposure): every pixel is traced again, the old
+    /// colours kept meanwhile. With blur prevention a re-traced pixel within 1.5 % of its old
+    /// colour does not broadcast, so its neighbours keep theirs.
+    pub fn recolour<T: Tracer + ?Sized>(&mut self, tracer: &T) {
+        if tracer.size() != self.size() {
+            self.restart(tracer);
+            return;
+        }
+        for r in &mut self.surface.refresh {
+            if let Refresh::Traced(v) = *r {
+                *r = Refresh::Interpolated(v);
+            }
+        }
+        self.begin_edit();
+    }
+
+    /// A localised part changed: the pixels in `mask` (those whose rays can meet a changed
+    /// voxel or a changed light value) are refined again, keeping their colours meanwhile;
+    /// the others stay as they are.
+    pub fn invalidate<T: Tracer + ?Sized>(&mut self, tracer: &T, mask: &PixelMask) {
+        if tracer.size() != self.size() {
+            self.restart(tracer);
+            return;
+        }
+        let (w, h) = self.size();
+        for y in 0..h {
+            for x in 0..w {
+                if mask.contains(x, y) {
+                    let i = self.surface.index(x, y);
+                    if let Refresh::Traced(v) = self.surface.refresh[i] {
+                        self.surface.refresh[i] = Refresh::Interpolated(v);
+                    }
+                }
+            }
+        }
+        self.begin_edit();
+    }
+
+    /// The view moved by `(dx, dy)` whole pixels (a positive `dx` moves the picture right):
+    /// the image and the refresh surface shift, the raster offsets follow so the same pixels
+    /// stay on the raster, and only the uncovered part is new.
+    pub fn translate<T: Tracer + ?Sized>(&mut self, dx_px: i64, dy_px: i64, tracer: &T) {
+        if tracer.size() != self.size() {
+            self.restart(tracer);
+            return;
+        }
+        if dx_px == 0 && dy_px == 0 {
+            return;
+        }
+        self.surface.translate(dx_px, dy_px);
+        self.geometry = self.geometry.translated(dx_px, dy_px);
+        // Near the borders a pixel's set of neighbours inside the image changed: pixels not yet
+        // traced there recompute their variation.
+        let (w, h) = self.size();
+        let margin = self.geometry.spacing_px() / 2;
+        for y in 0..h {
+            for x in 0..w {
+                let near_border = x < margin
+                    || y < margin
+                    || x >= w.saturating_sub(margin)
+                    || y >= h.saturating_sub(margin);
+                let i = self.surface.index(x, y);
+                if near_border && matches!(self.surface.refresh[i], Refresh::Interpolated(_)) {
+                    self.surface.refresh[i] = Refresh::Unknown;
+                }
+            }
+        }
+        self.dirty = Rect::full(w, h);
+        self.begin_edit();
+    }
+
+    /// After an edit: count the untraced pixels, bound them, and start the passes again with
+    /// `a = a₀`. This drops any work in progress.
+    fn begin_edit(&mut self) {
+        let (w, h) = self.size();
+        self.untraced = self.surface.refresh.iter().filter(|r| !r.is_traced()).count();
+        self.work = self.untraced_bounds(Rect::full(w, h));
+        self.control.restart();
+        self.cursor = Cursor::start_of(0);
+    }
+
+    /// Bounding box of the untraced pixels inside `within`.
+    fn untraced_bounds(&self, within: Rect) -> Rect {
+        let mut bounds = Rect::default();
+        for y in within.y..within.y + within.height {
+            for x in within.x..within.x + within.width {
+                if !self.surface.refresh[self.surface.index(x, y)].is_traced() {
+                    bounds = bounds.with_pixel(x, y);
+                }
+            }
+        }
+        bounds
+    }
+
+    // -----------------------------------------------------------------------------------
+    // Refinement.
+
+    /// Refines within `budget` and returns what was done. A later call resumes exactly where
+    /// this one stopped. If `tracer`'s size differs from the view's, the refiner restarts
+    /// first.
+    pub fn step<T: Tracer + ?Sized>(&mut self, tracer: &T, budget: Budget) -> StepProgress {
+        if tracer.size() != self.size() {
+            self.restart(tracer);
+        }
+        let start = Instant::now();
+        let deadline = match budget {
+            Budget::Micros(us) => Some(start + Duration::from_micros(us)),
+            Budget::Rays(_) => None,
+        };
+        let mut rays = 0u64;
+        let mut iteration_clock = start;
+        while self.untraced > 0 {
+            let max_rays = match budget {
+                Budget::Rays(n) => {
+                    let left = n.max(1) - rays;
+                    if left == 0 {
+                        break;
+                    }
+                    usize::try_from(left).unwrap_or(MAX_BATCH).min(MAX_BATCH)
+                }
+                Budget::Micros(us) => self.timed_batch(us, start),
+            };
+            let end = self.scan(max_rays, deadline);
+            rays += self.flush(tracer);
+            match end {
+                ScanEnd::PassEnd => self.next_pass(&mut iteration_clock),
+                ScanEnd::BatchFull => {}
+                ScanEnd::Deadline => break,
+            }
+            if deadline.is_some_and(|d| Instant::now() >= d) {
+                break;
+            }
+        }
+        self.control.add_time(iteration_clock.elapsed());
+        StepProgress {
+            rays,
+            pass: self.cursor.pass,
+            iteration: self.control.iteration(),
+            threshold: self.control.threshold(),
+            done: self.untraced == 0,
+            dirty: std::mem::take(&mut self.dirty),
+            untraced: self.untraced,
+        }
+    }
+
+    /// The batch size that fits the time left of a `us` µs budget at the measured ray cost.
+    fn timed_batch(&self, us: u64, start: Instant) -> usize {
+        let left_ns = (us as f64 * 1e3 - start.elapsed().as_nanos() as f64).max(0.0);
+        let fits = self.ns_per_ray.map_or(MIN_TIMED_BATCH as f64, |ns| left_ns / ns.max(1.0));
+        (fits as usize).clamp(MIN_TIMED_BATCH, MAX_BATCH)
+    }
+
+    /// Moves the cursor to the next pass; after the last pass the iteration ends, the control
+    /// loop lowers `a`, and the next iteration starts at pass 1 (the raster is traced by then).
+    fn next_pass(&mut self, iteration_clock: &mut Instant) {
+        let next = self.cursor.pass + 1;
+        if next < self.geometry.pass_count() {
+            self.cursor = Cursor::start_of(next);
+            return;
+        }
+        let now = Instant::now();
+        self.control.add_time(now.duration_since(*iteration_clock));
+        *iteration_clock = now;
+        let (w, h) = self.size();
+        self.control
+            .end_iteration(Rect::full(w, h).area(), self.work.area());
+        self.work = self.untraced_bounds(self.work);
+        self.cursor = Cursor::start_of(1.min(self.geometry.pass_count() - 1));
+    }
+
+    /// Visits the pixels of the current pass from the cursor: interpolates or keeps those at or
+    /// below the threshold and collects those above it, until `max_rays` are collected, the
+    /// pass ends, or `deadline` passes.
+    fn scan(&mut self, max_rays: usize, deadline: Option<Instant>) -> ScanEnd {
+        let pass = self.cursor.pass;
+        let (ox, oy) = self.geometry.offsets_px();
+        let (row_phase, row_step) = self.geometry.row_phase_step(pass);
+        let work = self.work;
+        let x_end = u64::from(work.x) + u64::from(work.width);
+        let y_end = u64::from(work.y) + u64::from(work.height);
+        let start_y = self.cursor.y.max(u64::from(work.y));
+        let mut y = PassGeometry::first_at_or_after(start_y as u32, oy, row_phase, row_step);
+        let mut visits = 0u32;
+        while y < y_end {
+            let row = y as u32;
+            if let Some((phase, step)) = self.geometry.column_phase_step(pass, row) {
+                let start_x = if y == self.cursor.y {
+                    self.cursor.x.max(u64::from(work.x))
+                } else {
+                    u64::from(work.x)
+                };
+                let mut x = PassGeometry::first_at_or_after(start_x as u32, ox, phase, step);
+                while x < x_end {
+                    if let Some(d) = deadline {
+                        visits = visits.wrapping_add(1);
+                        if visits % DEADLINE_CHECK_VISITS == 0 && Instant::now() >= d {
+                            self.cursor = Cursor { pass, y, x };
+                            return ScanEnd::Deadline;
+                        }
+                    }
+                    self.visit(x as u32, row, pass);
+                    x += u64::from(step);
+                    if self.batch.len() >= max_rays {
+                        self.cursor = Cursor { pass, y, x };
+                        return ScanEnd::BatchFull;
+                    }
+                }
+            }
+            y += u64::from(row_step);
+        }
+        self.cursor = Cursor {
+            pass,
+            y: y_end,
+            x: 0,
+        };
+        ScanEnd::PassEnd
+    }
+
+    /// Decides one pixel of pass `pass`: queue it for tracing, interpolate it, or keep it.
+    fn visit(&mut self, x: u32, y: u32, pass: u32) {
+        let i = self.surface.index(x, y);
+        let a = self.control.threshold();
+        let state = self.surface.refresh[i];
+        if state.is_traced() {
+            return;
+        }
+        if pass == 0 {
+            // The raster is always traced.
+            self.queue(x, y, VARIATION_MAX);
+            return;
+        }
+        if let Refresh::Interpolated(v) = state {
+            // Neighbours unchanged since `v` was measured: trace once `a` falls below `v`,
+            // otherwise keep the colour (no needless re-interpolation).
+            if i16::from(v) > a {
+                self.queue(x, y, v);
+            }
+            return;
+        }
+        // ρ = ∞: measure the variation of the neighbours again.
+        let offsets = self.geometry.neighbour_offsets(pass);
+        let variation = self.surface.variation(x, y, &offsets);
+        let mean = self.surface.interpolate(x, y, &offsets);
+        match (variation, mean) {
+            (Some(v), Some(rgb)) if i16::from(v) <= a => {
+                self.assign(x, y, rgb, Refresh::Interpolated(v));
+            }
+            (Some(v), _) => self.queue(x, y, v),
+            // No neighbour inside the image: nothing to interpolate from.
+            (None, _) => self.queue(x, y, VARIATION_MAX),
+        }
+    }
+
+    fn queue(&mut self, x: u32, y: u32, variation: u8) {
+        self.batch.push((x, y));
+        self.batch_variation.push(variation);
+    }
+
+    /// Traces the queued pixels in one call and stores them; returns how many.
+    fn flush<T: Tracer + ?Sized>(&mut self, tracer: &T) -> u64 {
+        let n = self.batch.len();
+        if n == 0 {
+            return 0;
+        }
+        let batch = std::mem::take(&mut self.batch);
+        let variation = std::mem::take(&mut self.batch_variation);
+        let mut traced = std::mem::take(&mut self.traced);
+        traced.clear();
+        traced.resize(n, [0.0; 3]);
+        let t0 = Instant::now();
+        tracer.trace(&batch, &mut traced);
+        let ns = t0.elapsed().as_nanos() as f64 / n as f64;
+        self.ns_per_ray = Some(self.ns_per_ray.map_or(ns, |old| 0.75 * old + 0.25 * ns));
+        for ((&(x, y), &v), &rgb) in batch.iter().zip(&variation).zip(&traced) {
+            self.assign(x, y, rgb, Refresh::Traced(v));
+        }
+        self.rays_total += n as u64;
+        // Keep the buffers for the next batch.
+        self.batch = batch;
+        self.batch.clear();
+        self.batch_variation = variation;
+        self.batch_variation.clear();
+        self.traced = traced;
+        n as u64
+    }
+
+    /// Gives pixel `(x, y)` a colour and refresh value, and broadcasts the change to the pixels
+    /// that depend on it when it is noticeable (blur prevention) or, without blur prevention,
+    /// when the colour changed at all. A pixel that had no colour always broadcasts.
+    fn assign(&mut self, x: u32, y: u32, rgb: [f32; 3], refresh: Refresh) {
+        let i = self.surface.index(x, y);
+        let old_refresh = self.surface.refresh[i];
+        let old_display = self.surface.display[i];
+        let changed = self.surface.linear[i].map(f32::to_bits) != rgb.map(f32::to_bits);
+        self.surface.set_colour(i, rgb);
+        self.surface.refresh[i] = refresh;
+        if refresh.is_traced() && !old_refresh.is_traced() {
+            self.untraced -= 1;
+        }
+        if changed {
+            self.dirty = self.dirty.with_pixel(x, y);
+        }
+        let broadcast = match old_refresh {
+            Refresh::Empty => true,
+            _ if self.options.blur_prevention => {
+                differs_noticeably(old_display, self.surface.display[i])
+            }
+            _ => changed,
+        };
+        if broadcast {
+            let (w, h) = self.size();
+            let refresh = &mut self.surface.refresh;
+            self.geometry.for_each_dependent(x, y, w, h, |qx, qy| {
+                let j = qy as usize * w as usize + qx as usize;
+                if let Refresh::Interpolated(_) = refresh[j] {
+                    refresh[j] = Refresh::Unknown;
+                }
+            });
+        }
+    }
+}

@@ -1,0 +1,210 @@
+//! The refresh surface: one refresh value per pixel beside the current colours.
+
+use super::display_u8;
+
+/// The largest variation: also the variation of a pixel that has no known neighbour (or lies on
+/// the raster), which is therefore always traced.
+pub const VARIATION_MAX: u8 = u8::MAX;
+
+/// The refresh value ρ of one pixel (the paper's refresh surface): `+v` interpolated, `−v`
+/// traced, `∞` to be recomputed. `v` is the variation of the pixel's known neighbours (see
+/// [`RefreshSurface::variation`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Refresh {
+    /// ρ = ∞ and no colour yet (a new view, or uncovered by a translation).
+    Empty,
+    /// ρ = ∞: a neighbour changed, so the variation must be recomputed; the colour is kept
+    /// until then.
+    Unknown,
+    /// ρ = +v: the colour is interpolated from the neighbours, whose variation is `v`.
+    Interpolated(u8),
+    /// ρ = −v: the colour is the traced value of the current tracer.
+    Traced(u8),
+}
+
+impl Refresh {
+    /// True when the colour is exact.
+    pub fn is_traced(self) -> bool {
+        matches!(self, Self::Traced(_))
+    }
+}
+
+/// The per-pixel state of a progressive image: refresh values, linear colours and their
+/// display values, row-major.
+#[derive(Clone, Debug)]
+pub struct RefreshSurface {
+    width: u32,
+    height: u32,
+    /// Refresh value of each pixel.
+    pub refresh: Vec<Refresh>,
+    /// Linear RGB colour of each pixel (`exposure · I` where traced).
+    pub linear: Vec<[f32; 3]>,
+    /// `display_u8` of `linear`, kept in step with it.
+    pub display: Vec<[u8; 3]>,
+}
+
+impl RefreshSurface {
+    /// A surface of `width × height` pixels, all [`Refresh::Empty`] and black.
+    pub fn new(width: u32, height: u32) -> Self {
+        let n = width as usize * height as usize;
+        Self {
+            width,
+            height,
+            refresh: vec![Refresh::Empty; n],
+            linear: vec![[0.0; 3]; n],
+            display: vec![[0; 3]; n],
+        }
+    }
+
+    /// `(width, height)` in pixels.
+    pub fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
+    /// Number of pixels.
+    pub fn len(&self) -> usize {
+        self.refresh.len()
+    }
+
+    /// True for a 0-pixel surface.
+    pub fn is_empty(&self) -> bool {
+        self.refresh.is_empty()
+    }
+
+    /// Row-major index of `(x, y)`.
+    #[inline]
+    pub fn index(&self, x: u32, y: u32) -> usize {
+        debug_assert!(x < self.width && y < self.height);
+        y as usize * self.width as usize + x as usize
+    }
+
+    /// The index of `(x + dx, y + dy)` when inside the image.
+    #[inline]
+    fn offset_index(&self, x: u32, y: u32, dx: i64, dy: i64) -> Option<usize> {
+        let nx = i64::from(x) + dx;
+        let ny = i64::from(y) + dy;
+        (nx >= 0 && ny >= 0 && nx < i64::from(self.width) && ny < i64::from(self.height))
+            .then(|| ny as usize * self.width as usize + nx as usize)
+    }
+
+    /// Sets the colour of pixel `i` and its display value.
+    #[inline]
+    pub fn set_colour(&mut self, i: usize, rgb: [f32; 3]) {
+        self.linear[i] = rgb;
+        self.display[i] = display_u8(rgb);
+    }
+
+    /// The variation `v` of the known neighbours of `(x, y)` at `offsets`: the largest
+    /// per-component spread `max − min` of their display values, an integer `0..=255`.
+    /// `None` when no neighbour lies inside the image.
+    pub fn variation(&self, x: u32, y: u32, offsets: &[(i64, i64)]) -> Option<u8> {
+        let mut lo = [u8::MAX; 3];
+        let mut hi = [u8::MIN; 3];
+        let mut any = false;
+        for &(dx, dy) in offsets {
+            if let Some(j) = self.offset_index(x, y, dx, dy) {
+                any = true;
+                for c in 0..3 {
+                    lo[c] = lo[c].min(self.display[j][c]);
+                    hi[c] = hi[c].max(self.display[j][c]);
+                }
+            }
+        }
+        any.then(|| (0..3).map(|c| hi[c] - lo[c]).max().unwrap_or(0))
+    }
+
+    /// The mean linear colour of the known neighbours of `(x, y)` at `offsets`, summed in the
+    /// order given; `None` when none lies inside the image.
+    pub fn interpolate(&self, x: u32, y: u32, offsets: &[(i64, i64)]) -> Option<[f32; 3]> {
+        let mut sum = [0.0f32; 3];
+        let mut n = 0u8;
+        for &(dx, dy) in offsets {
+            if let Some(j) = self.offset_index(x, y, dx, dy) {
+                n += 1;
+                for (s, v) in sum.iter_mut().zip(self.linear[j]) {
+                    *s += v;
+                }
+            }
+        }
+        (n > 0).then(|| sum.map(|s| s / f32::from(n)))
+    }
+
+    /// Moves the picture by `(dx, dy)` pixels; the uncovered pixels become [`Refresh::Empty`]
+    /// and black. Returns how many pixels were uncovered.
+    pub fn translate(&mut self, dx_px: i64, dy_px: i64) -> usize {
+        let (w, h) = (i64::from(self.width), i64::from(self.height));
+        // A shift by the whole size or more uncovers everything.
+        let dx_px = dx_px.clamp(-w, w);
+        let dy_px = dy_px.clamp(-h, h);
+        let mut moved = Self::new(self.width, self.height);
+        let mut covered = 0usize;
+        // Copy each destination row from its source row, when both are inside the image.
+        for y in 0..h {
+            let sy = y - dy_px;
+            if sy < 0 || sy >= h {
+                continue;
+            }
+            let x0 = dx_px.max(0);
+            let x1 = (w + dx_px).min(w);
+            if x0 >= x1 {
+                continue;
+            }
+            let dst = (y * w + x0) as usize..(y * w + x1) as usize;
+            let src = (sy * w + x0 - dx_px) as usize..(sy * w + x1 - dx_px) as usize;
+            moved.refresh[dst.clone()].copy_from_slice(&self.refresh[src.clone()]);
+            moved.linear[dst.clone()].copy_from_slice(&self.linear[src.clone()]);
+            moved.display[dst.clone()].copy_from_slice(&self.display[src]);
+            covered += dst.len();
+        }
+        *self = moved;
+        self.len() - covered
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn refresh_values_are_compact() {
+        assert_eq!(std::mem::size_of::<Refresh>(), 2);
+    }
+
+    #[test]
+    fn variation_is_the_largest_component_spread_of_the_known_neighbours() {
+        let mut s = RefreshSurface::new(3, 3);
+        s.set_colour(s.index(0, 0), [0.0, 0.5, 1.0]);
+        s.set_colour(s.index(2, 0), [0.1, 0.5, 1.0]);
+        s.set_colour(s.index(0, 2), [0.0, 0.2, 1.0]);
+        s.set_colour(s.index(2, 2), [0.0, 0.5, 0.9]);
+        let diag = [(-1, -1), (1, -1), (-1, 1), (1, 1)];
+        // Green spreads from round(0.2·255) = 51 to round(0.5·255) = 128.
+        assert_eq!(s.variation(1, 1, &diag), Some(128 - 51));
+        // At a corner only one neighbour is inside: no spread.
+        assert_eq!(s.variation(0, 0, &diag), Some(0));
+        let far = [(-5, 0), (5, 0)];
+        assert_eq!(s.variation(1, 1, &far), None);
+        assert_eq!(s.interpolate(1, 1, &far), None);
+        let mean = s.interpolate(1, 1, &diag).unwrap();
+        assert!((mean[0] - 0.025).abs() < 1e-6 && (mean[1] - 0.425).abs() < 1e-6);
+    }
+
+    #[test]
+    fn translate_moves_colours_and_states_and_empties_the_uncovered_part() {
+        let mut s = RefreshSurface::new(4, 3);
+        for y in 0..3 {
+            for x in 0..4 {
+                let i = s.index(x, y);
+                s.set_colour(i, [x as f32 / 4.0, y as f32 / 4.0, 0.0]);
+                s.refresh[i] = Refresh::Traced(x as u8);
+            }
+        }
+        let uncovered = s.translate(1, -1);
+        assert_eq!(uncovered, 4 * 3 - 3 * 2);
+        assert_eq!(s.linear[s.index(1, 0)], [0.0, 0.25, 0.0]);
+        assert_eq!(s.refresh[s.index(3, 1)], Refresh::Traced(2));
+        assert_eq!(s.refresh[s.index(0, 0)], Refresh::Empty);
+        assert_eq!(s.refresh[s.index(2, 2)], Refresh::Empty);
+        assert_eq!(s.translate(10, 0), 12);
+    }
+}
