@@ -81,7 +81,7 @@ impl PassGeometry {
         }
         let level = (pass - 1) / 2;
         let half_px = self.spacing_px >> (level + 1);
-        if (pass - 1) % 2 == 0 {
+        if (pass - 1).is_multiple_of(2) {
             PassKind::Centre { half_px }
         } else {
             PassKind::Edge { half_px }

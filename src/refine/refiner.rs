@@ -271,7 +271,12 @@ impl Refiner {
     /// `a = a₀`. This drops any work in progress.
     fn begin_edit(&mut self) {
         let (w, h) = self.size();
-        self.untraced = self.surface.refresh.iter().filter(|r| !r.is_traced()).count();
+        self.untraced = self
+            .surface
+            .refresh
+            .iter()
+            .filter(|r| !r.is_traced())
+            .count();
         self.work = self.untraced_bounds(Rect::full(w, h));
         self.control.restart();
         self.cursor = Cursor::start_of(0);
@@ -344,7 +349,9 @@ impl Refiner {
     /// The batch size that fits the time left of a `us` µs budget at the measured ray cost.
     fn timed_batch(&self, us: u64, start: Instant) -> usize {
         let left_ns = (us as f64 * 1e3 - start.elapsed().as_nanos() as f64).max(0.0);
-        let fits = self.ns_per_ray.map_or(MIN_TIMED_BATCH as f64, |ns| left_ns / ns.max(1.0));
+        let fits = self
+            .ns_per_ray
+            .map_or(MIN_TIMED_BATCH as f64, |ns| left_ns / ns.max(1.0));
         (fits as usize).clamp(MIN_TIMED_BATCH, MAX_BATCH)
     }
 
@@ -391,7 +398,7 @@ impl Refiner {
                 while x < x_end {
                     if let Some(d) = deadline {
                         visits = visits.wrapping_add(1);
-                        if visits % DEADLINE_CHECK_VISITS == 0 && Instant::now() >= d {
+                        if visits.is_multiple_of(DEADLINE_CHECK_VISITS) && Instant::now() >= d {
                             self.cursor = Cursor { pass, y, x };
                             return ScanEnd::Deadline;
                         }

@@ -1,0 +1,714 @@
+//! Successive adaptive refinement with synthetic tracers: exact convergence for every edit and
+//! budget, budgets respected, the work each edit causes counted. See: issue 4.
+
+use sfpview::refine::{
+    Budget, PixelMask, Rect, Refiner, RefinerOptions, Refresh, Schedule, StepProgress, Tracer,
+    display_u8,
+};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Mutex, PoisonError};
+use std::time::Duration;
+
+// ---------------------------------------------------------------------------------------
+// Synthetic tracers.
+
+/// An analytic picture in world pixels `(gx, gy) = (x − pan_x, y − pan_y)`: smooth gradients,
+/// a disc with a sharp edge, a one-pixel-wide white column at `gx = 10` (between raster
+/// columns 8 and 12 at d = 4) and rectangular overlays (last wins).
+#[derive(Clone, Debug, PartialEq)]
+struct Pattern {
+    pan: (i64, i64),
+    freq: f32,
+    gain: f32,
+    disc: [f32; 3],
+    overlays: Vec<([i64; 4], [f32; 3])>,
+}
+
+impl Default for Pattern {
+    fn default() -> Self {
+        Self {
+            pan: (0, 0),
+            freq: 0.11,
+            gain: 1.0,
+            disc: [0.9, 0.4, 0.1],
+            overlays: Vec::new(),
+        }
+    }
+}
+
+impl Pattern {
+    fn colour(&self, x: u32, y: u32) -> [f32; 3] {
+        let gx = i64::from(x) - self.pan.0;
+        let gy = i64::from(y) - self.pan.1;
+        for &([x0, y0, x1, y1], c) in self.overlays.iter().rev() {
+            if gx >= x0 && gx < x1 && gy >= y0 && gy < y1 {
+                return c;
+            }
+        }
+        let (fx, fy) = (gx as f32, gy as f32);
+        let mut c = [
+            0.2 + 0.15 * (fx * self.freq).sin(),
+            0.3 + 0.2 * (fy * self.freq * 0.7).cos(),
+            0.25 + 0.002 * (fx + fy),
+        ];
+        if (gx - 20).pow(2) + (gy - 14).pow(2) <= 81 {
+            c = self.disc;
+        }
+        if gx == 10 {
+            c = [1.0, 1.0, 1.0];
+        }
+        c.map(|v| v * self.gain)
+    }
+}
+
+/// A tracer of a [`Pattern`] that counts its calls and rays and logs every traced pixel.
+struct Synth {
+    size: (u32, u32),
+    pattern: Pattern,
+    calls: AtomicU64,
+    rays: AtomicU64,
+    log: Mutex<Vec<(u32, u32)>>,
+}
+
+impl Synth {
+    fn new(width: u32, height: u32, pattern: Pattern) -> Self {
+        Self {
+            size: (width, height),
+            pattern,
+            calls: AtomicU64::new(0),
+            rays: AtomicU64::new(0),
+            log: Mutex::new(Vec::new()),
+        }
+    }
+
+    fn rays(&self) -> u64 {
+        self.rays.load(Ordering::Relaxed)
+    }
+
+    fn take_log(&self) -> Vec<(u32, u32)> {
+        std::mem::take(&mut *self.log.lock().unwrap_or_else(PoisonError::into_inner))
+    }
+
+    /// Every pixel traced in one call, without counting: the non-progressive image.
+    fn full(&self) -> Vec<[f32; 3]> {
+        let (w, h) = self.size;
+        (0..h)
+            .flat_map(|y| (0..w).map(move |x| (x, y)))
+            .map(|(x, y)| self.pattern.colour(x, y))
+            .collect()
+    }
+}
+
+impl Tracer for Synth {
+    fn size(&self) -> (u32, u32) {
+        self.size
+    }
+
+    fn trace(&self, pixels: &[(u32, u32)], out: &mut [[f32; 3]]) {
+        assert_eq!(pixels.len(), out.len());
+        self.calls.fetch_add(1, Ordering::Relaxed);
+        self.rays.fetch_add(pixels.len() as u64, Ordering::Relaxed);
+        self.log
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .extend_from_slice(pixels);
+        for (&(x, y), o) in pixels.iter().zip(out.iter_mut()) {
+            assert!(
+                x < self.size.0 && y < self.size.1,
+                "pixel ({x},{y}) outside"
+            );
+            *o = self.pattern.colour(x, y);
+        }
+    }
+}
+
+/// SplitMix64: a small seeded generator for the property loops.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    fn below(&mut self, n: u64) -> u64 {
+        self.next() % n.max(1)
+    }
+
+    fn range_i64(&mut self, lo: i64, hi: i64) -> i64 {
+        lo + self.below((hi - lo + 1) as u64) as i64
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Helpers.
+
+fn fixed(spacing_px: u32, blur_prevention: bool) -> RefinerOptions {
+    RefinerOptions {
+        spacing_px,
+        schedule: Schedule::Fixed { a0: 24, da: 8 },
+        blur_prevention,
+    }
+}
+
+/// Steps until done, checking that no step exceeds a ray budget; returns the progress reports.
+fn converge(refiner: &mut Refiner, tracer: &Synth, budget: Budget) -> Vec<StepProgress> {
+    let (w, h) = tracer.size;
+    let limit = 10 * (u64::from(w) * u64::from(h) + 10);
+    let mut steps = Vec::new();
+    loop {
+        let p = refiner.step(tracer, budget);
+        if let Budget::Rays(n) = budget {
+            assert!(p.rays <= n.max(1), "step traced {} > budget {n}", p.rays);
+        }
+        let done = p.done;
+        steps.push(p);
+        if done {
+            return steps;
+        }
+        assert!(
+            (steps.len() as u64) < limit,
+            "no convergence after {limit} steps"
+        );
+    }
+}
+
+fn assert_exact(refiner: &Refiner, tracer: &Synth, what: &str) {
+    assert!(refiner.is_done(), "{what}: not done");
+    assert_eq!(refiner.untraced(), 0, "{what}");
+    let full = tracer.full();
+    let got = refiner.linear();
+    assert_eq!(got.len(), full.len(), "{what}: size");
+    for (i, (g, f)) in got.iter().zip(&full).enumerate() {
+        assert_eq!(
+            g.map(f32::to_bits),
+            f.map(f32::to_bits),
+            "{what}: pixel {i} differs from the full render"
+        );
+    }
+    let display: Vec<[u8; 3]> = full.iter().map(|&c| display_u8(c)).collect();
+    assert_eq!(refiner.display(), &display[..], "{what}: display");
+}
+
+fn budgets() -> [Budget; 4] {
+    [
+        Budget::Rays(1),
+        Budget::Rays(7),
+        Budget::Rays(1000),
+        Budget::Rays(u64::MAX),
+    ]
+}
+
+// ---------------------------------------------------------------------------------------
+// From scratch.
+
+#[test]
+fn from_scratch_converges_exactly_for_every_budget_tracing_each_pixel_once() {
+    for spacing in [1, 4, 8] {
+        for blur in [true, false] {
+            let mut orders = Vec::new();
+            for budget in budgets() {
+                let tracer = Synth::new(45, 31, Pattern::default());
+                let mut r = Refiner::with_options(&tracer, fixed(spacing, blur));
+                let steps = converge(&mut r, &tracer, budget);
+                let what = format!("d={spacing} blur={blur} {budget:?}");
+                assert_exact(&r, &tracer, &what);
+                assert_eq!(tracer.rays(), 45 * 31, "{what}: rays");
+                assert_eq!(r.rays_total(), 45 * 31, "{what}");
+                assert_eq!(steps.iter().map(|p| p.rays).sum::<u64>(), 45 * 31, "{what}");
+                orders.push(tracer.take_log());
+            }
+            // The sequence of traced pixels does not depend on the budget.
+            assert!(
+                orders.windows(2).all(|w| w[0] == w[1]),
+                "d={spacing}: order depends on the budget"
+            );
+        }
+    }
+}
+
+#[test]
+fn timed_budgets_and_the_timed_schedule_converge_exactly() {
+    for budget in [
+        Budget::Micros(0),
+        Budget::Micros(50),
+        Budget::Micros(20_000),
+    ] {
+        let tracer = Synth::new(64, 48, Pattern::default());
+        let options = RefinerOptions {
+            schedule: Schedule::Timed {
+                a0: 24,
+                da: 8,
+                target: Duration::from_micros(200),
+            },
+            ..RefinerOptions::default()
+        };
+        let mut r = Refiner::with_options(&tracer, options);
+        converge(&mut r, &tracer, budget);
+        assert_exact(&r, &tracer, &format!("{budget:?}"));
+        assert_eq!(tracer.rays(), 64 * 48);
+    }
+}
+
+#[test]
+fn rays_zero_traces_the_minimal_batch_of_one() {
+    let tracer = Synth::new(9, 5, Pattern::default());
+    let mut r = Refiner::with_options(&tracer, fixed(4, true));
+    let p = r.step(&tracer, Budget::Rays(0));
+    assert_eq!(p.rays, 1);
+    converge(&mut r, &tracer, Budget::Rays(0));
+    assert_exact(&r, &tracer, "Rays(0)");
+}
+
+#[test]
+fn first_response_skips_the_thin_line_and_the_final_image_has_it() {
+    let (w, h) = (40, 32);
+    let tracer = Synth::new(w, h, Pattern::default());
+    let mut r = Refiner::with_options(&tracer, fixed(4, true));
+    // Refine until the first response (iteration 0) is complete.
+    let mut first_response_rays = 0;
+    loop {
+        let p = r.step(&tracer, Budget::Rays(1));
+        if p.iteration >= 1 {
+            break;
+        }
+        first_response_rays += p.rays;
+    }
+    assert!(
+        first_response_rays < u64::from(w * h) / 2,
+        "first response traced too much"
+    );
+    let white = |r: &Refiner, y: u32| r.display()[(y * w + 10) as usize] == [255, 255, 255];
+    let missing = (0..h).filter(|&y| !white(&r, y)).count();
+    assert!(
+        missing > h as usize / 2,
+        "the line should lie between raster points: {missing}"
+    );
+    converge(&mut r, &tracer, Budget::Rays(64));
+    assert!(
+        (0..h).all(|y| white(&r, y)),
+        "the one-pixel line is in the final image"
+    );
+    assert_exact(&r, &tracer, "thin line");
+}
+
+#[test]
+fn dirty_rectangles_cover_every_changed_pixel_and_untraced_falls_to_zero() {
+    let (w, h) = (33, 21);
+    let tracer = Synth::new(w, h, Pattern::default());
+    let mut r = Refiner::with_options(&tracer, fixed(8, true));
+    let mut before = r.display().to_vec();
+    let mut untraced = r.untraced();
+    assert_eq!(untraced, (w * h) as usize);
+    loop {
+        let p = r.step(&tracer, Budget::Rays(5));
+        for y in 0..h {
+            for x in 0..w {
+                let i = (y * w + x) as usize;
+                if r.display()[i] != before[i] {
+                    assert!(
+                        p.dirty.contains(x, y),
+                        "({x},{y}) changed outside {:?}",
+                        p.dirty
+                    );
+                }
+            }
+        }
+        assert!(p.untraced <= untraced && p.untraced == r.untraced());
+        assert_eq!(p.untraced as u64, u64::from(w * h) - r.rays_total());
+        untraced = p.untraced;
+        before = r.display().to_vec();
+        if p.done {
+            break;
+        }
+    }
+    assert_eq!(untraced, 0);
+    // The RGBA upload of a rectangle matches the display values.
+    let rect = Rect {
+        x: 3,
+        y: 2,
+        width: 4,
+        height: 3,
+    };
+    let rgba = r.rgba8(rect);
+    assert_eq!(rgba.len(), 4 * 12);
+    let i = (3 * w + 4) as usize;
+    assert_eq!(
+        &rgba[4 * 5..4 * 5 + 4],
+        &[r.display()[i][0], r.display()[i][1], r.display()[i][2], 255]
+    );
+}
+
+#[test]
+fn interpolated_pixels_always_match_their_neighbours_when_every_change_broadcasts() {
+    // Without blur prevention every change broadcasts, so between steps each interpolated
+    // pixel's colour and variation are those of its current neighbours.
+    let (w, h) = (35, 26);
+    let tracer = Synth::new(w, h, Pattern::default());
+    let mut r = Refiner::with_options(&tracer, fixed(8, false));
+    let mut checked = 0;
+    loop {
+        let p = r.step(&tracer, Budget::Rays(6));
+        let s = r.surface();
+        let g = r.geometry();
+        for y in 0..h {
+            for x in 0..w {
+                let i = s.index(x, y);
+                if let Refresh::Interpolated(v) = s.refresh[i] {
+                    let offsets = g.neighbour_offsets(g.pass_of(x, y));
+                    assert_eq!(s.variation(x, y, &offsets), Some(v), "({x},{y})");
+                    assert_eq!(
+                        s.interpolate(x, y, &offsets),
+                        Some(s.linear[i]),
+                        "({x},{y})"
+                    );
+                    checked += 1;
+                }
+            }
+        }
+        if p.done {
+            break;
+        }
+    }
+    assert!(
+        checked > 1000,
+        "too few interpolated pixels seen: {checked}"
+    );
+}
+
+#[test]
+fn degenerate_views_converge() {
+    for (w, h) in [(0, 5), (5, 0), (1, 1), (1, 17), (17, 1), (2, 3)] {
+        let tracer = Synth::new(w, h, Pattern::default());
+        let mut r = Refiner::with_options(&tracer, fixed(8, true));
+        converge(&mut r, &tracer, Budget::Rays(3));
+        assert_exact(&r, &tracer, &format!("{w}x{h}"));
+        assert_eq!(tracer.rays(), u64::from(w * h));
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// The four edits.
+
+#[test]
+fn restart_after_partial_work_converges_to_the_new_image() {
+    let a = Synth::new(37, 29, Pattern::default());
+    let b_pattern = Pattern {
+        freq: 0.3,
+        disc: [0.1, 0.8, 0.3],
+        ..Pattern::default()
+    };
+    for budget in budgets() {
+        let b = Synth::new(37, 29, b_pattern.clone());
+        let mut r = Refiner::with_options(&a, fixed(4, true));
+        for _ in 0..3 {
+            r.step(&a, Budget::Rays(50));
+        }
+        r.restart(&b);
+        assert_eq!(r.untraced(), 37 * 29);
+        converge(&mut r, &b, budget);
+        assert_exact(&r, &b, &format!("restart {budget:?}"));
+        assert_eq!(
+            b.rays(),
+            37 * 29,
+            "every pixel traced once after the restart"
+        );
+    }
+    // A view of another size restarts too, also through `step`.
+    let c = Synth::new(12, 40, Pattern::default());
+    let mut r = Refiner::with_options(&a, fixed(4, true));
+    converge(&mut r, &a, Budget::Rays(100));
+    converge(&mut r, &c, Budget::Rays(100));
+    assert_eq!(r.size(), (12, 40));
+    assert_exact(&r, &c, "resized");
+}
+
+#[test]
+fn recolour_with_an_identical_tracer_traces_every_pixel_exactly_once_more() {
+    for blur in [true, false] {
+        let (w, h) = (41, 27);
+        let tracer = Synth::new(w, h, Pattern::default());
+        let mut r = Refiner::with_options(&tracer, fixed(8, blur));
+        converge(&mut r, &tracer, Budget::Rays(100));
+        tracer.take_log();
+        r.recolour(&tracer);
+        assert_eq!(r.untraced(), (w * h) as usize);
+        converge(&mut r, &tracer, Budget::Rays(9));
+        assert_exact(&r, &tracer, "recolour");
+        let mut log = tracer.take_log();
+        log.sort_unstable();
+        let every: Vec<(u32, u32)> = (0..w).flat_map(|x| (0..h).map(move |y| (x, y))).collect();
+        assert_eq!(log, every, "blur={blur}: each pixel exactly once");
+    }
+}
+
+#[test]
+fn blur_prevention_changes_the_order_of_work_never_the_final_image() {
+    let (w, h) = (48, 40);
+    let old = Synth::new(w, h, Pattern::default());
+    // Most of the picture changes by less than 1.5 %, the disc by much more.
+    let new_pattern = Pattern {
+        gain: 1.01,
+        disc: [0.2, 0.2, 0.9],
+        ..Pattern::default()
+    };
+    let mut orders = Vec::new();
+    let mut first_errors = Vec::new();
+    for blur in [true, false] {
+        let new = Synth::new(w, h, new_pattern.clone());
+        let mut r = Refiner::with_options(&old, fixed(8, blur));
+        converge(&mut r, &old, Budget::Rays(u64::MAX));
+        r.recolour(&new);
+        // The first response: iteration 0 after the edit.
+        while r.step(&new, Budget::Rays(1)).iteration == 0 {}
+        let final_display: Vec<u8> = new.full().iter().flat_map(|&c| display_u8(c)).collect();
+        let shown: Vec<u8> = r.display().iter().flatten().copied().collect();
+        first_errors.push(sfpview::image_error::eq1_percent(&shown, &final_display));
+        converge(&mut r, &new, Budget::Rays(13));
+        assert_exact(&r, &new, &format!("blur={blur}"));
+        assert_eq!(new.rays(), u64::from(w * h), "blur={blur}: each pixel once");
+        orders.push(new.take_log());
+    }
+    assert_ne!(
+        orders[0], orders[1],
+        "blur prevention should change the order of work"
+    );
+    assert!(
+        first_errors[0] < first_errors[1],
+        "blur prevention should show a lower error at the first response: {first_errors:?}"
+    );
+}
+
+#[test]
+fn invalidate_traces_only_inside_the_mask() {
+    let (w, h) = (50, 36);
+    let a_pattern = Pattern {
+        overlays: vec![([5, 5, 9, 12], [1.0, 0.0, 1.0])],
+        ..Pattern::default()
+    };
+    let a = Synth::new(w, h, a_pattern.clone());
+    // The "probe" moves from (5..9, 5..12) to (30..35, 20..26).
+    let b = Synth::new(
+        w,
+        h,
+        Pattern {
+            overlays: vec![([30, 20, 35, 26], [1.0, 0.0, 1.0])],
+            ..a_pattern
+        },
+    );
+    let rects = [
+        Rect {
+            x: 5,
+            y: 5,
+            width: 4,
+            height: 7,
+        },
+        Rect {
+            x: 30,
+            y: 20,
+            width: 5,
+            height: 6,
+        },
+    ];
+    let mask = PixelMask::from_rects(w, h, &rects);
+    for budget in budgets() {
+        let mut r = Refiner::with_options(&a, fixed(4, true));
+        converge(&mut r, &a, Budget::Rays(u64::MAX));
+        r.invalidate(&b, &mask);
+        assert_eq!(r.untraced(), mask.count());
+        converge(&mut r, &b, budget);
+        assert_exact(&r, &b, &format!("invalidate {budget:?}"));
+        let log = b.take_log();
+        assert_eq!(
+            log.len(),
+            mask.count(),
+            "{budget:?}: each masked pixel once"
+        );
+        assert!(
+            log.iter().all(|&(x, y)| mask.contains(x, y)),
+            "{budget:?}: outside the mask"
+        );
+        b.rays.store(0, Ordering::Relaxed);
+    }
+    // During refinement: the unmasked pixels keep their state, all converges to B.
+    let a2 = Synth::new(w, h, a.pattern.clone());
+    let mut r = Refiner::with_options(&a2, fixed(8, true));
+    for _ in 0..4 {
+        r.step(&a2, Budget::Rays(40));
+    }
+    r.invalidate(&b, &mask);
+    converge(&mut r, &b, Budget::Rays(7));
+    assert_exact(&r, &b, "invalidate mid-refinement");
+}
+
+fn uncovered(w: u32, h: u32, dx: i64, dy: i64) -> u64 {
+    let kept_w = (i64::from(w) - dx.abs()).max(0) as u64;
+    let kept_h = (i64::from(h) - dy.abs()).max(0) as u64;
+    u64::from(w) * u64::from(h) - kept_w * kept_h
+}
+
+#[test]
+fn translate_traces_exactly_the_uncovered_pixels() {
+    let (w, h) = (46, 30);
+    for (dx, dy) in [
+        (5, 0),
+        (-3, 0),
+        (0, 7),
+        (-6, -2),
+        (15, 11),
+        (3, -29),
+        (46, 0),
+        (-100, 4),
+    ] {
+        for budget in [Budget::Rays(1), Budget::Rays(1000)] {
+            let a = Synth::new(w, h, Pattern::default());
+            let mut r = Refiner::with_options(&a, fixed(8, true));
+            converge(&mut r, &a, Budget::Rays(u64::MAX));
+            let b = Synth::new(
+                w,
+                h,
+                Pattern {
+                    pan: (dx, dy),
+                    ..Pattern::default()
+                },
+            );
+            r.translate(dx, dy, &b);
+            let offsets = r.geometry().offsets_px();
+            assert_eq!(offsets, (dx.rem_euclid(8) as u32, dy.rem_euclid(8) as u32));
+            converge(&mut r, &b, budget);
+            let what = format!("translate ({dx},{dy}) {budget:?}");
+            assert_exact(&r, &b, &what);
+            let expected = uncovered(w, h, dx, dy);
+            assert_eq!(b.rays(), expected, "{what}: uncovered pixels");
+            let inside = |x: u32, y: u32| {
+                let (sx, sy) = (i64::from(x) - dx, i64::from(y) - dy);
+                sx >= 0 && sy >= 0 && sx < i64::from(w) && sy < i64::from(h)
+            };
+            assert!(b.take_log().iter().all(|&(x, y)| !inside(x, y)), "{what}");
+        }
+    }
+}
+
+#[test]
+fn translate_during_refinement_converges_exactly() {
+    let (w, h) = (39, 25);
+    let a = Synth::new(w, h, Pattern::default());
+    let mut r = Refiner::with_options(&a, fixed(4, true));
+    for _ in 0..5 {
+        r.step(&a, Budget::Rays(30));
+    }
+    let b = Synth::new(
+        w,
+        h,
+        Pattern {
+            pan: (-7, 3),
+            ..Pattern::default()
+        },
+    );
+    r.translate(-7, 3, &b);
+    converge(&mut r, &b, Budget::Rays(11));
+    assert_exact(&r, &b, "translate mid-refinement");
+    // No pixel that stayed traced through the shift is traced again.
+    assert!(b.rays() < u64::from(w * h));
+}
+
+// ---------------------------------------------------------------------------------------
+// Property loop: random sizes, spacings, options and edit sequences.
+
+#[test]
+fn random_edit_sequences_converge_to_the_last_tracers_image() {
+    let mut rng = Rng(0x5F9_2024);
+    for case in 0..60 {
+        let w = match case % 6 {
+            0 => 1,
+            1 => 1 + rng.below(30) as u32,
+            _ => 1 + rng.below(40) as u32,
+        };
+        let h = match case % 6 {
+            1 => 1,
+            2 => 1 + rng.below(3) as u32,
+            _ => 1 + rng.below(35) as u32,
+        };
+        let options = RefinerOptions {
+            spacing_px: [1, 2, 4, 8, 16][rng.below(5) as usize],
+            schedule: if rng.below(2) == 0 {
+                Schedule::Fixed {
+                    a0: 1 + rng.below(60) as u8,
+                    da: 1 + rng.below(20) as u8,
+                }
+            } else {
+                Schedule::Timed {
+                    a0: 24,
+                    da: 8,
+                    target: Duration::from_micros(1 + rng.below(500)),
+                }
+            },
+            blur_prevention: rng.below(2) == 0,
+        };
+        let mut pattern = Pattern::default();
+        let mut tracer = Synth::new(w, h, pattern.clone());
+        let mut r = Refiner::with_options(&tracer, options);
+        let mut history = Vec::new();
+        for _ in 0..rng.below(12) {
+            let op = rng.below(6);
+            history.push(op);
+            match op {
+                0 | 1 => {
+                    let budget = if rng.below(3) == 0 {
+                        Budget::Micros(rng.below(300))
+                    } else {
+                        Budget::Rays(rng.below(60))
+                    };
+                    r.step(&tracer, budget);
+                }
+                2 => {
+                    pattern.freq = 0.05 + rng.below(100) as f32 / 200.0;
+                    tracer = Synth::new(w, h, pattern.clone());
+                    r.restart(&tracer);
+                }
+                3 => {
+                    pattern.gain = 0.5 + rng.below(100) as f32 / 100.0;
+                    tracer = Synth::new(w, h, pattern.clone());
+                    r.recolour(&tracer);
+                }
+                4 => {
+                    // An overlay in world coordinates; the mask is where it lands on screen.
+                    let x0 = rng.range_i64(-3, i64::from(w));
+                    let y0 = rng.range_i64(-3, i64::from(h));
+                    let (ww, hh) = (rng.range_i64(0, 9), rng.range_i64(0, 9));
+                    let world = [x0, y0, x0 + ww, y0 + hh];
+                    pattern.overlays.push((world, [0.9, 0.9, 0.1]));
+                    let mut mask = PixelMask::new(w, h);
+                    for y in 0..h {
+                        for x in 0..w {
+                            let gx = i64::from(x) - pattern.pan.0;
+                            let gy = i64::from(y) - pattern.pan.1;
+                            if gx >= world[0] && gx < world[2] && gy >= world[1] && gy < world[3] {
+                                mask.insert(x, y);
+                            }
+                        }
+                    }
+                    tracer = Synth::new(w, h, pattern.clone());
+                    r.invalidate(&tracer, &mask);
+                }
+                _ => {
+                    let dx = rng.range_i64(-12, 12);
+                    let dy = rng.range_i64(-12, 12);
+                    pattern.pan = (pattern.pan.0 + dx, pattern.pan.1 + dy);
+                    tracer = Synth::new(w, h, pattern.clone());
+                    r.translate(dx, dy, &tracer);
+                }
+            }
+        }
+        let budget = [Budget::Rays(1), Budget::Rays(7), Budget::Rays(1000)][case % 3];
+        converge(&mut r, &tracer, budget);
+        assert_exact(
+            &r,
+            &tracer,
+            &format!("case {case}: {w}x{h} {options:?} edits {history:?}"),
+        );
+    }
+}
