@@ -134,6 +134,18 @@ impl Control {
     }
 }
 
+impl Control {
+    /// Skips the iterations that would do nothing: while `a ≥ max_variation` (no pixel left
+    /// has a larger variation) `a` falls by `Δa` as if those iterations had run, untuned.
+    pub fn skip_idle(&mut self, max_variation: u8) {
+        while self.threshold >= 0 && self.threshold >= i16::from(max_variation) {
+            let next = self.threshold - i16::from(self.da);
+            self.threshold = if next < 0 { -1 } else { next };
+            self.iteration += 1;
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -149,6 +161,11 @@ mod tests {
         assert_eq!(seen, vec![20, 12, 4, -1, -1]);
         c.restart();
         assert_eq!((c.threshold(), c.iteration()), (20, 0));
+        // Nothing left above 5: the iterations at 20 and 12 are skipped, 4 < 5 runs.
+        c.skip_idle(5);
+        assert_eq!((c.threshold(), c.iteration()), (4, 2));
+        c.skip_idle(0);
+        assert_eq!((c.threshold(), c.iteration()), (-1, 3));
     }
 
     #[test]

@@ -181,8 +181,8 @@ impl PassGeometry {
     }
 
     /// The first `v ≥ start` with `v ≡ origin + phase (mod step)`.
-    pub fn first_at_or_after(start: u32, origin: u32, phase: u32, step: u32) -> u64 {
-        let start = i64::from(start);
+    pub fn first_at_or_after(start: u64, origin: u32, phase: u32, step: u32) -> u64 {
+        let start = i64::try_from(start).unwrap_or(i64::MAX / 2);
         let anchor = i64::from(origin) + i64::from(phase);
         let step = i64::from(step.max(1));
         let delta = (anchor - start).rem_euclid(step);

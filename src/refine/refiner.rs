@@ -277,22 +277,38 @@ impl Refiner {
             .iter()
             .filter(|r| !r.is_traced())
             .count();
-        self.work = self.untraced_bounds(Rect::full(w, h));
+        self.work = self.untraced_bounds(Rect::full(w, h)).0;
         self.control.restart();
         self.cursor = Cursor::start_of(0);
     }
 
-    /// Bounding box of the untraced pixels inside `within`.
-    fn untraced_bounds(&self, within: Rect) -> Rect {
-        let mut bounds = Rect::default();
+    /// Bounding box of the untraced pixels inside `within`, and the largest variation among
+    /// them (an unknown one counts as [`VARIATION_MAX`]).
+    fn untraced_bounds(&self, within: Rect) -> (Rect, u8) {
+        let (mut x0, mut y0, mut x1, mut y1) = (u32::MAX, u32::MAX, 0, 0);
+        let mut max_variation = 0;
         for y in within.y..within.y + within.height {
             for x in within.x..within.x + within.width {
-                if !self.surface.refresh[self.surface.index(x, y)].is_traced() {
-                    bounds = bounds.with_pixel(x, y);
-                }
+                let v = match self.surface.refresh[self.surface.index(x, y)] {
+                    Refresh::Traced(_) => continue,
+                    Refresh::Interpolated(v) => v,
+                    Refresh::Empty | Refresh::Unknown => VARIATION_MAX,
+                };
+                max_variation = max_variation.max(v);
+                (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x + 1), y1.max(y + 1));
             }
         }
-        bounds
+        let bounds = if x0 < x1 {
+            Rect {
+                x: x0,
+                y: y0,
+                width: x1 - x0,
+                height: y1 - y0,
+            }
+        } else {
+            Rect::default()
+        };
+        (bounds, max_variation)
     }
 
     // -----------------------------------------------------------------------------------
@@ -369,7 +385,9 @@ impl Refiner {
         let (w, h) = self.size();
         self.control
             .end_iteration(Rect::full(w, h).area(), self.work.area());
-        self.work = self.untraced_bounds(self.work);
+        let (work, max_variation) = self.untraced_bounds(self.work);
+        self.work = work;
+        self.control.skip_idle(max_variation);
         self.cursor = Cursor::start_of(1.min(self.geometry.pass_count() - 1));
     }
 
@@ -384,7 +402,7 @@ impl Refiner {
         let x_end = u64::from(work.x) + u64::from(work.width);
         let y_end = u64::from(work.y) + u64::from(work.height);
         let start_y = self.cursor.y.max(u64::from(work.y));
-        let mut y = PassGeometry::first_at_or_after(start_y as u32, oy, row_phase, row_step);
+        let mut y = PassGeometry::first_at_or_after(start_y, oy, row_phase, row_step);
         let mut visits = 0u32;
         while y < y_end {
             let row = y as u32;
@@ -394,7 +412,7 @@ impl Refiner {
                 } else {
                     u64::from(work.x)
                 };
-                let mut x = PassGeometry::first_at_or_after(start_x as u32, ox, phase, step);
+                let mut x = PassGeometry::first_at_or_after(start_x, ox, phase, step);
                 while x < x_end {
                     if let Some(d) = deadline {
                         visits = visits.wrapping_add(1);
@@ -500,7 +518,7 @@ impl Refiner {
         self.surface.set_colour(i, rgb);
         self.surface.refresh[i] = refresh;
         if refresh.is_traced() && !old_refresh.is_traced() {
-            self.untraced -= 1;
+            self.untraced = self.untraced.saturating_sub(1);
         }
         if changed {
             self.dirty = self.dirty.with_pixel(x, y);
