@@ -52,7 +52,13 @@ pub trait Tracer: Sync {
 /// The display value of a linear colour: `round(255·clamp(x, 0, 1))` per component (half away
 /// from zero; NaN shows as 0).
 pub fn display_u8(x: [f32; 3]) -> [u8; 3] {
-    x.map(|c| (255.0 * c.clamp(0.0, 1.0)).round() as u8)
+    x.map(|c| {
+        // Equal to `(255.0 * c.clamp(0.0, 1.0)).round() as u8` without the libm call: for
+        // `v` in 0..=255 the truncation `t` and the fraction `v − t` are exact.
+        let v = 255.0 * c.clamp(0.0, 1.0);
+        let t = v as u8;
+        t + u8::from(v - f32::from(t) >= 0.5)
+    })
 }
 
 /// The Eq. 1 difference (SPEC §5) of one pixel below which a re-traced pixel does not
@@ -258,6 +264,35 @@ pub struct StepProgress {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn display_equals_f32_round_of_the_clamped_value() {
+        let reference = |c: f32| (255.0 * c.clamp(0.0, 1.0)).round() as u8;
+        // A dense sweep, and every value next to a rounding boundary.
+        let mut values: Vec<f32> = (0..=2_000_000)
+            .map(|k| k as f32 / 1_900_000.0 - 0.02)
+            .collect();
+        for k in 0..=510u32 {
+            let edge = k as f32 / 510.0;
+            let mut v = edge;
+            for _ in 0..4 {
+                values.push(v);
+                v = f32::from_bits(v.to_bits().saturating_sub(1));
+            }
+            let mut v = edge;
+            for _ in 0..4 {
+                values.push(v);
+                v = f32::from_bits(v.to_bits() + 1);
+            }
+        }
+        for c in values {
+            assert_eq!(display_u8([c; 3])[0], reference(c), "x = {c:e}");
+        }
+        assert_eq!(
+            display_u8([f32::INFINITY, f32::NEG_INFINITY, f32::NAN]),
+            [255, 0, 0]
+        );
+    }
 
     #[test]
     fn display_rounds_half_away_from_zero_and_clamps() {

@@ -89,6 +89,7 @@ impl PassGeometry {
     }
 
     /// The pass that visits pixel `(x, y)`.
+    #[inline]
     pub fn pass_of(&self, x: u32, y: u32) -> u32 {
         let (rx, ry) = self.residues(x, y);
         let bits = rx | ry;
@@ -189,12 +190,14 @@ impl PassGeometry {
         (start + delta) as u64
     }
 
-    /// `((x − o_x) mod d, (y − o_y) mod d)`.
+    /// `((x − o_x) mod d, (y − o_y) mod d)`: `d` is a power of two, so the remainder of the
+    /// wrapping difference is its low bits.
+    #[inline]
     fn residues(&self, x: u32, y: u32) -> (u32, u32) {
-        let d = i64::from(self.spacing_px);
+        let mask = self.spacing_px - 1;
         (
-            (i64::from(x) - i64::from(self.offset_x_px)).rem_euclid(d) as u32,
-            (i64::from(y) - i64::from(self.offset_y_px)).rem_euclid(d) as u32,
+            x.wrapping_sub(self.offset_x_px) & mask,
+            y.wrapping_sub(self.offset_y_px) & mask,
         )
     }
 }
