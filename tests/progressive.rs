@@ -446,6 +446,28 @@ fn recolour_with_an_identical_tracer_traces_every_pixel_exactly_once_more() {
 }
 
 #[test]
+fn recolour_with_a_new_tracer_converges_exactly_for_every_budget() {
+    let (w, h) = (43, 22);
+    let old = Synth::new(w, h, Pattern::default());
+    let pattern = Pattern {
+        gain: 0.7,
+        disc: [0.0, 1.0, 0.5],
+        ..Pattern::default()
+    };
+    for blur in [true, false] {
+        for budget in budgets() {
+            let new = Synth::new(w, h, pattern.clone());
+            let mut r = Refiner::with_options(&old, fixed(4, blur));
+            converge(&mut r, &old, Budget::Rays(64));
+            r.recolour(&new);
+            converge(&mut r, &new, budget);
+            assert_exact(&r, &new, &format!("recolour blur={blur} {budget:?}"));
+            assert_eq!(new.rays(), u64::from(w * h));
+        }
+    }
+}
+
+#[test]
 fn blur_prevention_changes_the_order_of_work_never_the_final_image() {
     let (w, h) = (48, 40);
     let old = Synth::new(w, h, Pattern::default());
@@ -710,5 +732,89 @@ fn random_edit_sequences_converge_to_the_last_tracers_image() {
             &tracer,
             &format!("case {case}: {w}x{h} {options:?} edits {history:?}"),
         );
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// The measurement behind `sfpview bench refine`.
+
+#[test]
+fn measured_interactions_converge_exactly_and_the_accelerated_ones_trace_less() {
+    use sfpview::refine::Edit;
+    use sfpview::refine::measure::{CSV_HEADER, Mode, run_interaction};
+    let (w, h) = (60, 45);
+    let before = Synth::new(w, h, Pattern::default());
+    let moved = Synth::new(
+        w,
+        h,
+        Pattern {
+            pan: (20, 0),
+            ..Pattern::default()
+        },
+    );
+    let probe = Synth::new(
+        w,
+        h,
+        Pattern {
+            overlays: vec![([40, 30, 44, 34], [1.0, 1.0, 0.0])],
+            ..Pattern::default()
+        },
+    );
+    let mask = PixelMask::from_rects(
+        w,
+        h,
+        &[Rect {
+            x: 40,
+            y: 30,
+            width: 4,
+            height: 4,
+        }],
+    );
+    let cases: [(&str, &Synth, Edit<'_>, u64); 2] = [
+        (
+            "translation",
+            &moved,
+            Edit::Translate {
+                dx_px: 20,
+                dy_px: 0,
+            },
+            uncovered(w, h, 20, 0),
+        ),
+        ("probe", &probe, Edit::Invalidate(&mask), 16),
+    ];
+    for (name, after, edit, accelerated_rays) in cases {
+        let mut csv = String::from(CSV_HEADER);
+        csv.push('\n');
+        for mode in [Mode::Scratch, Mode::Accelerated] {
+            let run = run_interaction(
+                &before,
+                after,
+                &edit,
+                mode,
+                fixed(8, true),
+                Budget::Rays(50),
+            );
+            assert!(run.exact, "{name} {mode:?}");
+            let last = run.rows.last().unwrap();
+            assert_eq!(last.error_pct, 0.0, "{name} {mode:?}");
+            let expected = match mode {
+                Mode::Scratch => u64::from(w * h),
+                Mode::Accelerated => accelerated_rays,
+            };
+            assert_eq!(last.rays, expected, "{name} {mode:?}");
+            assert!(
+                run.rows
+                    .windows(2)
+                    .all(|p| p[0].rays <= p[1].rays && p[0].step < p[1].step)
+            );
+            csv.push_str(&run.csv_rows(name));
+        }
+        let lines: Vec<&str> = csv.lines().collect();
+        assert!(
+            lines[1].starts_with(&format!("{name},scratch,0,")),
+            "{}",
+            lines[1]
+        );
+        assert!(lines.iter().all(|l| l.split(',').count() == 6));
     }
 }

@@ -29,6 +29,7 @@
 //! pixels). An edit changes the state at once, so no stale work survives it.
 
 pub mod control;
+pub mod measure;
 pub mod passes;
 pub mod refiner;
 pub mod refresh_surface;
@@ -240,6 +241,21 @@ impl PixelMask {
     pub fn count(&self) -> usize {
         self.bits.iter().map(|b| b.count_ones() as usize).sum()
     }
+}
+
+/// The four kinds of edit, applied between steps with [`Refiner::apply`]; each names what the
+/// new tracer has in common with the old one.
+#[derive(Clone, Copy, Debug)]
+pub enum Edit<'a> {
+    /// Nothing: the whole view changed (angle, zoom, interpolation, size).
+    Restart,
+    /// The geometry: every pixel may have changed a little (a colour, a visibility, a viewing
+    /// absorption, the exposure).
+    Recolour,
+    /// Every pixel outside the mask.
+    Invalidate(&'a PixelMask),
+    /// Every pixel, moved by whole pixels (a positive `dx_px` moves the picture right).
+    Translate { dx_px: i64, dy_px: i64 },
 }
 
 /// What one [`Refiner::step`] did.

@@ -3,7 +3,7 @@
 use super::control::{Control, Schedule};
 use super::passes::PassGeometry;
 use super::refresh_surface::{Refresh, RefreshSurface, VARIATION_MAX};
-use super::{Budget, PixelMask, Rect, StepProgress, Tracer, differs_noticeably};
+use super::{Budget, Edit, PixelMask, Rect, StepProgress, Tracer, differs_noticeably};
 use std::time::{Duration, Instant};
 
 /// The largest batch handed to [`Tracer::trace`] at once.
@@ -265,6 +265,16 @@ impl Refiner {
         }
         self.dirty = Rect::full(w, h);
         self.begin_edit();
+    }
+
+    /// Applies one [`Edit`] (the GUI worker's entry point for all four).
+    pub fn apply<T: Tracer + ?Sized>(&mut self, edit: &Edit<'_>, tracer: &T) {
+        match *edit {
+            Edit::Restart => self.restart(tracer),
+            Edit::Recolour => self.recolour(tracer),
+            Edit::Invalidate(mask) => self.invalidate(tracer, mask),
+            Edit::Translate { dx_px, dy_px } => self.translate(dx_px, dy_px, tracer),
+        }
     }
 
     /// After an edit: count the untraced pixels, bound them, and start the passes again with
