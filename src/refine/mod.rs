@@ -14,7 +14,9 @@
 //!   (recompute). When a pixel's colour changes it **broadcasts**: the interpolated pixels that
 //!   depend on it become `∞`, so their variation is recomputed later in the same iteration.
 //! * Each iteration lowers `a` ([`control`]); the last one has `a = −1` and traces every pixel
-//!   left. Traced pixels are never traced again until an edit demotes them, so from scratch
+//!   left. (The paper also lowers `d` with `a`; here every iteration runs the passes from the
+//!   raster down to single pixels, so a lower `a` subdivides further exactly where the picture
+//!   varies.) Traced pixels are never traced again until an edit demotes them, so from scratch
 //!   every pixel is traced exactly once and the converged image is bit-identical to
 //!   [`Tracer::trace`] of every pixel.
 //! * Pixels of one pass never depend on each other, so each pass is traced in batches of any

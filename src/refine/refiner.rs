@@ -195,9 +195,8 @@ impl Refiner {
         self.begin_edit();
     }
 
-    /// A part of the scene that no pixel's refresh value can predict changed (a colour, a
-    /// visibility, a viewing absorption, the exposure): every pixel is traced again, the old
-    /// colours kept meanwhile. With blur prevention a re-traced pixel within 1.5 % of its old
+    /// An unknown part of the picture changed (a colour, a visibility, a viewing absorption,
+    /// the exposure): every pixel is traced again, the old colours kept meanwhile. With blur prevention a re-traced pixel within 1.5 % of its old
     /// colour does not broadcast, so its neighbours keep theirs.
     pub fn recolour<T: Tracer + ?Sized>(&mut self, tracer: &T) {
         if tracer.size() != self.size() {
