@@ -9,3 +9,6 @@ mod analytic;
 // The renderer's framework: light-field counts, trilinear vs reference, pixel subsets,
 // edits, the screen mask, and `sfpview render`.
 mod render;
+
+// Successive adaptive refinement with synthetic tracers (issue 4).
+mod progressive;
