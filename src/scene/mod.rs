@@ -7,6 +7,7 @@
 pub mod camera;
 pub mod json;
 pub mod material;
+pub mod window;
 
 pub use camera::{Camera, Ray, ViewGeometry};
 use glam::DVec3;

@@ -1,0 +1,278 @@
+//! The default display window of a grey-value channel, from robust statistics of its
+//! histogram (issue 3 item 1: "each channel's window from robust percentiles of its
+//! histogram").
+//!
+//! One pass finds the finite range, a second fills a histogram of at most [`MAX_BINS`] bins
+//! (exact one-value bins for integer data whose range fits), both in parallel over chunks: no
+//! sort, so 100 M voxels take a fraction of a second. NaN and infinite values are skipped.
+
+use crate::volume::ChannelData;
+use rayon::prelude::*;
+
+/// Most histogram bins; integer data with a smaller range gets one bin per value.
+pub const MAX_BINS: usize = 65_536;
+
+/// The upper end of the default window: this quantile of the finite raw values.
+pub const HI_QUANTILE: f64 = 0.999;
+
+/// The lower end of the default window sits this many noise standard deviations above the
+/// background level (the histogram's mode).
+pub const LO_NOISE_SIGMAS: f64 = 3.0;
+
+/// Voxels per parallel work item.
+const CHUNK: usize = 1 << 18;
+
+/// A histogram of a channel's finite raw values.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Histogram {
+    /// Counts per bin; bin `b` holds values in `[min + b·bin_width, min + (b+1)·bin_width)`
+    /// (the last bin also holds `max`).
+    pub counts: Vec<u64>,
+    /// Smallest finite value.
+    pub min: f64,
+    /// Largest finite value.
+    pub max: f64,
+    /// Width of a bin in raw units (1 for exact integer bins).
+    pub bin_width: f64,
+    /// `true` when every bin holds exactly one integer value (`min + b`).
+    pub exact: bool,
+    /// Number of finite values counted.
+    pub total: u64,
+}
+
+impl Histogram {
+    /// The value a bin stands for: its integer for exact bins, else its centre.
+    pub fn bin_value(&self, bin: usize) -> f64 {
+        if self.exact {
+            self.min + bin as f64
+        } else {
+            (self.min + (bin as f64 + 0.5) * self.bin_width).min(self.max)
+        }
+    }
+
+    /// The smallest bin value `v` such that at least a fraction `q` of the values are `≤ v`.
+    pub fn quantile(&self, q: f64) -> f64 {
+        let target = (q.clamp(0.0, 1.0) * self.total as f64).ceil().max(1.0) as u64;
+        let mut cumulative = 0_u64;
+        for (bin, &count) in self.counts.iter().enumerate() {
+            cumulative += count;
+            if cumulative >= target {
+                return self.bin_value(bin);
+            }
+        }
+        self.max
+    }
+
+    /// The background level (the mode) and an estimate of its noise standard deviation
+    /// from the half width at half maximum on the bright side of the mode
+    /// (`σ = HWHM / √(2 ln 2)`). Empty bins are skipped when looking for the half-maximum
+    /// crossing, so quantised data (a detector gain > 1 leaves every n-th value empty) is
+    /// not mistaken for noise-free data.
+    pub fn background_and_noise(&self) -> (f64, f64) {
+        let mut mode = 0;
+        for (bin, &count) in self.counts.iter().enumerate() {
+            if count > self.counts[mode] {
+                mode = bin;
+            }
+        }
+        let half = self.counts[mode] / 2;
+        let crossing = self
+            .counts
+            .iter()
+            .enumerate()
+            .skip(mode + 1)
+            .find(|&(_, &count)| count > 0 && count <= half)
+            .map_or(self.counts.len() - 1, |(bin, _)| bin);
+        let hwhm = (self.bin_value(crossing) - self.bin_value(mode)).max(0.0);
+        (self.bin_value(mode), hwhm / (2.0 * std::f64::consts::LN_2).sqrt())
+    }
+}
+
+/// Finite `(min, max)` of a slice, or `None` when it holds no finite value.
+fn finite_range<T: Copy + Into<f64> + Send + Sync>(values: &[T]) -> Option<(f64, f64)> {
+    values
+        .par_chunks(CHUNK)
+        .map(|chunk| {
+            let mut range: Option<(f64, f64)> = None;
+            for &v in chunk {
+                let v: f64 = v.into();
+                if v.is_finite() {
+                    range = Some(range.map_or((v, v), |(lo, hi)| (lo.min(v), hi.max(v))));
+                }
+            }
+            range
+        })
+        .reduce(
+            || None,
+            |a, b| match (a, b) {
+                (Some((a0, a1)), Some((b0, b1))) => Some((a0.min(b0), a1.max(b1))),
+                (x, None) | (None, x) => x,
+            },
+        )
+}
+
+/// Histogram of the finite values of a slice with `n_bins` bins of `bin_width` from `min`.
+fn fill<T: Copy + Into<f64> + Send + Sync>(
+    values: &[T],
+    min: f64,
+    bin_width: f64,
+    n_bins: usize,
+) -> Vec<u64> {
+    let last = n_bins - 1;
+    values
+        .par_chunks(CHUNK)
+        .fold(
+            || vec![0_u64; n_bins],
+            |mut counts, chunk| {
+                for &v in chunk {
+                    let v: f64 = v.into();
+                    if v.is_finite() {
+                        // `as usize` saturates: values at or below `min` land in bin 0.
+                        let bin = (((v - min) / bin_width) as usize).min(last);
+                        counts[bin] += 1;
+                    }
+                }
+                counts
+            },
+        )
+        .reduce(
+            || vec![0_u64; n_bins],
+            |mut a, b| {
+                for (x, y) in a.iter_mut().zip(&b) {
+                    *x += y;
+                }
+                a
+            },
+        )
+}
+
+fn histogram_of<T: Copy + Into<f64> + Send + Sync>(
+    values: &[T],
+    integer: bool,
+) -> Option<Histogram> {
+    let (min, max) = finite_range(values)?;
+    let span = max - min;
+    let (exact, n_bins, bin_width) = if integer && span < MAX_BINS as f64 {
+        (true, span as usize + 1, 1.0)
+    } else if span > 0.0 {
+        (false, MAX_BINS, span / MAX_BINS as f64)
+    } else {
+        // A constant float channel: one bin.
+        (false, 1, 1.0)
+    };
+    let counts = fill(values, min, bin_width, n_bins);
+    let total = counts.iter().sum();
+    Some(Histogram {
+        counts,
+        min,
+        max,
+        bin_width,
+        exact,
+        total,
+    })
+}
+
+/// The histogram of a channel's finite raw values, or `None` when it has none.
+pub fn histogram(data: &ChannelData) -> Option<Histogram> {
+    match data {
+        ChannelData::U8(v) => histogram_of(v, true),
+        ChannelData::U16(v) => histogram_of(v, true),
+        ChannelData::U32(v) => histogram_of(v, true),
+        ChannelData::I8(v) => histogram_of(v, true),
+        ChannelData::I16(v) => histogram_of(v, true),
+        ChannelData::I32(v) => histogram_of(v, true),
+        ChannelData::F32(v) => histogram_of(v, false),
+        ChannelData::F64(v) => histogram_of(v, false),
+    }
+}
+
+/// The default display window `[lo, hi]` (raw units) of a grey-value channel.
+///
+/// * `lo` = background + 3σ: the histogram's mode (the background of a confocal stack is its
+///   most common value) plus three times the noise estimated from the mode's bright-side
+///   half width, so background noise maps to density 0;
+/// * `hi` = the 99.9 % quantile, so the brightest 0.1 % saturate (as ImageJ's auto contrast
+///   does) and single hot pixels do not set the scale.
+///
+/// Fallbacks keep `lo < hi`: when `hi ≤ lo` (a very sparse specimen) `hi` becomes the
+/// maximum; when still `hi ≤ lo` the window is `[min, max]`; a constant channel (or one
+/// without any finite value) gets `[v, v + 1]` (all density 0).
+pub fn default_window(data: &ChannelData) -> [f64; 2] {
+    let Some(hist) = histogram(data) else {
+        return [0.0, 1.0];
+    };
+    let (background, noise) = hist.background_and_noise();
+    let lo = background + LO_NOISE_SIGMAS * noise;
+    let mut hi = hist.quantile(HI_QUANTILE);
+    if hi <= lo {
+        hi = hist.max;
+    }
+    if hi > lo {
+        [lo, hi]
+    } else if hist.max > hist.min {
+        [hist.min, hist.max]
+    } else {
+        [hist.min, hist.min + 1.0]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exact_bins_and_quantiles_for_integers() {
+        let data: Vec<u16> = (0..1000).map(|i| (i % 100) as u16 + 50).collect();
+        let h = histogram(&ChannelData::U16(data)).unwrap();
+        assert!(h.exact);
+        assert_eq!(h.counts.len(), 100);
+        assert_eq!(h.total, 1000);
+        assert_eq!(h.quantile(0.5), 99.0);
+        assert_eq!(h.quantile(1.0), 149.0);
+        assert_eq!(h.quantile(0.0), 50.0);
+    }
+
+    #[test]
+    fn nan_is_skipped_and_floats_get_fine_bins() {
+        let mut data: Vec<f32> = (0..10_000).map(|i| i as f32 / 10.0).collect();
+        data.push(f32::NAN);
+        data.push(f32::INFINITY);
+        let h = histogram(&ChannelData::F32(data)).unwrap();
+        assert_eq!(h.total, 10_000);
+        assert_eq!(h.max, 999.9_f32 as f64);
+        assert!((h.quantile(0.999) - 999.0).abs() < 0.1);
+        assert!(histogram(&ChannelData::F64(vec![f64::NAN; 3])).is_none());
+    }
+
+    #[test]
+    fn window_sits_above_noisy_background_and_below_the_top() {
+        // Background 100 ± a few counts (deterministic pseudo-noise), 5 % bright object.
+        let mut data = Vec::new();
+        for i in 0..100_000_u32 {
+            let noise = (i.wrapping_mul(2_654_435_761) >> 28) as u16; // 0..15
+            data.push(if i % 20 == 0 { 2000 + noise * 10 } else { 93 + noise });
+        }
+        let [lo, hi] = default_window(&ChannelData::U16(data));
+        assert!(lo > 108.0 && lo < 300.0, "lo {lo}");
+        assert!(hi >= 2000.0 && hi <= 2150.0, "hi {hi}");
+    }
+
+    #[test]
+    fn quantised_background_is_not_taken_as_noise_free() {
+        // A detector with gain 8: only every 8th value occurs.
+        let data: Vec<u16> = (0..10_000_u32)
+            .map(|i| 100 + 8 * [0, 1, 1, 2, 2, 2, 3, 3, 4, 5][(i % 10) as usize])
+            .collect();
+        let [lo, _] = default_window(&ChannelData::U16(data));
+        assert!(lo > 120.0, "lo {lo}");
+    }
+
+    #[test]
+    fn degenerate_channels_get_a_valid_window() {
+        assert_eq!(default_window(&ChannelData::U8(vec![7; 10])), [7.0, 8.0]);
+        let mask: Vec<u8> = (0..1000).map(|i| u8::from(i % 50 == 0)).collect();
+        let [lo, hi] = default_window(&ChannelData::U8(mask));
+        assert!(lo < hi && hi == 1.0, "[{lo}, {hi}]");
+        assert_eq!(default_window(&ChannelData::F32(vec![])), [0.0, 1.0]);
+    }
+}
