@@ -273,7 +273,8 @@ fn vessel_photons(truth: &SampleTruth) -> Vec<f32> {
                     let d = truth.distance_to_vessel_axis_um(centre_um(i, j, k));
                     let u = (d - VESSEL_RADIUS_UM) / sigma;
                     let wall = WALL_PHOTONS * libm::exp(-0.5 * u * u);
-                    let lumen = LUMEN_PHOTONS * ((VESSEL_RADIUS_UM - d) / 0.3 + 0.5).clamp(0.0, 1.0);
+                    let lumen =
+                        LUMEN_PHOTONS * ((VESSEL_RADIUS_UM - d) / 0.3 + 0.5).clamp(0.0, 1.0);
                     slice[j * nx + i] = (wall + lumen) as f32;
                 }
             }

@@ -49,8 +49,7 @@ pub fn run(args: &ProbeArgs) -> anyhow::Result<()> {
     let volume = load_source(&args.source)?;
     let text = std::fs::read_to_string(scene_path)
         .with_context(|| format!("{}: cannot read", scene_path.display()))?;
-    let scene =
-        json::parse(&text, &volume).with_context(|| scene_path.display().to_string())?;
+    let scene = json::parse(&text, &volume).with_context(|| scene_path.display().to_string())?;
     let measurement = measure_scene(&volume, &scene)
         .ok_or_else(|| anyhow!("{}: the scene has no `probe` key", scene_path.display()))?;
 
@@ -91,7 +90,11 @@ fn summary(m: &ProbeMeasurement) -> String {
         fmt_triple(m.b_um),
         fmt_triple(m.b_index)
     );
-    let _ = writeln!(s, "length: {:.4} um, radius {:.4} um", m.length_um, m.radius_um);
+    let _ = writeln!(
+        s,
+        "length: {:.4} um, radius {:.4} um",
+        m.length_um, m.radius_um
+    );
     for c in &m.channels {
         let name = c.name.as_deref().unwrap_or("-");
         let _ = writeln!(
@@ -108,7 +111,11 @@ fn summary(m: &ProbeMeasurement) -> String {
         "profile: {} samples every {:.4} um{}",
         m.profile_distance_um.len(),
         m.profile_step_um,
-        if m.profile_truncated { " (truncated)" } else { "" }
+        if m.profile_truncated {
+            " (truncated)"
+        } else {
+            ""
+        }
     );
     let _ = write!(s, "distance_um");
     for c in &m.channels {

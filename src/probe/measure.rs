@@ -168,4 +168,3 @@ pub fn measure_scene(volume: &Volume, scene: &Scene) -> Option<ProbeMeasurement>
         .as_ref()
         .map(|probe| measure(volume, probe, label_channel))
 }
-

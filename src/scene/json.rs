@@ -7,9 +7,7 @@
 //! [`SCENE_DEFAULTS_HELP`] (the long help of `sfpview render`).
 
 use super::window::default_window;
-use super::{
-    Absorb, Camera, ChannelStyle, LabelStyle, Light, MaterialStyle, Probe, Scene, Table,
-};
+use super::{Absorb, Camera, ChannelStyle, LabelStyle, Light, MaterialStyle, Probe, Scene, Table};
 use crate::error::SceneError;
 use crate::volume::{ChannelKind, Volume};
 use glam::DVec3;
@@ -100,9 +98,8 @@ fn characteristic_length_um(extent_um: [f64; 3]) -> Option<f64> {
 /// thinner structures. Scaling by the box keeps the look independent of the units (µm or
 /// pixels) and of the magnification. An empty box gets 0.1.
 pub fn default_absorb_per_um(extent_um: [f64; 3]) -> f64 {
-    characteristic_length_um(extent_um).map_or(0.1, |l_c| {
-        DENSE_OPTICAL_DEPTH / (DENSE_FRACTION * l_c)
-    })
+    characteristic_length_um(extent_um)
+        .map_or(0.1, |l_c| DENSE_OPTICAL_DEPTH / (DENSE_FRACTION * l_c))
 }
 
 /// The colour-blind-safe Okabe–Ito palette (without black), for three or more channels.
@@ -442,10 +439,12 @@ fn path_or_root(path: &str) -> &str {
 }
 
 fn number(key: &str, value: &Value) -> Result<f64, SceneError> {
-    value
-        .as_f64()
-        .filter(|v| v.is_finite())
-        .ok_or_else(|| invalid(key, format!("expected a number, found {}", kind_name(value))))
+    value.as_f64().filter(|v| v.is_finite()).ok_or_else(|| {
+        invalid(
+            key,
+            format!("expected a number, found {}", kind_name(value)),
+        )
+    })
 }
 
 fn non_negative(key: &str, value: &Value) -> Result<f64, SceneError> {
@@ -476,9 +475,12 @@ fn unit_interval(key: &str, value: &Value) -> Result<f64, SceneError> {
 }
 
 fn boolean(key: &str, value: &Value) -> Result<bool, SceneError> {
-    value
-        .as_bool()
-        .ok_or_else(|| invalid(key, format!("expected true or false, found {}", kind_name(value))))
+    value.as_bool().ok_or_else(|| {
+        invalid(
+            key,
+            format!("expected true or false, found {}", kind_name(value)),
+        )
+    })
 }
 
 fn numbers<const N: usize>(key: &str, value: &Value) -> Result<[f64; N], SceneError> {
@@ -492,19 +494,29 @@ fn numbers<const N: usize>(key: &str, value: &Value) -> Result<[f64; N], SceneEr
     if items.len() != N {
         return Err(invalid(
             key,
-            format!("expected a list of {N} numbers, found {} entries", items.len()),
+            format!(
+                "expected a list of {N} numbers, found {} entries",
+                items.len()
+            ),
         ));
     }
     let mut out = [0.0; N];
     for (o, item) in out.iter_mut().zip(items) {
-        *o = item.as_f64().filter(|v| v.is_finite()).ok_or_else(expected)?;
+        *o = item
+            .as_f64()
+            .filter(|v| v.is_finite())
+            .ok_or_else(expected)?;
     }
     Ok(out)
 }
 
 fn color(key: &str, value: &Value) -> Result<[f64; 3], SceneError> {
     let rgb = numbers::<3>(key, value)?;
-    if let Some((i, v)) = rgb.iter().enumerate().find(|(_, v)| !(0.0..=1.0).contains(*v)) {
+    if let Some((i, v)) = rgb
+        .iter()
+        .enumerate()
+        .find(|(_, v)| !(0.0..=1.0).contains(*v))
+    {
         return Err(invalid(
             key,
             format!("colour components must be in [0, 1], entry {i} is {v}"),
@@ -876,7 +888,11 @@ mod tests {
                 assert!(d > 1e-3, "labels share a colour: {a:?}");
             }
         }
-        assert!(default_label_color(-3).iter().all(|c| (0.0..=1.0).contains(c)));
+        assert!(
+            default_label_color(-3)
+                .iter()
+                .all(|c| (0.0..=1.0).contains(c))
+        );
     }
 
     #[test]

@@ -63,11 +63,27 @@ impl Histogram {
         self.max
     }
 
-    /// The background level (the mode) and an estimate of its noise standard deviation
-    /// from the half width at half maximum on the bright side of the mode
-    /// (`σ = HWHM / √(2 ln 2)`). Empty bins are skipped when looking for the half-maximum
-    /// crossing, so quantised data (a detector gain > 1 leaves every n-th value empty) is
-    /// not mistaken for noise-free data.
+    /// The smallest bin value whose cumulative count reaches `target`.
+    fn value_at_count(&self, target: f64) -> f64 {
+        let mut cumulative = 0_u64;
+        for (bin, &count) in self.counts.iter().enumerate() {
+            cumulative += count;
+            if cumulative as f64 >= target {
+                return self.bin_value(bin);
+            }
+        }
+        self.max
+    }
+
+    /// The background level (the histogram's mode) and an estimate of its noise standard
+    /// deviation σ, the larger of two estimates:
+    /// * dark side: half the background lies below the mode and 15.87 % of it below
+    ///   `mode − σ` (Gaussian noise), so `σ = mode − Q(0.3173 · F(mode))`, `F(mode)` the count
+    ///   below the mode's centre. Objects are brighter than the background, so this side is
+    ///   pure noise; it also copes with quantised data (a detector gain > 1 leaves every n-th
+    ///   value empty).
+    /// * bright side: the half width at half maximum, `σ = HWHM / √(2 ln 2)`, for a
+    ///   background clipped at the lowest value (no dark side).
     pub fn background_and_noise(&self) -> (f64, f64) {
         let mut mode = 0;
         for (bin, &count) in self.counts.iter().enumerate() {
@@ -75,16 +91,29 @@ impl Histogram {
                 mode = bin;
             }
         }
+        let mode_value = self.bin_value(mode);
+
+        let below: u64 = self.counts[..mode].iter().sum();
+        let below_centre = below as f64 + 0.5 * self.counts[mode] as f64;
+        let target = 0.3173 * below_centre;
+        let sigma_dark = if target >= 1.0 {
+            (mode_value - self.value_at_count(target)).max(0.0)
+        } else {
+            0.0
+        };
+
         let half = self.counts[mode] / 2;
         let crossing = self
             .counts
             .iter()
             .enumerate()
             .skip(mode + 1)
-            .find(|&(_, &count)| count > 0 && count <= half)
+            .find(|&(_, &count)| count <= half)
             .map_or(self.counts.len() - 1, |(bin, _)| bin);
-        let hwhm = (self.bin_value(crossing) - self.bin_value(mode)).max(0.0);
-        (self.bin_value(mode), hwhm / (2.0 * std::f64::consts::LN_2).sqrt())
+        let hwhm = (self.bin_value(crossing) - mode_value).max(0.0);
+        let sigma_bright = hwhm / (2.0 * std::f64::consts::LN_2).sqrt();
+
+        (mode_value, sigma_dark.max(sigma_bright))
     }
 }
 
@@ -249,19 +278,29 @@ mod tests {
         // Background 100 ± a few counts (deterministic pseudo-noise), 5 % bright object.
         let mut data = Vec::new();
         for i in 0..100_000_u32 {
-            let noise = (i.wrapping_mul(2_654_435_761) >> 28) as u16; // 0..15
-            data.push(if i % 20 == 0 { 2000 + noise * 10 } else { 93 + noise });
+            // A sum of four hashed uniforms 0..7: roughly Gaussian, mean 14, σ ≈ 4.6.
+            let h = i.wrapping_mul(2_654_435_761);
+            let noise = ((h >> 29) + ((h >> 26) & 7) + ((h >> 23) & 7) + ((h >> 20) & 7)) as u16;
+            data.push(if i % 20 == 0 {
+                2000 + noise * 5
+            } else {
+                86 + noise
+            });
         }
         let [lo, hi] = default_window(&ChannelData::U16(data));
-        assert!(lo > 108.0 && lo < 300.0, "lo {lo}");
-        assert!(hi >= 2000.0 && hi <= 2150.0, "hi {hi}");
+        assert!((2000.0..=2150.0).contains(&hi), "hi {hi}");
+        // Background 100 ± 4.6: lo about 3σ above it.
+        assert!((108.0..=125.0).contains(&lo), "lo {lo}");
     }
 
     #[test]
     fn quantised_background_is_not_taken_as_noise_free() {
         // A detector with gain 8: only every 8th value occurs.
         let data: Vec<u16> = (0..10_000_u32)
-            .map(|i| 100 + 8 * [0, 1, 1, 2, 2, 2, 3, 3, 4, 5][(i % 10) as usize])
+            .map(|i| {
+                let background = 100 + 8 * [0, 1, 1, 2, 2, 2, 3, 3, 4, 5][(i % 10) as usize];
+                if i % 97 == 0 { 3000 } else { background }
+            })
             .collect();
         let [lo, _] = default_window(&ChannelData::U16(data));
         assert!(lo > 120.0, "lo {lo}");
