@@ -1,1 +1,405 @@
+//! The scene file (SPEC §7): strict parsing, every error naming its key, the defaults.
 
+use crate::sample::bundled;
+use glam::DVec3;
+use sfpview::error::SceneError;
+use sfpview::scene::json::{self, SCENE_DEFAULTS_HELP};
+use sfpview::scene::{Absorb, Scene};
+use sfpview::volume::{Channel, ChannelData, ChannelKind, SourceInfo, Volume};
+
+/// A small volume: `nx × ny × nz` voxels of 0.5 × 0.5 × 1 µm, one channel per entry.
+fn volume(channels: Vec<(ChannelKind, ChannelData)>) -> Volume {
+    Volume {
+        dims: [8, 6, 4],
+        voxel_size_um: Some([0.5, 0.5, 1.0]),
+        channels: channels
+            .into_iter()
+            .map(|(kind, data)| Channel {
+                name: None,
+                kind,
+                data,
+            })
+            .collect(),
+        source: SourceInfo::generated(),
+    }
+}
+
+fn ramp_u16(scale: u16) -> ChannelData {
+    ChannelData::U16((0..8 * 6 * 4).map(|i| 100 + (i % 37) as u16 * scale).collect())
+}
+
+/// Two uint16 grey channels.
+fn grey2() -> Volume {
+    volume(vec![
+        (ChannelKind::Grey, ramp_u16(10)),
+        (ChannelKind::Grey, ramp_u16(20)),
+    ])
+}
+
+/// A grey channel and a label channel (as the reader would propose it).
+fn grey_and_labels() -> Volume {
+    let labels = ChannelData::U16((0..8 * 6 * 4).map(|i| (i % 5) as u16).collect());
+    volume(vec![
+        (ChannelKind::Grey, ramp_u16(10)),
+        (ChannelKind::Label, labels),
+    ])
+}
+
+fn float1() -> Volume {
+    volume(vec![(
+        ChannelKind::Grey,
+        ChannelData::F32((0..8 * 6 * 4).map(|i| i as f32 * 0.5).collect()),
+    )])
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Expect {
+    Unknown,
+    Invalid,
+}
+
+/// Table-driven: each bad scene, the key its error must name, and the error kind.
+#[test]
+fn every_error_names_its_key() {
+    use Expect::{Invalid, Unknown};
+    let grey2 = grey2();
+    let float1 = float1();
+    let cases: &[(&str, &str, Expect, &Volume)] = &[
+        (r#"{"foo": 1}"#, "foo", Unknown, &grey2),
+        (r#"{"channels": [{"window": [5, 1]}]}"#, "channels[0].window", Invalid, &grey2),
+        (r#"{"channels": [{}, {"window": [1, 1]}]}"#, "channels[1].window", Invalid, &grey2),
+        (r#"{"channels": [{}, {"window": [1]}]}"#, "channels[1].window", Invalid, &grey2),
+        (r#"{"channels": [{}, {"window": [0, "x"]}]}"#, "channels[1].window", Invalid, &grey2),
+        (r#"{"channels": [{}, {"colour": [1, 0, 0]}]}"#, "channels[1].colour", Unknown, &grey2),
+        (r#"{"channels": [{"color": [1, 0, 1.5]}]}"#, "channels[0].color", Invalid, &grey2),
+        (r#"{"channels": [{"color": [1, 0]}]}"#, "channels[0].color", Invalid, &grey2),
+        (r#"{"channels": [{"color": [-0.1, 0, 0]}]}"#, "channels[0].color", Invalid, &grey2),
+        (r#"{"channels": [{"scatter": -1}]}"#, "channels[0].scatter", Invalid, &grey2),
+        (r#"{"channels": [{"absorb_ex": -0.1}]}"#, "channels[0].absorb_ex", Invalid, &grey2),
+        (r#"{"channels": [{"absorb_em": [0.1, -2]}]}"#, "channels[0].absorb_em", Invalid, &grey2),
+        (r#"{"channels": [{"absorb_em": "a lot"}]}"#, "channels[0].absorb_em", Invalid, &grey2),
+        (r#"{"channels": [{"absorb_em": []}]}"#, "channels[0].absorb_em", Invalid, &grey2),
+        (r#"{"channels": [{"visible": 1}]}"#, "channels[0].visible", Invalid, &grey2),
+        (r#"{"channels": [{}, {}, {}]}"#, "channels", Invalid, &grey2),
+        (r#"{"channels": [{}, {}]}"#, "channels", Invalid, &float1),
+        (r#"{"channels": {"window": [0, 1]}}"#, "channels", Invalid, &grey2),
+        (r#"{"channels": [5]}"#, "channels[0]", Invalid, &grey2),
+        (r#"{"light": {"direction": [0, 0, 0]}}"#, "light.direction", Invalid, &grey2),
+        (r#"{"light": {"direction": [0, 1]}}"#, "light.direction", Invalid, &grey2),
+        (r#"{"light": {"intensity": -1}}"#, "light.intensity", Invalid, &grey2),
+        (r#"{"light": {"colour": 1}}"#, "light.colour", Unknown, &grey2),
+        (r#"{"light": [0, 0, 1]}"#, "light", Invalid, &grey2),
+        (r#"{"camera": {"zoom": 0}}"#, "camera.zoom", Invalid, &grey2),
+        (r#"{"camera": {"zoom": -2}}"#, "camera.zoom", Invalid, &grey2),
+        (r#"{"camera": {"width": 0}}"#, "camera.width", Invalid, &grey2),
+        (r#"{"camera": {"height": 100000}}"#, "camera.height", Invalid, &grey2),
+        (r#"{"camera": {"width": 12.5}}"#, "camera.width", Invalid, &grey2),
+        (r#"{"camera": {"yaw": "left"}}"#, "camera.yaw", Invalid, &grey2),
+        (r#"{"camera": {"pan_y": null}}"#, "camera.pan_y", Invalid, &grey2),
+        (r#"{"camera": {"fov": 30}}"#, "camera.fov", Unknown, &grey2),
+        (r#"{"exposure": -0.5}"#, "exposure", Invalid, &grey2),
+        (r#"{"exposure": null}"#, "exposure", Invalid, &grey2),
+        (r#"{"background": [0, 0, 2]}"#, "background", Invalid, &grey2),
+        (r#"{"background": "black"}"#, "background", Invalid, &grey2),
+        (r#"{"table": {"gap": -1}}"#, "table.gap", Invalid, &grey2),
+        (r#"{"table": {"extent": 0}}"#, "table.extent", Invalid, &grey2),
+        (r#"{"table": {"albedo": [0.8, 1.2, 0.8]}}"#, "table.albedo", Invalid, &grey2),
+        (r#"{"table": {"albedo": 2}}"#, "table.albedo", Invalid, &grey2),
+        (r#"{"table": {"mirror": 1.5}}"#, "table.mirror", Invalid, &grey2),
+        (r#"{"table": {"mirror": -0.1}}"#, "table.mirror", Invalid, &grey2),
+        (r#"{"table": {"mirrror": 0.5}}"#, "table.mirrror", Unknown, &grey2),
+        (r#"{"table": true}"#, "table", Invalid, &grey2),
+        (r#"{"probe": {"radius": 0}}"#, "probe.radius", Invalid, &grey2),
+        (r#"{"probe": {"a": [1, 2]}}"#, "probe.a", Invalid, &grey2),
+        (r#"{"probe": {"b": "end"}}"#, "probe.b", Invalid, &grey2),
+        (r#"{"probe": {"color": [2, 2, 2]}}"#, "probe.color", Invalid, &grey2),
+        (r#"{"probe": {"scatter": -1}}"#, "probe.scatter", Invalid, &grey2),
+        (r#"{"probe": {"absorb_ex": -1}}"#, "probe.absorb_ex", Invalid, &grey2),
+        (r#"{"probe": {"length": 3}}"#, "probe.length", Unknown, &grey2),
+        (r#"{"labels": {"channel": 5}}"#, "labels.channel", Invalid, &grey2),
+        (r#"{"labels": {"channel": -1}}"#, "labels.channel", Invalid, &grey2),
+        (r#"{"labels": {"channel": 0.5}}"#, "labels.channel", Invalid, &grey2),
+        (r#"{"labels": {"channel": 0}}"#, "labels.channel", Invalid, &float1),
+        (r#"{"labels": {"materials": {}}}"#, "labels.channel", Invalid, &grey2),
+        (r#"{"labels": {"chanel": 0}}"#, "labels.chanel", Unknown, &grey2),
+        (r#"{"labels": {"channel": 1, "materials": []}}"#, "labels.materials", Invalid, &grey2),
+        (
+            r#"{"labels": {"channel": 1, "materials": {"x": {}}}}"#,
+            r#"labels.materials."x""#,
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"labels": {"channel": 1, "materials": {"0": {}}}}"#,
+            r#"labels.materials."0""#,
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"labels": {"channel": 1, "materials": {"3": {"color": [0, 0, -1]}}}}"#,
+            r#"labels.materials."3".color"#,
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"labels": {"channel": 1, "materials": {"3": {"shine": 1}}}}"#,
+            r#"labels.materials."3".shine"#,
+            Unknown,
+            &grey2,
+        ),
+        (
+            r#"{"labels": {"channel": 1, "materials": {"3": {"visible": "no"}}}}"#,
+            r#"labels.materials."3".visible"#,
+            Invalid,
+            &grey2,
+        ),
+        // With channel 1 the labels, only one grey channel remains.
+        (r#"{"labels": {"channel": 1}, "channels": [{}, {}]}"#, "channels", Invalid, &grey2),
+        ("[1, 2]", "(scene)", Invalid, &grey2),
+    ];
+    for (text, key, expect, vol) in cases {
+        let err = match json::parse(text, vol) {
+            Ok(scene) => panic!("{text}: accepted as {scene:?}"),
+            Err(e) => e,
+        };
+        let message = err.to_string();
+        match (expect, &err) {
+            (Expect::Unknown, SceneError::UnknownKey { key: k })
+            | (Expect::Invalid, SceneError::Invalid { key: k, .. }) => {
+                assert_eq!(k, key, "{text}: wrong key in `{message}`");
+            }
+            _ => panic!("{text}: expected {expect:?} naming `{key}`, got {err:?}"),
+        }
+        assert!(message.contains(key), "{text}: message `{message}` misses `{key}`");
+    }
+}
+
+#[test]
+fn malformed_json_and_duplicate_keys_are_json_errors() {
+    let v = grey2();
+    for text in ["", "{", r#"{"exposure": 1,}"#, r#"{"exposure": 1, "exposure": 2}"#] {
+        match json::parse(text, &v) {
+            Err(SceneError::Json(msg)) => assert!(!msg.is_empty()),
+            other => panic!("{text:?}: expected a JSON error, got {other:?}"),
+        }
+    }
+    let Err(SceneError::Json(msg)) =
+        json::parse(r#"{"table": {"gap": 1, "gap": 2}}"#, &v)
+    else {
+        panic!("duplicate key accepted");
+    };
+    assert!(msg.contains("duplicate key `gap`"), "{msg}");
+}
+
+#[test]
+fn empty_scene_is_the_default_scene() {
+    let v = grey2();
+    assert_eq!(json::parse("{}", &v).unwrap(), json::default_scene(&v));
+    let s = bundled();
+    assert_eq!(json::parse(" { } ", s).unwrap(), json::default_scene(s));
+}
+
+#[test]
+fn defaults_on_the_sample() {
+    let volume = bundled();
+    let truth = sfpview::sample::truth();
+    let scene = json::default_scene(volume);
+    assert_eq!(scene.channels.len(), 2);
+    assert!(scene.labels.is_none());
+    // Colour-blind-safe pair: magenta and green.
+    assert_eq!(scene.channels[0].material.color, [1.0, 0.0, 1.0]);
+    assert_eq!(scene.channels[1].material.color, [0.0, 1.0, 0.0]);
+    for (c, ch) in scene.channels.iter().enumerate() {
+        let [lo, hi] = ch.window;
+        // Just above the background (112 ± 7 counts), below the objects' brightest.
+        assert!(
+            lo > truth.background_level + 5.0 && lo < truth.background_level + 60.0,
+            "channel {c}: lo {lo}"
+        );
+        assert!(hi > 600.0 && hi < 2500.0, "channel {c}: hi {hi}");
+        assert!(ch.material.visible);
+    }
+    // Absorption α = 2 / (0.25 · L_c), L_c the geometric mean of the extents; η = 1.5 α.
+    let [x, y, z] = volume.extent_um();
+    let alpha = 2.0 / (0.25 * (x * y * z).cbrt());
+    for ch in &scene.channels {
+        assert_eq!(ch.material.absorb_ex, Absorb::Scalar(alpha));
+        assert_eq!(ch.material.absorb_em, Absorb::Scalar(alpha));
+        assert!((ch.material.scatter - 1.5 * alpha).abs() < 1e-12);
+    }
+    // A dense region a quarter of the box across has optical depth 2.
+    assert!((alpha * 0.25 * (x * y * z).cbrt() - 2.0).abs() < 1e-12);
+
+    let l = DVec3::new(0.3, 0.5, 1.0).normalize();
+    assert!((scene.light.direction - l).length() < 1e-12);
+    assert_eq!(scene.light.intensity, 1.0);
+    let cam = scene.camera;
+    assert_eq!((cam.yaw_deg, cam.pitch_deg, cam.zoom), (0.0, 0.0, 1.0));
+    assert_eq!((cam.pan_x_px, cam.pan_y_px), (0.0, 0.0));
+    assert_eq!((cam.width, cam.height), (512, 512));
+    assert_eq!(scene.exposure, 1.0);
+    assert_eq!(scene.background, [0.0; 3]);
+    assert!(scene.table.is_none() && scene.probe.is_none());
+}
+
+#[test]
+fn channel_entries_may_be_partial() {
+    let v = grey2();
+    let defaults = json::default_scene(&v);
+    let scene = json::parse(r#"{"channels": [{"color": [1, 0.5, 0]}]}"#, &v).unwrap();
+    assert_eq!(scene.channels.len(), 2);
+    assert_eq!(scene.channels[0].material.color, [1.0, 0.5, 0.0]);
+    assert_eq!(scene.channels[0].window, defaults.channels[0].window);
+    assert_eq!(scene.channels[0].material.scatter, defaults.channels[0].material.scatter);
+    assert_eq!(scene.channels[1], defaults.channels[1]);
+
+    let scene = json::parse(
+        r#"{"channels": [{}, {"window": [0, 10], "visible": false, "absorb_ex": [0.1, 0.2]}]}"#,
+        &v,
+    )
+    .unwrap();
+    assert_eq!(scene.channels[0], defaults.channels[0]);
+    assert_eq!(scene.channels[1].window, [0.0, 10.0]);
+    assert!(!scene.channels[1].material.visible);
+    assert_eq!(
+        scene.channels[1].material.absorb_ex,
+        Absorb::PerMaterial(vec![0.1, 0.2])
+    );
+    assert_eq!(scene.channels[1].material.color, defaults.channels[1].material.color);
+    assert_eq!(scene.channels[1].material.absorb_em, defaults.channels[1].material.absorb_em);
+}
+
+#[test]
+fn spec_example_parses() {
+    // SPEC §7 verbatim, on the sample (channel 1 is uint16, so it can be the label channel).
+    let text = r#"{
+  "channels": [
+    {"window": [100, 3000], "color": [1, 0.2, 0.1], "scatter": 0.5,
+     "absorb_ex": 0.05, "absorb_em": 0.05, "visible": true}
+  ],
+  "labels": {"channel": 1, "materials": {"1": {"color": [0,1,0], "scatter": 1, "absorb_ex": 0.1, "absorb_em": 0.1}}},
+  "light": {"direction": [0.3, 0.5, 1.0], "intensity": 1.0},
+  "camera": {"yaw": 0, "pitch": 0, "zoom": 1, "pan_x": 0, "pan_y": 0, "width": 512, "height": 512},
+  "exposure": 1.0,
+  "background": [0, 0, 0],
+  "table": {"gap": 2.0, "extent": 1.5, "albedo": [0.8, 0.8, 0.8], "mirror": 0.0},
+  "probe": {"a": [10, 10, 5], "b": [40, 30, 12], "radius": 0.5, "color": [1, 1, 1],
+            "scatter": 1.0, "absorb_ex": 0.1, "absorb_em": 0.1}
+}"#;
+    let volume = bundled();
+    let scene: Scene = json::parse(text, volume).unwrap();
+    assert_eq!(scene.channels.len(), 1);
+    let c = &scene.channels[0];
+    assert_eq!(c.window, [100.0, 3000.0]);
+    assert_eq!(c.material.color, [1.0, 0.2, 0.1]);
+    assert_eq!(c.material.scatter, 0.5);
+    assert_eq!(c.material.absorb_ex, Absorb::Scalar(0.05));
+    let labels = scene.labels.as_ref().unwrap();
+    assert_eq!(labels.channel, 1);
+    let m1 = &labels.materials[&1];
+    assert_eq!(m1.color, [0.0, 1.0, 0.0]);
+    assert_eq!((m1.scatter, m1.visible), (1.0, true));
+    assert_eq!(m1.absorb_em, Absorb::Scalar(0.1));
+    let table = scene.table.unwrap();
+    assert_eq!((table.gap_um, table.extent, table.mirror), (2.0, 1.5, 0.0));
+    assert_eq!(table.albedo, [0.8; 3]);
+    let probe = scene.probe.as_ref().unwrap();
+    assert_eq!(probe.a_um, DVec3::new(10.0, 10.0, 5.0));
+    assert_eq!(probe.b_um, Some(DVec3::new(40.0, 30.0, 12.0)));
+    assert_eq!(probe.radius_um, 0.5);
+    assert_eq!(probe.material.absorb_ex, Absorb::Scalar(0.1));
+    assert_eq!(scene.camera, sfpview::scene::Camera::default());
+}
+
+#[test]
+fn labels_follow_the_volume_and_the_scene() {
+    // The reader proposed channel 1 as labels: the default scene takes it.
+    let v = grey_and_labels();
+    let scene = json::default_scene(&v);
+    assert_eq!(scene.labels.as_ref().map(|l| l.channel), Some(1));
+    assert_eq!(scene.channels.len(), 1);
+    // `"labels": null` makes both channels grey.
+    let scene = json::parse(r#"{"labels": null}"#, &v).unwrap();
+    assert!(scene.labels.is_none());
+    assert_eq!(scene.channels.len(), 2);
+    // A scene may mark a grey channel as labels; listed materials override the defaults
+    // key by key.
+    let g = grey2();
+    let scene = json::parse(
+        r#"{"labels": {"channel": 0, "materials": {"7": {"color": [0.1, 0.2, 0.3]}, "-2": {"visible": false}}}}"#,
+        &g,
+    )
+    .unwrap();
+    let labels = scene.labels.unwrap();
+    assert_eq!(labels.channel, 0);
+    assert_eq!(scene.channels.len(), 1);
+    let extent = g.extent_um();
+    let default7 = json::default_label_material(7, extent);
+    assert_eq!(labels.materials[&7].color, [0.1, 0.2, 0.3]);
+    assert_eq!(labels.materials[&7].scatter, default7.scatter);
+    assert_eq!(labels.materials[&7].absorb_ex, default7.absorb_ex);
+    assert!(!labels.materials[&-2].visible);
+    assert_eq!(labels.materials[&-2].color, json::default_label_material(-2, extent).color);
+    // Channel 1 is now the only grey channel and keeps its own histogram window.
+    assert_eq!(scene.channels[0].window, json::default_scene(&g).channels[1].window);
+}
+
+#[test]
+fn default_label_materials_are_distinct_and_like_grey_channels() {
+    let v = grey2();
+    let grey = json::default_scene(&v).channels[0].material.clone();
+    let extent = v.extent_um();
+    let mats: Vec<_> = (1..=37).map(|l| json::default_label_material(l, extent)).collect();
+    for (i, m) in mats.iter().enumerate() {
+        assert_eq!(m.scatter, grey.scatter);
+        assert_eq!(m.absorb_ex, grey.absorb_ex);
+        assert_eq!(m.absorb_em, grey.absorb_em);
+        assert!(m.visible);
+        for n in &mats[i + 1..] {
+            assert_ne!(m.color, n.color, "labels {} and another share a colour", i + 1);
+        }
+    }
+}
+
+#[test]
+fn optional_sections_take_documented_defaults() {
+    let v = grey2();
+    let scene = json::parse(r#"{"table": {}, "probe": {}, "light": {"direction": [0, 0, 5]}}"#, &v)
+        .unwrap();
+    let table = scene.table.unwrap();
+    assert_eq!(table.gap_um, 0.25 * 4.0);
+    assert_eq!((table.extent, table.albedo, table.mirror), (1.5, [0.8; 3], 0.0));
+    let probe = scene.probe.unwrap();
+    assert_eq!(probe.a_um, DVec3::new(2.0, 1.5, 2.0));
+    assert_eq!(probe.b_um, None);
+    assert_eq!(probe.radius_um, 2.0 * 0.5);
+    assert_eq!(probe.material.color, [1.0; 3]);
+    assert_eq!(probe.material.scatter, 1.0);
+    assert_eq!(probe.material.absorb_ex, Absorb::Scalar(0.1));
+    assert_eq!(probe.material.absorb_em, Absorb::Scalar(0.1));
+    assert_eq!(scene.light.direction, DVec3::Z);
+    // `null` table / probe / b mean none; a scalar albedo is a grey one; whole-number
+    // floats are accepted as pixel counts.
+    let scene = json::parse(
+        r#"{"table": null, "probe": {"b": null, "a": [1, 1, 1]}, "camera": {"width": 640.0, "height": 1}}"#,
+        &v,
+    )
+    .unwrap();
+    assert!(scene.table.is_none());
+    assert_eq!(scene.probe.unwrap().b_um, None);
+    assert_eq!((scene.camera.width, scene.camera.height), (640, 1));
+    let scene = json::parse(r#"{"table": {"albedo": 0.3}}"#, &v).unwrap();
+    assert_eq!(scene.table.unwrap().albedo, [0.3; 3]);
+}
+
+#[test]
+fn help_text_documents_every_key_and_default() {
+    for word in [
+        "channels", "window", "color", "scatter", "absorb_ex", "visible", "labels", "materials",
+        "light", "direction", "intensity", "camera", "yaw", "pitch", "zoom", "pan_x", "width",
+        "exposure", "background", "table", "gap", "extent", "albedo", "mirror", "probe",
+        "radius", "99.9", "[0.3, 0.5, 1.0]", "512", "magenta",
+    ] {
+        assert!(SCENE_DEFAULTS_HELP.contains(word), "help misses `{word}`");
+    }
+}
