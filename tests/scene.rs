@@ -25,7 +25,11 @@ fn volume(channels: Vec<(ChannelKind, ChannelData)>) -> Volume {
 }
 
 fn ramp_u16(scale: u16) -> ChannelData {
-    ChannelData::U16((0..8 * 6 * 4).map(|i| 100 + (i % 37) as u16 * scale).collect())
+    ChannelData::U16(
+        (0..8 * 6 * 4)
+            .map(|i| 100 + (i % 37) as u16 * scale)
+            .collect(),
+    )
 }
 
 /// Two uint16 grey channels.
@@ -66,63 +70,283 @@ fn every_error_names_its_key() {
     let float1 = float1();
     let cases: &[(&str, &str, Expect, &Volume)] = &[
         (r#"{"foo": 1}"#, "foo", Unknown, &grey2),
-        (r#"{"channels": [{"window": [5, 1]}]}"#, "channels[0].window", Invalid, &grey2),
-        (r#"{"channels": [{}, {"window": [1, 1]}]}"#, "channels[1].window", Invalid, &grey2),
-        (r#"{"channels": [{}, {"window": [1]}]}"#, "channels[1].window", Invalid, &grey2),
-        (r#"{"channels": [{}, {"window": [0, "x"]}]}"#, "channels[1].window", Invalid, &grey2),
-        (r#"{"channels": [{}, {"colour": [1, 0, 0]}]}"#, "channels[1].colour", Unknown, &grey2),
-        (r#"{"channels": [{"color": [1, 0, 1.5]}]}"#, "channels[0].color", Invalid, &grey2),
-        (r#"{"channels": [{"color": [1, 0]}]}"#, "channels[0].color", Invalid, &grey2),
-        (r#"{"channels": [{"color": [-0.1, 0, 0]}]}"#, "channels[0].color", Invalid, &grey2),
-        (r#"{"channels": [{"scatter": -1}]}"#, "channels[0].scatter", Invalid, &grey2),
-        (r#"{"channels": [{"absorb_ex": -0.1}]}"#, "channels[0].absorb_ex", Invalid, &grey2),
-        (r#"{"channels": [{"absorb_em": [0.1, -2]}]}"#, "channels[0].absorb_em", Invalid, &grey2),
-        (r#"{"channels": [{"absorb_em": "a lot"}]}"#, "channels[0].absorb_em", Invalid, &grey2),
-        (r#"{"channels": [{"absorb_em": []}]}"#, "channels[0].absorb_em", Invalid, &grey2),
-        (r#"{"channels": [{"visible": 1}]}"#, "channels[0].visible", Invalid, &grey2),
+        (
+            r#"{"channels": [{"window": [5, 1]}]}"#,
+            "channels[0].window",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"channels": [{}, {"window": [1, 1]}]}"#,
+            "channels[1].window",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"channels": [{}, {"window": [1]}]}"#,
+            "channels[1].window",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"channels": [{}, {"window": [0, "x"]}]}"#,
+            "channels[1].window",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"channels": [{}, {"colour": [1, 0, 0]}]}"#,
+            "channels[1].colour",
+            Unknown,
+            &grey2,
+        ),
+        (
+            r#"{"channels": [{"color": [1, 0, 1.5]}]}"#,
+            "channels[0].color",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"channels": [{"color": [1, 0]}]}"#,
+            "channels[0].color",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"channels": [{"color": [-0.1, 0, 0]}]}"#,
+            "channels[0].color",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"channels": [{"scatter": -1}]}"#,
+            "channels[0].scatter",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"channels": [{"absorb_ex": -0.1}]}"#,
+            "channels[0].absorb_ex",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"channels": [{"absorb_em": [0.1, -2]}]}"#,
+            "channels[0].absorb_em",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"channels": [{"absorb_em": "a lot"}]}"#,
+            "channels[0].absorb_em",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"channels": [{"absorb_em": []}]}"#,
+            "channels[0].absorb_em",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"channels": [{"visible": 1}]}"#,
+            "channels[0].visible",
+            Invalid,
+            &grey2,
+        ),
         (r#"{"channels": [{}, {}, {}]}"#, "channels", Invalid, &grey2),
         (r#"{"channels": [{}, {}]}"#, "channels", Invalid, &float1),
-        (r#"{"channels": {"window": [0, 1]}}"#, "channels", Invalid, &grey2),
+        (
+            r#"{"channels": {"window": [0, 1]}}"#,
+            "channels",
+            Invalid,
+            &grey2,
+        ),
         (r#"{"channels": [5]}"#, "channels[0]", Invalid, &grey2),
-        (r#"{"light": {"direction": [0, 0, 0]}}"#, "light.direction", Invalid, &grey2),
-        (r#"{"light": {"direction": [0, 1]}}"#, "light.direction", Invalid, &grey2),
-        (r#"{"light": {"intensity": -1}}"#, "light.intensity", Invalid, &grey2),
-        (r#"{"light": {"colour": 1}}"#, "light.colour", Unknown, &grey2),
+        (
+            r#"{"light": {"direction": [0, 0, 0]}}"#,
+            "light.direction",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"light": {"direction": [0, 1]}}"#,
+            "light.direction",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"light": {"intensity": -1}}"#,
+            "light.intensity",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"light": {"colour": 1}}"#,
+            "light.colour",
+            Unknown,
+            &grey2,
+        ),
         (r#"{"light": [0, 0, 1]}"#, "light", Invalid, &grey2),
         (r#"{"camera": {"zoom": 0}}"#, "camera.zoom", Invalid, &grey2),
-        (r#"{"camera": {"zoom": -2}}"#, "camera.zoom", Invalid, &grey2),
-        (r#"{"camera": {"width": 0}}"#, "camera.width", Invalid, &grey2),
-        (r#"{"camera": {"height": 100000}}"#, "camera.height", Invalid, &grey2),
-        (r#"{"camera": {"width": 12.5}}"#, "camera.width", Invalid, &grey2),
-        (r#"{"camera": {"yaw": "left"}}"#, "camera.yaw", Invalid, &grey2),
-        (r#"{"camera": {"pan_y": null}}"#, "camera.pan_y", Invalid, &grey2),
+        (
+            r#"{"camera": {"zoom": -2}}"#,
+            "camera.zoom",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"camera": {"width": 0}}"#,
+            "camera.width",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"camera": {"height": 100000}}"#,
+            "camera.height",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"camera": {"width": 12.5}}"#,
+            "camera.width",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"camera": {"yaw": "left"}}"#,
+            "camera.yaw",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"camera": {"pan_y": null}}"#,
+            "camera.pan_y",
+            Invalid,
+            &grey2,
+        ),
         (r#"{"camera": {"fov": 30}}"#, "camera.fov", Unknown, &grey2),
         (r#"{"exposure": -0.5}"#, "exposure", Invalid, &grey2),
         (r#"{"exposure": null}"#, "exposure", Invalid, &grey2),
-        (r#"{"background": [0, 0, 2]}"#, "background", Invalid, &grey2),
+        (
+            r#"{"background": [0, 0, 2]}"#,
+            "background",
+            Invalid,
+            &grey2,
+        ),
         (r#"{"background": "black"}"#, "background", Invalid, &grey2),
         (r#"{"table": {"gap": -1}}"#, "table.gap", Invalid, &grey2),
-        (r#"{"table": {"extent": 0}}"#, "table.extent", Invalid, &grey2),
-        (r#"{"table": {"albedo": [0.8, 1.2, 0.8]}}"#, "table.albedo", Invalid, &grey2),
-        (r#"{"table": {"albedo": 2}}"#, "table.albedo", Invalid, &grey2),
-        (r#"{"table": {"mirror": 1.5}}"#, "table.mirror", Invalid, &grey2),
-        (r#"{"table": {"mirror": -0.1}}"#, "table.mirror", Invalid, &grey2),
-        (r#"{"table": {"mirrror": 0.5}}"#, "table.mirrror", Unknown, &grey2),
+        (
+            r#"{"table": {"extent": 0}}"#,
+            "table.extent",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"table": {"albedo": [0.8, 1.2, 0.8]}}"#,
+            "table.albedo",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"table": {"albedo": 2}}"#,
+            "table.albedo",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"table": {"mirror": 1.5}}"#,
+            "table.mirror",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"table": {"mirror": -0.1}}"#,
+            "table.mirror",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"table": {"mirrror": 0.5}}"#,
+            "table.mirrror",
+            Unknown,
+            &grey2,
+        ),
         (r#"{"table": true}"#, "table", Invalid, &grey2),
-        (r#"{"probe": {"radius": 0}}"#, "probe.radius", Invalid, &grey2),
+        (
+            r#"{"probe": {"radius": 0}}"#,
+            "probe.radius",
+            Invalid,
+            &grey2,
+        ),
         (r#"{"probe": {"a": [1, 2]}}"#, "probe.a", Invalid, &grey2),
         (r#"{"probe": {"b": "end"}}"#, "probe.b", Invalid, &grey2),
-        (r#"{"probe": {"color": [2, 2, 2]}}"#, "probe.color", Invalid, &grey2),
-        (r#"{"probe": {"scatter": -1}}"#, "probe.scatter", Invalid, &grey2),
-        (r#"{"probe": {"absorb_ex": -1}}"#, "probe.absorb_ex", Invalid, &grey2),
-        (r#"{"probe": {"length": 3}}"#, "probe.length", Unknown, &grey2),
-        (r#"{"labels": {"channel": 5}}"#, "labels.channel", Invalid, &grey2),
-        (r#"{"labels": {"channel": -1}}"#, "labels.channel", Invalid, &grey2),
-        (r#"{"labels": {"channel": 0.5}}"#, "labels.channel", Invalid, &grey2),
-        (r#"{"labels": {"channel": 0}}"#, "labels.channel", Invalid, &float1),
-        (r#"{"labels": {"materials": {}}}"#, "labels.channel", Invalid, &grey2),
-        (r#"{"labels": {"chanel": 0}}"#, "labels.chanel", Unknown, &grey2),
-        (r#"{"labels": {"channel": 1, "materials": []}}"#, "labels.materials", Invalid, &grey2),
+        (
+            r#"{"probe": {"color": [2, 2, 2]}}"#,
+            "probe.color",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"probe": {"scatter": -1}}"#,
+            "probe.scatter",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"probe": {"absorb_ex": -1}}"#,
+            "probe.absorb_ex",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"probe": {"length": 3}}"#,
+            "probe.length",
+            Unknown,
+            &grey2,
+        ),
+        (
+            r#"{"labels": {"channel": 5}}"#,
+            "labels.channel",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"labels": {"channel": -1}}"#,
+            "labels.channel",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"labels": {"channel": 0.5}}"#,
+            "labels.channel",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"labels": {"channel": 0}}"#,
+            "labels.channel",
+            Invalid,
+            &float1,
+        ),
+        (
+            r#"{"labels": {"materials": {}}}"#,
+            "labels.channel",
+            Invalid,
+            &grey2,
+        ),
+        (
+            r#"{"labels": {"chanel": 0}}"#,
+            "labels.chanel",
+            Unknown,
+            &grey2,
+        ),
+        (
+            r#"{"labels": {"channel": 1, "materials": []}}"#,
+            "labels.materials",
+            Invalid,
+            &grey2,
+        ),
         (
             r#"{"labels": {"channel": 1, "materials": {"x": {}}}}"#,
             r#"labels.materials."x""#,
@@ -154,7 +378,12 @@ fn every_error_names_its_key() {
             &grey2,
         ),
         // With channel 1 the labels, only one grey channel remains.
-        (r#"{"labels": {"channel": 1}, "channels": [{}, {}]}"#, "channels", Invalid, &grey2),
+        (
+            r#"{"labels": {"channel": 1}, "channels": [{}, {}]}"#,
+            "channels",
+            Invalid,
+            &grey2,
+        ),
         ("[1, 2]", "(scene)", Invalid, &grey2),
     ];
     for (text, key, expect, vol) in cases {
@@ -170,22 +399,28 @@ fn every_error_names_its_key() {
             }
             _ => panic!("{text}: expected {expect:?} naming `{key}`, got {err:?}"),
         }
-        assert!(message.contains(key), "{text}: message `{message}` misses `{key}`");
+        assert!(
+            message.contains(key),
+            "{text}: message `{message}` misses `{key}`"
+        );
     }
 }
 
 #[test]
 fn malformed_json_and_duplicate_keys_are_json_errors() {
     let v = grey2();
-    for text in ["", "{", r#"{"exposure": 1,}"#, r#"{"exposure": 1, "exposure": 2}"#] {
+    for text in [
+        "",
+        "{",
+        r#"{"exposure": 1,}"#,
+        r#"{"exposure": 1, "exposure": 2}"#,
+    ] {
         match json::parse(text, &v) {
             Err(SceneError::Json(msg)) => assert!(!msg.is_empty()),
             other => panic!("{text:?}: expected a JSON error, got {other:?}"),
         }
     }
-    let Err(SceneError::Json(msg)) =
-        json::parse(r#"{"table": {"gap": 1, "gap": 2}}"#, &v)
-    else {
+    let Err(SceneError::Json(msg)) = json::parse(r#"{"table": {"gap": 1, "gap": 2}}"#, &v) else {
         panic!("duplicate key accepted");
     };
     assert!(msg.contains("duplicate key `gap`"), "{msg}");
@@ -219,18 +454,18 @@ fn defaults_on_the_sample() {
         assert!(hi > 600.0 && hi < 2500.0, "channel {c}: hi {hi}");
         assert!(ch.material.visible);
     }
-    // Absorption α = 2 / (0.25 · L_c), L_c the geometric mean of the extents; η = 1.5 α.
+    // Absorption α = 2 / (0.25 · L_c), L_c the geometric mean of the extents; η = 2 α.
     let [x, y, z] = volume.extent_um();
     let alpha = 2.0 / (0.25 * (x * y * z).cbrt());
     for ch in &scene.channels {
         assert_eq!(ch.material.absorb_ex, Absorb::Scalar(alpha));
         assert_eq!(ch.material.absorb_em, Absorb::Scalar(alpha));
-        assert!((ch.material.scatter - 1.5 * alpha).abs() < 1e-12);
+        assert!((ch.material.scatter - 2.0 * alpha).abs() < 1e-12);
     }
     // A dense region a quarter of the box across has optical depth 2.
     assert!((alpha * 0.25 * (x * y * z).cbrt() - 2.0).abs() < 1e-12);
 
-    let l = DVec3::new(0.3, 0.5, 1.0).normalize();
+    let l = DVec3::new(0.3, 0.5, 1.0) / DVec3::new(0.3, 0.5, 1.0).length();
     assert!((scene.light.direction - l).length() < 1e-12);
     assert_eq!(scene.light.intensity, 1.0);
     let cam = scene.camera;
@@ -250,7 +485,10 @@ fn channel_entries_may_be_partial() {
     assert_eq!(scene.channels.len(), 2);
     assert_eq!(scene.channels[0].material.color, [1.0, 0.5, 0.0]);
     assert_eq!(scene.channels[0].window, defaults.channels[0].window);
-    assert_eq!(scene.channels[0].material.scatter, defaults.channels[0].material.scatter);
+    assert_eq!(
+        scene.channels[0].material.scatter,
+        defaults.channels[0].material.scatter
+    );
     assert_eq!(scene.channels[1], defaults.channels[1]);
 
     let scene = json::parse(
@@ -265,8 +503,14 @@ fn channel_entries_may_be_partial() {
         scene.channels[1].material.absorb_ex,
         Absorb::PerMaterial(vec![0.1, 0.2])
     );
-    assert_eq!(scene.channels[1].material.color, defaults.channels[1].material.color);
-    assert_eq!(scene.channels[1].material.absorb_em, defaults.channels[1].material.absorb_em);
+    assert_eq!(
+        scene.channels[1].material.color,
+        defaults.channels[1].material.color
+    );
+    assert_eq!(
+        scene.channels[1].material.absorb_em,
+        defaults.channels[1].material.absorb_em
+    );
 }
 
 #[test]
@@ -339,9 +583,15 @@ fn labels_follow_the_volume_and_the_scene() {
     assert_eq!(labels.materials[&7].scatter, default7.scatter);
     assert_eq!(labels.materials[&7].absorb_ex, default7.absorb_ex);
     assert!(!labels.materials[&-2].visible);
-    assert_eq!(labels.materials[&-2].color, json::default_label_material(-2, extent).color);
+    assert_eq!(
+        labels.materials[&-2].color,
+        json::default_label_material(-2, extent).color
+    );
     // Channel 1 is now the only grey channel and keeps its own histogram window.
-    assert_eq!(scene.channels[0].window, json::default_scene(&g).channels[1].window);
+    assert_eq!(
+        scene.channels[0].window,
+        json::default_scene(&g).channels[1].window
+    );
 }
 
 #[test]
@@ -349,14 +599,21 @@ fn default_label_materials_are_distinct_and_like_grey_channels() {
     let v = grey2();
     let grey = json::default_scene(&v).channels[0].material.clone();
     let extent = v.extent_um();
-    let mats: Vec<_> = (1..=37).map(|l| json::default_label_material(l, extent)).collect();
+    let mats: Vec<_> = (1..=37)
+        .map(|l| json::default_label_material(l, extent))
+        .collect();
     for (i, m) in mats.iter().enumerate() {
         assert_eq!(m.scatter, grey.scatter);
         assert_eq!(m.absorb_ex, grey.absorb_ex);
         assert_eq!(m.absorb_em, grey.absorb_em);
         assert!(m.visible);
         for n in &mats[i + 1..] {
-            assert_ne!(m.color, n.color, "labels {} and another share a colour", i + 1);
+            assert_ne!(
+                m.color,
+                n.color,
+                "labels {} and another share a colour",
+                i + 1
+            );
         }
     }
 }
@@ -364,11 +621,17 @@ fn default_label_materials_are_distinct_and_like_grey_channels() {
 #[test]
 fn optional_sections_take_documented_defaults() {
     let v = grey2();
-    let scene = json::parse(r#"{"table": {}, "probe": {}, "light": {"direction": [0, 0, 5]}}"#, &v)
-        .unwrap();
+    let scene = json::parse(
+        r#"{"table": {}, "probe": {}, "light": {"direction": [0, 0, 5]}}"#,
+        &v,
+    )
+    .unwrap();
     let table = scene.table.unwrap();
     assert_eq!(table.gap_um, 0.25 * 4.0);
-    assert_eq!((table.extent, table.albedo, table.mirror), (1.5, [0.8; 3], 0.0));
+    assert_eq!(
+        (table.extent, table.albedo, table.mirror),
+        (1.5, [0.8; 3], 0.0)
+    );
     let probe = scene.probe.unwrap();
     assert_eq!(probe.a_um, DVec3::new(2.0, 1.5, 2.0));
     assert_eq!(probe.b_um, None);
@@ -395,11 +658,54 @@ fn optional_sections_take_documented_defaults() {
 #[test]
 fn help_text_documents_every_key_and_default() {
     for word in [
-        "channels", "window", "color", "scatter", "absorb_ex", "visible", "labels", "materials",
-        "light", "direction", "intensity", "camera", "yaw", "pitch", "zoom", "pan_x", "width",
-        "exposure", "background", "table", "gap", "extent", "albedo", "mirror", "probe",
-        "radius", "99.9", "[0.3, 0.5, 1.0]", "512", "magenta",
+        "channels",
+        "window",
+        "color",
+        "scatter",
+        "absorb_ex",
+        "visible",
+        "labels",
+        "materials",
+        "light",
+        "direction",
+        "intensity",
+        "camera",
+        "yaw",
+        "pitch",
+        "zoom",
+        "pan_x",
+        "width",
+        "exposure",
+        "background",
+        "table",
+        "gap",
+        "extent",
+        "albedo",
+        "mirror",
+        "probe",
+        "radius",
+        "99.9",
+        "[0.3, 0.5, 1.0]",
+        "512",
+        "magenta",
     ] {
         assert!(SCENE_DEFAULTS_HELP.contains(word), "help misses `{word}`");
     }
+}
+
+#[test]
+fn decimal_numbers_parse_to_the_nearest_double() {
+    // serde_json's `float_roundtrip`: "3.28" is exactly the literal 3.28, so index
+    // coordinates and profile positions computed from scene positions are exact.
+    let v = grey2();
+    let scene = json::parse(
+        r#"{"channels": [{"window": [0.1, 3.28]}], "probe": {"a": [0.3, 2.8000000000000003, 7.52]}}"#,
+        &v,
+    )
+    .unwrap();
+    assert_eq!(scene.channels[0].window, [0.1, 3.28]);
+    assert_eq!(
+        scene.probe.unwrap().a_um,
+        DVec3::new(0.3, 2.800_000_000_000_000_3, 7.52)
+    );
 }

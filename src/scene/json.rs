@@ -31,10 +31,12 @@ pub const DENSE_OPTICAL_DEPTH: f64 = 2.0;
 /// characteristic length (the geometric mean of its extents).
 pub const DENSE_FRACTION: f64 = 0.25;
 
-/// Default scatter efficiency η as a multiple of the default absorption α. An optically thick
-/// uniform region seen in full light has radiance `η/α · (1 − e^{−τ})`; 1.5 lets thin
-/// structures (fibres) show clearly while thick dense ones just saturate.
-pub const SCATTER_PER_ABSORB: f64 = 1.5;
+/// Default scatter efficiency η as a multiple of the default absorption α. A uniform region of
+/// optical depth τ seen in full light has radiance `η/α · (1 − e^{−τ})`, so with η = 2α a
+/// region of τ ≈ 0.7 reaches 1 and only thicker, denser ones saturate; on the bundled sample
+/// the brightest 1 % of pixels come to about 0.9 (the vessel wall seen through both of its
+/// sides, τ ≈ 0.6), and thin fibres still show clearly.
+pub const SCATTER_PER_ABSORB: f64 = 2.0;
 
 /// Largest accepted image side, pixels (`camera.width`, `camera.height`).
 pub const MAX_IMAGE_SIDE_PX: u32 = 16_384;
@@ -62,7 +64,7 @@ these defaults:
     absorb_ex/em   alpha = 2 / (0.25 * Lc) 1/um per unit density, Lc = the geometric mean of
                    the box's extents (um), so a dense region a quarter of the box across has
                    optical depth 2. A number, or a list with one entry per material.
-    scatter        1.5 * alpha (1/um).
+    scatter        2 * alpha (1/um): well exposed at exposure 1.
     visible        true.
   labels           the volume's label channel, if it has one (\"labels\": null treats every
                    channel as grey). labels.channel: a 0-based channel index of integer data.
