@@ -15,6 +15,7 @@ const LOAD_BUDGET_BYTES: u64 = 8 << 30;
 /// Arguments of `sfpview probe`.
 #[derive(Debug, Args)]
 pub struct ProbeArgs {
+    /// The stack (a path) or `--sample`.
     #[command(flatten)]
     pub source: VolumeSource,
     /// Scene file (SPEC §7) with a `probe` key: `{"probe": {"a": [x, y, z], "b": [x, y, z],

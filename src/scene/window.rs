@@ -2,9 +2,11 @@
 //! histogram (issue 3 item 1: "each channel's window from robust percentiles of its
 //! histogram").
 //!
-//! One pass finds the finite range, a second fills a histogram of at most [`MAX_BINS`] bins
-//! (exact one-value bins for integer data whose range fits), both in parallel over chunks: no
-//! sort, so 100 M voxels take a fraction of a second. NaN and infinite values are skipped.
+//! 8- and 16-bit integers take one pass into one bin per possible value. Other types take
+//! two: one finds the finite range, a second fills a histogram of at most [`MAX_BINS`] bins
+//! (exact one-value bins for integer data whose range fits). Both run in parallel over
+//! chunks, with no sort, so 100 M voxels take a fraction of a second. NaN and infinite
+//! values are skipped.
 
 use crate::volume::ChannelData;
 use rayon::prelude::*;
@@ -201,14 +203,36 @@ fn histogram_of<T: Copy + Into<f64> + Send + Sync>(
     })
 }
 
+/// Histogram of 8- or 16-bit integers in one pass: one bin per possible value (`value −
+/// type_min`), then trimmed to the occupied range.
+fn histogram_small_int<T: Copy + Into<f64> + Send + Sync>(
+    values: &[T],
+    type_min: f64,
+    n_values: usize,
+) -> Option<Histogram> {
+    let full = fill(values, type_min, 1.0, n_values);
+    let first = full.iter().position(|&c| c > 0)?;
+    let last = full.iter().rposition(|&c| c > 0)?;
+    let counts = full[first..=last].to_vec();
+    let total = counts.iter().sum();
+    Some(Histogram {
+        counts,
+        min: type_min + first as f64,
+        max: type_min + last as f64,
+        bin_width: 1.0,
+        exact: true,
+        total,
+    })
+}
+
 /// The histogram of a channel's finite raw values, or `None` when it has none.
 pub fn histogram(data: &ChannelData) -> Option<Histogram> {
     match data {
-        ChannelData::U8(v) => histogram_of(v, true),
-        ChannelData::U16(v) => histogram_of(v, true),
+        ChannelData::U8(v) => histogram_small_int(v, 0.0, 1 << 8),
+        ChannelData::U16(v) => histogram_small_int(v, 0.0, 1 << 16),
+        ChannelData::I8(v) => histogram_small_int(v, -128.0, 1 << 8),
+        ChannelData::I16(v) => histogram_small_int(v, -32768.0, 1 << 16),
         ChannelData::U32(v) => histogram_of(v, true),
-        ChannelData::I8(v) => histogram_of(v, true),
-        ChannelData::I16(v) => histogram_of(v, true),
         ChannelData::I32(v) => histogram_of(v, true),
         ChannelData::F32(v) => histogram_of(v, false),
         ChannelData::F64(v) => histogram_of(v, false),
@@ -304,6 +328,18 @@ mod tests {
             .collect();
         let [lo, _] = default_window(&ChannelData::U16(data));
         assert!(lo > 120.0, "lo {lo}");
+    }
+
+    #[test]
+    fn signed_small_integers_keep_their_values() {
+        let h = histogram(&ChannelData::I16(vec![-5, -5, 3, 7])).unwrap();
+        assert_eq!((h.min, h.max, h.total), (-5.0, 7.0, 4));
+        assert_eq!(h.counts.len(), 13);
+        assert_eq!(h.quantile(0.5), -5.0);
+        assert_eq!(h.quantile(0.75), 3.0);
+        let h = histogram(&ChannelData::I8(vec![-128, 127])).unwrap();
+        assert_eq!((h.min, h.max), (-128.0, 127.0));
+        assert!(histogram(&ChannelData::U16(vec![])).is_none());
     }
 
     #[test]
