@@ -12,3 +12,11 @@ mod render;
 
 // Successive adaptive refinement with synthetic tracers (issue 4).
 mod progressive;
+// The scene file: strict parsing, errors naming their key, the documented defaults.
+mod scene;
+
+// The bundled sample: determinism and its known geometry.
+mod sample;
+
+// The probe: scan conversion, measurements against the sample's geometry, `sfpview probe`.
+mod probe;
