@@ -13,7 +13,6 @@
 use crate::scene::material::{MaterialList, MaterialSource, label_of};
 use crate::scene::{Probe, Scene};
 use crate::volume::{Volume, grid};
-use glam::DVec3;
 
 /// A box of voxel indices `lo ≤ (i, j, k) < hi`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -42,53 +41,17 @@ pub struct ProbeBlock {
 }
 
 impl ProbeBlock {
-    /// SPEC §3.6 scan conversion: at each voxel centre at distance `δ` from the segment
-    /// `a → b` (µm, volume frame), density `clamp((r + w − δ)/w, 0, 1)`, `w = min(s)`.
-    /// The block is the voxels whose centres lie within `r + w` of the segment.
+    /// SPEC §3.6 scan conversion (done by [`crate::probe::scan_convert`]), as the renderer's
+    /// sparse block.
     pub fn scan_convert(probe: &Probe, dims: [usize; 3], spacing_um: [f64; 3]) -> Self {
-        let a = probe.a_um;
-        let b = probe.b_um.unwrap_or(a);
-        let w = spacing_um[0].min(spacing_um[1]).min(spacing_um[2]);
-        let reach = probe.radius_um.max(0.0) + w;
-        // Voxel index range whose centres can be within `reach` of the segment.
-        let mut lo = [0usize; 3];
-        let mut hi = [0usize; 3];
-        for axis in 0..3 {
-            let min_um = a[axis].min(b[axis]) - reach;
-            let max_um = a[axis].max(b[axis]) + reach;
-            let first = (min_um / spacing_um[axis] - 0.5).ceil().max(0.0);
-            let last = (max_um / spacing_um[axis] - 0.5).floor();
-            lo[axis] = (first as usize).min(dims[axis]);
-            hi[axis] = if last < 0.0 {
-                0
-            } else {
-                ((last as usize) + 1).min(dims[axis])
-            }
-            .max(lo[axis]);
+        let block = crate::probe::scan_convert(probe, dims, spacing_um);
+        Self {
+            bounds: VoxelBox {
+                lo: block.lo,
+                hi: block.hi,
+            },
+            density: block.density,
         }
-        let bounds = VoxelBox { lo, hi };
-        let mut density = Vec::with_capacity((hi[0] - lo[0]) * (hi[1] - lo[1]) * (hi[2] - lo[2]));
-        let ab = b - a;
-        let len2 = ab.length_squared();
-        for k in lo[2]..hi[2] {
-            for j in lo[1]..hi[1] {
-                for i in lo[0]..hi[0] {
-                    let p = DVec3::from(grid::pos_from_index(
-                        [i as f64, j as f64, k as f64],
-                        spacing_um,
-                    ));
-                    // Distance δ from the centre to the segment.
-                    let t = if len2 > 0.0 {
-                        ((p - a).dot(ab) / len2).clamp(0.0, 1.0)
-                    } else {
-                        0.0
-                    };
-                    let delta = (p - (a + ab * t)).length();
-                    density.push(((probe.radius_um + w - delta) / w).clamp(0.0, 1.0) as f32);
-                }
-            }
-        }
-        Self { bounds, density }
     }
 
     /// The density of voxel `(i, j, k)`: the block's value, or 0 outside it.
@@ -368,7 +331,7 @@ mod tests {
             a_um: DVec3::new(2.5, 2.5, 2.5),
             b_um: None,
             radius_um: 1.0,
-            material: crate::scene::material::fallback_label_material(1),
+            material: crate::scene::json::default_probe_material(),
         };
         let block = ProbeBlock::scan_convert(&probe, [6, 6, 6], [1.0; 3]);
         assert_eq!(block.get(2, 2, 2), 1.0);

@@ -6,7 +6,7 @@
 //! Absorption scalars are expanded to `N`-vectors here, so the rest of the program only sees
 //! full matrices `α^ex[k][j]`, `α^em[k][j]`.
 
-use super::{Absorb, MaterialStyle, Scene};
+use super::{Absorb, MaterialStyle, Scene, json};
 use crate::error::SceneError;
 use crate::volume::{ChannelKind, Volume};
 use std::collections::{BTreeMap, BTreeSet};
@@ -99,52 +99,6 @@ pub struct MaterialList {
     pub visible_count: usize,
 }
 
-/// The program's default look of a label value that the scene does not list.
-///
-/// TODO(render): replace by `scene::json::default_label_material` once the scene module has
-/// it; until then a golden-angle hue per value, scatter 1, absorption 0.1.
-pub fn fallback_label_material(value: i64) -> MaterialStyle {
-    // Golden-angle hue walk: neighbouring labels get well-separated colours.
-    let hue = (value as f64 * 0.618_033_988_749_895).rem_euclid(1.0);
-    let h6 = hue * 6.0;
-    let x = 1.0 - ((h6 % 2.0) - 1.0).abs();
-    let color = match h6 as u32 {
-        0 => [1.0, x, 0.0],
-        1 => [x, 1.0, 0.0],
-        2 => [0.0, 1.0, x],
-        3 => [0.0, x, 1.0],
-        4 => [x, 0.0, 1.0],
-        _ => [1.0, 0.0, x],
-    };
-    MaterialStyle {
-        color,
-        scatter: 1.0,
-        absorb_ex: Absorb::Scalar(0.1),
-        absorb_em: Absorb::Scalar(0.1),
-        visible: true,
-    }
-}
-
-/// The program's look of a grey channel the scene gives no style for (channel `index` among
-/// the grey channels): Okabe–Ito colours, scatter 0.5, absorption 0.05. The scene module's
-/// defaults normally describe every channel; this only covers a scene that lists fewer.
-pub fn fallback_grey_material(index: usize) -> MaterialStyle {
-    // Okabe–Ito, colour-blind safe.
-    const COLORS: [[f64; 3]; 4] = [
-        [0.0, 0.620, 0.451],
-        [0.835, 0.369, 0.0],
-        [0.337, 0.706, 0.914],
-        [0.941, 0.894, 0.259],
-    ];
-    MaterialStyle {
-        color: COLORS[index % COLORS.len()],
-        scatter: 0.5,
-        absorb_ex: Absorb::Scalar(0.05),
-        absorb_em: Absorb::Scalar(0.05),
-        visible: true,
-    }
-}
-
 /// The file channel that carries labels: the scene's `labels.channel`, else the first channel
 /// the reader marked as a label channel.
 pub fn label_channel(scene: &Scene, volume: &Volume) -> Option<usize> {
@@ -222,13 +176,14 @@ pub fn build(
 
     // 1. Sources and styles in SPEC §3 order, with the key prefix for error messages.
     let mut entries: Vec<(MaterialSource, MaterialStyle, String)> = Vec::new();
+    let grey_count = volume.channels.len() - usize::from(label_ch.is_some());
     let mut grey_index = 0;
     for c in 0..volume.channels.len() {
         if Some(c) == label_ch {
             continue;
         }
         let style = scene.channels.get(grey_index).map_or_else(
-            || fallback_grey_material(grey_index),
+            || json::default_grey_material(grey_index, grey_count, volume.extent_um()),
             |s| s.material.clone(),
         );
         entries.push((
@@ -250,7 +205,7 @@ pub fn build(
             let style = listed
                 .get(&value)
                 .cloned()
-                .unwrap_or_else(|| fallback_label_material(value));
+                .unwrap_or_else(|| json::default_label_material(value, volume.extent_um()));
             entries.push((
                 MaterialSource::Label { value },
                 style,
