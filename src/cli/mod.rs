@@ -30,6 +30,7 @@ pub enum Command {
     /// Describe a file: dims, channels, sample type, voxel size, format, statistics.
     Info(info::InfoArgs),
     /// Render a view to PNG (8-bit display) or TIFF (32-bit float linear radiance).
+    #[command(after_help = crate::scene::json::SCENE_DEFAULTS_HELP)]
     Render(Box<render::RenderArgs>),
     /// Print the probe's measurements (SPEC §3.6) as JSON.
     Probe(probe::ProbeArgs),
