@@ -324,6 +324,7 @@ fn data_range(volume: &Volume, channel: usize) -> [f64; 2] {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use glam::DVec3;
 
     #[test]
     fn probe_point_block_peaks_at_its_centre() {
