@@ -2,3 +2,6 @@
 
 // Shared helpers: tiny volumes, temp dirs, the path to ../shared.
 mod util;
+
+// The TIFF reader and `sfpview info`: generated, hostile, corpus and real files; fuzzing.
+mod reader;

@@ -108,7 +108,12 @@ pub fn summary(path: &str, volume: &Volume, stats: &[ChannelStats]) -> String {
         container.push("BigTIFF");
     }
     let _ = writeln!(s, "file         {path}");
-    let _ = writeln!(s, "format       {} ({})", src.format.name(), container.join(", "));
+    let _ = writeln!(
+        s,
+        "format       {} ({})",
+        src.format.name(),
+        container.join(", ")
+    );
     let _ = writeln!(s, "dimensions   {nx} × {ny} × {nz} voxels (x × y × z)");
     let _ = writeln!(s, "sample type  {}", volume.sample_type().name());
     match volume.voxel_size_um {

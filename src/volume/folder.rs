@@ -29,7 +29,9 @@ pub fn list_tiffs(dir: &Path) -> Result<Vec<PathBuf>, LoadError> {
 pub fn load(dir: &Path, options: &LoadOptions<'_>) -> Result<Volume, LoadError> {
     let paths = list_tiffs(dir)?;
     let Some(first_path) = paths.first() else {
-        return Err(LoadError::Malformed("the folder holds no .tif or .tiff files".to_owned()));
+        return Err(LoadError::Malformed(
+            "the folder holds no .tif or .tiff files".to_owned(),
+        ));
     };
     let budget = options.memory_budget_bytes;
     let (first_file, first_plan) = tiff_io::plan_file(first_path, budget)?;
@@ -108,6 +110,8 @@ fn at_slice(page: PlannedPage, z: usize) -> PlannedPage {
 }
 
 fn file_name(path: &Path) -> String {
-    path.file_name()
-        .map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned())
+    path.file_name().map_or_else(
+        || path.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    )
 }

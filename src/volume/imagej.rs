@@ -115,7 +115,10 @@ mod tests {
         let d = "ImageJ=1.54f\nimages=48\nchannels=2\nslices=24\nhyperstack=true\nmode=composite\nunit=micron\nspacing=0.5\nloop=false\n";
         assert!(is_imagej(d));
         let m = parse(d);
-        assert_eq!((m.images, m.channels, m.slices, m.frames), (Some(48), 2, 24, 1));
+        assert_eq!(
+            (m.images, m.channels, m.slices, m.frames),
+            (Some(48), 2, 24, 1)
+        );
         let v = m.voxel_size_um(Some(10.0), Some(10.0)).unwrap();
         assert!((v[0] - 0.1).abs() < 1e-12 && (v[1] - 0.1).abs() < 1e-12);
         assert_eq!(v[2], 0.5);
@@ -135,7 +138,13 @@ mod tests {
         let m = parse("ImageJ=1.53t\nimages=17\nslices=17\nunit=\\u00B5m\nspacing=0.4\n");
         let v = m.voxel_size_um(Some(2.0), Some(2.0)).unwrap();
         assert_eq!(v, [0.5, 0.5, 0.4]);
-        assert_eq!(parse("ImageJ=1.53t\nimages=3\n").voxel_size_um(Some(2.0), None), None);
-        assert_eq!(parse("ImageJ=1\nunit=pixel\n").voxel_size_um(Some(2.0), None), None);
+        assert_eq!(
+            parse("ImageJ=1.53t\nimages=3\n").voxel_size_um(Some(2.0), None),
+            None
+        );
+        assert_eq!(
+            parse("ImageJ=1\nunit=pixel\n").voxel_size_um(Some(2.0), None),
+            None
+        );
     }
 }

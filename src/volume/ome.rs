@@ -74,7 +74,9 @@ pub fn parse(xml: &str, file_name: Option<&str>) -> Result<OmeMeta, LoadError> {
                 .ok()
                 .filter(|&n| (1..=MAX_SIZE).contains(&n))
                 .ok_or_else(|| LoadError::Malformed(format!("OME-XML {name}=\"{v}\""))),
-            None if required => Err(LoadError::Malformed(format!("OME-XML Pixels has no {name}"))),
+            None if required => Err(LoadError::Malformed(format!(
+                "OME-XML Pixels has no {name}"
+            ))),
             None => Ok(1),
         }
     };
@@ -118,7 +120,10 @@ pub fn parse(xml: &str, file_name: Option<&str>) -> Result<OmeMeta, LoadError> {
 
     let mut channel_names = Vec::new();
     let mut channel_samples = Vec::new();
-    for ch in pixels.children().filter(|n| n.has_tag_name_local("Channel")) {
+    for ch in pixels
+        .children()
+        .filter(|n| n.has_tag_name_local("Channel"))
+    {
         channel_names.push(
             ch.attribute("Name")
                 .map(str::trim)
@@ -134,7 +139,10 @@ pub fn parse(xml: &str, file_name: Option<&str>) -> Result<OmeMeta, LoadError> {
     }
 
     let mut tiff_data = Vec::new();
-    for td in pixels.children().filter(|n| n.has_tag_name_local("TiffData")) {
+    for td in pixels
+        .children()
+        .filter(|n| n.has_tag_name_local("TiffData"))
+    {
         if let Some(uuid) = td.children().find(|n| n.has_tag_name_local("UUID")) {
             let other = uuid.attribute("FileName").map(str::trim);
             if let (Some(other), Some(own)) = (other, file_name)
@@ -287,12 +295,18 @@ mod tests {
     fn sizes_units_names_and_order() {
         assert!(is_ome(XML));
         let m = parse(XML, Some("x.ome.tif")).unwrap();
-        assert_eq!((m.size_x, m.size_y, m.size_z, m.size_c, m.size_t), (10, 8, 3, 2, 4));
+        assert_eq!(
+            (m.size_x, m.size_y, m.size_z, m.size_c, m.size_t),
+            (10, 8, 3, 2, 4)
+        );
         assert_eq!(&m.order, b"CZT");
         let v = m.voxel_size_um.unwrap();
         assert!((v[0] - 0.2).abs() < 1e-12);
         assert_eq!(v[1..], [0.2, 1.5]);
-        assert_eq!(m.channel_names, vec![Some("DAPI".into()), Some("GFP".into())]);
+        assert_eq!(
+            m.channel_names,
+            vec![Some("DAPI".into()), Some("GFP".into())]
+        );
         // C fastest: plane (z=1, c=1, t=0) is 1 + 2·1 = 3.
         assert_eq!(m.plane_index(1, 1, 0), 3);
         let map = m.plane_ifds(24);
@@ -312,7 +326,8 @@ mod tests {
 
     #[test]
     fn bad_order_is_an_error() {
-        let xml = r#"<OME><Image><Pixels DimensionOrder="XYZZT" SizeX="4" SizeY="4"/></Image></OME>"#;
+        let xml =
+            r#"<OME><Image><Pixels DimensionOrder="XYZZT" SizeX="4" SizeY="4"/></Image></OME>"#;
         assert!(parse(xml, None).is_err());
         assert!(parse("<OME><broken", None).is_err());
     }

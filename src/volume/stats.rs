@@ -211,7 +211,10 @@ mod tests {
     #[test]
     fn integer_stats_are_exact() {
         let s = channel_stats(&ChannelData::I16(vec![-3, 5, 7, 1]));
-        assert_eq!((s.min, s.max, s.mean, s.count), (Some(-3.0), Some(7.0), Some(2.5), 4));
+        assert_eq!(
+            (s.min, s.max, s.mean, s.count),
+            (Some(-3.0), Some(7.0), Some(2.5), 4)
+        );
         let big = ChannelData::U32(vec![u32::MAX; 300_000]);
         assert_eq!(channel_stats(&big).mean, Some(f64::from(u32::MAX)));
     }
@@ -219,7 +222,10 @@ mod tests {
     #[test]
     fn nan_is_skipped_and_all_nan_gives_none() {
         let s = channel_stats(&ChannelData::F32(vec![f32::NAN, 1.0, 3.0, f32::NAN]));
-        assert_eq!((s.min, s.max, s.mean, s.count), (Some(1.0), Some(3.0), Some(2.0), 2));
+        assert_eq!(
+            (s.min, s.max, s.mean, s.count),
+            (Some(1.0), Some(3.0), Some(2.0), 2)
+        );
         let s = channel_stats(&ChannelData::F64(vec![f64::NAN; 3]));
         assert_eq!((s.min, s.max, s.mean), (None, None, None));
     }
@@ -247,7 +253,13 @@ mod tests {
         assert!(looks_like_labels(&ChannelData::I32(labels), 64));
         // Noisy grey values (a deterministic hash) with a dark background.
         let grey: Vec<u8> = (0..64 * 64u32)
-            .map(|i| if i % 3 == 0 { 0 } else { (i.wrapping_mul(2_654_435_761) >> 25) as u8 })
+            .map(|i| {
+                if i % 3 == 0 {
+                    0
+                } else {
+                    (i.wrapping_mul(2_654_435_761) >> 25) as u8
+                }
+            })
             .collect();
         assert!(!looks_like_labels(&ChannelData::U8(grey), 64));
         assert!(!looks_like_labels(&ChannelData::U8(vec![0; 100]), 10));

@@ -262,7 +262,9 @@ fn plan_imagej<R: std::io::Read + std::io::Seek>(
             ))
         })?;
     let voxel_size_um = meta.voxel_size_um(first.x_resolution, first.y_resolution);
-    let unit = voxel_size_um.and(meta.unit.as_deref()).map(units::display_unit);
+    let unit = voxel_size_um
+        .and(meta.unit.as_deref())
+        .map(units::display_unit);
     let mut pages = vec![first];
     walk_to(walker, &mut pages, needed)?;
     if pages.len() < needed {
@@ -304,7 +306,11 @@ fn plan_imagej<R: std::io::Read + std::io::Seek>(
 
 /// ImageJ writes files over 4 GiB with one IFD and all planes back to back after the first
 /// plane's data. Rebuild the page list when the file is laid out like that.
-fn contiguous_imagej_pages(pages: &[PageInfo], needed: usize, file_len: u64) -> Option<Vec<PageInfo>> {
+fn contiguous_imagej_pages(
+    pages: &[PageInfo],
+    needed: usize,
+    file_len: u64,
+) -> Option<Vec<PageInfo>> {
     let [first] = pages else {
         return None;
     };
@@ -347,7 +353,7 @@ fn plan_ome<R: std::io::Read + std::io::Seek>(
 ) -> Result<Plan, LoadError> {
     // The pages' own samples decide how many OME channels one plane holds.
     let spp = first.samples;
-    if meta.size_c % usize::from(spp) != 0 {
+    if !meta.size_c.is_multiple_of(usize::from(spp)) {
         return Err(LoadError::Inconsistent(format!(
             "OME-XML SizeC={} but the pages hold {spp} samples per pixel",
             meta.size_c
@@ -405,7 +411,11 @@ fn plan_ome<R: std::io::Read + std::io::Seek>(
     let channels = c_planes * usize::from(spp);
     let names = (0..channels)
         .map(|ch| {
-            let name = meta.channel_names.get(ch / usize::from(spp)).cloned().flatten()?;
+            let name = meta
+                .channel_names
+                .get(ch / usize::from(spp))
+                .cloned()
+                .flatten()?;
             Some(if spp == 1 {
                 name
             } else {
@@ -541,7 +551,10 @@ pub(crate) fn execute(
     drop(slots);
 
     // Decode in parallel; progress is reported in order under a lock.
-    let planes_total: usize = tasks.iter().map(|t| t.outputs.iter().flatten().count()).sum();
+    let planes_total: usize = tasks
+        .iter()
+        .map(|t| t.outputs.iter().flatten().count())
+        .sum();
     let done = Mutex::new(0usize);
     tasks.into_par_iter().try_for_each_init(
         || (Vec::<Option<BufReader<File>>>::new(), Vec::<u8>::new()),
@@ -549,9 +562,9 @@ pub(crate) fn execute(
             if options.cancel.is_some_and(|c| c.is_cancelled()) {
                 return Err(LoadError::Cancelled);
             }
-            let file = files.get(task.file).ok_or_else(|| {
-                LoadError::Malformed("page of an unknown file".to_owned())
-            })?;
+            let file = files
+                .get(task.file)
+                .ok_or_else(|| LoadError::Malformed("page of an unknown file".to_owned()))?;
             if readers.len() <= task.file {
                 readers.resize_with(task.file + 1, || None);
             }
@@ -565,7 +578,9 @@ pub(crate) fn execute(
             decode_task(reader, file, &mut task, scratch, plane_bytes)?;
             let planes = task.outputs.iter().flatten().count();
             if let Some(progress) = options.progress {
-                let mut done = done.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+                let mut done = done
+                    .lock()
+                    .unwrap_or_else(std::sync::PoisonError::into_inner);
                 *done += planes;
                 progress(Progress {
                     planes_done: *done,

@@ -13,11 +13,14 @@ use crate::error::LoadError;
 use crate::volume::SampleType;
 use std::io::{self, Read, Seek, SeekFrom};
 
-/// A reader presenting `header` at byte 0, the real file after it, and `extra` at `extra_at`.
+/// A reader presenting `header` at byte 0 until the header has been read once (the decoder
+/// reads it first, in order), the real file everywhere else (bytes 8..16 of a classic TIFF
+/// are pixel data, so the header must not hide them afterwards), and `extra` at `extra_at`.
 struct VirtualTiff<'a, R> {
     file: &'a mut R,
     file_len: u64,
     header: [u8; 16],
+    header_done: bool,
     extra_at: u64,
     extra: Vec<u8>,
     pos: u64,
@@ -28,9 +31,10 @@ struct VirtualTiff<'a, R> {
 impl<R: Read + Seek> Read for VirtualTiff<'_, R> {
     fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
         let pos = self.pos;
-        let n = if pos < 16 {
+        let n = if !self.header_done && pos < 16 {
             let n = buf.len().min(16 - pos as usize);
             buf[..n].copy_from_slice(&self.header[pos as usize..pos as usize + n]);
+            self.header_done = pos as usize + n == 16;
             n
         } else if pos >= self.extra_at {
             let from = usize::try_from(pos - self.extra_at).unwrap_or(usize::MAX);
@@ -162,9 +166,7 @@ pub fn tiff_error(page: usize, e: tiff::TiffError) -> LoadError {
             LoadError::Truncated(format!("page {page}: pixel data ends early"))
         }
         tiff::TiffError::IoError(io) => LoadError::Malformed(format!("page {page}: {io}")),
-        tiff::TiffError::UnsupportedError(u) => {
-            LoadError::Unsupported(format!("page {page}: {u}"))
-        }
+        tiff::TiffError::UnsupportedError(u) => LoadError::Unsupported(format!("page {page}: {u}")),
         other => LoadError::Malformed(format!("page {page}: {other}")),
     }
 }
@@ -232,6 +234,7 @@ pub fn decode_page<R: Read + Seek>(
         file,
         file_len,
         header: hdr,
+        header_done: false,
         extra_at,
         extra,
         pos: 0,
@@ -247,5 +250,76 @@ pub fn decode_page<R: Read + Seek>(
     let mut decoder = tiff::decoder::Decoder::new(reader)
         .map_err(|e| tiff_error(p, e))?
         .with_limits(limits);
-    decoder.read_image_bytes(out).map_err(|e| tiff_error(p, e))
+
+    // Chunk by chunk into place: strips straight into their rows, tiles through `scratch`
+    // (edge tiles are cropped here, not by the crate).
+    let (w, h) = (page.width as usize, page.height as usize);
+    let pixel_bytes = page.sample_type.bytes()
+        * if page.planar_separate {
+            1
+        } else {
+            usize::from(page.samples)
+        };
+    let row_bytes = w * pixel_bytes;
+    let plane_bytes = row_bytes * h;
+    let planes = if page.planar_separate {
+        usize::from(page.samples)
+    } else {
+        1
+    };
+    let per_plane = page.chunk_offsets.len() / planes;
+    let mut scratch = Vec::new();
+    for i in 0..page.chunk_offsets.len() {
+        let (plane, k) = (i / per_plane, i % per_plane);
+        let index = u32::try_from(i).map_err(|_| tiff_error(p, tiff::TiffError::IntSizeError))?;
+        let len = decoder
+            .image_chunk_buffer_layout(index)
+            .map_err(|e| tiff_error(p, e))?
+            .len;
+        let base = plane * plane_bytes;
+        match page.chunks {
+            ChunkLayout::Strips { rows_per_strip } => {
+                let y0 = k * rows_per_strip as usize;
+                let rows = (rows_per_strip as usize).min(h.saturating_sub(y0));
+                let start = base + y0 * row_bytes;
+                let dst = out
+                    .get_mut(start..start + rows * row_bytes)
+                    .filter(|d| d.len() == len);
+                let Some(dst) = dst else {
+                    return Err(LoadError::Malformed(format!(
+                        "page {p}: strip {i} does not fit the page"
+                    )));
+                };
+                decoder
+                    .read_chunk_bytes(index, dst)
+                    .map_err(|e| tiff_error(p, e))?;
+            }
+            ChunkLayout::Tiles { width, height } => {
+                let across = w.div_ceil(width as usize);
+                let (x0, y0) = (
+                    (k % across) * width as usize,
+                    (k / across) * height as usize,
+                );
+                let (cw, ch) = decoder.chunk_data_dimensions(index);
+                let (cw, ch) = (cw as usize, ch as usize);
+                let stride = cw * pixel_bytes;
+                let (cols, rows) = (cw.min(w.saturating_sub(x0)), ch.min(h.saturating_sub(y0)));
+                if len < stride * ch || cols == 0 || rows == 0 {
+                    return Err(LoadError::Malformed(format!(
+                        "page {p}: tile {i} does not fit the page"
+                    )));
+                }
+                scratch.resize(len, 0);
+                decoder
+                    .read_chunk_bytes(index, &mut scratch)
+                    .map_err(|e| tiff_error(p, e))?;
+                for r in 0..rows {
+                    let src = &scratch[r * stride..r * stride + cols * pixel_bytes];
+                    let at = base + (y0 + r) * row_bytes + x0 * pixel_bytes;
+                    out[at..at + src.len()].copy_from_slice(src);
+                }
+            }
+        }
+    }
+    Ok(())
 }

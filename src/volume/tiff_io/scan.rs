@@ -245,8 +245,6 @@ impl Compression {
 pub struct PageInfo {
     /// Index of the IFD in the chain (0-based).
     pub index: usize,
-    /// Offset of the IFD in the file.
-    pub ifd_offset: u64,
     pub width: u32,
     pub height: u32,
     /// Samples per pixel (3 for RGB).
@@ -376,16 +374,6 @@ impl<'a, R: Read + Seek> Walker<'a, R> {
         }
     }
 
-    /// Pages read so far.
-    pub fn pages_read(&self) -> usize {
-        self.pages
-    }
-
-    /// Is there another IFD in the chain?
-    pub fn has_next(&self) -> bool {
-        self.next != 0
-    }
-
     /// Read the next page, or `None` at the end of the chain. `want_description` reads the
     /// ImageDescription too (only the first page's is needed).
     pub fn next_page(&mut self, want_description: bool) -> Result<Option<PageInfo>, LoadError> {
@@ -405,7 +393,7 @@ impl<'a, R: Read + Seek> Walker<'a, R> {
             });
         }
         let (entries, next) = self.read_ifd(offset, index)?;
-        let page = self.interpret(index, offset, &entries, want_description)?;
+        let page = self.interpret(index, &entries, want_description)?;
         self.next = next;
         self.pages += 1;
         Ok(Some(page))
@@ -462,7 +450,12 @@ impl<'a, R: Read + Seek> Walker<'a, R> {
     }
 
     /// The value bytes of `e`, when its type is known and its size at most `max_bytes`.
-    fn value_bytes(&mut self, e: &Entry, max_bytes: u64, page: usize) -> Result<Vec<u8>, LoadError> {
+    fn value_bytes(
+        &mut self,
+        e: &Entry,
+        max_bytes: u64,
+        page: usize,
+    ) -> Result<Vec<u8>, LoadError> {
         let size = type_size(e.field_type).ok_or_else(|| {
             LoadError::Malformed(format!(
                 "page {page}: tag {} has unknown field type {}",
@@ -481,7 +474,10 @@ impl<'a, R: Read + Seek> Walker<'a, R> {
             return Ok(e.field[..total as usize].to_vec());
         }
         let offset = self.header.offset(&e.field);
-        if offset.checked_add(total).is_none_or(|end| end > self.src.len()) {
+        if offset
+            .checked_add(total)
+            .is_none_or(|end| end > self.src.len())
+        {
             return Err(LoadError::Truncated(format!(
                 "page {page}: the value of tag {} (bytes {offset}..{}) lies past the end of the file ({} bytes)",
                 e.tag,
@@ -490,8 +486,11 @@ impl<'a, R: Read + Seek> Walker<'a, R> {
             )));
         }
         let mut buf = vec![0u8; total as usize];
-        self.src
-            .read_at(offset, &mut buf, &format!("page {page}: tag {} value", e.tag))?;
+        self.src.read_at(
+            offset,
+            &mut buf,
+            &format!("page {page}: tag {} value", e.tag),
+        )?;
         Ok(buf)
     }
 
@@ -539,9 +538,9 @@ impl<'a, R: Read + Seek> Walker<'a, R> {
     /// The single unsigned value of `e`.
     fn uint(&mut self, e: &Entry, page: usize) -> Result<u64, LoadError> {
         let v = self.uints(e, 1, page)?;
-        v.first().copied().ok_or_else(|| {
-            LoadError::Malformed(format!("page {page}: tag {} has no value", e.tag))
-        })
+        v.first()
+            .copied()
+            .ok_or_else(|| LoadError::Malformed(format!("page {page}: tag {} has no value", e.tag)))
     }
 
     /// A RATIONAL (or FLOAT/DOUBLE/integer) scalar; `None` when it is not a positive finite number.
@@ -579,7 +578,6 @@ impl<'a, R: Read + Seek> Walker<'a, R> {
     fn interpret(
         &mut self,
         index: usize,
-        ifd_offset: u64,
         entries: &[Entry],
         want_description: bool,
     ) -> Result<PageInfo, LoadError> {
@@ -717,9 +715,7 @@ impl<'a, R: Read + Seek> Walker<'a, R> {
         } else {
             let rps = opt_uint(self, tag::ROWS_PER_STRIP)?.unwrap_or(height);
             if rps == 0 {
-                return Err(LoadError::Malformed(format!(
-                    "page {p} has RowsPerStrip 0"
-                )));
+                return Err(LoadError::Malformed(format!("page {p} has RowsPerStrip 0")));
             }
             let rps = rps.min(height);
             let n = height.div_ceil(rps);
@@ -740,7 +736,7 @@ impl<'a, R: Read + Seek> Walker<'a, R> {
                 full_chunk
             }
         };
-        let n_chunks = per_plane * u64::from(planes);
+        let n_chunks = per_plane * planes;
         let (off_tag, cnt_tag, name) = if tiled {
             (tag::TILE_OFFSETS, tag::TILE_BYTE_COUNTS, "tile")
         } else {
@@ -786,7 +782,9 @@ impl<'a, R: Read + Seek> Walker<'a, R> {
                 expected
             } else {
                 if count == 0 {
-                    return Err(LoadError::Malformed(format!("page {p}: {name} {i} is empty")));
+                    return Err(LoadError::Malformed(format!(
+                        "page {p}: {name} {i} is empty"
+                    )));
                 }
                 count
             };
@@ -819,7 +817,6 @@ impl<'a, R: Read + Seek> Walker<'a, R> {
 
         Ok(PageInfo {
             index,
-            ifd_offset,
             width: width as u32,
             height: height as u32,
             samples: samples as u16,

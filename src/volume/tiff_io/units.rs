@@ -26,14 +26,19 @@ pub fn um_per_unit(unit: &str) -> Option<f64> {
 pub fn display_unit(unit: &str) -> String {
     let u = normalise(unit);
     match um_per_unit(&u) {
-        Some(f) if f == 1.0 => "µm".to_owned(),
+        Some(1.0) => "µm".to_owned(),
         _ => u,
     }
 }
 
 /// Lower case, trimmed, quotes removed, `\u00B5`/`\u03BC` escapes and the Greek mu turned into µ.
 fn normalise(unit: &str) -> String {
-    let mut u = unit.trim().trim_matches('"').trim_matches('\'').trim().to_lowercase();
+    let mut u = unit
+        .trim()
+        .trim_matches('"')
+        .trim_matches('\'')
+        .trim()
+        .to_lowercase();
     for esc in ["\\u00b5", "\\u03bc", "\\xb5"] {
         u = u.replace(esc, "µ");
     }
@@ -46,7 +51,9 @@ mod tests {
 
     #[test]
     fn every_micron_spelling_is_one_micrometre() {
-        for s in ["micron", "um", "µm", "μm", "\\u00B5m", "\\u00b5m", "Micron", " um ", "microns"] {
+        for s in [
+            "micron", "um", "µm", "μm", "\\u00B5m", "\\u00b5m", "Micron", " um ", "microns",
+        ] {
             assert_eq!(um_per_unit(s), Some(1.0), "unit {s:?}");
         }
     }
