@@ -1211,16 +1211,19 @@ fn inconsistent_pages_are_refused() {
 #[test]
 fn regression_files_all_give_errors() {
     let bad = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/bad");
-    let Ok(kinds) = std::fs::read_dir(&bad) else {
-        return;
-    };
-    for kind in kinds.flatten() {
+    let mut checked = 0;
+    for kind in std::fs::read_dir(&bad).unwrap().flatten() {
+        if !kind.path().is_dir() {
+            continue;
+        }
         for f in std::fs::read_dir(kind.path()).unwrap().flatten() {
             if f.path().extension().is_some_and(|e| e == "tif") {
                 assert!(load(&f.path()).is_err(), "{} loaded", f.path().display());
+                checked += 1;
             }
         }
     }
+    assert!(checked > 0, "no regression files under {}", bad.display());
 }
 
 // ---------------------------------------------------------------------------------------
