@@ -29,8 +29,10 @@ use std::io::BufReader;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
-/// Buffer size of the per-thread file readers.
-const READ_BUFFER_BYTES: usize = 256 << 10;
+/// Buffer size of the per-thread file readers. Small on purpose: reads at least this long
+/// (uncompressed strips, the decompressors' own buffers) bypass it and land straight in their
+/// destination, without a second copy.
+const READ_BUFFER_BYTES: usize = 8 << 10;
 
 /// Fallback memory budget when the machine's memory cannot be read: 4 GiB.
 const FALLBACK_BUDGET_BYTES: u64 = 4 << 30;
