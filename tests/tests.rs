@@ -20,3 +20,5 @@ mod sample;
 
 // The probe: scan conversion, measurements against the sample's geometry, `sfpview probe`.
 mod probe;
+// The TIFF reader and `sfpview info`: generated, hostile, corpus and real files; fuzzing.
+mod reader;
