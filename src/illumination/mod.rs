@@ -14,3 +14,7 @@ pub enum IllumMethod {
     /// `L ≡ L0`.
     None,
 }
+
+pub mod lattice;
+pub mod layer;
+pub mod template;

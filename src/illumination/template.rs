@@ -1,0 +1,719 @@
+//! Template-ray illumination (the paper's method, their Figs. 1, 5, 6) and selective
+//! re-illumination.
+//!
+//! Parallel light rays, one lattice spacing apart, start on a **base plane** parallel to the
+//! principal face and all follow the same **template** of lattice steps, one layer per step
+//! along the principal axis (see [`LightFrame`] and [`paths`]). Each lattice point is lit by
+//! exactly one ray per template. With hit density `ρ = N`, N templates start at distinct
+//! sub-voxel offsets ([`paths::hit_offsets`]) and a point's light is their mean. With
+//! light-buffer reduction `R` the lattice is R times coarser per axis and σ^ex is averaged
+//! over each lattice point's voxel block. Entry and exit layers of every ray are computed
+//! once, by strip filling ([`EntryExit::by_strips`]), and reused by every (re-)illumination.
+//!
+//! **σ sampling within a layer** ([`LayerSampling`]): by default σ is interpolated bilinearly
+//! at the ray's true sub-voxel position in each layer rather than read at the template's
+//! lattice point; on the strongly absorbing cube of the paper's Fig. 3 this lowers the
+//! ripples against exact back sampling (measured in `tests/illumination.rs`, see
+//! `ripples_fall_with_rho`) for four lookups per sample instead of one.
+//!
+//! **Spent light**: a ray stops once its optical depth passes [`TAU_SPENT`] = ln 10⁶
+//! (`L < L0·10⁻⁶`); the rest of its points get 0. Re-illumination retraces whole rays with
+//! the same code, so it stays bit-identical to a full illumination.
+
+pub mod paths;
+
+use crate::illumination::lattice::{IndexBox, LatticeSigma, LightFrame, LightLattice, SigmaGrid};
+use crate::render::Counters;
+use glam::DVec3;
+pub use paths::{EntryExit, TemplatePath, hit_offsets};
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicU32, Ordering};
+
+/// Optical depth after which a ray's light counts as spent: `ln 10⁶`, i.e. `L < L0·10⁻⁶`
+/// (far below 8-bit resolution). Points further along the ray get `L = 0`.
+pub const TAU_SPENT: f64 = 13.815_510_557_964_274;
+
+/// How a template ray reads σ^ex in each layer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum LayerSampling {
+    /// σ at the template's lattice point (the paper's plain template ray).
+    TemplatePoint,
+    /// σ bilinear in the layer at the ray's true sub-voxel position (clamped to the edge);
+    /// the default — fewer ripples at absorbing boundaries for little extra cost.
+    #[default]
+    Bilinear,
+}
+
+/// One template: its path over the base plane and the entry/exit layers of its rays.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Template {
+    /// The staircase and the base plane.
+    pub path: TemplatePath,
+    /// Entry and exit layers of every base-plane ray (strip-filled).
+    pub indices: EntryExit,
+}
+
+/// The geometry of template-ray illumination for one volume shape + light direction + options:
+/// principal axis/face, base plane, template(s), entry/exit indices of every ray. Built once; reused
+/// for every (re-)illumination while the light and the shape stay.
+#[derive(Clone, Debug)]
+pub struct TemplateIlluminator {
+    volume_dims: [usize; 3],
+    spacing_um: [f64; 3],
+    rho: u32,
+    reduce: u32,
+    sampling: LayerSampling,
+    frame: LightFrame,
+    templates: Vec<Template>,
+}
+
+/// The base-plane region one template retraced in a re-illumination: the rays that meet a
+/// changed block (the paper's refresh surface), in the light frame's canonical base-plane
+/// coordinates `(i, j)`.
+#[derive(Clone, Debug, PartialEq, Eq, Default)]
+pub struct RefreshRegion {
+    /// Rays meeting a changed block.
+    pub rays: u64,
+    /// Their bounding rectangle `[lo, hi)` in base-plane coordinates (empty when `rays = 0`).
+    pub lo: [i64; 2],
+    /// One past the last `(i, j)`.
+    pub hi: [i64; 2],
+}
+
+/// The light-field points whose value may have changed (a conservative description the renderer can
+/// project to the screen: e.g. a list of IndexBoxes in voxel space covering every retraced ray's path,
+/// or a bitmask over the lattice plus its bounding box). Also the region of the base plane retraced.
+///
+/// Here: a bitmask over the lattice (every point on a ray that meets a changed block, from the
+/// layer where it first meets one onwards) and its bounding box.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ChangedLight {
+    /// Lattice points per axis (as in [`LightLattice::dims`]).
+    pub dims: [usize; 3],
+    /// The lattice's reduction factor.
+    pub reduce: u32,
+    /// Bounding box of the marked lattice points (lattice indices); `None` when none.
+    pub bounds: Option<IndexBox>,
+    /// Marked lattice points.
+    pub points: usize,
+    /// Rays retraced, over all templates.
+    pub rays_retraced: u64,
+    /// Per template, the base-plane rays that meet a changed block.
+    pub refresh: Vec<RefreshRegion>,
+    mask: BitMask,
+}
+
+impl ChangedLight {
+    /// Nothing changed.
+    fn none(dims: [usize; 3], reduce: u32, templates: usize) -> Self {
+        Self {
+            dims,
+            reduce,
+            bounds: None,
+            points: 0,
+            rays_retraced: 0,
+            refresh: vec![RefreshRegion::default(); templates],
+            mask: BitMask::new(0),
+        }
+    }
+
+    /// Every point may have changed (a full illumination).
+    fn all(dims: [usize; 3], reduce: u32, rays: u64, templates: usize) -> Self {
+        let n: usize = dims.iter().product();
+        let mut mask = BitMask::new(n);
+        mask.fill();
+        Self {
+            dims,
+            reduce,
+            bounds: (n > 0).then_some(IndexBox::new([0; 3], dims)),
+            points: n,
+            rays_retraced: rays,
+            refresh: vec![RefreshRegion::default(); templates],
+            mask,
+        }
+    }
+
+    /// Did no light value change?
+    pub fn is_empty(&self) -> bool {
+        self.points == 0
+    }
+
+    /// May lattice point `p` have changed?
+    pub fn contains(&self, p: [usize; 3]) -> bool {
+        if (0..3).any(|a| p[a] >= self.dims[a]) {
+            return false;
+        }
+        self.mask
+            .get(p[0] + self.dims[0] * (p[1] + self.dims[1] * p[2]))
+    }
+
+    /// The marked lattice points, x fastest.
+    pub fn points_iter(&self) -> impl Iterator<Item = [usize; 3]> + '_ {
+        let [nx, ny, _] = self.dims;
+        self.mask
+            .ones()
+            .map(move |idx| [idx % nx, (idx / nx) % ny, idx / (nx * ny)])
+    }
+
+    /// The voxel box (of a volume of `volume_dims` voxels) outside which
+    /// [`LightLattice::sample`] returns the same value as before: the marked points' bounds
+    /// widened by one lattice spacing (trilinear interpolation reaches that far).
+    pub fn voxel_bounds(&self, volume_dims: [usize; 3]) -> Option<IndexBox> {
+        let b = self.bounds?;
+        let r = self.reduce.max(1) as usize;
+        Some(IndexBox {
+            lo: b.lo.map(|l| l.saturating_sub(1) * r),
+            hi: [0, 1, 2].map(|a| ((b.hi[a] + 1) * r).min(volume_dims[a])),
+        })
+    }
+}
+
+impl TemplateIlluminator {
+    /// The illuminator of a volume of `dims` voxels of `spacing_um` µm lit along `light_dir`
+    /// (travel direction, normalised here), with hit density `rho ≥ 1` templates and
+    /// light-buffer reduction `reduce ≥ 1`. Builds the frame, the templates and every ray's
+    /// entry/exit layers.
+    pub fn new(
+        dims: [usize; 3],
+        spacing_um: [f64; 3],
+        light_dir: DVec3,
+        rho: u32,
+        reduce: u32,
+    ) -> Result<Self, String> {
+        if rho == 0 {
+            return Err("hit density rho must be at least 1".into());
+        }
+        if rho > 4096 {
+            return Err(format!("hit density rho = {rho} is beyond 4096"));
+        }
+        let frame = LightFrame::new(dims, spacing_um, light_dir, reduce)?;
+        if frame.dims_c[2] > u32::MAX as usize {
+            return Err("volume too deep along the light".into());
+        }
+        let templates = hit_offsets(rho)
+            .into_iter()
+            .map(|off| {
+                let path = TemplatePath::new(&frame, off);
+                let indices = EntryExit::by_strips(&path);
+                Template { path, indices }
+            })
+            .collect();
+        Ok(Self {
+            volume_dims: dims,
+            spacing_um,
+            rho,
+            reduce,
+            sampling: LayerSampling::default(),
+            frame,
+            templates,
+        })
+    }
+
+    /// The same illuminator with σ read by `sampling` in each layer.
+    pub fn with_sampling(mut self, sampling: LayerSampling) -> Self {
+        self.sampling = sampling;
+        self
+    }
+
+    /// The light frame (principal axis, flips, slopes).
+    pub fn frame(&self) -> &LightFrame {
+        &self.frame
+    }
+
+    /// The templates, one per unit of hit density.
+    pub fn templates(&self) -> &[Template] {
+        &self.templates
+    }
+
+    /// Lattice points per axis of the fields this illuminator writes.
+    pub fn lattice_dims(&self) -> [usize; 3] {
+        self.frame.dims
+    }
+
+    /// Hit density ρ.
+    pub fn rho(&self) -> u32 {
+        self.rho
+    }
+
+    /// Light-buffer reduction R.
+    pub fn reduce(&self) -> u32 {
+        self.reduce
+    }
+
+    /// The volume shape and voxel size it was built for.
+    pub fn volume(&self) -> ([usize; 3], [f64; 3]) {
+        (self.volume_dims, self.spacing_um)
+    }
+
+    /// Check that `sigma` has the shape this illuminator was built for (a grid of another
+    /// shape is read as 0 where it has no value).
+    pub fn check(&self, sigma: &SigmaGrid<'_>) -> Result<(), String> {
+        if sigma.dims != self.volume_dims {
+            return Err(format!(
+                "σ grid is {:?}, the illuminator was built for {:?}",
+                sigma.dims, self.volume_dims
+            ));
+        }
+        SigmaGrid::new(sigma.dims, sigma.spacing_um, sigma.sigma_per_um).map(|_| ())
+    }
+
+    /// The light field of `sigma` with `L0 = l0` (SPEC §3.1:
+    /// `L(x) = L0·exp(−∫_0^∞ σ^ex(x − s·ℓ) ds)`, σ^ex = `sigma.sigma_per_um`, ℓ = the
+    /// direction given to [`TemplateIlluminator::new`], ds = the frame's `step_um`):
+    /// every template's rays march their layers, each point gets
+    /// `L0·exp(−τ)` with τ the trapezoid sum of σ along the ray from its entry point, and the
+    /// field is the mean over templates. Counts one light field, the rays traced and the σ
+    /// samples taken.
+    pub fn illuminate(
+        &self,
+        sigma: &SigmaGrid<'_>,
+        l0: f32,
+        counters: &Counters,
+    ) -> LightLattice {
+        let dims = self.frame.dims;
+        let n = self.frame.len();
+        let window = IndexBox::new([0; 3], dims);
+        let sig = LatticeSigma::new(sigma, self.reduce, window);
+        let acc: Vec<AtomicU32> = (0..n).map(|_| AtomicU32::new(0)).collect();
+        let mut rays = 0u64;
+        let mut samples = 0u64;
+        for tm in &self.templates {
+            let [w, h] = tm.path.base_dims;
+            // Each point is written by exactly one ray of a template, so plain loads and
+            // stores suffice; templates run one after the other (rayon's join orders them).
+            let (r, s) = (0..h)
+                .into_par_iter()
+                .map(|row| {
+                    let mut rays = 0u64;
+                    let mut samples = 0u64;
+                    for ray in row * w..(row + 1) * w {
+                        if !tm.indices.hits(ray) {
+                            continue;
+                        }
+                        rays += 1;
+                        samples += self.trace(tm, ray, &sig, l0, |idx, l| {
+                            if let Some(a) = acc.get(idx) {
+                                let old = f32::from_bits(a.load(Ordering::Relaxed));
+                                a.store((old + l).to_bits(), Ordering::Relaxed);
+                            }
+                        });
+                    }
+                    (rays, samples)
+                })
+                .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+            rays += r;
+            samples += s;
+        }
+        let templates = self.templates.len() as f32;
+        let values = acc
+            .into_iter()
+            .map(|a| f32::from_bits(a.into_inner()) / templates)
+            .collect();
+        Counters::add(&counters.light_fields_built, 1);
+        Counters::add(&counters.light_rays, rays);
+        Counters::add(&counters.samples, samples);
+        LightLattice {
+            dims,
+            reduce: self.reduce,
+            values,
+        }
+    }
+
+    /// Selective re-illumination: retrace only the rays whose paths meet the changed blocks (project the
+    /// blocks onto the base plane = the refresh surface), reusing their entry/exit indices. Afterwards
+    /// `field` equals `illuminate` of the new σ bit for bit. Returns what changed (see below).
+    ///
+    /// `blocks` are voxel index boxes of the volume (clamped to it) where σ may differ from the σ
+    /// `field` was computed with. A `field` of another shape is recomputed in full (and
+    /// everything is reported changed).
+    pub fn reilluminate(
+        &self,
+        sigma: &SigmaGrid<'_>,
+        l0: f32,
+        blocks: &[IndexBox],
+        field: &mut LightLattice,
+        counters: &Counters,
+    ) -> ChangedLight {
+        let dims = self.frame.dims;
+        let n = self.frame.len();
+        let tcount = self.templates.len();
+        if field.dims != dims || field.reduce != self.reduce || field.values.len() != n {
+            *field = self.illuminate(sigma, l0, counters);
+            let rays = self
+                .templates
+                .iter()
+                .map(|t| (0..t.path.ray_count()).filter(|&r| t.indices.hits(r)).count() as u64)
+                .sum();
+            return ChangedLight::all(dims, self.reduce, rays, tcount);
+        }
+        // The changed blocks on the lattice, in canonical coordinates; bilinear sampling reads
+        // one point further in u and v.
+        let r = self.reduce.max(1) as usize;
+        let grow = usize::from(self.sampling == LayerSampling::Bilinear);
+        let boxes: Vec<IndexBox> = blocks
+            .iter()
+            .map(|b| b.clamped(self.volume_dims))
+            .filter(|b| !b.is_empty())
+            .map(|b| {
+                let lat = IndexBox::new(b.lo.map(|l| l / r), b.hi.map(|h| h.div_ceil(r)));
+                let mut c = self.frame.canonical_box(&lat);
+                for role in 0..2 {
+                    c.lo[role] = c.lo[role].saturating_sub(grow);
+                    c.hi[role] = (c.hi[role] + grow).min(self.frame.dims_c[role]);
+                }
+                c
+            })
+            .collect();
+        if boxes.is_empty() {
+            return ChangedLight::none(dims, self.reduce, tcount);
+        }
+        // Refresh surface: per template, the first layer at which each ray meets a block.
+        let mut mask = BitMask::new(n);
+        let mut refresh = Vec::with_capacity(tcount);
+        for tm in &self.templates {
+            let start = self.refresh_surface(tm, &boxes);
+            let mut region = RefreshRegion::default();
+            for (ray, &t0) in start.iter().enumerate() {
+                if t0 == u32::MAX {
+                    continue;
+                }
+                let [i, j] = tm.path.ray_coords(ray);
+                region.lo = if region.rays == 0 {
+                    [i, j]
+                } else {
+                    [region.lo[0].min(i), region.lo[1].min(j)]
+                };
+                region.hi = if region.rays == 0 {
+                    [i + 1, j + 1]
+                } else {
+                    [region.hi[0].max(i + 1), region.hi[1].max(j + 1)]
+                };
+                region.rays += 1;
+                let (_, exit) = tm.indices.span(ray);
+                for t in t0..exit {
+                    mask.set(self.point_of(tm, [i, j], t as usize));
+                }
+            }
+            refresh.push(region);
+        }
+        // Every template's rays through a marked point: they are what a marked point's mean is
+        // made of.
+        let mut traced: Vec<Vec<usize>> = Vec::with_capacity(tcount);
+        let mut canon_bounds = IndexBox::new([usize::MAX; 3], [0; 3]);
+        for tm in &self.templates {
+            let mut need = vec![false; tm.path.ray_count()];
+            for idx in mask.ones() {
+                let [u, v, t] = self.frame.canonical(self.frame.unlinear(idx));
+                let i = u as i64 - tm.path.steps[0][t];
+                let j = v as i64 - tm.path.steps[1][t];
+                let c = (i - tm.path.base_lo[0]) as usize;
+                let row = (j - tm.path.base_lo[1]) as usize;
+                if let Some(x) = need.get_mut(row * tm.path.base_dims[0] + c) {
+                    *x = true;
+                }
+            }
+            let rays: Vec<usize> = need
+                .iter()
+                .enumerate()
+                .filter(|&(ray, &x)| x && tm.indices.hits(ray))
+                .map(|(ray, _)| ray)
+                .collect();
+            for &ray in &rays {
+                canon_bounds = canon_bounds.union(&self.ray_bounds(tm, ray));
+            }
+            traced.push(rays);
+        }
+        // σ on the lattice where those rays read it.
+        for role in 0..2 {
+            canon_bounds.lo[role] = canon_bounds.lo[role].saturating_sub(grow);
+            canon_bounds.hi[role] = (canon_bounds.hi[role] + grow).min(self.frame.dims_c[role]);
+        }
+        let sig = LatticeSigma::new(sigma, self.reduce, self.frame.real_box(&canon_bounds));
+        // Recompute the marked points exactly as `illuminate` does: 0, then each template's
+        // contribution in template order, then the mean.
+        for idx in mask.ones() {
+            if let Some(x) = field.values.get_mut(idx) {
+                *x = 0.0;
+            }
+        }
+        let mut rays_total = 0u64;
+        let mut samples = 0u64;
+        for (tm, rays) in self.templates.iter().zip(&traced) {
+            let parts: Vec<(u64, Vec<(usize, f32)>)> = rays
+                .par_iter()
+                .map(|&ray| {
+                    let mut out = Vec::new();
+                    let s = self.trace(tm, ray, &sig, l0, |idx, l| {
+                        if mask.get(idx) {
+                            out.push((idx, l));
+                        }
+                    });
+                    (s, out)
+                })
+                .collect();
+            rays_total += rays.len() as u64;
+            for (s, out) in parts {
+                samples += s;
+                for (idx, l) in out {
+                    if let Some(x) = field.values.get_mut(idx) {
+                        *x += l;
+                    }
+                }
+            }
+        }
+        let templates = tcount as f32;
+        for idx in mask.ones() {
+            if let Some(x) = field.values.get_mut(idx) {
+                *x /= templates;
+            }
+        }
+        if rays_total > 0 {
+            Counters::add(&counters.light_fields_built, 1);
+        }
+        Counters::add(&counters.light_rays, rays_total);
+        Counters::add(&counters.samples, samples);
+        let points = mask.count();
+        let bounds = mask.bounds(&self.frame);
+        ChangedLight {
+            dims,
+            reduce: self.reduce,
+            bounds,
+            points,
+            rays_retraced: rays_total,
+            refresh,
+            mask,
+        }
+    }
+
+    /// Per base-plane ray of `tm`, the first layer at which it meets one of `boxes` (canonical
+    /// lattice boxes), or `u32::MAX`: each box's cross-section at layer `t` is hit by the
+    /// rectangle of rays `[lo − T(t), hi − T(t))` — the box projected onto the base plane.
+    fn refresh_surface(&self, tm: &Template, boxes: &[IndexBox]) -> Vec<u32> {
+        let [w, h] = tm.path.base_dims;
+        let mut start = vec![u32::MAX; w * h];
+        for b in boxes {
+            for t in b.lo[2]..b.hi[2].min(self.frame.dims_c[2]) {
+                let range = |k: usize| {
+                    let shift = tm.path.steps[k][t] + tm.path.base_lo[k];
+                    let lo = (b.lo[k] as i64 - shift).max(0) as usize;
+                    let hi = (b.hi[k] as i64 - shift).max(0) as usize;
+                    (lo, hi.min(tm.path.base_dims[k]))
+                };
+                let (c0, c1) = range(0);
+                let (r0, r1) = range(1);
+                for row in r0..r1 {
+                    for s in &mut start[row * w + c0..row * w + c1] {
+                        *s = (*s).min(t as u32);
+                    }
+                }
+            }
+        }
+        start
+    }
+
+    /// The linear lattice index of ray `(i, j)`'s point at layer `t` (inside the volume).
+    #[inline]
+    fn point_of(&self, tm: &Template, ij: [i64; 2], t: usize) -> usize {
+        let u = (ij[0] + tm.path.steps[0][t]) as usize;
+        let v = (ij[1] + tm.path.steps[1][t]) as usize;
+        self.frame.linear([u, v, t])
+    }
+
+    /// The canonical bounding box of ray `ray`'s points.
+    fn ray_bounds(&self, tm: &Template, ray: usize) -> IndexBox {
+        let (a, b) = tm.indices.span(ray);
+        if a >= b {
+            return IndexBox::new([usize::MAX; 3], [0; 3]);
+        }
+        let [i, j] = tm.path.ray_coords(ray);
+        let (a, b) = (a as usize, b as usize);
+        let lo = [
+            (i + tm.path.steps[0][a]) as usize,
+            (j + tm.path.steps[1][a]) as usize,
+            a,
+        ];
+        let hi = [
+            (i + tm.path.steps[0][b - 1]) as usize + 1,
+            (j + tm.path.steps[1][b - 1]) as usize + 1,
+            b,
+        ];
+        IndexBox::new(lo, hi)
+    }
+
+    /// March ray `ray` of template `tm` through its layers (SPEC §3.1 along the template):
+    /// from the true entry point of its line (principal face or side face), optical depth
+    /// `τ += ½(σ_{t−1} + σ_t)·ds` per layer (`σ_t·f·ds` for the first, with `f` the fraction of
+    /// a layer between the entry point and the first point), `emit(point, L0·exp(−τ))` at each
+    /// point until the ray leaves the volume or `τ > TAU_SPENT`. Returns the σ samples taken.
+    #[inline]
+    fn trace(
+        &self,
+        tm: &Template,
+        ray: usize,
+        sig: &LatticeSigma<'_>,
+        l0: f32,
+        mut emit: impl FnMut(usize, f32),
+    ) -> u64 {
+        let (t_in, t_out) = tm.indices.span(ray);
+        if t_in >= t_out {
+            return 0;
+        }
+        let f = &self.frame;
+        let path = &tm.path;
+        let [i, j] = path.ray_coords(ray);
+        // The true line: (i + φ_u + t·slope_u, j + φ_v + t·slope_v, t), canonical lattice units.
+        let start = [i as f64 + path.offset[0], j as f64 + path.offset[1]];
+        let mut t_entry = f.face[2];
+        for k in 0..2 {
+            if path.slope[k] > 0.0 && start[k] < f.face[k] {
+                t_entry = t_entry.max((f.face[k] - start[k]) / path.slope[k]);
+            }
+        }
+        let first = (f64::from(t_in) - t_entry).clamp(0.0, 1.0);
+        let ds = f.step_um;
+        let l0 = f64::from(l0);
+        let mut tau = 0.0f64;
+        let mut prev = 0.0f64;
+        let mut samples = 0u64;
+        for t in t_in as usize..t_out as usize {
+            let u = (i + path.steps[0][t]) as usize;
+            let v = (j + path.steps[1][t]) as usize;
+            let s = match self.sampling {
+                LayerSampling::TemplatePoint => f64::from(sig.at(f.real([u, v, t]))),
+                LayerSampling::Bilinear => {
+                    let tf = t as f64;
+                    self.bilinear_in_layer(
+                        sig,
+                        [start[0] + tf * path.slope[0], start[1] + tf * path.slope[1]],
+                        t,
+                    )
+                }
+            };
+            samples += 1;
+            tau += if t == t_in as usize {
+                s * first * ds
+            } else {
+                0.5 * (prev + s) * ds
+            };
+            prev = s;
+            emit(f.linear([u, v, t]), (l0 * (-tau).exp()) as f32);
+            if tau > TAU_SPENT {
+                break;
+            }
+        }
+        samples
+    }
+
+    /// σ bilinear in layer `t` at canonical position `uv`, clamped to the edge points.
+    #[inline]
+    fn bilinear_in_layer(&self, sig: &LatticeSigma<'_>, uv: [f64; 2], t: usize) -> f64 {
+        let f = &self.frame;
+        let axis = |k: usize| {
+            let max = (f.dims_c[k] - 1) as f64;
+            let x = uv[k].clamp(0.0, max);
+            let x0 = x.floor();
+            let i0 = x0 as usize;
+            (i0, (i0 + 1).min(f.dims_c[k] - 1), x - x0)
+        };
+        let (u0, u1, fu) = axis(0);
+        let (v0, v1, fv) = axis(1);
+        let at = |u: usize, v: usize| f64::from(sig.at(f.real([u, v, t])));
+        let a = at(u0, v0) + (at(u1, v0) - at(u0, v0)) * fu;
+        let b = at(u0, v1) + (at(u1, v1) - at(u0, v1)) * fu;
+        a + (b - a) * fv
+    }
+}
+
+/// A bit per lattice point.
+#[derive(Clone, Debug, PartialEq, Eq)]
+struct BitMask {
+    len: usize,
+    words: Vec<u64>,
+}
+
+impl BitMask {
+    fn new(len: usize) -> Self {
+        Self {
+            len,
+            words: vec![0; len.div_ceil(64)],
+        }
+    }
+
+    fn fill(&mut self) {
+        self.words.fill(u64::MAX);
+        let tail = self.len % 64;
+        if tail != 0
+            && let Some(last) = self.words.last_mut()
+        {
+            *last = (1u64 << tail) - 1;
+        }
+    }
+
+    #[inline]
+    fn set(&mut self, idx: usize) {
+        if let Some(w) = self.words.get_mut(idx / 64) {
+            *w |= 1u64 << (idx % 64);
+        }
+    }
+
+    #[inline]
+    fn get(&self, idx: usize) -> bool {
+        self.words
+            .get(idx / 64)
+            .is_some_and(|w| (w >> (idx % 64)) & 1 == 1)
+    }
+
+    fn count(&self) -> usize {
+        self.words.iter().map(|w| w.count_ones() as usize).sum()
+    }
+
+    fn ones(&self) -> impl Iterator<Item = usize> + '_ {
+        self.words.iter().enumerate().flat_map(|(k, &w)| {
+            let mut w = w;
+            std::iter::from_fn(move || {
+                if w == 0 {
+                    return None;
+                }
+                let b = w.trailing_zeros() as usize;
+                w &= w - 1;
+                Some(k * 64 + b)
+            })
+        })
+    }
+
+    fn bounds(&self, frame: &LightFrame) -> Option<IndexBox> {
+        let mut b = IndexBox::new([usize::MAX; 3], [0; 3]);
+        for idx in self.ones() {
+            let p = frame.unlinear(idx);
+            b = b.union(&IndexBox::new(p, p.map(|x| x + 1)));
+        }
+        (!b.is_empty()).then_some(b)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bitmask_roundtrip() {
+        let mut m = BitMask::new(130);
+        m.set(0);
+        m.set(64);
+        m.set(129);
+        assert_eq!(m.ones().collect::<Vec<_>>(), vec![0, 64, 129]);
+        assert_eq!(m.count(), 3);
+        m.fill();
+        assert_eq!(m.count(), 130);
+    }
+
+    #[test]
+    fn rejects_bad_options() {
+        let d = DVec3::new(0.0, 0.0, 1.0);
+        assert!(TemplateIlluminator::new([4, 4, 4], [1.0; 3], d, 0, 1).is_err());
+        assert!(TemplateIlluminator::new([4, 4, 4], [1.0; 3], d, 1, 0).is_err());
+        assert!(TemplateIlluminator::new([0, 4, 4], [1.0; 3], d, 1, 1).is_err());
+        assert!(TemplateIlluminator::new([4, 4, 4], [0.0, 1.0, 1.0], d, 1, 1).is_err());
+        assert!(TemplateIlluminator::new([4, 4, 4], [1.0; 3], DVec3::ZERO, 1, 1).is_err());
+    }
+}
