@@ -565,39 +565,55 @@ impl TemplateIlluminator {
         let start = [i as f64 + path.offset[0], j as f64 + path.offset[1]];
         let mut t_entry = f.face[2];
         for k in 0..2 {
-            if path.slope[k] > 0.0 && start[k] < f.face[k] {
+            if path.slope[k] > 0.0 {
                 t_entry = t_entry.max((f.face[k] - start[k]) / path.slope[k]);
             }
         }
         let first = (f64::from(t_in) - t_entry).clamp(0.0, 1.0);
+        let t_entry = f64::from(t_in) - first;
+        let inv_slope = path.slope.map(|s| if s > 0.0 { 1.0 / s } else { 0.0 });
+        // The entry-face correction can lower τ by at most this much (see below).
+        let max_gain = 0.5 * inv_slope[0].max(inv_slope[1]);
         let ds = f.step_um;
         let l0 = f64::from(l0);
         let mut tau = 0.0f64;
         let mut prev = 0.0f64;
+        let mut sigma_first = 0.0f64;
         let mut samples = 0u64;
         for t in t_in as usize..t_out as usize {
+            let tf = t as f64;
             let u = (i + path.steps[0][t]) as usize;
             let v = (j + path.steps[1][t]) as usize;
             let s = match self.sampling {
                 LayerSampling::TemplatePoint => f64::from(sig.at(f.real([u, v, t]))),
-                LayerSampling::Bilinear => {
-                    let tf = t as f64;
-                    self.bilinear_in_layer(
-                        sig,
-                        [start[0] + tf * path.slope[0], start[1] + tf * path.slope[1]],
-                        t,
-                    )
-                }
+                LayerSampling::Bilinear => self.bilinear_in_layer(
+                    sig,
+                    [start[0] + tf * path.slope[0], start[1] + tf * path.slope[1]],
+                    t,
+                ),
             };
             samples += 1;
-            tau += if t == t_in as usize {
-                s * first * ds
+            if t == t_in as usize {
+                sigma_first = s;
+                tau = s * first * ds;
             } else {
-                0.5 * (prev + s) * ds
-            };
+                tau += 0.5 * (prev + s) * ds;
+            }
             prev = s;
-            emit(f.linear([u, v, t]), (l0 * (-tau).exp()) as f32);
-            if tau > TAU_SPENT {
+            // Entry-face correction: the point's own back line (parallel to the ray, up to
+            // half a lattice unit beside it) leaves the box `t − t_vox` layers back, the ray
+            // line `t − t_entry`; near a side face the two differ and the difference lies at
+            // the entry, where σ ≈ the ray's first sample. Exact for a uniform medium.
+            let mut t_vox = f.face[2];
+            for (k, c) in [u, v].into_iter().enumerate() {
+                let back = c as f64 - tf * path.slope[k];
+                if path.slope[k] > 0.0 {
+                    t_vox = t_vox.max((f.face[k] - back) * inv_slope[k]);
+                }
+            }
+            let tau_point = (tau + sigma_first * ds * (t_entry - t_vox)).max(0.0);
+            emit(f.linear([u, v, t]), (l0 * (-tau_point).exp()) as f32);
+            if tau - sigma_first * ds * max_gain > TAU_SPENT {
                 break;
             }
         }
