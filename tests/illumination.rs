@@ -44,7 +44,11 @@ fn smooth_sigma(dims: [usize; 3], seed: u64, max_sigma: f64) -> Vec<f32> {
     let n: usize = dims.iter().product();
     let mut out: Vec<f64> = (0..n)
         .map(|idx| {
-            let p = [idx % dims[0], (idx / dims[0]) % dims[1], idx / (dims[0] * dims[1])];
+            let p = [
+                idx % dims[0],
+                (idx / dims[0]) % dims[1],
+                idx / (dims[0] * dims[1]),
+            ];
             blobs
                 .iter()
                 .map(|(c, w, a)| {
@@ -84,11 +88,20 @@ fn grid<'a>(dims: [usize; 3], spacing_um: [f64; 3], sigma: &'a [f32]) -> SigmaGr
 }
 
 fn coords(idx: usize, dims: [usize; 3]) -> [usize; 3] {
-    [idx % dims[0], (idx / dims[0]) % dims[1], idx / (dims[0] * dims[1])]
+    [
+        idx % dims[0],
+        (idx / dims[0]) % dims[1],
+        idx / (dims[0] * dims[1]),
+    ]
 }
 
 /// Mean and max of |a − b| / l0 over lattice points where `keep` holds.
-fn errors(a: &LightLattice, b: &LightLattice, l0: f32, keep: impl Fn([usize; 3]) -> bool) -> (f64, f64) {
+fn errors(
+    a: &LightLattice,
+    b: &LightLattice,
+    l0: f32,
+    keep: impl Fn([usize; 3]) -> bool,
+) -> (f64, f64) {
     assert_eq!(a.dims, b.dims);
     let mut sum = 0.0;
     let mut max = 0.0f64;
@@ -133,9 +146,9 @@ fn depth_um(
         }
     }
     let hit = [0, 1, 2].map(|a| p[a] - best * ell[a]);
-    let inside = (0..3).filter(|&a| a != principal).all(|a| {
-        hit[a] >= margin * s[a] && hit[a] <= (dims[a] as f64 - margin) * s[a]
-    });
+    let inside = (0..3)
+        .filter(|&a| a != principal)
+        .all(|a| hit[a] >= margin * s[a] && hit[a] <= (dims[a] as f64 - margin) * s[a]);
     (best, axis == principal && inside)
 }
 
@@ -195,7 +208,10 @@ fn uniform_slab_follows_beer_lambert() {
                 let (depth, _) = depth_um(q, dims, spacing, ell, p_axis, 0.0);
                 let exact = l0 * (-f64::from(sigma_per_um) * depth).exp() as f32;
                 let rel = ((l - exact) / exact).abs();
-                assert!(rel < 0.005, "reduce {reduce} {dir} at {q:?}: {l} vs {exact}");
+                assert!(
+                    rel < 0.005,
+                    "reduce {reduce} {dir} at {q:?}: {l} vs {exact}"
+                );
             }
         }
     }
@@ -281,7 +297,11 @@ fn cube_ripple(rho: u32, sampling: LayerSampling) -> f64 {
     let sigma: Vec<f32> = (0..dims.iter().product())
         .map(|idx| {
             let p = coords(idx, dims);
-            if p.iter().all(|&x| (10..40).contains(&x)) { 0.5 } else { 0.0 }
+            if p.iter().all(|&x| (10..40).contains(&x)) {
+                0.5
+            } else {
+                0.0
+            }
         })
         .collect();
     let g = grid(dims, spacing, &sigma);
@@ -322,8 +342,386 @@ fn ripples_fall_with_rho() {
         let point = cube_ripple(rho, LayerSampling::TemplatePoint);
         println!("cube ripple rho {rho}: bilinear {bilinear:.5} template point {point:.5}");
         // The documented default: bilinear σ in the layer ripples less than the template point.
-        assert!(bilinear < point, "rho {rho}: bilinear {bilinear} vs template point {point}");
+        assert!(
+            bilinear < point,
+            "rho {rho}: bilinear {bilinear} vs template point {point}"
+        );
         assert!(bilinear < prev, "rho {rho}: {bilinear} not below {prev}");
         prev = bilinear;
+    }
+}
+
+/// σ: a smooth background plus an absorbing block (a "probe") at `block`.
+fn with_block(base: &[f32], dims: [usize; 3], block: IndexBox, sigma_block: f32) -> Vec<f32> {
+    base.iter()
+        .enumerate()
+        .map(|(idx, &s)| {
+            if block.contains(coords(idx, dims)) {
+                sigma_block
+            } else {
+                s
+            }
+        })
+        .collect()
+}
+
+fn bits(field: &LightLattice) -> Vec<u32> {
+    field.values.iter().map(|v| v.to_bits()).collect()
+}
+
+#[test]
+fn selective_reillumination_equals_full_bit_for_bit() {
+    let dims = [22, 18, 16];
+    let spacing = [1.0, 1.0, 1.5];
+    let base = smooth_sigma(dims, 3, 0.1);
+    // The probe moves from `old` to `new`; another small block changes its value.
+    let old = IndexBox::new([3, 4, 2], [7, 8, 6]);
+    let new = IndexBox::new([12, 9, 8], [16, 12, 12]);
+    let other = IndexBox::new([18, 1, 13], [20, 3, 14]);
+    let sigma_old = with_block(&base, dims, old, 0.9);
+    let sigma_new = with_block(&with_block(&base, dims, new, 0.9), dims, other, 0.4);
+    let g_old = grid(dims, spacing, &sigma_old);
+    let g_new = grid(dims, spacing, &sigma_new);
+    let blocks = [old, new, other];
+    let dirs = [
+        DVec3::new(0.3, 0.5, 1.0),
+        DVec3::new(-0.7, 0.2, 0.4),
+        DVec3::new(0.1, -0.9, -0.3),
+        DVec3::new(0.0, 0.0, 1.0),
+        DVec3::new(-1.0, 1.0, -1.0),
+        DVec3::new(1.0, 1e-9, 0.0),
+    ];
+    let options = [
+        (1, 1, LayerSampling::Bilinear),
+        (1, 1, LayerSampling::TemplatePoint),
+        (3, 1, LayerSampling::Bilinear),
+        (1, 2, LayerSampling::Bilinear),
+        (4, 3, LayerSampling::Bilinear),
+        (2, 2, LayerSampling::TemplatePoint),
+    ];
+    for dir in dirs {
+        for (rho, reduce, sampling) in options {
+            let what = format!("{dir} rho {rho} reduce {reduce} {sampling:?}");
+            let ill = TemplateIlluminator::new(dims, spacing, dir, rho, reduce)
+                .unwrap()
+                .with_sampling(sampling);
+            let c_old = Counters::default();
+            let before = ill.illuminate(&g_old, 1.5, &c_old);
+            let c_full = Counters::default();
+            let full = ill.illuminate(&g_new, 1.5, &c_full);
+            let mut field = before.clone();
+            let c_sel = Counters::default();
+            let changed = ill.reilluminate(&g_new, 1.5, &blocks, &mut field, &c_sel);
+            assert!(bits(&field) == bits(&full), "{what}: not bit-identical");
+            let (full_n, sel_n) = (c_full.snapshot(), c_sel.snapshot());
+            assert!(
+                sel_n.light_rays < full_n.light_rays,
+                "{what}: {} rays retraced, a full illumination traces {}",
+                sel_n.light_rays,
+                full_n.light_rays
+            );
+            assert_eq!(sel_n.light_rays, changed.rays_retraced);
+            assert_eq!(sel_n.light_fields_built, 1);
+            // Every point whose value changed is reported, and the voxel box covers it.
+            let vb = changed.voxel_bounds(dims).unwrap();
+            let mut actually = 0;
+            for (idx, (a, b)) in before.values.iter().zip(&full.values).enumerate() {
+                if a.to_bits() == b.to_bits() {
+                    continue;
+                }
+                actually += 1;
+                let p = coords(idx, full.dims);
+                assert!(changed.contains(p), "{what}: change at {p:?} not reported");
+                let q = full.index_coords_of(p);
+                let v = q.map(|x| x.round().max(0.0) as usize);
+                let v = [0, 1, 2].map(|a| v[a].min(dims[a] - 1));
+                assert!(vb.contains(v), "{what}: {v:?} outside {vb:?}");
+            }
+            assert!(actually > 0 && changed.points >= actually, "{what}");
+            assert!(
+                changed.points < full.values.len(),
+                "{what}: everything marked"
+            );
+            assert!(changed.refresh.iter().any(|r| r.rays > 0), "{what}");
+        }
+    }
+}
+
+#[test]
+fn reillumination_edge_cases() {
+    let dims = [10, 9, 8];
+    let sigma = smooth_sigma(dims, 5, 0.2);
+    let g = grid(dims, [1.0; 3], &sigma);
+    let ill = TemplateIlluminator::new(dims, [1.0; 3], DVec3::new(0.2, 0.4, 1.0), 2, 1).unwrap();
+    let counters = Counters::default();
+    let full = ill.illuminate(&g, 1.0, &counters);
+    // No block, or a block outside the volume: nothing retraced, nothing changed.
+    let mut field = full.clone();
+    let c = Counters::default();
+    let empty = IndexBox::new([20, 0, 0], [30, 5, 5]);
+    let changed = ill.reilluminate(&g, 1.0, &[empty], &mut field, &c);
+    assert!(changed.is_empty() && changed.bounds.is_none());
+    assert_eq!(c.snapshot().light_rays, 0);
+    assert_eq!(field, full);
+    // A field of another shape is recomputed in full.
+    let mut wrong = LightLattice {
+        dims: [1, 1, 1],
+        reduce: 1,
+        values: vec![0.0],
+    };
+    let changed = ill.reilluminate(&g, 1.0, &[IndexBox::new([0; 3], [1; 3])], &mut wrong, &c);
+    assert_eq!(bits(&wrong), bits(&full));
+    assert_eq!(changed.points, full.values.len());
+    // A block covering the whole volume retraces every ray: still identical.
+    let mut field = full.clone();
+    for v in &mut field.values {
+        *v = 7.0;
+    }
+    ill.reilluminate(&g, 1.0, &[IndexBox::new([0; 3], dims)], &mut field, &c);
+    assert_eq!(bits(&field), bits(&full));
+}
+
+/// Which base-plane rays enter and leave at which layer, by walking every ray over every
+/// layer (the definition).
+fn brute_entry_exit(path: &TemplatePath) -> EntryExit {
+    let [n_u, n_v, n_p] = path.dims_c;
+    let mut entry = Vec::new();
+    let mut exit = Vec::new();
+    for ray in 0..path.ray_count() {
+        let [i, j] = path.ray_coords(ray);
+        let inside: Vec<usize> = (0..n_p)
+            .filter(|&t| {
+                let u = i + path.steps[0][t];
+                let v = j + path.steps[1][t];
+                u >= 0 && v >= 0 && (u as usize) < n_u && (v as usize) < n_v
+            })
+            .collect();
+        match (inside.first(), inside.last()) {
+            (Some(&a), Some(&b)) => {
+                assert_eq!(inside.len(), b + 1 - a, "the inside layers are one run");
+                entry.push(a as u32);
+                exit.push(b as u32 + 1);
+            }
+            _ => {
+                entry.push(0);
+                exit.push(0);
+            }
+        }
+    }
+    EntryExit { entry, exit }
+}
+
+#[test]
+fn strip_filled_entry_exit_equals_per_ray_intersection() {
+    let mut rng = Rng(42);
+    let mut dirs = directions();
+    dirs.extend([
+        DVec3::new(1.0, 1.0, 0.0),
+        DVec3::new(0.0, -1.0, 0.0),
+        DVec3::new(1e-7, 1e-7, -1.0),
+        DVec3::new(0.5, 1.0, 1e-8),
+    ]);
+    for _ in 0..150 {
+        let d = DVec3::new(rng.unit() - 0.5, rng.unit() - 0.5, rng.unit() - 0.5);
+        dirs.push(d);
+    }
+    let mut compared = 0;
+    for dims in [[13, 9, 7], [1, 5, 8], [16, 16, 16], [3, 1, 1], [40, 6, 11]] {
+        for spacing in [[1.0, 1.0, 1.0], [0.3, 0.3, 2.0]] {
+            for reduce in [1, 2] {
+                for dir in &dirs {
+                    let ill = TemplateIlluminator::new(dims, spacing, *dir, 3, reduce).unwrap();
+                    for tm in ill.templates() {
+                        let by_ray = EntryExit::by_ray(&tm.path);
+                        assert!(
+                            by_ray == tm.indices,
+                            "{dir} {dims:?} {spacing:?} R {reduce}"
+                        );
+                        assert!(by_ray == EntryExit::by_strips(&tm.path));
+                        // Against the definition, on the rays that meet the volume.
+                        let brute = brute_entry_exit(&tm.path);
+                        for ray in 0..tm.path.ray_count() {
+                            let (a, b) = tm.indices.span(ray);
+                            let (ba, bb) = brute.span(ray);
+                            if ba < bb {
+                                assert_eq!((a, b), (ba, bb), "{dir} {dims:?} ray {ray}");
+                            } else {
+                                assert!(a >= b, "{dir} {dims:?} ray {ray} should miss");
+                            }
+                        }
+                        compared += 1;
+                    }
+                }
+            }
+        }
+    }
+    assert!(compared > 1000);
+}
+
+/// The 20 %–80 % rise width (voxels) of a profile going from shadow to light.
+fn edge_width(profile: &[(f64, f32)]) -> f64 {
+    let lo = profile.iter().map(|p| p.1).fold(f32::INFINITY, f32::min);
+    let hi = profile.iter().map(|p| p.1).fold(0.0, f32::max);
+    let crossing = |level: f32| {
+        let target = lo + level * (hi - lo);
+        for w in profile.windows(2) {
+            let ((x0, y0), (x1, y1)) = (w[0], w[1]);
+            if y0 < target && y1 >= target {
+                return x0 + (x1 - x0) * f64::from((target - y0) / (y1 - y0));
+            }
+        }
+        f64::NAN
+    };
+    crossing(0.8) - crossing(0.2)
+}
+
+#[test]
+fn layer_interpolation_blurs_a_shadow_edge_more_than_template_rays() {
+    // An opaque half plate (x < 24) two voxels thick near the entry face; its shadow edge is
+    // measured 33 layers deeper, along x.
+    let dims = [64, 32, 40];
+    let sigma: Vec<f32> = (0..dims.iter().product())
+        .map(|idx| {
+            let p = coords(idx, dims);
+            if p[0] < 24 && (2..4).contains(&p[2]) {
+                2.0
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let g = grid(dims, [1.0; 3], &sigma);
+    let dir = DVec3::new(0.3, 0.2, 1.0);
+    let counters = Counters::default();
+    let ill = TemplateIlluminator::new(dims, [1.0; 3], dir, 1, 1).unwrap();
+    let template = ill.illuminate(&g, 1.0, &counters);
+    let layer = layer_illuminate(&g, dir, 1.0, &counters);
+    let (y, z) = (24, 36);
+    let profile = |f: &dyn Fn(usize) -> f32| -> Vec<(f64, f32)> {
+        (20..56).map(|x| (x as f64, f(x))).collect()
+    };
+    let at = |field: &LightLattice, x: usize| field.values[x + dims[0] * (y + dims[1] * z)];
+    let w_template = edge_width(&profile(&|x| at(&template, x)));
+    let w_layer = edge_width(&profile(&|x| at(&layer, x)));
+    let w_exact = edge_width(&profile(&|x| {
+        reference::back_sample_point(&g, dir, 1.0, [x, y, z])
+    }));
+    println!(
+        "shadow edge width (voxels): exact {w_exact:.2} template {w_template:.2} layer {w_layer:.2}"
+    );
+    assert!(
+        (w_template - w_exact).abs() < 0.75,
+        "template {w_template} vs exact {w_exact}"
+    );
+    assert!(
+        w_layer > 2.0 * w_template,
+        "layer {w_layer} vs template {w_template}"
+    );
+}
+
+#[test]
+fn results_do_not_depend_on_thread_count() {
+    let dims = [20, 17, 15];
+    let spacing = [1.0, 0.7, 1.3];
+    let base = smooth_sigma(dims, 9, 0.3);
+    let block = IndexBox::new([5, 5, 5], [9, 8, 9]);
+    let moved = with_block(&base, dims, block, 1.0);
+    let g = grid(dims, spacing, &base);
+    let g2 = grid(dims, spacing, &moved);
+    let dir = DVec3::new(-0.4, 0.6, 0.7);
+    let ill = TemplateIlluminator::new(dims, spacing, dir, 3, 1).unwrap();
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let c = Counters::default();
+            let full = ill.illuminate(&g, 1.0, &c);
+            let mut re = full.clone();
+            ill.reilluminate(&g2, 1.0, &[block], &mut re, &c);
+            let layer = layer_illuminate(&g, dir, 1.0, &c);
+            (bits(&full), bits(&re), bits(&layer))
+        })
+    };
+    assert!(run(1) == run(3));
+}
+
+#[test]
+fn counters_count_fields_rays_and_samples() {
+    let dims = [12, 10, 9];
+    let sigma = smooth_sigma(dims, 1, 0.05);
+    let g = grid(dims, [1.0; 3], &sigma);
+    let n: u64 = dims.iter().product::<usize>() as u64;
+    for (rho, reduce) in [(1, 1), (3, 1), (2, 2)] {
+        let ill = TemplateIlluminator::new(dims, [1.0; 3], DVec3::new(0.5, -0.3, 1.0), rho, reduce)
+            .unwrap();
+        let c = Counters::default();
+        let field = ill.illuminate(&g, 1.0, &c);
+        let snap = c.snapshot();
+        let hits: u64 = ill
+            .templates()
+            .iter()
+            .map(|t| {
+                (0..t.path.ray_count())
+                    .filter(|&r| t.indices.hits(r))
+                    .count() as u64
+            })
+            .sum();
+        assert_eq!(snap.light_fields_built, 1);
+        assert_eq!(snap.light_rays, hits);
+        // Light is never spent here: every lattice point is sampled once per template.
+        assert_eq!(snap.samples, u64::from(rho) * field.values.len() as u64);
+        assert_eq!(snap.view_rays, 0);
+    }
+    let c = Counters::default();
+    layer_illuminate(&g, DVec3::new(0.5, -0.3, 1.0), 1.0, &c);
+    let snap = c.snapshot();
+    assert_eq!(
+        (snap.light_fields_built, snap.light_rays, snap.samples),
+        (1, 0, n)
+    );
+}
+
+#[test]
+fn spent_light_and_bad_input_never_panic() {
+    // An opaque volume: rays stop early, the far side is 0, nothing is NaN.
+    let dims = [9, 8, 30];
+    let sigma = vec![5.0f32; dims.iter().product()];
+    let g = grid(dims, [1.0; 3], &sigma);
+    let c = Counters::default();
+    let ill = TemplateIlluminator::new(dims, [1.0; 3], DVec3::new(0.1, 0.1, 1.0), 2, 1).unwrap();
+    let field = ill.illuminate(&g, 1.0, &c);
+    assert!(field.values.iter().all(|v| v.is_finite() && *v >= 0.0));
+    assert_eq!(field.values[field.values.len() - 1], 0.0);
+    assert!(c.snapshot().samples < 2 * field.values.len() as u64);
+    // A σ slice too short for its grid is read as 0 there, not a panic.
+    let short = SigmaGrid {
+        dims,
+        spacing_um: [1.0; 3],
+        sigma_per_um: &sigma[..10],
+    };
+    assert!(ill.check(&short).is_err());
+    let f = ill.illuminate(&short, 1.0, &c);
+    assert!(f.values.iter().all(|v| v.is_finite()));
+    let f = layer_illuminate(&short, DVec3::new(0.1, 0.1, 1.0), 1.0, &c);
+    assert!(f.values.iter().all(|v| v.is_finite()));
+    // A zero direction: layer gives L ≡ L0, the illuminator refuses.
+    let f = layer_illuminate(&g, DVec3::ZERO, 0.5, &c);
+    assert!(f.values.iter().all(|&v| v == 0.5));
+    assert!(
+        TemplateIlluminator::new(dims, [1.0; 3], DVec3::new(f64::INFINITY, 0.0, 1.0), 1, 1)
+            .is_err()
+    );
+    // A single voxel, every direction.
+    let one = [0.3f32];
+    let g1 = grid([1, 1, 1], [1.0; 3], &one);
+    for dir in directions() {
+        let ill = TemplateIlluminator::new([1, 1, 1], [1.0; 3], dir, 4, 1).unwrap();
+        let f = ill.illuminate(&g1, 1.0, &c);
+        let p_axis = ill.frame().principal_axis();
+        let (depth, _) = depth_um([0.0; 3], [1, 1, 1], [1.0; 3], dir.normalize(), p_axis, 0.0);
+        let exact = (-0.3 * depth).exp() as f32;
+        assert!((f.values[0] - exact).abs() < 1e-5, "{dir}: {}", f.values[0]);
     }
 }

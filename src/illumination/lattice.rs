@@ -113,7 +113,9 @@ impl LightLattice {
         if self.dims.contains(&0) {
             return 0.0;
         }
-        let c = self.lattice_coords(q).map(|x| if x.is_nan() { 0.0 } else { x });
+        let c = self
+            .lattice_coords(q)
+            .map(|x| if x.is_nan() { 0.0 } else { x });
         grid::trilinear(c, self.dims, |x, y, z| f64::from(self.value([x, y, z]))) as f32
     }
 }
@@ -177,10 +179,7 @@ impl IndexBox {
 /// `nx·ny·nz`, or an error when an axis is empty or the product overflows.
 pub(crate) fn voxel_count(dims: [usize; 3]) -> Result<usize, String> {
     if dims.contains(&0) {
-        return Err(format!(
-            "empty volume {}×{}×{}",
-            dims[0], dims[1], dims[2]
-        ));
+        return Err(format!("empty volume {}×{}×{}", dims[0], dims[1], dims[2]));
     }
     dims.iter()
         .try_fold(1usize, |acc, &n| acc.checked_mul(n))

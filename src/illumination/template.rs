@@ -264,12 +264,7 @@ impl TemplateIlluminator {
     /// `L0·exp(−τ)` with τ the trapezoid sum of σ along the ray from its entry point, and the
     /// field is the mean over templates. Counts one light field, the rays traced and the σ
     /// samples taken.
-    pub fn illuminate(
-        &self,
-        sigma: &SigmaGrid<'_>,
-        l0: f32,
-        counters: &Counters,
-    ) -> LightLattice {
+    pub fn illuminate(&self, sigma: &SigmaGrid<'_>, l0: f32, counters: &Counters) -> LightLattice {
         let dims = self.frame.dims;
         let n = self.frame.len();
         let window = IndexBox::new([0; 3], dims);
@@ -342,7 +337,11 @@ impl TemplateIlluminator {
             let rays = self
                 .templates
                 .iter()
-                .map(|t| (0..t.path.ray_count()).filter(|&r| t.indices.hits(r)).count() as u64)
+                .map(|t| {
+                    (0..t.path.ray_count())
+                        .filter(|&r| t.indices.hits(r))
+                        .count() as u64
+                })
                 .sum();
             return ChangedLight::all(dims, self.reduce, rays, tcount);
         }

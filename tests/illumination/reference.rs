@@ -23,7 +23,11 @@ pub fn back_sample_sigma(
     let values = (0..n)
         .into_par_iter()
         .map(|idx| {
-            let p = [idx % dims[0], (idx / dims[0]) % dims[1], idx / (dims[0] * dims[1])];
+            let p = [
+                idx % dims[0],
+                (idx / dims[0]) % dims[1],
+                idx / (dims[0] * dims[1]),
+            ];
             back_sample_at(sigma, light_dir, l0, lattice.index_coords_of(p))
         })
         .collect();
