@@ -84,7 +84,7 @@ fn directions() -> Vec<DVec3> {
 }
 
 fn grid<'a>(dims: [usize; 3], spacing_um: [f64; 3], sigma: &'a [f32]) -> SigmaGrid<'a> {
-    SigmaGrid::new(dims, spacing_um, sigma).unwrap()
+    SigmaGrid::new(dims, spacing_um, sigma).expect("a valid σ grid")
 }
 
 fn coords(idx: usize, dims: [usize; 3]) -> [usize; 3] {
@@ -162,7 +162,7 @@ fn uniform_slab_follows_beer_lambert() {
     let counters = Counters::default();
     let l0 = 2.0f32;
     for dir in directions() {
-        let ell = dir.normalize();
+        let ell = dir.try_normalize().unwrap();
         for (rho, sampling) in [
             (1, LayerSampling::Bilinear),
             (4, LayerSampling::Bilinear),
@@ -307,7 +307,7 @@ fn cube_ripple(rho: u32, sampling: LayerSampling) -> f64 {
     let g = grid(dims, spacing, &sigma);
     let dir = DVec3::new(0.45, 0.3, 1.0);
     let ill = TemplateIlluminator::new(dims, spacing, dir, rho, 1)
-        .unwrap()
+        .expect("a valid illuminator")
         .with_sampling(sampling);
     let field = ill.illuminate(&g, 1.0, &Counters::default());
     // Exact values on the plane only (back sampling every point would be O(n⁴)).
@@ -720,7 +720,7 @@ fn spent_light_and_bad_input_never_panic() {
         let ill = TemplateIlluminator::new([1, 1, 1], [1.0; 3], dir, 4, 1).unwrap();
         let f = ill.illuminate(&g1, 1.0, &c);
         let p_axis = ill.frame().principal_axis();
-        let (depth, _) = depth_um([0.0; 3], [1, 1, 1], [1.0; 3], dir.normalize(), p_axis, 0.0);
+        let (depth, _) = depth_um([0.0; 3], [1, 1, 1], [1.0; 3], dir.try_normalize().unwrap(), p_axis, 0.0);
         let exact = (-0.3 * depth).exp() as f32;
         assert!((f.values[0] - exact).abs() < 1e-5, "{dir}: {}", f.values[0]);
     }

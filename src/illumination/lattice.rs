@@ -335,12 +335,12 @@ impl LightFrame {
     #[inline]
     pub fn real(&self, c: [usize; 3]) -> [usize; 3] {
         let mut out = [0; 3];
-        for role in 0..3 {
+        for (role, &ci) in c.iter().enumerate() {
             let a = self.axes[role];
             out[a] = if self.flip[role] {
-                self.dims[a] - 1 - c[role]
+                self.dims[a] - 1 - ci
             } else {
-                c[role]
+                ci
             };
         }
         out

@@ -418,7 +418,7 @@ impl TemplateIlluminator {
                 .map(|(ray, _)| ray)
                 .collect();
             for &ray in &rays {
-                canon_bounds = canon_bounds.union(&self.ray_bounds(tm, ray));
+                canon_bounds = canon_bounds.union(&Self::ray_bounds(tm, ray));
             }
             traced.push(rays);
         }
@@ -519,7 +519,7 @@ impl TemplateIlluminator {
     }
 
     /// The canonical bounding box of ray `ray`'s points.
-    fn ray_bounds(&self, tm: &Template, ray: usize) -> IndexBox {
+    fn ray_bounds(tm: &Template, ray: usize) -> IndexBox {
         let (a, b) = tm.indices.span(ray);
         if a >= b {
             return IndexBox::new([usize::MAX; 3], [0; 3]);
@@ -563,9 +563,9 @@ impl TemplateIlluminator {
         // The true line: (i + φ_u + t·slope_u, j + φ_v + t·slope_v, t), canonical lattice units.
         let start = [i as f64 + path.offset[0], j as f64 + path.offset[1]];
         let mut t_entry = f.face[2];
-        for k in 0..2 {
+        for (k, &st) in start.iter().enumerate() {
             if path.slope[k] > 0.0 {
-                t_entry = t_entry.max((f.face[k] - start[k]) / path.slope[k]);
+                t_entry = t_entry.max((f.face[k] - st) / path.slope[k]);
             }
         }
         let first = (f64::from(t_in) - t_entry).clamp(0.0, 1.0);
