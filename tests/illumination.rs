@@ -720,7 +720,14 @@ fn spent_light_and_bad_input_never_panic() {
         let ill = TemplateIlluminator::new([1, 1, 1], [1.0; 3], dir, 4, 1).unwrap();
         let f = ill.illuminate(&g1, 1.0, &c);
         let p_axis = ill.frame().principal_axis();
-        let (depth, _) = depth_um([0.0; 3], [1, 1, 1], [1.0; 3], dir.try_normalize().unwrap(), p_axis, 0.0);
+        let (depth, _) = depth_um(
+            [0.0; 3],
+            [1, 1, 1],
+            [1.0; 3],
+            dir.try_normalize().unwrap(),
+            p_axis,
+            0.0,
+        );
         let exact = (-0.3 * depth).exp() as f32;
         assert!((f.values[0] - exact).abs() < 1e-5, "{dir}: {}", f.values[0]);
     }

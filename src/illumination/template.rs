@@ -579,16 +579,21 @@ impl TemplateIlluminator {
         let mut prev = 0.0f64;
         let mut sigma_first = 0.0f64;
         let mut samples = 0u64;
+        let (sig_offset, sig_strides) = sig.canonical_strides(f);
         for t in t_in as usize..t_out as usize {
             let tf = t as f64;
             let u = (i + path.steps[0][t]) as usize;
             let v = (j + path.steps[1][t]) as usize;
+            let layer = sig_offset + t as i64 * sig_strides[2];
             let s = match self.sampling {
-                LayerSampling::TemplatePoint => f64::from(sig.at(f.real([u, v, t]))),
+                LayerSampling::TemplatePoint => f64::from(sig.at_linear(
+                    layer + u as i64 * sig_strides[0] + v as i64 * sig_strides[1],
+                )),
                 LayerSampling::Bilinear => self.bilinear_in_layer(
                     sig,
+                    layer,
+                    sig_strides,
                     [start[0] + tf * path.slope[0], start[1] + tf * path.slope[1]],
-                    t,
                 ),
             };
             samples += 1;
@@ -619,22 +624,33 @@ impl TemplateIlluminator {
         samples
     }
 
-    /// σ bilinear in layer `t` at canonical position `uv`, clamped to the edge points.
+    /// σ bilinear in the layer whose window index is `layer` at canonical position `uv`,
+    /// clamped to the edge points.
     #[inline]
-    fn bilinear_in_layer(&self, sig: &LatticeSigma<'_>, uv: [f64; 2], t: usize) -> f64 {
+    fn bilinear_in_layer(
+        &self,
+        sig: &LatticeSigma<'_>,
+        layer: i64,
+        strides: [i64; 3],
+        uv: [f64; 2],
+    ) -> f64 {
         let f = &self.frame;
         let axis = |k: usize| {
-            let max = (f.dims_c[k] - 1) as f64;
-            let x = uv[k].clamp(0.0, max);
+            let n = f.dims_c[k];
+            let x = uv[k].clamp(0.0, (n - 1) as f64);
             let x0 = x.floor();
             let i0 = x0 as usize;
-            (i0, (i0 + 1).min(f.dims_c[k] - 1), x - x0)
+            let step = if i0 + 1 < n { strides[k] } else { 0 };
+            (i0 as i64 * strides[k], step, x - x0)
         };
-        let (u0, u1, fu) = axis(0);
-        let (v0, v1, fv) = axis(1);
-        let at = |u: usize, v: usize| f64::from(sig.at(f.real([u, v, t])));
-        let a = at(u0, v0) + (at(u1, v0) - at(u0, v0)) * fu;
-        let b = at(u0, v1) + (at(u1, v1) - at(u0, v1)) * fu;
+        let (u0, du, fu) = axis(0);
+        let (v0, dv, fv) = axis(1);
+        let base = layer + u0 + v0;
+        let at = |idx: i64| f64::from(sig.at_linear(idx));
+        let (s00, s10) = (at(base), at(base + du));
+        let (s01, s11) = (at(base + dv), at(base + du + dv));
+        let a = s00 + (s10 - s00) * fu;
+        let b = s01 + (s11 - s01) * fu;
         a + (b - a) * fv
     }
 }
