@@ -14,6 +14,8 @@ use sfpview::render::Counters;
 use std::hint::black_box;
 use std::time::Duration;
 
+// The bench uses only the lattice-wide back sampling of the shared test helper.
+#[expect(dead_code)]
 #[path = "../tests/illumination/reference.rs"]
 mod reference;
 
@@ -51,10 +53,10 @@ fn bench_illumination(c: &mut Criterion) {
             b.iter(|| black_box(ill.illuminate(&g, 1.0, &counters)));
         });
     }
-    // The plain template's σ at the template point, for the cost of the bilinear default.
+    // σ bilinear in each layer (the option), for its cost against the template point.
     if let Ok(ill) = TemplateIlluminator::new(dims, spacing, dir, 1, 1) {
-        let ill = ill.with_sampling(LayerSampling::TemplatePoint);
-        group.bench_function(format!("template_point/{n}"), |b| {
+        let ill = ill.with_sampling(LayerSampling::Bilinear);
+        group.bench_function(format!("template_bilinear/{n}"), |b| {
             b.iter(|| black_box(ill.illuminate(&g, 1.0, &counters)));
         });
     }

@@ -444,19 +444,23 @@ impl<'a> LatticeSigma<'a> {
     /// The signed strides and offset that take canonical coordinates `(U, V, t)` of `frame`
     /// straight to this window's linear index (valid for points inside the window).
     pub(crate) fn canonical_strides(&self, frame: &LightFrame) -> (i64, [i64; 3]) {
-        let window_stride = [1i64, self.dims[0] as i64, (self.dims[0] * self.dims[1]) as i64];
+        let window_stride = [
+            1i64,
+            self.dims[0] as i64,
+            (self.dims[0] * self.dims[1]) as i64,
+        ];
         let mut offset = 0i64;
         let mut strides = [0i64; 3];
-        for role in 0..3 {
+        for (role, stride) in strides.iter_mut().enumerate() {
             let a = frame.axes[role];
             let lo = self.lo[a] as i64;
             if frame.flip[role] {
                 // real = m − 1 − c  →  stride·(m − 1 − lo) − stride·c
                 offset += window_stride[a] * (frame.dims[a] as i64 - 1 - lo);
-                strides[role] = -window_stride[a];
+                *stride = -window_stride[a];
             } else {
                 offset -= window_stride[a] * lo;
-                strides[role] = window_stride[a];
+                *stride = window_stride[a];
             }
         }
         (offset, strides)

@@ -10,11 +10,18 @@
 //! over each lattice point's voxel block. Entry and exit layers of every ray are computed
 //! once, by strip filling ([`EntryExit::by_strips`]), and reused by every (re-)illumination.
 //!
-//! **σ sampling within a layer** ([`LayerSampling`]): by default σ is interpolated bilinearly
-//! at the ray's true sub-voxel position in each layer rather than read at the template's
-//! lattice point; on the strongly absorbing cube of the paper's Fig. 3 this lowers the
-//! ripples against exact back sampling (measured in `tests/illumination.rs`, see
-//! `ripples_fall_with_rho`) for four lookups per sample instead of one.
+//! **σ sampling within a layer** ([`LayerSampling`]): the default reads σ at the template's
+//! lattice point, as the paper does. The option `Bilinear` interpolates σ bilinearly at the
+//! ray's true sub-voxel position in each layer. Measured (`tests/illumination.rs`,
+//! `ripples_fall_with_rho`; `benches/illumination.rs`): on the strongly absorbing cube of
+//! the paper's Fig. 3 it lowers the ripples by about 20 % at ρ = 1 and 10 % at ρ ≥ 4, on
+//! smooth data it changes nothing measurable, and it costs about 1.5× the light phase —
+//! no better than raising ρ for the same time, so it is not the default.
+//!
+//! **Entry faces**: a ray's optical depth starts at the true entry point of its line, and
+//! each point gets a correction for the part of its own back line (parallel to the ray, up to
+//! half a lattice unit beside it) that differs from the ray's near a side face; a uniform
+//! medium is then lit exactly (Beer–Lambert) up to every face.
 //!
 //! **Spent light**: a ray stops once its optical depth passes [`TAU_SPENT`] = ln 10⁶
 //! (`L < L0·10⁻⁶`); the rest of its points get 0. Re-illumination retraces whole rays with
@@ -36,11 +43,11 @@ pub const TAU_SPENT: f64 = 13.815_510_557_964_274;
 /// How a template ray reads σ^ex in each layer.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum LayerSampling {
-    /// σ at the template's lattice point (the paper's plain template ray).
-    TemplatePoint,
-    /// σ bilinear in the layer at the ray's true sub-voxel position (clamped to the edge);
-    /// the default — fewer ripples at absorbing boundaries for little extra cost.
+    /// σ at the template's lattice point (the paper's plain template ray); the default.
     #[default]
+    TemplatePoint,
+    /// σ bilinear in the layer at the ray's true sub-voxel position (clamped to the edge):
+    /// somewhat smaller ripples at absorbing boundaries for about 1.5× the time.
     Bilinear,
 }
 
@@ -586,9 +593,9 @@ impl TemplateIlluminator {
             let v = (j + path.steps[1][t]) as usize;
             let layer = sig_offset + t as i64 * sig_strides[2];
             let s = match self.sampling {
-                LayerSampling::TemplatePoint => f64::from(sig.at_linear(
-                    layer + u as i64 * sig_strides[0] + v as i64 * sig_strides[1],
-                )),
+                LayerSampling::TemplatePoint => f64::from(
+                    sig.at_linear(layer + u as i64 * sig_strides[0] + v as i64 * sig_strides[1]),
+                ),
                 LayerSampling::Bilinear => self.bilinear_in_layer(
                     sig,
                     layer,
