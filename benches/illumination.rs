@@ -5,7 +5,7 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use glam::DVec3;
-use sfpview::illumination::lattice::SigmaGrid;
+use sfpview::illumination::lattice::{IndexBox, SigmaGrid};
 use sfpview::illumination::layer::layer_illuminate;
 use sfpview::illumination::template::{
     EntryExit, LayerSampling, TemplateIlluminator, TemplatePath,
@@ -59,6 +59,29 @@ fn bench_illumination(c: &mut Criterion) {
         group.bench_function(format!("template_bilinear/{n}"), |b| {
             b.iter(|| black_box(ill.illuminate(&g, 1.0, &counters)));
         });
+    }
+    // Selective re-illumination after a 6³ probe block moved (both blocks retraced).
+    if let Ok(ill) = TemplateIlluminator::new(dims, spacing, dir, 1, 1) {
+        let old = IndexBox::new([20, 20, 20], [26, 26, 26]);
+        let new = IndexBox::new([30, 28, 24], [36, 34, 30]);
+        let moved: Vec<f32> = sigma
+            .iter()
+            .enumerate()
+            .map(|(idx, &s)| {
+                let p = [idx % n, (idx / n) % n, idx / (n * n)];
+                if new.contains(p) { 1.0 } else { s }
+            })
+            .collect();
+        if let Ok(g_new) = SigmaGrid::new(dims, spacing, &moved) {
+            let before = ill.illuminate(&g, 1.0, &counters);
+            group.bench_function(format!("reilluminate_probe/{n}"), |b| {
+                b.iter(|| {
+                    let mut field = before.clone();
+                    let changed = ill.reilluminate(&g_new, 1.0, &[old, new], &mut field, &counters);
+                    black_box((field, changed))
+                });
+            });
+        }
     }
     group.bench_function(format!("layer/{n}"), |b| {
         b.iter(|| black_box(layer_illuminate(&g, dir, 1.0, &counters)));

@@ -7,6 +7,9 @@ use crate::render::Counters;
 use glam::DVec3;
 use rayon::prelude::*;
 
+/// Layers of at least this many points are computed in parallel (rows over threads).
+const PARALLEL_LAYER_POINTS: usize = 1 << 16;
+
 /// Layer interpolation (Ebert & Parent): each layer perpendicular to the principal axis bilinearly from
 /// the previous one. O(n³); shadows blur layer after layer — kept to show it.
 ///
@@ -59,32 +62,36 @@ pub fn layer_illuminate(
     for t in 1..n_p {
         let cur_sigma = layer_sigma(t);
         let mut cur_light = vec![0.0f64; n_u * n_v];
-        cur_light
-            .par_chunks_mut(n_u)
-            .enumerate()
-            .for_each(|(v, row)| {
-                for (u, out) in row.iter_mut().enumerate() {
-                    let s = cur_sigma[v * n_u + u];
-                    // One layer back along −ℓ.
-                    let bu = u as f64 - du;
-                    let bv = v as f64 - dv;
-                    // Fraction of the step inside the box (the side faces sit at −½).
-                    let mut frac: f64 = 1.0;
-                    if du > 0.0 && bu < -0.5 {
-                        frac = frac.min((u as f64 + 0.5) / du);
-                    }
-                    if dv > 0.0 && bv < -0.5 {
-                        frac = frac.min((v as f64 + 0.5) / dv);
-                    }
-                    *out = if frac < 1.0 {
-                        l0 * (-s * frac * ds).exp()
-                    } else {
-                        let lp = bilinear(&prev_light, n_u, n_v, bu, bv);
-                        let sp = bilinear(&prev_sigma, n_u, n_v, bu, bv);
-                        lp * (-0.5 * (sp + s) * ds).exp()
-                    };
+        let fill_row = |(v, row): (usize, &mut [f64])| {
+            for (u, out) in row.iter_mut().enumerate() {
+                let s = cur_sigma[v * n_u + u];
+                // One layer back along −ℓ.
+                let bu = u as f64 - du;
+                let bv = v as f64 - dv;
+                // Fraction of the step inside the box (the side faces sit at −½).
+                let mut frac: f64 = 1.0;
+                if du > 0.0 && bu < -0.5 {
+                    frac = frac.min((u as f64 + 0.5) / du);
                 }
-            });
+                if dv > 0.0 && bv < -0.5 {
+                    frac = frac.min((v as f64 + 0.5) / dv);
+                }
+                *out = if frac < 1.0 {
+                    l0 * (-s * frac * ds).exp()
+                } else {
+                    let lp = bilinear(&prev_light, n_u, n_v, bu, bv);
+                    let sp = bilinear(&prev_sigma, n_u, n_v, bu, bv);
+                    lp * (-0.5 * (sp + s) * ds).exp()
+                };
+            }
+        };
+        // Each layer waits for the previous one: split it over threads only when it is big
+        // enough to pay for the barrier.
+        if n_u * n_v >= PARALLEL_LAYER_POINTS {
+            cur_light.par_chunks_mut(n_u).enumerate().for_each(fill_row);
+        } else {
+            cur_light.chunks_mut(n_u).enumerate().for_each(fill_row);
+        }
         store_layer(&frame, &mut values, &cur_light, t);
         prev_sigma = cur_sigma;
         prev_light = cur_light;
