@@ -15,17 +15,25 @@
 //! ray's true sub-voxel position in each layer. Measured (`tests/illumination.rs`,
 //! `ripples_fall_with_rho`; `benches/illumination.rs`): on the strongly absorbing cube of
 //! the paper's Fig. 3 it lowers the ripples by about 20 % at ρ = 1 and 10 % at ρ ≥ 4, on
-//! smooth data it changes nothing measurable, and it costs about 1.5× the light phase —
-//! no better than raising ρ for the same time, so it is not the default.
+//! smooth data it changes nothing measurable, and it costs 2–3× the light phase
+//! (`illumination/template_bilinear/64` vs `illumination/template/64`) — raising ρ buys more
+//! for the same time, so it is not the default.
 //!
 //! **Entry faces**: a ray's optical depth starts at the true entry point of its line, and
 //! each point gets a correction for the part of its own back line (parallel to the ray, up to
 //! half a lattice unit beside it) that differs from the ray's near a side face; a uniform
 //! medium is then lit exactly (Beer–Lambert) up to every face.
 //!
-//! **Spent light**: a ray stops once its optical depth passes [`TAU_SPENT`] = ln 10⁶
-//! (`L < L0·10⁻⁶`); the rest of its points get 0. Re-illumination retraces whole rays with
-//! the same code, so it stays bit-identical to a full illumination.
+//! **Spent light**: a ray stops once its optical depth, less the largest entry-face
+//! correction, passes [`TAU_SPENT`] = ln 10⁶ (`L < L0·10⁻⁶`); the rest of its points get 0.
+//! Re-illumination retraces whole rays (from their entry) with the same code and sums the
+//! templates in the same order, so it stays bit-identical to a full illumination.
+//!
+//! **Selective re-illumination**: the changed blocks, on the lattice, are projected onto each
+//! template's base plane layer by layer (the refresh surface: per ray, the first layer at which
+//! it meets a block). The points of those rays from that layer on are the ones that may
+//! change. With ρ > 1 a point's value is the mean over all templates, so every template's
+//! rays through a marked point are retraced, and only marked points are rewritten.
 
 pub mod paths;
 
@@ -47,7 +55,7 @@ pub enum LayerSampling {
     #[default]
     TemplatePoint,
     /// σ bilinear in the layer at the ray's true sub-voxel position (clamped to the edge):
-    /// somewhat smaller ripples at absorbing boundaries for about 1.5× the time.
+    /// somewhat smaller ripples at absorbing boundaries for 2–3× the time.
     Bilinear,
 }
 
@@ -507,6 +515,9 @@ impl TemplateIlluminator {
                 };
                 let (c0, c1) = range(0);
                 let (r0, r1) = range(1);
+                if c0 >= c1 {
+                    continue;
+                }
                 for row in r0..r1 {
                     for s in &mut start[row * w + c0..row * w + c1] {
                         *s = (*s).min(t as u32);
