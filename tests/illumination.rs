@@ -402,6 +402,7 @@ fn selective_reillumination_equals_full_bit_for_bit() {
         (1, 1, LayerSampling::Bilinear),
         (1, 1, LayerSampling::TemplatePoint),
         (3, 1, LayerSampling::Bilinear),
+        (3, 1, LayerSampling::TemplatePoint),
         (1, 2, LayerSampling::Bilinear),
         (4, 3, LayerSampling::Bilinear),
         (2, 2, LayerSampling::TemplatePoint),
