@@ -3,5 +3,23 @@
 // Shared helpers: tiny volumes, temp dirs, the path to ../shared.
 mod util;
 
+// Closed forms of the SFP model on synthetic volumes (slabs, chords, table, mirror).
+mod analytic;
+
+// The renderer's framework: light-field counts, trilinear vs reference, pixel subsets,
+// edits, the screen mask, and `sfpview render`.
+mod render;
+
+// Successive adaptive refinement with synthetic tracers (issue 4).
+mod progressive;
+// The scene file: strict parsing, errors naming their key, the documented defaults.
+mod scene;
+
+// The bundled sample: determinism and its known geometry.
+mod sample;
+
+// The probe: scan conversion, measurements against the sample's geometry, `sfpview probe`.
+mod probe;
+
 // Light fields: template rays, layer interpolation, selective re-illumination.
 mod illumination;
