@@ -22,3 +22,6 @@ mod sample;
 mod probe;
 // The TIFF reader and `sfpview info`: generated, hostile, corpus and real files; fuzzing.
 mod reader;
+
+// Light fields: template rays, layer interpolation, selective re-illumination.
+mod illumination;

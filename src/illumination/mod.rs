@@ -7,6 +7,9 @@
 //! method fills the fields; `--illum none` stores nothing and answers `L0` everywhere.
 
 pub mod back;
+pub mod lattice;
+pub mod layer;
+pub mod template;
 
 use crate::error::RenderError;
 use crate::render::coeffs::Coeffs;
