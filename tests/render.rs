@@ -378,15 +378,25 @@ fn screen_mask_covers_every_pixel_a_changed_block_can_reach() {
 fn methods_not_built_yet_are_clear_errors() {
     let vol = volume([4, 4, 4], [1.0; 3], &[&|_, _, _| 1.0]);
     let sc = scene(vec![material([1.0; 3], 1.0, 0.1, 0.1)], DVec3::Z);
-    for method in [IllumMethod::Template, IllumMethod::Layer] {
+    // Option combinations that mean nothing are errors naming the option.
+    for (method, rho, light_reduce, needle) in [
+        (IllumMethod::Template, 0, 1, "--rho"),
+        (IllumMethod::Template, 1, 0, "--light-reduce"),
+        (IllumMethod::Layer, 1, 2, "--light-reduce"),
+        (IllumMethod::Back, 4, 1, "--rho"),
+    ] {
         let options = IllumOptions {
             method,
-            ..IllumOptions::default()
+            rho,
+            light_reduce,
         };
         let err = Model::new(Arc::new(vol.clone()), sc.clone(), options, Arc::default())
             .unwrap_err()
             .to_string();
-        assert!(err.contains("not implemented"), "{method:?}: {err}");
+        assert!(
+            err.contains(needle),
+            "{method:?} rho {rho} R {light_reduce}: {err}"
+        );
     }
     let m = Arc::new(model(&vol, &sc, IllumMethod::None));
     for interp in [Interp::Template, Interp::Nearest, Interp::Bilinear] {

@@ -10,6 +10,9 @@ mod analytic;
 // edits, the screen mask, and `sfpview render`.
 mod render;
 
+// Selective re-illumination through the renderer: probe moves exact and cheap.
+mod selective;
+
 // Successive adaptive refinement with synthetic tracers (issue 4).
 mod progressive;
 // The scene file: strict parsing, errors naming their key, the documented defaults.

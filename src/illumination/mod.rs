@@ -14,9 +14,12 @@ pub mod template;
 use crate::error::RenderError;
 use crate::render::coeffs::Coeffs;
 use crate::render::counters::Counters;
-use crate::render::grid::DensityGrid;
+use crate::render::grid::{DensityGrid, DensitySample, VoxelBox};
 use crate::volume::grid;
 use glam::DVec3;
+use lattice::{IndexBox, SigmaGrid};
+use std::sync::Arc;
+use template::TemplateIlluminator;
 
 /// How light fields are computed (`--illum`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -66,15 +69,17 @@ impl IllumOptions {
                 "--light-reduce must be at least 1".into(),
             ));
         }
-        match self.method {
-            IllumMethod::Back | IllumMethod::None => Ok(()),
-            IllumMethod::Template => Err(RenderError::InvalidOptions(
-                "--illum template is not implemented yet; use --illum back or --illum none".into(),
-            )),
-            IllumMethod::Layer => Err(RenderError::InvalidOptions(
-                "--illum layer is not implemented yet; use --illum back or --illum none".into(),
-            )),
+        if self.method == IllumMethod::Layer && self.light_reduce != 1 {
+            return Err(RenderError::InvalidOptions(
+                "--illum layer works on the full lattice; --light-reduce must be 1".into(),
+            ));
         }
+        if self.method != IllumMethod::Template && self.rho != 1 {
+            return Err(RenderError::InvalidOptions(
+                "--rho applies to --illum template only".into(),
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -132,9 +137,18 @@ pub struct LightField {
     pub values: Vec<f32>,
 }
 
+/// What template-ray illumination keeps for selective re-illumination: the illuminator
+/// (templates, entry/exit indices) and the σ^ex grid of each field it was traced through.
+#[derive(Debug)]
+pub struct TemplateState {
+    illuminator: Arc<TemplateIlluminator>,
+    /// `σ^ex_f` at every voxel centre, one grid per light field.
+    sigma: Vec<Vec<f32>>,
+}
+
 /// The light fields of a scene: one per distinct excitation column, or none at all for
 /// `--illum none` (then `L ≡ L0`).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 pub struct LightFields {
     /// The method that filled them.
     pub method: IllumMethod,
@@ -148,6 +162,8 @@ pub struct LightFields {
     pub groups: usize,
     /// Unit light direction `ℓ` (volume frame).
     pub direction: DVec3,
+    /// Template illumination's state, for selective re-illumination.
+    pub template: Option<Arc<TemplateState>>,
 }
 
 impl LightFields {
@@ -162,10 +178,48 @@ impl LightFields {
     ) -> Result<Self, RenderError> {
         options.validate()?;
         let lattice = LightLattice::new(grid.dims, options.light_reduce as usize);
+        let mut template_state = None;
         let fields = match options.method {
             IllumMethod::None => Vec::new(),
             IllumMethod::Back => back::build(grid, coeffs, direction, l0, &lattice, counters),
-            IllumMethod::Template | IllumMethod::Layer => unreachable_method(options.method)?,
+            IllumMethod::Layer => sigma_grids(grid, coeffs)
+                .iter()
+                .map(|sigma| {
+                    let sg = SigmaGrid::new(grid.dims, grid.spacing_um, sigma)
+                        .map_err(RenderError::InvalidOptions)?;
+                    let field = layer::layer_illuminate(&sg, direction, l0 as f32, counters);
+                    Ok(LightField {
+                        values: field.values,
+                    })
+                })
+                .collect::<Result<Vec<_>, RenderError>>()?,
+            IllumMethod::Template => {
+                let illuminator = TemplateIlluminator::new(
+                    grid.dims,
+                    grid.spacing_um,
+                    direction,
+                    options.rho,
+                    options.light_reduce,
+                )
+                .map_err(RenderError::InvalidOptions)?;
+                let sigma = sigma_grids(grid, coeffs);
+                let fields = sigma
+                    .iter()
+                    .map(|s| {
+                        let sg = SigmaGrid::new(grid.dims, grid.spacing_um, s)
+                            .map_err(RenderError::InvalidOptions)?;
+                        let field = illuminator.illuminate(&sg, l0 as f32, counters);
+                        Ok(LightField {
+                            values: field.values,
+                        })
+                    })
+                    .collect::<Result<Vec<_>, RenderError>>()?;
+                template_state = Some(Arc::new(TemplateState {
+                    illuminator: Arc::new(illuminator),
+                    sigma,
+                }));
+                fields
+            }
         };
         Ok(Self {
             method: options.method,
@@ -174,6 +228,58 @@ impl LightFields {
             l0,
             groups: coeffs.fields,
             direction,
+            template: template_state,
+        })
+    }
+
+    /// Selective re-illumination (the paper's, exact): the densities changed only inside
+    /// `blocks` (the probe's old and new blocks) of `grid`; retrace only the template rays
+    /// through them, reusing their entry/exit indices. Equal bit for bit to [`Self::build`]
+    /// on the new grid. `None` when these fields were not made by template rays (then the
+    /// caller rebuilds them).
+    pub fn reilluminate(
+        &self,
+        grid: &DensityGrid,
+        coeffs: &Coeffs,
+        blocks: &[VoxelBox],
+        counters: &Counters,
+    ) -> Option<Self> {
+        let state = self.template.as_ref()?;
+        if self.method != IllumMethod::Template || state.sigma.len() != self.fields.len() {
+            return None;
+        }
+        let boxes: Vec<IndexBox> = blocks
+            .iter()
+            .filter(|b| !b.is_empty())
+            .map(|b| IndexBox::new(b.lo, b.hi))
+            .collect();
+        // 1. The new σ^ex inside the changed blocks only.
+        let mut sigma = state.sigma.clone();
+        update_sigma_in_blocks(grid, coeffs, &boxes, &mut sigma);
+        // 2. Retrace the rays through the blocks, field by field.
+        let mut fields = Vec::with_capacity(self.fields.len());
+        for (old, s) in self.fields.iter().zip(&sigma) {
+            let sg = SigmaGrid::new(grid.dims, grid.spacing_um, s).ok()?;
+            let mut lattice = lattice::LightLattice {
+                dims: self.lattice.dims,
+                reduce: self.lattice.reduce as u32,
+                values: old.values.clone(),
+            };
+            state
+                .illuminator
+                .reilluminate(&sg, self.l0 as f32, &boxes, &mut lattice, counters);
+            fields.push(LightField {
+                values: lattice.values,
+            });
+        }
+        Counters::add(&counters.light_fields_built, fields.len() as u64);
+        Some(Self {
+            fields,
+            template: Some(Arc::new(TemplateState {
+                illuminator: Arc::clone(&state.illuminator),
+                sigma,
+            })),
+            ..self.clone()
         })
     }
 
@@ -195,11 +301,68 @@ impl LightFields {
     }
 }
 
-/// The error for a method dispatched before its implementation exists.
-fn unreachable_method(method: IllumMethod) -> Result<Vec<LightField>, RenderError> {
-    Err(RenderError::InvalidOptions(format!(
-        "--illum {method:?} is not implemented yet"
-    )))
+/// `σ^ex_f` at every voxel centre for every light field `f` (SPEC §3.1:
+/// `σ^ex_f = Σ_k α^ex_{k,f} ρ_k`, the densities at the centre itself, so no interpolation).
+fn sigma_grids(grid: &DensityGrid, coeffs: &Coeffs) -> Vec<Vec<f32>> {
+    let [nx, ny, nz] = grid.dims;
+    let mut sigma = vec![vec![0.0_f32; nx * ny * nz]; coeffs.fields];
+    let all = IndexBox::new([0; 3], grid.dims);
+    update_sigma_in_blocks(grid, coeffs, &[all], &mut sigma);
+    sigma
+}
+
+/// Recompute `sigma[f]` at the voxel centres inside `boxes` (parallel over z-slices).
+fn update_sigma_in_blocks(
+    grid: &DensityGrid,
+    coeffs: &Coeffs,
+    boxes: &[IndexBox],
+    sigma: &mut [Vec<f32>],
+) {
+    use rayon::prelude::*;
+    let [nx, ny, _] = grid.dims;
+    let fields = coeffs.fields;
+    for b in boxes {
+        let [x0, y0, z0] = b.lo;
+        let [x1, y1, z1] = [
+            b.hi[0].min(grid.dims[0]),
+            b.hi[1].min(grid.dims[1]),
+            b.hi[2].min(grid.dims[2]),
+        ];
+        if x1 <= x0 || y1 <= y0 || z1 <= z0 {
+            continue;
+        }
+        // σ of the box, computed in parallel, then written into every field's grid.
+        let slice_len = (x1 - x0) * (y1 - y0) * fields;
+        let values: Vec<f32> = (z0..z1)
+            .into_par_iter()
+            .flat_map_iter(|k| {
+                let mut sample = DensitySample::for_grid(grid);
+                let mut s = vec![0.0; fields];
+                let mut out = Vec::with_capacity(slice_len);
+                for j in y0..y1 {
+                    for i in x0..x1 {
+                        grid.sample_trilinear([i as f64, j as f64, k as f64], &mut sample);
+                        coeffs.sigma_ex(grid, &sample, &mut s);
+                        out.extend(s.iter().map(|&x| x as f32));
+                    }
+                }
+                out
+            })
+            .collect();
+        let mut it = values.chunks_exact(fields);
+        for k in z0..z1 {
+            for j in y0..y1 {
+                for i in x0..x1 {
+                    if let Some(v) = it.next() {
+                        let idx = (k * ny + j) * nx + i;
+                        for (f, &x) in v.iter().enumerate() {
+                            sigma[f][idx] = x;
+                        }
+                    }
+                }
+            }
+        }
+    }
 }
 
 /// Optical depth `τ_f = ∫ σ^ex_f` along `x(s) = start + s·dir` for `s ∈ [0, length]` (index

@@ -104,6 +104,21 @@ pub struct Model {
     counters: Arc<Counters>,
 }
 
+/// Do `a` and `b` differ in nothing but the probe's geometry (so only its blocks of the
+/// grid changed)?
+fn probe_only_change(a: &Scene, b: &Scene) -> bool {
+    let strip = |s: &Scene| Scene {
+        probe: s.probe.as_ref().map(|p| crate::scene::Probe {
+            a_um: DVec3::ZERO,
+            b_um: None,
+            radius_um: 0.0,
+            ..p.clone()
+        }),
+        ..s.clone()
+    };
+    strip(a) == strip(b)
+}
+
 /// The light direction of `scene`, normalised; a zero or non-finite vector is an error.
 fn light_direction(scene: &Scene) -> Result<DVec3, RenderError> {
     scene.light.direction.try_normalize().ok_or_else(|| {
@@ -288,7 +303,22 @@ impl Model {
         let keep_light = !rebuilt.grid && key == *self.light_key;
         rebuilt.light = !keep_light;
         rebuilt.look = *old != scene || rebuilt.grid;
-        let light = keep_light.then(|| (Arc::clone(&self.light), Arc::clone(&self.light_key)));
+        let mut light = keep_light.then(|| (Arc::clone(&self.light), Arc::clone(&self.light_key)));
+        // Selective re-illumination: only the probe's blocks changed, and nothing else the
+        // light depends on — retrace just the light rays through them (exact).
+        let only_probe_moved = rebuilt.grid
+            && key == *self.light_key
+            && !rebuilt.changed_blocks.is_empty()
+            && probe_only_change(old, &scene);
+        if only_probe_moved && let Some(grid) = new_grid.as_ref() {
+            let coeffs = Coeffs::new(&materials);
+            if let Some(fields) =
+                self.light
+                    .reilluminate(grid, &coeffs, &rebuilt.changed_blocks, &self.counters)
+            {
+                light = Some((Arc::new(fields), Arc::clone(&self.light_key)));
+            }
+        }
         let model = Self::assemble(
             volume,
             scene,

@@ -1,0 +1,111 @@
+//! Selective re-illumination wired into the renderer: a probe move retraces only the light
+//! rays through the probe's old and new blocks, and the result equals a full rebuild bit for
+//! bit (issue 3 item 3, issue 4 interaction c).
+
+use glam::DVec3;
+use sfpview::illumination::{IllumMethod, IllumOptions};
+use sfpview::render::{Counters, Model, Renderer};
+use sfpview::scene::Probe;
+use sfpview::viewing::Interp;
+use std::sync::Arc;
+
+fn probe_at(a_um: [f64; 3], b_um: [f64; 3]) -> Probe {
+    Probe {
+        a_um: DVec3::from(a_um),
+        b_um: Some(DVec3::from(b_um)),
+        radius_um: 0.6,
+        material: sfpview::scene::json::default_probe_material(),
+    }
+}
+
+#[test]
+fn probe_move_relights_selectively_and_exactly() {
+    let volume = Arc::new(sfpview::sample::bundled());
+    let mut scene = sfpview::scene::json::default_scene(&volume);
+    scene.light.direction = DVec3::new(0.4, 0.3, 1.0).normalize_or_zero();
+    scene.probe = Some(probe_at([6.0, 6.0, 2.0], [12.0, 9.0, 4.0]));
+    for (rho, light_reduce) in [(1, 1), (2, 1), (1, 2)] {
+        let illum = IllumOptions {
+            method: IllumMethod::Template,
+            rho,
+            light_reduce,
+        };
+        let counters = Arc::new(Counters::default());
+        let base = Model::new(
+            Arc::clone(&volume),
+            scene.clone(),
+            illum,
+            Arc::clone(&counters),
+        )
+        .expect("model");
+        let full_rays = counters.snapshot().light_rays;
+
+        let mut moved = scene.clone();
+        moved.probe = Some(probe_at([14.0, 12.0, 3.0], [18.0, 16.0, 5.0]));
+        let before = counters.snapshot();
+        let (edited, rebuilt) = base.edit(moved.clone(), illum).expect("edit");
+        let selective_rays = (counters.snapshot() - before).light_rays;
+        assert!(rebuilt.light && !rebuilt.changed_blocks.is_empty());
+        assert!(
+            selective_rays * 4 < full_rays,
+            "rho {rho} R {light_reduce}: {selective_rays} rays retraced of {full_rays}"
+        );
+
+        let fresh = Model::new(Arc::clone(&volume), moved.clone(), illum, Arc::default())
+            .expect("fresh model");
+        assert_eq!(edited.light().fields.len(), fresh.light().fields.len());
+        for (a, b) in edited.light().fields.iter().zip(&fresh.light().fields) {
+            assert!(
+                a.values == b.values,
+                "rho {rho} R {light_reduce}: selective light differs from a full rebuild"
+            );
+        }
+        let camera = sfpview::scene::Camera {
+            width: 64,
+            height: 64,
+            yaw_deg: 20.0,
+            pitch_deg: 15.0,
+            ..moved.camera
+        };
+        let img_edit = Renderer::new(Arc::new(edited), &camera, Interp::Trilinear)
+            .expect("renderer")
+            .render_image();
+        let img_fresh = Renderer::new(Arc::new(fresh), &camera, Interp::Trilinear)
+            .expect("renderer")
+            .render_image();
+        assert!(img_edit.rgb == img_fresh.rgb, "rho {rho} R {light_reduce}");
+    }
+}
+
+#[test]
+fn template_and_layer_light_are_close_to_back_sampling_on_the_sample() {
+    let volume = Arc::new(sfpview::sample::bundled());
+    let scene = sfpview::scene::json::default_scene(&volume);
+    let field = |method| {
+        let m = Model::new(
+            Arc::clone(&volume),
+            scene.clone(),
+            IllumOptions {
+                method,
+                ..IllumOptions::default()
+            },
+            Arc::default(),
+        )
+        .expect("model");
+        m.light().fields[0].values.clone()
+    };
+    let back = field(IllumMethod::Back);
+    for (method, budget) in [(IllumMethod::Template, 0.01), (IllumMethod::Layer, 0.03)] {
+        let f = field(method);
+        let mean_abs: f64 = f
+            .iter()
+            .zip(&back)
+            .map(|(a, b)| f64::from((a - b).abs()))
+            .sum::<f64>()
+            / back.len() as f64;
+        assert!(
+            mean_abs < budget,
+            "{method:?}: mean |L − L_back| = {mean_abs:.4} (budget {budget}, L0 = 1)"
+        );
+    }
+}
