@@ -41,8 +41,8 @@ impl Tracer for Analytic {
         self.size
     }
 
-    fn trace(&self, pixels: &[(u32, u32)], out: &mut [[f32; 3]]) {
-        for (&(x, y), o) in pixels.iter().zip(out.iter_mut()) {
+    fn trace(&self, pixels: &[[u32; 2]], out: &mut [[f32; 3]]) {
+        for (&[x, y], o) in pixels.iter().zip(out.iter_mut()) {
             *o = self.colour(x, y);
         }
     }
@@ -72,7 +72,7 @@ fn bench_refine(c: &mut Criterion) {
         pan_x: 0,
         work: 20,
     };
-    let pixels: Vec<(u32, u32)> = (0..n).flat_map(|y| (0..n).map(move |x| (x, y))).collect();
+    let pixels: Vec<[u32; 2]> = (0..n).flat_map(|y| (0..n).map(move |x| [x, y])).collect();
     let mut out = vec![[0.0; 3]; pixels.len()];
     group.bench_function(format!("trace_all/{n}"), |b| {
         b.iter(|| tracer.trace(black_box(&pixels), &mut out));

@@ -3,8 +3,8 @@
 
 use sfpview::refine::{
     Budget, PixelMask, Rect, Refiner, RefinerOptions, Refresh, Schedule, StepProgress, Tracer,
-    display_u8,
 };
+use sfpview::render::display_u8;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Mutex, PoisonError};
 use std::time::Duration;
@@ -104,15 +104,15 @@ impl Tracer for Synth {
         self.size
     }
 
-    fn trace(&self, pixels: &[(u32, u32)], out: &mut [[f32; 3]]) {
+    fn trace(&self, pixels: &[[u32; 2]], out: &mut [[f32; 3]]) {
         assert_eq!(pixels.len(), out.len());
         self.calls.fetch_add(1, Ordering::Relaxed);
         self.rays.fetch_add(pixels.len() as u64, Ordering::Relaxed);
         self.log
             .lock()
             .unwrap_or_else(PoisonError::into_inner)
-            .extend_from_slice(pixels);
-        for (&(x, y), o) in pixels.iter().zip(out.iter_mut()) {
+            .extend(pixels.iter().map(|&[x, y]| (x, y)));
+        for (&[x, y], o) in pixels.iter().zip(out.iter_mut()) {
             assert!(
                 x < self.size.0 && y < self.size.1,
                 "pixel ({x},{y}) outside"
@@ -189,7 +189,7 @@ fn assert_exact(refiner: &Refiner, tracer: &Synth, what: &str) {
             "{what}: pixel {i} differs from the full render"
         );
     }
-    let display: Vec<[u8; 3]> = full.iter().map(|&c| display_u8(c)).collect();
+    let display: Vec<[u8; 3]> = full.iter().map(|&c| c.map(display_u8)).collect();
     assert_eq!(refiner.display(), &display[..], "{what}: display");
 }
 
@@ -486,7 +486,7 @@ fn blur_prevention_changes_the_order_of_work_never_the_final_image() {
         r.recolour(&new);
         // The first response: iteration 0 after the edit.
         while r.step(&new, Budget::Rays(1)).iteration == 0 {}
-        let final_display: Vec<u8> = new.full().iter().flat_map(|&c| display_u8(c)).collect();
+        let final_display: Vec<u8> = new.full().iter().flat_map(|&c| c.map(display_u8)).collect();
         let shown: Vec<u8> = r.display().iter().flatten().copied().collect();
         first_errors.push(sfpview::image_error::eq1_percent(&shown, &final_display));
         converge(&mut r, &new, Budget::Rays(13));

@@ -2,8 +2,9 @@
 //! behind `sfpview bench refine` (issue 4) and the paper's Fig. 11. Generic over the tracer, so
 //! the command runs it on the renderer and the tests on synthetic pictures.
 
-use super::{Budget, Edit, Refiner, RefinerOptions, Tracer, display_u8};
+use super::{Budget, Edit, Refiner, RefinerOptions, Tracer};
 use crate::image_error::eq1_percent;
+use crate::render::display_u8;
 use std::time::{Duration, Instant};
 
 /// The CSV header of [`Run::csv_rows`].
@@ -79,7 +80,7 @@ impl Run {
 /// Every pixel of `tracer`'s view traced in one call: the non-progressive image.
 pub fn trace_all<T: Tracer + ?Sized>(tracer: &T) -> Vec<[f32; 3]> {
     let (w, h) = tracer.size();
-    let pixels: Vec<(u32, u32)> = (0..h).flat_map(|y| (0..w).map(move |x| (x, y))).collect();
+    let pixels: Vec<[u32; 2]> = (0..h).flat_map(|y| (0..w).map(move |x| [x, y])).collect();
     let mut out = vec![[0.0; 3]; pixels.len()];
     tracer.trace(&pixels, &mut out);
     out
@@ -97,7 +98,10 @@ pub fn run_interaction<B: Tracer + ?Sized, A: Tracer + ?Sized>(
     budget: Budget,
 ) -> Run {
     let final_image = trace_all(after);
-    let final_display: Vec<u8> = final_image.iter().flat_map(|&c| display_u8(c)).collect();
+    let final_display: Vec<u8> = final_image
+        .iter()
+        .flat_map(|&c| c.map(display_u8))
+        .collect();
     let error = |r: &Refiner| {
         let shown: Vec<u8> = r.display().iter().flatten().copied().collect();
         eq1_percent(&shown, &final_display)

@@ -35,11 +35,13 @@ pub mod measure;
 pub mod passes;
 pub mod refiner;
 pub mod refresh_surface;
+pub mod session;
 
 pub use control::Schedule;
 pub use passes::PassGeometry;
 pub use refiner::{Refiner, RefinerOptions};
 pub use refresh_surface::{Refresh, RefreshSurface};
+pub use session::{Plan, PlannedEdit, Session};
 
 /// Something that can trace any set of pixels of a `width × height` view. Each pixel's value
 /// depends only on the pixel (deterministic, independent of batching). Values are linear RGB
@@ -48,20 +50,9 @@ pub trait Tracer: Sync {
     /// `(width, height)` of the view in pixels.
     fn size(&self) -> (u32, u32);
 
-    /// Writes the colour of `pixels[k]` to `out[k]`; both slices have the same length.
-    fn trace(&self, pixels: &[(u32, u32)], out: &mut [[f32; 3]]);
-}
-
-/// The display value of a linear colour: `round(255·clamp(x, 0, 1))` per component (half away
-/// from zero; NaN shows as 0).
-pub fn display_u8(x: [f32; 3]) -> [u8; 3] {
-    x.map(|c| {
-        // Equal to `(255.0 * c.clamp(0.0, 1.0)).round() as u8` without the libm call: for
-        // `v` in 0..=255 the truncation `t` and the fraction `v − t` are exact.
-        let v = 255.0 * c.clamp(0.0, 1.0);
-        let t = v as u8;
-        t + u8::from(v - f32::from(t) >= 0.5)
-    })
+    /// Writes the colour of `pixels[k]` (`[x, y]`) to `out[k]`; both slices have the same
+    /// length.
+    fn trace(&self, pixels: &[[u32; 2]], out: &mut [[f32; 3]]);
 }
 
 /// The Eq. 1 difference (SPEC §5) of one pixel below which a re-traced pixel does not
@@ -207,6 +198,17 @@ impl PixelMask {
         mask
     }
 
+    /// The mask of the pixels flagged in `flags` (row-major, `width · height`; missing
+    /// entries count as unset).
+    pub fn from_bools(width: u32, height: u32, flags: &[bool]) -> Self {
+        let mut mask = Self::new(width, height);
+        let n = width as usize * height as usize;
+        for (i, _) in flags.iter().take(n).enumerate().filter(|(_, f)| **f) {
+            mask.bits[i / 64] |= 1 << (i % 64);
+        }
+        mask
+    }
+
     /// `(width, height)` in pixels.
     pub fn size(&self) -> (u32, u32) {
         (self.width, self.height)
@@ -282,42 +284,6 @@ pub struct StepProgress {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn display_equals_f32_round_of_the_clamped_value() {
-        let reference = |c: f32| (255.0 * c.clamp(0.0, 1.0)).round() as u8;
-        // A dense sweep, and every value next to a rounding boundary.
-        let mut values: Vec<f32> = (0..=2_000_000)
-            .map(|k| k as f32 / 1_900_000.0 - 0.02)
-            .collect();
-        for k in 0..=510u32 {
-            let edge = k as f32 / 510.0;
-            let mut v = edge;
-            for _ in 0..4 {
-                values.push(v);
-                v = f32::from_bits(v.to_bits().saturating_sub(1));
-            }
-            let mut v = edge;
-            for _ in 0..4 {
-                values.push(v);
-                v = f32::from_bits(v.to_bits() + 1);
-            }
-        }
-        for c in values {
-            assert_eq!(display_u8([c; 3])[0], reference(c), "x = {c:e}");
-        }
-        assert_eq!(
-            display_u8([f32::INFINITY, f32::NEG_INFINITY, f32::NAN]),
-            [255, 0, 0]
-        );
-    }
-
-    #[test]
-    fn display_rounds_half_away_from_zero_and_clamps() {
-        assert_eq!(display_u8([0.5 / 255.0, 1.5 / 255.0, 2.0]), [1, 2, 255]);
-        assert_eq!(display_u8([-1.0, f32::NAN, 0.499 / 255.0]), [0, 0, 0]);
-        assert_eq!(display_u8([1.0, 0.0, 127.5 / 255.0]), [255, 0, 128]);
-    }
 
     #[test]
     fn blur_tolerance_is_eq1_of_one_and_a_half_percent() {

@@ -63,7 +63,7 @@ enum ScanEnd {
 }
 
 /// Successive adaptive refinement of one view (see the module docs of [`super`]).
-#[derive(Debug)]
+#[derive(Clone, Debug)]
 pub struct Refiner {
     options: RefinerOptions,
     surface: RefreshSurface,
@@ -77,7 +77,7 @@ pub struct Refiner {
     dirty: Rect,
     /// Measured cost of a ray, for sizing batches under a time budget.
     ns_per_ray: Option<f64>,
-    batch: Vec<(u32, u32)>,
+    batch: Vec<[u32; 2]>,
     batch_variation: Vec<u8>,
     traced: Vec<[f32; 3]>,
 }
@@ -128,7 +128,7 @@ impl Refiner {
         &self.surface.linear
     }
 
-    /// The current image as display values ([`super::display_u8`]), row-major.
+    /// The current image as display values ([`crate::render::display_u8`] per component), row-major.
     pub fn display(&self) -> &[[u8; 3]] {
         &self.surface.display
     }
@@ -484,7 +484,7 @@ impl Refiner {
     }
 
     fn queue(&mut self, x: u32, y: u32, variation: u8) {
-        self.batch.push((x, y));
+        self.batch.push([x, y]);
         self.batch_variation.push(variation);
     }
 
@@ -503,7 +503,7 @@ impl Refiner {
         tracer.trace(&batch, &mut traced);
         let ns = t0.elapsed().as_nanos() as f64 / n as f64;
         self.ns_per_ray = Some(self.ns_per_ray.map_or(ns, |old| 0.75 * old + 0.25 * ns));
-        for ((&(x, y), &v), &rgb) in batch.iter().zip(&variation).zip(&traced) {
+        for ((&[x, y], &v), &rgb) in batch.iter().zip(&variation).zip(&traced) {
             self.assign(x, y, rgb, Refresh::Traced(v));
         }
         self.rays_total += n as u64;

@@ -1,6 +1,6 @@
 //! The refresh surface: one refresh value per pixel beside the current colours.
 
-use super::display_u8;
+use crate::render::display_u8;
 
 /// The largest variation: also the variation of a pixel that has no known neighbour (or lies on
 /// the raster), which is therefore always traced.
@@ -39,7 +39,7 @@ pub struct RefreshSurface {
     pub refresh: Vec<Refresh>,
     /// Linear RGB colour of each pixel (`exposure · I` where traced).
     pub linear: Vec<[f32; 3]>,
-    /// `display_u8` of `linear`, kept in step with it.
+    /// [`display_u8`] of `linear`, kept in step with it.
     pub display: Vec<[u8; 3]>,
 }
 
@@ -91,7 +91,7 @@ impl RefreshSurface {
     #[inline]
     pub fn set_colour(&mut self, i: usize, rgb: [f32; 3]) {
         self.linear[i] = rgb;
-        self.display[i] = display_u8(rgb);
+        self.display[i] = rgb.map(display_u8);
     }
 
     /// The variation `v` of the known neighbours of `(x, y)` at `offsets`: the largest

@@ -12,6 +12,7 @@
 pub mod coeffs;
 pub mod counters;
 pub mod grid;
+pub mod tracer;
 
 pub use counters::{CounterSnapshot, Counters};
 pub use grid::{DensityGrid, ProbeBlock, VoxelBox};
@@ -32,11 +33,12 @@ use std::sync::Arc;
 /// `round(255 · clamp(x, 0, 1))`, half away from zero (NaN → 0). Everybody uses this one.
 #[inline]
 pub fn display_u8(x: f32) -> u8 {
-    if x.is_nan() {
-        return 0;
-    }
-    // f32::round rounds half away from zero.
-    (255.0 * x.clamp(0.0, 1.0)).round() as u8
+    // Equal to `(255.0 * x.clamp(0.0, 1.0)).round() as u8` without the libm call: for
+    // `v` in 0..=255 the truncation `t` and the fraction `v − t` are exact. NaN clamps to
+    // NaN, and `NaN as u8` is 0 with a comparison that fails: 0.
+    let v = 255.0 * x.clamp(0.0, 1.0);
+    let t = v as u8;
+    t + u8::from(v - f32::from(t) >= 0.5)
 }
 
 /// A rendered image: linear `exposure · I` RGB per pixel, row-major from the top.
@@ -72,14 +74,15 @@ pub struct Rebuilt {
     pub changed_blocks: Vec<VoxelBox>,
 }
 
-/// The part of the scene the light fields depend on (besides the grid).
+/// The part of the scene the light fields depend on (besides the densities): the excitation
+/// columns hold 0 for invisible materials, so hiding a material that absorbs excitation light
+/// changes them, and hiding one that does not leaves them (and the fields) as they are.
 #[derive(Clone, Debug, PartialEq)]
 struct LightKey {
     options: IllumOptions,
     direction: DVec3,
     l0: f64,
-    light_groups: material::Grouping,
-    visible: Vec<bool>,
+    light_columns: Vec<Vec<f64>>,
 }
 
 /// A freshly built grid, or the previous model's, shared.
@@ -179,8 +182,7 @@ impl Model {
                     options: illum,
                     direction,
                     l0: scene.light.intensity,
-                    light_groups: materials.light.clone(),
-                    visible: materials.materials.iter().map(|m| m.visible).collect(),
+                    light_columns: materials.light.columns.clone(),
                 };
                 let fields = LightFields::build(
                     &grid,
@@ -211,8 +213,10 @@ impl Model {
     /// Apply a new scene and illumination, rebuilding only what depends on what changed:
     /// a camera change touches nothing here (it belongs to the [`View`]); a colour, viewing
     /// absorption, exposure, background or table change keeps the grid and the light fields;
-    /// a window rewrites that channel's grid values and relights; a visibility, an
-    /// excitation absorption, the light or the illumination options relight; a probe move
+    /// a window rewrites that channel's grid values and relights; an excitation absorption,
+    /// the light or the illumination options relight; a visibility rebuilds the grid and
+    /// relights only when the material absorbs excitation light (else the excitation columns,
+    /// and so the light fields, are unchanged: SPEC §3 removes an invisible material); a probe move
     /// replaces the probe block and relights, reporting the old and new blocks.
     pub fn edit(&self, scene: Scene, illum: IllumOptions) -> Result<(Self, Rebuilt), RenderError> {
         illum.validate()?;
@@ -282,10 +286,24 @@ impl Model {
             options: illum,
             direction,
             l0: scene.light.intensity,
-            light_groups: materials.light.clone(),
-            visible: materials.materials.iter().map(|m| m.visible).collect(),
+            light_columns: materials.light.columns.clone(),
         };
-        let keep_light = !rebuilt.grid && key == *self.light_key;
+        // Only visibilities changed: every material still shown has the densities it had.
+        let visibility_only = !same_layout
+            && materials.label_channel == self.materials.label_channel
+            && materials.materials.len() == self.materials.materials.len()
+            && materials
+                .materials
+                .iter()
+                .zip(&self.materials.materials)
+                .all(|(a, b)| a.source == b.source)
+            && scene
+                .channels
+                .iter()
+                .map(|c| c.window)
+                .eq(old.channels.iter().map(|c| c.window))
+            && !probe_changed;
+        let keep_light = (!rebuilt.grid || visibility_only) && key == *self.light_key;
         rebuilt.light = !keep_light;
         rebuilt.look = *old != scene || rebuilt.grid;
         let light = keep_light.then(|| (Arc::clone(&self.light), Arc::clone(&self.light_key)));
@@ -470,6 +488,13 @@ impl Renderer {
                 out.len()
             )));
         }
+        self.render_pixels_into(pixels, out);
+        Ok(())
+    }
+
+    /// [`Self::render_pixels`] without the length check: renders `pixels[k]` into `out[k]`
+    /// for every `k` both slices have.
+    fn render_pixels_into(&self, pixels: &[[u32; 2]], out: &mut [[f32; 3]]) {
         let ctx = self.context();
         let geometry = &self.view.geometry;
         let counters = &self.model.counters;
@@ -491,7 +516,6 @@ impl Renderer {
                     Counters::add(&counters.samples, samples);
                 },
             );
-        Ok(())
     }
 
     /// Render every pixel of the view.
@@ -499,10 +523,7 @@ impl Renderer {
         let (w, h) = self.size();
         let pixels: Vec<[u32; 2]> = (0..h).flat_map(|y| (0..w).map(move |x| [x, y])).collect();
         let mut rgb = vec![[0f32; 3]; pixels.len()];
-        // Lengths match by construction.
-        if self.render_pixels(&pixels, &mut rgb).is_err() {
-            rgb.iter_mut().for_each(|p| *p = [0.0; 3]);
-        }
+        self.render_pixels_into(&pixels, &mut rgb);
         Image {
             width: w,
             height: h,
@@ -574,5 +595,46 @@ impl Renderer {
             }
         }
         mask
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::display_u8;
+
+    #[test]
+    fn display_equals_f32_round_of_the_clamped_value() {
+        let reference = |c: f32| (255.0 * c.clamp(0.0, 1.0)).round() as u8;
+        // A dense sweep, and every value next to a rounding boundary.
+        let mut values: Vec<f32> = (0..=2_000_000)
+            .map(|k| k as f32 / 1_900_000.0 - 0.02)
+            .collect();
+        for k in 0..=510u32 {
+            let edge = k as f32 / 510.0;
+            let mut v = edge;
+            for _ in 0..4 {
+                values.push(v);
+                v = f32::from_bits(v.to_bits().saturating_sub(1));
+            }
+            let mut v = edge;
+            for _ in 0..4 {
+                values.push(v);
+                v = f32::from_bits(v.to_bits() + 1);
+            }
+        }
+        for c in values {
+            assert_eq!(display_u8(c), reference(c), "x = {c:e}");
+        }
+        assert_eq!(
+            [f32::INFINITY, f32::NEG_INFINITY, f32::NAN].map(display_u8),
+            [255, 0, 0]
+        );
+    }
+
+    #[test]
+    fn display_rounds_half_away_from_zero_and_clamps() {
+        assert_eq!([0.5 / 255.0, 1.5 / 255.0, 2.0].map(display_u8), [1, 2, 255]);
+        assert_eq!([-1.0, f32::NAN, 0.499 / 255.0].map(display_u8), [0, 0, 0]);
+        assert_eq!([1.0, 0.0, 127.5 / 255.0].map(display_u8), [255, 0, 128]);
     }
 }

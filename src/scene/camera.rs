@@ -76,12 +76,22 @@ impl ViewGeometry {
         }
     }
 
-    /// Image-plane coordinates `(a, b)` µm of the centre of pixel `(px, py)`.
+    /// Image-plane coordinates `(a, b)` µm of the centre of pixel `(px, py)` (SPEC §4):
+    /// `a = (px + ½ − width/2 − pan_x)·p`, `b = (py + ½ − height/2 − pan_y)·p`.
+    ///
+    /// The pan enters as its whole and fractional parts ([`split_pan_px`]): the whole part
+    /// is subtracted exactly, then the fraction, so a pixel's ray depends only on
+    /// `px − round(pan_x)` and the fraction. A pan by whole pixels therefore gives bit for bit
+    /// the rays of the shifted pixels, whatever the fractional base pan.
     #[inline]
     pub fn pixel_plane_um(&self, px: u32, py: u32) -> (f64, f64) {
         let c = &self.camera;
-        let a = (f64::from(px) + 0.5 - f64::from(c.width) / 2.0 - c.pan_x_px) * self.pixel_um;
-        let b = (f64::from(py) + 0.5 - f64::from(c.height) / 2.0 - c.pan_y_px) * self.pixel_um;
+        let (whole_x, frac_x) = split_pan_px(c.pan_x_px);
+        let (whole_y, frac_y) = split_pan_px(c.pan_y_px);
+        let a =
+            ((f64::from(px) + 0.5 - f64::from(c.width) / 2.0 - whole_x) - frac_x) * self.pixel_um;
+        let b =
+            ((f64::from(py) + 0.5 - f64::from(c.height) / 2.0 - whole_y) - frac_y) * self.pixel_um;
         (a, b)
     }
 
@@ -100,11 +110,33 @@ impl ViewGeometry {
         let c = &self.camera;
         let a = pos_in_world.dot(self.u) / self.pixel_um;
         let b = pos_in_world.dot(self.v) / self.pixel_um;
+        let (whole_x, frac_x) = split_pan_px(c.pan_x_px);
+        let (whole_y, frac_y) = split_pan_px(c.pan_y_px);
         (
-            a + f64::from(c.width) / 2.0 + c.pan_x_px,
-            b + f64::from(c.height) / 2.0 + c.pan_y_px,
+            a + f64::from(c.width) / 2.0 + whole_x + frac_x,
+            b + f64::from(c.height) / 2.0 + whole_y + frac_y,
         )
     }
+}
+
+/// The resolution of the fractional part of a pan: `2⁻¹⁶` px.
+pub const PAN_FRACTION_STEP_PX: f64 = 1.0 / 65536.0;
+
+/// A pan split into its whole pixels and its fraction: `(round(pan), f)` with `f` the rest
+/// `pan − round(pan)` rounded to a multiple of [`PAN_FRACTION_STEP_PX`] (`|f| ≤ ½`).
+///
+/// Rounding the fraction (by at most 2⁻¹⁷ px, far below anything visible) makes it the same
+/// for `pan` and `pan + k` for any whole `k`, although the f64 sum `pan + k` is itself
+/// rounded: so a pan by whole pixels changes only the whole part, and every kept pixel's ray
+/// stays bit-identical (see [`ViewGeometry::pixel_plane_um`]). A non-finite pan gives
+/// non-finite parts.
+#[inline]
+pub fn split_pan_px(pan_px: f64) -> (f64, f64) {
+    let whole = pan_px.round();
+    // Exact: `pan` and `round(pan)` are within ½ of each other.
+    let rest = pan_px - whole;
+    let frac = (rest / PAN_FRACTION_STEP_PX).round() * PAN_FRACTION_STEP_PX;
+    (whole, frac)
 }
 
 /// The parameter interval `[t_in, t_out]` where `ray` is inside the box `[−h, h]` (world,
@@ -178,6 +210,51 @@ mod tests {
         let r = g.ray(17, 83);
         let (x, y) = g.project(r.origin_in_world + r.dir * 4.0);
         assert!((x - 17.5).abs() < 1e-9 && (y - 83.5).abs() < 1e-9);
+    }
+
+    #[test]
+    fn whole_pixel_pans_shift_rays_bit_for_bit_whatever_the_base_pan() {
+        for base in [0.0, 0.3, -0.7, 0.5, 12.25, -3.1, 1e-9] {
+            let cam = Camera {
+                yaw_deg: 21.0,
+                pitch_deg: -8.0,
+                zoom: 1.3,
+                pan_x_px: base,
+                pan_y_px: -base,
+                width: 64,
+                height: 48,
+            };
+            let g0 = ViewGeometry::new(&cam, [20.0, 30.0, 5.0]);
+            for (dx, dy) in [(5i32, 0i32), (-17, 3), (21, -30)] {
+                let moved = Camera {
+                    pan_x_px: base + f64::from(dx),
+                    pan_y_px: -base + f64::from(dy),
+                    ..cam
+                };
+                let g1 = ViewGeometry::new(&moved, [20.0, 30.0, 5.0]);
+                for (px, py) in [(30u32, 31u32), (40, 40), (60, 35)] {
+                    let r0 = g0.ray(px, py);
+                    let r1 = g1.ray((px as i32 + dx) as u32, (py as i32 + dy) as u32);
+                    assert_eq!(
+                        r0, r1,
+                        "base pan {base}, move ({dx}, {dy}), pixel ({px}, {py})"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn split_pan_keeps_the_fraction_within_its_step() {
+        for pan in [0.3, -0.3, 2.5, -2.5, 1234.56789, 0.0] {
+            let (w, f) = split_pan_px(pan);
+            assert!(
+                (w + f - pan).abs() <= PAN_FRACTION_STEP_PX / 2.0 + 1e-12,
+                "pan {pan}"
+            );
+            assert!(f.abs() <= 0.5 && w.fract() == 0.0, "pan {pan}");
+            assert_eq!(split_pan_px(pan + 7.0), (w + 7.0, f), "pan {pan} + 7");
+        }
     }
 
     #[test]
