@@ -1,6 +1,7 @@
 //! The command line (SPEC §6): argument parsing and the subcommands.
 
 pub mod bench;
+pub mod bench_refine;
 pub mod info;
 pub mod probe;
 pub mod render;
@@ -34,6 +35,7 @@ pub enum Command {
     /// Print the probe's measurements (SPEC §3.6) as JSON.
     Probe(probe::ProbeArgs),
     /// Benchmarks: CSV files and PNG charts of speed against accuracy.
+    #[command(subcommand)]
     Bench(bench::BenchArgs),
 }
 

@@ -2,6 +2,7 @@
 
 use super::VolumeSource;
 use crate::illumination::{IllumMethod, IllumOptions};
+use crate::refine::{Budget, Refiner};
 use crate::render::{Counters, Image, Model, Renderer};
 use crate::scene::Scene;
 use crate::viewing::Interp;
@@ -139,11 +140,6 @@ const LOAD_BUDGET_BYTES: u64 = 8 << 30;
 pub fn run(args: &RenderArgs) -> anyhow::Result<()> {
     // Refuse a bad output before doing any work.
     OutputFormat::from_path(&args.output)?;
-    if args.progressive {
-        anyhow::bail!(
-            "--progressive is not available yet (the adaptive refiner is not built); render without it"
-        );
-    }
     let volume = if args.source.sample {
         crate::sample::bundled()
     } else {
@@ -218,8 +214,25 @@ pub fn render_volume(args: &RenderArgs, volume: Volume) -> anyhow::Result<()> {
     .with_context(|| format!("{}: cannot render", out.display()))?;
     let renderer = Renderer::new(Arc::new(model), &camera, args.interp.into())
         .with_context(|| format!("{}: cannot render", out.display()))?;
-    let image = renderer.render_image();
+    let image = if args.progressive {
+        render_progressive(&renderer)
+    } else {
+        renderer.render_image()
+    };
     write_image(&image, out, format).with_context(|| out.display().to_string())
+}
+
+/// The image of `renderer` through the adaptive refiner, stepped to convergence: every pixel
+/// traced once, so it equals [`Renderer::render_image`] bit for bit.
+pub fn render_progressive(renderer: &Renderer) -> Image {
+    let mut refiner = Refiner::new(renderer);
+    while !refiner.step(renderer, Budget::Rays(u64::MAX)).done {}
+    let (width, height) = refiner.size();
+    Image {
+        width,
+        height,
+        rgb: refiner.linear().to_vec(),
+    }
 }
 
 /// Write `image` to `path` as `format`, atomically.

@@ -2,7 +2,7 @@
 //! behind `sfpview bench refine` (issue 4) and the paper's Fig. 11. Generic over the tracer, so
 //! the command runs it on the renderer and the tests on synthetic pictures.
 
-use super::{Budget, Edit, Refiner, RefinerOptions, Tracer};
+use super::{Budget, Edit, Plan, Refiner, RefinerOptions, Session, Tracer};
 use crate::image_error::eq1_percent;
 use crate::render::display_u8;
 use std::time::{Duration, Instant};
@@ -146,4 +146,53 @@ pub fn run_interaction<B: Tracer + ?Sized, A: Tracer + ?Sized>(
 
 fn ms(d: Duration) -> f64 {
     d.as_secs_f64() * 1e3
+}
+
+/// Answers `plan` on a copy of the converged session `before` in `mode` — [`Mode::Accelerated`]
+/// commits the plan's edits, [`Mode::Scratch`] restarts — stepping with `budget` until
+/// converged, and records the error of each step against the plan's full render
+/// ([`crate::render::Renderer::render_image`]). The model rebuild is in the plan already and
+/// not timed here (both modes need it).
+pub fn run_plan(before: &Session, plan: &Plan, mode: Mode, budget: Budget) -> Run {
+    let final_image = plan.renderer.render_image();
+    let final_display = final_image.to_rgb8();
+    let error = |s: &Session| {
+        let shown: Vec<u8> = s.refiner().display().iter().flatten().copied().collect();
+        eq1_percent(&shown, &final_display)
+    };
+    let mut session = before.clone();
+    let rays_before = session.refiner().rays_total();
+    let t0 = Instant::now();
+    match mode {
+        Mode::Scratch => session.commit_from_scratch(plan.clone()),
+        Mode::Accelerated => session.commit(plan.clone()),
+    }
+    let mut active = t0.elapsed();
+    let mut rows = vec![Row {
+        step: 0,
+        elapsed_ms: ms(active),
+        rays: 0,
+        error_pct: error(&session),
+    }];
+    let mut step = 0;
+    while !session.refiner().is_done() {
+        let t = Instant::now();
+        session.step(budget);
+        active += t.elapsed();
+        step += 1;
+        rows.push(Row {
+            step,
+            elapsed_ms: ms(active),
+            rays: session.refiner().rays_total() - rays_before,
+            error_pct: error(&session),
+        });
+    }
+    let exact = session.refiner().linear().len() == final_image.rgb.len()
+        && session
+            .refiner()
+            .linear()
+            .iter()
+            .zip(&final_image.rgb)
+            .all(|(a, b)| a.map(f32::to_bits) == b.map(f32::to_bits));
+    Run { mode, rows, exact }
 }

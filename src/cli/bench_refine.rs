@@ -1,0 +1,511 @@
+//! `sfpview bench refine`: error against time of the four interactions, from scratch and
+//! accelerated (issue 4; the paper's Fig. 11a/b), as `refine.csv` and `refine.png`.
+
+use super::VolumeSource;
+use super::render::{IllumArg, InterpArg};
+use crate::illumination::{IllumMethod, IllumOptions};
+use crate::refine::measure::{self, CSV_HEADER, Mode, Run};
+use crate::refine::{Budget, RefinerOptions, Session};
+use crate::render::{Counters, Model};
+use crate::scene::{Absorb, MaterialStyle, Probe, Scene, Table};
+use crate::viewing::Interp;
+use crate::volume::Volume;
+use anyhow::Context as _;
+use clap::Args;
+use glam::DVec3;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Arguments of `sfpview bench refine`.
+#[derive(Debug, Args)]
+pub struct RefineBenchArgs {
+    #[command(flatten)]
+    pub source: VolumeSource,
+    /// Folder for `refine.csv` and `refine.png` (created when missing).
+    #[arg(long)]
+    pub out_dir: PathBuf,
+    /// Scene file (SPEC §7); a table and a probe are added when it has none.
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+    /// Image width in pixels.
+    #[arg(long, default_value_t = 512)]
+    pub width: u32,
+    /// Image height in pixels.
+    #[arg(long, default_value_t = 512)]
+    pub height: u32,
+    /// Sampling along view rays (default: bilinear when built, else trilinear).
+    #[arg(long, value_enum)]
+    pub interp: Option<InterpArg>,
+    /// How light fields are computed (default: template when built, else back).
+    #[arg(long, value_enum)]
+    pub illum: Option<IllumArg>,
+    /// Time budget of one refinement step (one GUI frame), ms.
+    #[arg(long, default_value_t = 20)]
+    pub step_ms: u64,
+}
+
+/// The memory budget for loading a stack.
+const LOAD_BUDGET_BYTES: u64 = 8 << 30;
+
+/// The four interactions, in the CSV's order: name, chart title.
+pub const INTERACTIONS: [(&str, &str); 4] = [
+    ("view_angle", "View angle (yaw +10°)"),
+    ("colour", "Colour change"),
+    ("probe_move", "Probe move"),
+    ("translation", "33 % horizontal translation"),
+];
+
+/// Run `sfpview bench refine`.
+pub fn run(args: &RefineBenchArgs) -> anyhow::Result<()> {
+    let volume = if args.source.sample {
+        crate::sample::bundled()
+    } else {
+        let path = args
+            .source
+            .path
+            .as_deref()
+            .context("give a stack to measure, or --sample")?;
+        let options = crate::volume::LoadOptions {
+            memory_budget_bytes: LOAD_BUDGET_BYTES,
+            progress: None,
+            cancel: None,
+        };
+        crate::volume::load(path, &options).with_context(|| path.display().to_string())?
+    };
+    let scene = match &args.scene {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("{}: cannot read the scene file", path.display()))?;
+            crate::scene::json::parse(&text, &volume).with_context(|| path.display().to_string())?
+        }
+        None => {
+            let mut s = crate::scene::json::default_scene(&volume);
+            // A GUI-like oblique view that shows the table.
+            s.camera.yaw_deg = 25.0;
+            s.camera.pitch_deg = -20.0;
+            s
+        }
+    };
+    let settings = Settings {
+        width: args.width,
+        height: args.height,
+        interp: args.interp.map_or_else(default_interp, Into::into),
+        illum: IllumOptions {
+            method: args.illum.map_or_else(default_illum, Into::into),
+            ..IllumOptions::default()
+        },
+        step: Budget::Micros(args.step_ms.max(1).saturating_mul(1000)),
+        options: RefinerOptions::default(),
+    };
+    let report = bench(volume, scene, &settings)?;
+    write_outputs(&report, &args.out_dir)?;
+    print!("{}", report.summary());
+    let inexact: Vec<String> = report
+        .results
+        .iter()
+        .flat_map(|r| {
+            [&r.scratch, &r.accelerated]
+                .into_iter()
+                .filter(|run| !run.exact)
+                .map(|run| format!("{} {}", r.interaction, run.mode.name()))
+        })
+        .collect();
+    if !inexact.is_empty() {
+        anyhow::bail!(
+            "converged images differ from the full render: {}",
+            inexact.join(", ")
+        );
+    }
+    Ok(())
+}
+
+/// The bilinear mode once it is built, else trilinear.
+fn default_interp() -> Interp {
+    if Interp::Bilinear.validate().is_ok() {
+        Interp::Bilinear
+    } else {
+        Interp::Trilinear
+    }
+}
+
+/// Template rays once they are built, else back sampling.
+fn default_illum() -> IllumMethod {
+    let template = IllumOptions {
+        method: IllumMethod::Template,
+        ..IllumOptions::default()
+    };
+    if template.validate().is_ok() {
+        IllumMethod::Template
+    } else {
+        IllumMethod::Back
+    }
+}
+
+/// How the bench runs.
+#[derive(Clone, Copy, Debug)]
+pub struct Settings {
+    /// Image width, pixels.
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+    /// View sampling.
+    pub interp: Interp,
+    /// Illumination.
+    pub illum: IllumOptions,
+    /// The budget of one step.
+    pub step: Budget,
+    /// The refiner's options.
+    pub options: RefinerOptions,
+}
+
+/// One interaction measured both ways.
+#[derive(Clone, Debug)]
+pub struct InteractionResult {
+    /// The CSV name.
+    pub interaction: &'static str,
+    /// The chart title.
+    pub title: &'static str,
+    /// Time to prepare the new model and renderer (common to both modes), ms.
+    pub prepare_ms: f64,
+    /// Pixels the accelerated edit marks (the changed-pixel mask, or the uncovered part).
+    pub marked_px: Option<usize>,
+    /// From scratch.
+    pub scratch: Run,
+    /// Accelerated.
+    pub accelerated: Run,
+}
+
+impl InteractionResult {
+    /// Converged time from scratch over converged time accelerated.
+    pub fn speedup(&self) -> f64 {
+        self.scratch.converged_ms() / self.accelerated.converged_ms().max(1e-9)
+    }
+
+    /// Error of the first response (after the first step), scratch and accelerated, %.
+    pub fn first_response_pct(&self) -> (f64, f64) {
+        let first = |r: &Run| r.rows.get(1).or(r.rows.first()).map_or(0.0, |r| r.error_pct);
+        (first(&self.scratch), first(&self.accelerated))
+    }
+}
+
+/// The measurements of a bench run.
+#[derive(Clone, Debug)]
+pub struct Report {
+    /// Image size.
+    pub size: (u32, u32),
+    /// One per interaction, in [`INTERACTIONS`] order.
+    pub results: Vec<InteractionResult>,
+}
+
+impl Report {
+    /// `refine.csv`: [`CSV_HEADER`] and one row per refinement step.
+    pub fn csv(&self) -> String {
+        let mut out = format!("{CSV_HEADER}\n");
+        for r in &self.results {
+            out.push_str(&r.scratch.csv_rows(r.interaction));
+            out.push_str(&r.accelerated.csv_rows(r.interaction));
+        }
+        out
+    }
+
+    /// A human-readable table of the figures.
+    pub fn summary(&self) -> String {
+        let mut out = format!(
+            "bench refine, {}×{} pixels\n{:<12} {:>10} {:>12} {:>14} {:>8} {:>16} {:>12} {:>6}\n",
+            self.size.0,
+            self.size.1,
+            "interaction",
+            "prepare_ms",
+            "scratch_ms",
+            "accelerated_ms",
+            "speedup",
+            "first_err_%_s/a",
+            "marked_px",
+            "exact"
+        );
+        for r in &self.results {
+            let (fs, fa) = r.first_response_pct();
+            out.push_str(&format!(
+                "{:<12} {:>10.1} {:>12.1} {:>14.1} {:>7.2}× {:>7.2}/{:<8.2} {:>12} {:>6}\n",
+                r.interaction,
+                r.prepare_ms,
+                r.scratch.converged_ms(),
+                r.accelerated.converged_ms(),
+                r.speedup(),
+                fs,
+                fa,
+                r.marked_px.map_or_else(|| "-".to_owned(), |n| n.to_string()),
+                r.scratch.exact && r.accelerated.exact
+            ));
+        }
+        out
+    }
+}
+
+/// The SPEC §3.6 default probe look: white, scatter 1, both absorptions 0.1.
+fn default_probe_material() -> MaterialStyle {
+    MaterialStyle {
+        color: [1.0; 3],
+        scatter: 1.0,
+        absorb_ex: Absorb::Scalar(0.1),
+        absorb_em: Absorb::Scalar(0.1),
+        visible: true,
+    }
+}
+
+/// `scene` made ready for the bench: `width × height`, and a table and a probe when it has
+/// none (the probe a short segment near the middle of the box, the table just behind it).
+pub fn bench_scene(mut scene: Scene, volume: &Volume, width: u32, height: u32) -> Scene {
+    scene.camera.width = width;
+    scene.camera.height = height;
+    let e = DVec3::from(volume.extent_um());
+    let s = volume.spacing_um();
+    let min_s = s[0].min(s[1]).min(s[2]);
+    if scene.table.is_none() {
+        scene.table = Some(Table {
+            gap_um: 0.15 * e.z,
+            extent: 1.5,
+            albedo: [0.8; 3],
+            mirror: 0.0,
+        });
+    }
+    if scene.probe.is_none() {
+        scene.probe = Some(Probe {
+            a_um: e * DVec3::new(0.35, 0.4, 0.3),
+            b_um: Some(e * DVec3::new(0.5, 0.5, 0.4)),
+            radius_um: 1.5 * min_s,
+            material: default_probe_material(),
+        });
+    }
+    scene
+}
+
+/// The scene after each interaction of [`INTERACTIONS`].
+fn after_scene(interaction: &str, before: &Scene, volume: &Volume) -> Scene {
+    let mut after = before.clone();
+    match interaction {
+        "view_angle" => after.camera.yaw_deg += 10.0,
+        "colour" => {
+            // A colour slider moved: the first channel (else the probe) turns a bit greener.
+            let style = match after.channels.first_mut() {
+                Some(c) => Some(&mut c.material),
+                None => after.probe.as_mut().map(|p| &mut p.material),
+            };
+            if let Some(m) = style {
+                m.color = [m.color[0] * 0.8, (m.color[1] + 0.2).min(1.0), m.color[2]];
+            }
+        }
+        "probe_move" => {
+            // The probe dragged by a few per cent of the box.
+            let e = DVec3::from(volume.extent_um());
+            let shift = e * DVec3::new(0.04, 0.025, 0.0);
+            if let Some(p) = after.probe.as_mut() {
+                p.a_um += shift;
+                p.b_um = p.b_um.map(|b| b + shift);
+            }
+        }
+        _ => {
+            // A third of the width, in whole pixels.
+            let dx = (0.33 * f64::from(after.camera.width)).round();
+            after.camera.pan_x_px += dx;
+        }
+    }
+    after
+}
+
+/// Measures every interaction on `volume` with `scene` (made ready by [`bench_scene`]).
+pub fn bench(volume: Volume, scene: Scene, settings: &Settings) -> anyhow::Result<Report> {
+    let scene = bench_scene(scene, &volume, settings.width, settings.height);
+    let volume = Arc::new(volume);
+    let model = Model::new(
+        Arc::clone(&volume),
+        scene.clone(),
+        settings.illum,
+        Arc::new(Counters::default()),
+    )
+    .context("cannot prepare the scene")?;
+    let mut before = Session::new(
+        Arc::new(model),
+        &scene.camera,
+        settings.interp,
+        settings.options,
+    )
+    .context("cannot prepare the view")?;
+    before.converge();
+    let mut results = Vec::new();
+    for (interaction, title) in INTERACTIONS {
+        let after = after_scene(interaction, &scene, &volume);
+        let t0 = Instant::now();
+        let plan = before
+            .plan(after, settings.illum, settings.interp)
+            .with_context(|| format!("{interaction}: cannot prepare the new view"))?;
+        let prepare_ms = t0.elapsed().as_secs_f64() * 1e3;
+        let marked_px = plan.edits.iter().find_map(|e| match e {
+            crate::refine::PlannedEdit::Invalidate(mask) => Some(mask.count()),
+            crate::refine::PlannedEdit::Translate { dx_px, dy_px } => {
+                let (w, h) = (i64::from(settings.width), i64::from(settings.height));
+                let kept = (w - dx_px.abs()).max(0) * (h - dy_px.abs()).max(0);
+                usize::try_from(w * h - kept).ok()
+            }
+            _ => None,
+        });
+        let scratch = measure::run_plan(&before, &plan, Mode::Scratch, settings.step);
+        let accelerated = measure::run_plan(&before, &plan, Mode::Accelerated, settings.step);
+        results.push(InteractionResult {
+            interaction,
+            title,
+            prepare_ms,
+            marked_px,
+            scratch,
+            accelerated,
+        });
+    }
+    Ok(Report {
+        size: (settings.width, settings.height),
+        results,
+    })
+}
+
+/// Writes `refine.csv` and `refine.png` into `dir`, each atomically.
+pub fn write_outputs(report: &Report, dir: &Path) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
+    let csv_path = dir.join("refine.csv");
+    write_atomic(&csv_path, report.csv().as_bytes())
+        .with_context(|| csv_path.display().to_string())?;
+    let png_path = dir.join("refine.png");
+    let png = chart_png(report).with_context(|| format!("{}: cannot draw", png_path.display()))?;
+    write_atomic(&png_path, &png).with_context(|| png_path.display().to_string())?;
+    Ok(())
+}
+
+/// Writes `bytes` to a temp file beside `path` and renames it into place.
+fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    let mut tmp = tempfile::Builder::new()
+        .prefix(".sfpview-")
+        .suffix(".part")
+        .tempfile_in(dir)
+        .context("cannot create the output file")?;
+    tmp.write_all(bytes)
+        .and_then(|()| tmp.flush())
+        .context("cannot write the output file")?;
+    tmp.persist(path)
+        .map_err(|e| e.error)
+        .context("cannot write the output file")?;
+    Ok(())
+}
+
+/// The font family the charts use.
+const FONT: &str = "sans-serif";
+
+/// Registers the bundled DejaVu Sans for plotters' text (once).
+fn register_font() -> anyhow::Result<()> {
+    static REGISTERED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let ok = *REGISTERED.get_or_init(|| {
+        plotters::style::register_font(
+            FONT,
+            plotters::style::FontStyle::Normal,
+            include_bytes!("../../assets/fonts/DejaVuSans.ttf"),
+        )
+        .is_ok()
+    });
+    anyhow::ensure!(ok, "the bundled font cannot be read");
+    Ok(())
+}
+
+/// Chart size in pixels.
+const CHART_PX: (u32, u32) = (1200, 900);
+
+/// `refine.png`: a 2×2 grid, one panel per interaction, error (%) against time (ms), from
+/// scratch and accelerated.
+pub fn chart_png(report: &Report) -> anyhow::Result<Vec<u8>> {
+    use plotters::prelude::*;
+    register_font()?;
+    let (w, h) = CHART_PX;
+    let mut rgb = vec![255u8; w as usize * h as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let (title_area, body) = root.split_vertically(50);
+        title_area
+            .titled(
+                &format!(
+                    "Error against the final image vs time, {}×{} pixels (Fig. 11)",
+                    report.size.0, report.size.1
+                ),
+                (FONT, 24),
+            )
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let panels = body.split_evenly((2, 2));
+        for (panel, r) in panels.iter().zip(&report.results) {
+            let x_max = r
+                .scratch
+                .converged_ms()
+                .max(r.accelerated.converged_ms())
+                .max(1e-3)
+                * 1.05;
+            let y_max = [&r.scratch, &r.accelerated]
+                .iter()
+                .flat_map(|run| run.rows.iter().map(|row| row.error_pct))
+                .fold(0.0f64, f64::max)
+                .max(0.1)
+                * 1.1;
+            let mut chart = ChartBuilder::on(panel)
+                .caption(
+                    format!("{} — {:.1}× faster", r.title, r.speedup()),
+                    (FONT, 20),
+                )
+                .margin(12)
+                .x_label_area_size(40)
+                .y_label_area_size(55)
+                .build_cartesian_2d(0.0..x_max, 0.0..y_max)
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+            chart
+                .configure_mesh()
+                .x_desc("time (ms)")
+                .y_desc("error (%)")
+                .label_style((FONT, 14))
+                .draw()
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+            for (run, colour) in [(&r.scratch, RED), (&r.accelerated, BLUE)] {
+                let points: Vec<(f64, f64)> = run
+                    .rows
+                    .iter()
+                    .map(|row| (row.elapsed_ms, row.error_pct))
+                    .collect();
+                chart
+                    .draw_series(LineSeries::new(points.clone(), colour.stroke_width(2)))
+                    .map_err(|e| anyhow::anyhow!("{e}"))?
+                    .label(run.mode.name())
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+                    });
+                chart
+                    .draw_series(
+                        points
+                            .iter()
+                            .map(|&p| Circle::new(p, 3, colour.filled())),
+                    )
+                    .map_err(|e| anyhow::anyhow!("{e}"))?;
+            }
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .label_font((FONT, 14))
+                .draw()
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+        root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
+    let mut png = Vec::new();
+    let encoder = image::codecs::png::PngEncoder::new(&mut png);
+    image::ImageEncoder::write_image(encoder, &rgb, w, h, image::ExtendedColorType::Rgb8)
+        .context("cannot encode PNG")?;
+    Ok(png)
+}
