@@ -12,3 +12,7 @@ mod render;
 
 // Successive adaptive refinement with synthetic tracers (issue 4).
 mod progressive;
+
+// The refiner on the real renderer: the four interactions, `render --progressive`,
+// `bench refine` (issue 4).
+mod progressive_render;

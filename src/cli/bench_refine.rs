@@ -185,7 +185,12 @@ impl InteractionResult {
 
     /// Error of the first response (after the first step), scratch and accelerated, %.
     pub fn first_response_pct(&self) -> (f64, f64) {
-        let first = |r: &Run| r.rows.get(1).or(r.rows.first()).map_or(0.0, |r| r.error_pct);
+        let first = |r: &Run| {
+            r.rows
+                .get(1)
+                .or(r.rows.first())
+                .map_or(0.0, |r| r.error_pct)
+        };
         (first(&self.scratch), first(&self.accelerated))
     }
 }
@@ -236,7 +241,8 @@ impl Report {
                 r.speedup(),
                 fs,
                 fa,
-                r.marked_px.map_or_else(|| "-".to_owned(), |n| n.to_string()),
+                r.marked_px
+                    .map_or_else(|| "-".to_owned(), |n| n.to_string()),
                 r.scratch.exact && r.accelerated.exact
             ));
         }
@@ -486,11 +492,7 @@ pub fn chart_png(report: &Report) -> anyhow::Result<Vec<u8>> {
                         PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
                     });
                 chart
-                    .draw_series(
-                        points
-                            .iter()
-                            .map(|&p| Circle::new(p, 3, colour.filled())),
-                    )
+                    .draw_series(points.iter().map(|&p| Circle::new(p, 3, colour.filled())))
                     .map_err(|e| anyhow::anyhow!("{e}"))?;
             }
             chart

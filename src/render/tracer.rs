@@ -37,14 +37,67 @@ impl Renderer {
         let (w, h) = self.size();
         let new = &*self.model;
         let dims = new.volume.dims;
-        let Some(light_boxes) = changed_light_boxes(&old.light, &new.light, dims) else {
+        let Some(light_regions) = changed_light_regions(&old.light, &new.light) else {
             return vec![true; w as usize * h as usize];
         };
-        let mut boxes: Vec<VoxelBox> = changed_blocks.to_vec();
-        boxes.extend(light_boxes);
-        let mut mask = self.pixels_meeting(&boxes);
+        let mut mask = self.pixels_meeting(changed_blocks);
+        let s = new.volume.spacing_um();
+        let half = new.half_extent_um();
+        for (q_lo, q_hi) in light_regions {
+            // Voxel index coordinates → world µm (centres at (i + ½)·s), clipped to the box
+            // (outside it every density is 0 and the light is never sampled).
+            let lo = DVec3::from(std::array::from_fn::<f64, 3, _>(|a| {
+                ((q_lo[a] + 0.5) * s[a]).max(0.0)
+            })) - half;
+            let hi = DVec3::from(std::array::from_fn::<f64, 3, _>(|a| {
+                ((q_hi[a] + 0.5) * s[a]).min(dims[a] as f64 * s[a])
+            })) - half;
+            self.mark_box(lo, hi, &mut mask);
+        }
         self.add_table_shadows(changed_blocks, &mut mask);
         mask
+    }
+
+    /// Marks the pixels whose rays meet the world box `[lo, hi]`, directly or (with a
+    /// mirror) reflected about the table plane: the projected corners' bounding rectangle.
+    fn mark_box(&self, lo: DVec3, hi: DVec3, mask: &mut [bool]) {
+        if (0..3).any(|a| hi[a] < lo[a]) {
+            return;
+        }
+        let (w, h) = self.size();
+        let m = &*self.model;
+        let mut images = vec![(lo, hi)];
+        if let Some(t) = m.scene.table.as_ref().filter(|t| t.mirror > 0.0) {
+            let zp = m.half_extent_um().z + t.gap_um;
+            images.push((
+                DVec3::new(lo.x, lo.y, 2.0 * zp - hi.z),
+                DVec3::new(hi.x, hi.y, 2.0 * zp - lo.z),
+            ));
+        }
+        for (lo, hi) in images {
+            let corners = (0..8).map(|c| {
+                DVec3::new(
+                    if c & 1 == 0 { lo.x } else { hi.x },
+                    if c & 2 == 0 { lo.y } else { hi.y },
+                    if c & 4 == 0 { lo.z } else { hi.z },
+                )
+            });
+            fill_rect(mask, w, h, self.bounds_on_screen(corners));
+        }
+    }
+
+    /// The bounding rectangle `(x0, y0, x1, y1)` of the projections of `points`.
+    fn bounds_on_screen(&self, points: impl Iterator<Item = DVec3>) -> (f64, f64, f64, f64) {
+        let (mut x0, mut y0) = (f64::INFINITY, f64::INFINITY);
+        let (mut x1, mut y1) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+        for p in points {
+            let (x, y) = self.view.geometry.project(p);
+            x0 = x0.min(x);
+            x1 = x1.max(x);
+            y0 = y0.min(y);
+            y1 = y1.max(y);
+        }
+        (x0, y0, x1, y1)
     }
 
     /// Marks the pixels that see a table point whose light crosses one of `blocks` (each
@@ -57,7 +110,8 @@ impl Renderer {
         let ell = m.light.direction;
         // The table receives light only when lit from the front, and only rays with d_z > 0
         // reach it (SPEC §3.5).
-        if ell.z <= 0.0 || self.view.geometry.d.z <= 1e-12 {
+        // Without light fields (`--illum none`) the table receives L0 everywhere.
+        if ell.z <= 0.0 || self.view.geometry.d.z <= 1e-12 || m.light.fields.is_empty() {
             return;
         }
         let (w, h) = self.size();
@@ -65,9 +119,7 @@ impl Renderer {
         let table_z = half.z + table.gap_um;
         for b in blocks.iter().filter(|b| !b.is_empty()) {
             let (lo, hi) = widened_world_box(b, m);
-            let (mut x0, mut y0) = (f64::INFINITY, f64::INFINITY);
-            let (mut x1, mut y1) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
-            for c in 0..8 {
+            let shadow = (0..8).map(|c| {
                 let corner = DVec3::new(
                     if c & 1 == 0 { lo.x } else { hi.x },
                     if c & 2 == 0 { lo.y } else { hi.y },
@@ -75,12 +127,9 @@ impl Renderer {
                 );
                 // Along ℓ from the corner to the table plane (the volume lies in front of it).
                 let t = ((table_z - corner.z) / ell.z).max(0.0);
-                let (x, y) = self.view.geometry.project(corner + ell * t);
-                x0 = x0.min(x);
-                x1 = x1.max(x);
-                y0 = y0.min(y);
-                y1 = y1.max(y);
-            }
+                corner + ell * t
+            });
+            let (x0, y0, x1, y1) = self.bounds_on_screen(shadow);
             fill_rect(mask, w, h, (x0, y0, x1, y1));
         }
     }
@@ -101,16 +150,18 @@ fn widened_world_box(b: &VoxelBox, m: &Model) -> (DVec3, DVec3) {
     (lo, hi)
 }
 
-/// Marks the pixels of the continuous rectangle `(x0, y0, x1, y1)` (pixel centres at `+½`)
-/// widened by one pixel, clipped to the `w × h` image.
+/// Marks the pixels whose centres (at `+½`) lie in the continuous rectangle
+/// `(x0, y0, x1, y1)`, with one pixel to spare on every side against rounding, clipped to
+/// the `w × h` image.
 fn fill_rect(mask: &mut [bool], w: u32, h: u32, (x0, y0, x1, y1): (f64, f64, f64, f64)) {
     if !(x0.is_finite() && y0.is_finite() && x1.is_finite() && y1.is_finite()) {
         return;
     }
-    let px0 = (x0.floor() - 1.0).max(0.0);
-    let py0 = (y0.floor() - 1.0).max(0.0);
-    let px1 = (x1.ceil() + 1.0).min(f64::from(w));
-    let py1 = (y1.ceil() + 1.0).min(f64::from(h));
+    // Pixel px is in when x0 ≤ px + ½ ≤ x1.
+    let px0 = ((x0 - 0.5).floor()).max(0.0);
+    let py0 = ((y0 - 0.5).floor()).max(0.0);
+    let px1 = ((x1 - 0.5).ceil() + 1.0).min(f64::from(w));
+    let py1 = ((y1 - 0.5).ceil() + 1.0).min(f64::from(h));
     if px1 <= px0 || py1 <= py0 {
         return;
     }
@@ -122,65 +173,64 @@ fn fill_rect(mask: &mut [bool], w: u32, h: u32, (x0, y0, x1, y1): (f64, f64, f64
     }
 }
 
-/// The voxel regions whose trilinear light samples can differ between `old` and `new`: per
-/// lattice slice `k` with a changed point (any field, bit for bit), the box of its changed
-/// points grown by one lattice cell on every side (slices `k − 1 ..= k + 1`), in voxels.
-/// `None` when the two cannot be compared point by point.
-fn changed_light_boxes(
+/// The regions, in voxel index coordinates `(q_lo, q_hi)`, where trilinear light samples can
+/// differ between `old` and `new`: for every run of changed lattice points along x (any
+/// field, bit for bit) in lattice row `(j, k)`, the open box of points within one lattice
+/// cell of it — lattice point `P` sits at `q = P·R + (R − 1)/2` and weighs in every sample
+/// strictly within one cell of it (the lattice clamps to its edge, and the edge points'
+/// regions reach past the box faces). `None` when the two cannot be compared.
+fn changed_light_regions(
     old: &LightFields,
     new: &LightFields,
-    volume_dims: [usize; 3],
-) -> Option<Vec<VoxelBox>> {
-    if old.lattice != new.lattice
+) -> Option<Vec<([f64; 3], [f64; 3])>> {
+    let lattice = new.lattice;
+    let [nx, ny, nz] = lattice.dims;
+    let n = nx * ny * nz;
+    if old.lattice != lattice
         || old.fields.len() != new.fields.len()
         || old
             .fields
             .iter()
-            .zip(&new.fields)
-            .any(|(a, b)| a.values.len() != b.values.len())
+            .chain(&new.fields)
+            .any(|f| f.values.len() != n)
     {
         return None;
     }
-    let lattice = new.lattice;
-    let [nx, ny, nz] = lattice.dims;
-    if old.fields.iter().any(|f| f.values.len() != nx * ny * nz) {
-        return None;
-    }
-    let r = lattice.reduce;
-    // Lattice point P sits at voxel coordinate P·R + (R − 1)/2; it weighs in every sample
-    // strictly within one lattice cell of it.
-    let to_voxels = |first: usize, last: usize, n_vox: usize| -> (usize, usize) {
-        let lo = (first * r + (r - 1) / 2).saturating_sub(r);
-        let hi = ((last + 1) * r + r / 2 + 1).min(n_vox);
-        (lo.min(n_vox), hi)
+    let r = lattice.reduce as f64;
+    let off = (r - 1.0) / 2.0;
+    let around = |first: usize, last: usize| {
+        (
+            (first as f64 - 1.0) * r + off,
+            (last as f64 + 1.0) * r + off,
+        )
     };
-    let mut boxes = Vec::new();
+    let changed = |p: usize| {
+        old.fields
+            .iter()
+            .zip(&new.fields)
+            .any(|(a, b)| a.values[p].to_bits() != b.values[p].to_bits())
+    };
+    let mut regions = Vec::new();
     for k in 0..nz {
-        let (mut i0, mut j0, mut i1, mut j1) = (usize::MAX, usize::MAX, 0, 0);
         for j in 0..ny {
             let row = (k * ny + j) * nx;
-            for i in 0..nx {
-                let p = row + i;
-                let changed = old
-                    .fields
-                    .iter()
-                    .zip(&new.fields)
-                    .any(|(a, b)| a.values[p].to_bits() != b.values[p].to_bits());
-                if changed {
-                    (i0, j0, i1, j1) = (i0.min(i), j0.min(j), i1.max(i), j1.max(j));
+            let mut i = 0;
+            while i < nx {
+                if !changed(row + i) {
+                    i += 1;
+                    continue;
                 }
+                let first = i;
+                while i + 1 < nx && changed(row + i + 1) {
+                    i += 1;
+                }
+                let (x0, x1) = around(first, i);
+                let (y0, y1) = around(j, j);
+                let (z0, z1) = around(k, k);
+                regions.push(([x0, y0, z0], [x1, y1, z1]));
+                i += 1;
             }
         }
-        if i0 > i1 {
-            continue;
-        }
-        let (x_lo, x_hi) = to_voxels(i0, i1, volume_dims[0]);
-        let (y_lo, y_hi) = to_voxels(j0, j1, volume_dims[1]);
-        let (z_lo, z_hi) = to_voxels(k, k, volume_dims[2]);
-        boxes.push(VoxelBox {
-            lo: [x_lo, y_lo, z_lo],
-            hi: [x_hi, y_hi, z_hi],
-        });
     }
-    Some(boxes)
+    Some(regions)
 }
