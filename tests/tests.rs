@@ -16,3 +16,13 @@ mod progressive;
 // The refiner on the real renderer: the four interactions, `render --progressive`,
 // `bench refine` (issue 4).
 mod progressive_render;
+// The scene file: strict parsing, errors naming their key, the documented defaults.
+mod scene;
+
+// The bundled sample: determinism and its known geometry.
+mod sample;
+
+// The probe: scan conversion, measurements against the sample's geometry, `sfpview probe`.
+mod probe;
+// The TIFF reader and `sfpview info`: generated, hostile, corpus and real files; fuzzing.
+mod reader;
