@@ -292,7 +292,7 @@ fn probe_move_with_a_table_refines_only_the_shadowed_pixels_and_equals_the_full_
         // Oblique light and a probe near the +x side: its shadow falls on the volume and,
         // beyond the volume's edge, on the table.
         let mut before_scene = blob_scene(mirror);
-        before_scene.light.direction = DVec3::new(0.7, 0.4, 1.0).normalize();
+        before_scene.light.direction = DVec3::new(0.7, 0.4, 1.0).normalize_or_zero();
         before_scene.camera.yaw_deg = -20.0;
         if let Some(t) = before_scene.table.as_mut() {
             t.gap_um = 1.0;
@@ -761,4 +761,70 @@ fn bench_refine_writes_csv_and_chart_and_every_run_converges_exactly() {
         .collect();
     names.sort();
     assert_eq!(names, ["refine.csv", "refine.png"], "no temp files left");
+}
+
+// ---------------------------------------------------------------------------------------
+// The bundled sample and a real stack.
+
+/// The four bench interactions on `vol` with its default scene (plus a table and a probe) at
+/// a small size: every run converges to the full render bit for bit, the probe move refines
+/// part of the view only, the translation only the uncovered third.
+fn interactions_are_exact_on(vol: Volume, what: &str) {
+    use sfpview::cli::bench_refine::{Settings, bench};
+    let sc = sfpview::scene::json::default_scene(&vol);
+    let settings = Settings {
+        width: 56,
+        height: 48,
+        interp: Interp::Trilinear,
+        // A coarser light lattice keeps the relight short and exercises R > 1 in the mask.
+        illum: IllumOptions {
+            method: IllumMethod::Back,
+            rho: 1,
+            light_reduce: 3,
+        },
+        step: Budget::Rays(300),
+        options: RefinerOptions::default(),
+    };
+    let report = bench(vol, sc, &settings).expect("bench");
+    for r in &report.results {
+        assert!(
+            r.scratch.exact && r.accelerated.exact,
+            "{what}, {}: converged images equal the full render",
+            r.interaction
+        );
+        let rays = |run: &sfpview::refine::measure::Run| run.rows.last().map_or(0, |r| r.rays);
+        match r.interaction {
+            "probe_move" => assert!(
+                r.marked_px.is_some_and(|n| n < 56 * 48) && rays(&r.accelerated) < 56 * 48,
+                "{what}: the probe move marks {:?} pixels, traces {}",
+                r.marked_px,
+                rays(&r.accelerated)
+            ),
+            "translation" => assert_eq!(rays(&r.accelerated), 18 * 48, "{what}: uncovered only"),
+            _ => {}
+        }
+    }
+}
+
+#[test]
+fn the_bundled_sample_converges_exactly_for_every_interaction() {
+    interactions_are_exact_on(sfpview::sample::bundled(), "bundled sample");
+}
+
+#[test]
+fn a_real_stack_converges_exactly_for_every_interaction() {
+    let Some(path) = crate::util::shared_dir()
+        .map(|d| d.join("data/xyzc_16bit__dna_conf_wf.tif"))
+        .filter(|p| p.is_file())
+    else {
+        println!("skipped: ../shared/data/xyzc_16bit__dna_conf_wf.tif is absent");
+        return;
+    };
+    let options = sfpview::volume::LoadOptions {
+        memory_budget_bytes: 1 << 30,
+        progress: None,
+        cancel: None,
+    };
+    let vol = sfpview::volume::load(&path, &options).expect("the stack loads");
+    interactions_are_exact_on(vol, "dna_conf_wf");
 }

@@ -7,7 +7,7 @@ use crate::illumination::{IllumMethod, IllumOptions};
 use crate::refine::measure::{self, CSV_HEADER, Mode, Run};
 use crate::refine::{Budget, RefinerOptions, Session};
 use crate::render::{Counters, Model};
-use crate::scene::{Absorb, MaterialStyle, Probe, Scene, Table};
+use crate::scene::{Scene, json};
 use crate::viewing::Interp;
 use crate::volume::Volume;
 use anyhow::Context as _;
@@ -183,13 +183,12 @@ impl InteractionResult {
         self.scratch.converged_ms() / self.accelerated.converged_ms().max(1e-9)
     }
 
-    /// Error of the first response (after the first step), scratch and accelerated, %.
-    pub fn first_response_pct(&self) -> (f64, f64) {
+    /// Error and time of the first response (the first iteration complete), scratch and
+    /// accelerated: `((error %, ms), (error %, ms))`.
+    pub fn first_response(&self) -> ((f64, f64), (f64, f64)) {
         let first = |r: &Run| {
-            r.rows
-                .get(1)
-                .or(r.rows.first())
-                .map_or(0.0, |r| r.error_pct)
+            r.first_response()
+                .map_or((0.0, 0.0), |row| (row.error_pct, row.elapsed_ms))
         };
         (first(&self.scratch), first(&self.accelerated))
     }
@@ -218,7 +217,8 @@ impl Report {
     /// A human-readable table of the figures.
     pub fn summary(&self) -> String {
         let mut out = format!(
-            "bench refine, {}×{} pixels\n{:<12} {:>10} {:>12} {:>14} {:>8} {:>16} {:>12} {:>6}\n",
+            "bench refine, {}×{} pixels (first response: error % at ms, scratch / accelerated)\n\
+             {:<12} {:>10} {:>11} {:>14} {:>8} {:>27} {:>10} {:>6}\n",
             self.size.0,
             self.size.1,
             "interaction",
@@ -226,21 +226,21 @@ impl Report {
             "scratch_ms",
             "accelerated_ms",
             "speedup",
-            "first_err_%_s/a",
+            "first response s / a",
             "marked_px",
             "exact"
         );
         for r in &self.results {
-            let (fs, fa) = r.first_response_pct();
+            let ((es, ts), (ea, ta)) = r.first_response();
+            let first = format!("{es:.2}%@{ts:.0} / {ea:.2}%@{ta:.0}");
             out.push_str(&format!(
-                "{:<12} {:>10.1} {:>12.1} {:>14.1} {:>7.2}× {:>7.2}/{:<8.2} {:>12} {:>6}\n",
+                "{:<12} {:>10.1} {:>11.1} {:>14.1} {:>7.2}× {:>27} {:>10} {:>6}\n",
                 r.interaction,
                 r.prepare_ms,
                 r.scratch.converged_ms(),
                 r.accelerated.converged_ms(),
                 r.speedup(),
-                fs,
-                fa,
+                first,
                 r.marked_px
                     .map_or_else(|| "-".to_owned(), |n| n.to_string()),
                 r.scratch.exact && r.accelerated.exact
@@ -250,40 +250,20 @@ impl Report {
     }
 }
 
-/// The SPEC §3.6 default probe look: white, scatter 1, both absorptions 0.1.
-fn default_probe_material() -> MaterialStyle {
-    MaterialStyle {
-        color: [1.0; 3],
-        scatter: 1.0,
-        absorb_ex: Absorb::Scalar(0.1),
-        absorb_em: Absorb::Scalar(0.1),
-        visible: true,
-    }
-}
-
-/// `scene` made ready for the bench: `width × height`, and a table and a probe when it has
-/// none (the probe a short segment near the middle of the box, the table just behind it).
+/// `scene` made ready for the bench: `width × height`, and the scene module's default table
+/// and probe when it has none (the probe as a short segment through the middle of the box).
 pub fn bench_scene(mut scene: Scene, volume: &Volume, width: u32, height: u32) -> Scene {
     scene.camera.width = width;
     scene.camera.height = height;
     let e = DVec3::from(volume.extent_um());
-    let s = volume.spacing_um();
-    let min_s = s[0].min(s[1]).min(s[2]);
     if scene.table.is_none() {
-        scene.table = Some(Table {
-            gap_um: 0.15 * e.z,
-            extent: 1.5,
-            albedo: [0.8; 3],
-            mirror: 0.0,
-        });
+        scene.table = Some(json::default_table(volume.extent_um()));
     }
     if scene.probe.is_none() {
-        scene.probe = Some(Probe {
-            a_um: e * DVec3::new(0.35, 0.4, 0.3),
-            b_um: Some(e * DVec3::new(0.5, 0.5, 0.4)),
-            radius_um: 1.5 * min_s,
-            material: default_probe_material(),
-        });
+        let mut probe = json::default_probe(volume);
+        probe.a_um = e * DVec3::new(0.35, 0.4, 0.4);
+        probe.b_um = Some(e * DVec3::new(0.5, 0.5, 0.5));
+        scene.probe = Some(probe);
     }
     scene
 }

@@ -40,6 +40,9 @@ pub struct Row {
     pub rays: u64,
     /// Eq. 1 (SPEC §5) of the shown display image against the final one, %.
     pub error_pct: f64,
+    /// The refinement iteration the refiner is in after the step (0 until the first
+    /// response is complete); not in the CSV.
+    pub iteration: u32,
 }
 
 /// One interaction answered in one mode until convergence.
@@ -54,6 +57,17 @@ pub struct Run {
 }
 
 impl Run {
+    /// The first response: the first row at which the first iteration (threshold `a₀`) is
+    /// complete, or the image converged.
+    pub fn first_response(&self) -> Option<&Row> {
+        let n = self.rows.len();
+        self.rows
+            .iter()
+            .enumerate()
+            .find(|(i, r)| r.iteration > 0 || *i + 1 == n)
+            .map(|(_, r)| r)
+    }
+
     /// Active time until convergence.
     pub fn converged_ms(&self) -> f64 {
         self.rows.last().map_or(0.0, |r| r.elapsed_ms)
@@ -121,11 +135,12 @@ pub fn run_interaction<B: Tracer + ?Sized, A: Tracer + ?Sized>(
         elapsed_ms: ms(active),
         rays: 0,
         error_pct: error(&refiner),
+        iteration: 0,
     }];
     let mut step = 0;
     while !refiner.is_done() {
         let t = Instant::now();
-        refiner.step(after, budget);
+        let progress = refiner.step(after, budget);
         active += t.elapsed();
         step += 1;
         rows.push(Row {
@@ -133,6 +148,7 @@ pub fn run_interaction<B: Tracer + ?Sized, A: Tracer + ?Sized>(
             elapsed_ms: ms(active),
             rays: refiner.rays_total() - rays_before,
             error_pct: error(&refiner),
+            iteration: progress.iteration,
         });
     }
     let exact = refiner.linear().len() == final_image.len()
@@ -173,11 +189,12 @@ pub fn run_plan(before: &Session, plan: &Plan, mode: Mode, budget: Budget) -> Ru
         elapsed_ms: ms(active),
         rays: 0,
         error_pct: error(&session),
+        iteration: 0,
     }];
     let mut step = 0;
     while !session.refiner().is_done() {
         let t = Instant::now();
-        session.step(budget);
+        let progress = session.step(budget);
         active += t.elapsed();
         step += 1;
         rows.push(Row {
@@ -185,6 +202,7 @@ pub fn run_plan(before: &Session, plan: &Plan, mode: Mode, budget: Budget) -> Ru
             elapsed_ms: ms(active),
             rays: session.refiner().rays_total() - rays_before,
             error_pct: error(&session),
+            iteration: progress.iteration,
         });
     }
     let exact = session.refiner().linear().len() == final_image.rgb.len()
