@@ -15,6 +15,10 @@ mod selective;
 
 // Successive adaptive refinement with synthetic tracers (issue 4).
 mod progressive;
+
+// The refiner on the real renderer: the four interactions, `render --progressive`,
+// `bench refine` (issue 4).
+mod progressive_render;
 // The scene file: strict parsing, errors naming their key, the documented defaults.
 mod scene;
 

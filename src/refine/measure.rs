@@ -2,8 +2,9 @@
 //! behind `sfpview bench refine` (issue 4) and the paper's Fig. 11. Generic over the tracer, so
 //! the command runs it on the renderer and the tests on synthetic pictures.
 
-use super::{Budget, Edit, Refiner, RefinerOptions, Tracer, display_u8};
+use super::{Budget, Edit, Plan, Refiner, RefinerOptions, Session, Tracer};
 use crate::image_error::eq1_percent;
+use crate::render::display_u8;
 use std::time::{Duration, Instant};
 
 /// The CSV header of [`Run::csv_rows`].
@@ -39,6 +40,9 @@ pub struct Row {
     pub rays: u64,
     /// Eq. 1 (SPEC §5) of the shown display image against the final one, %.
     pub error_pct: f64,
+    /// The refinement iteration the refiner is in after the step (0 until the first
+    /// response is complete); not in the CSV.
+    pub iteration: u32,
 }
 
 /// One interaction answered in one mode until convergence.
@@ -53,6 +57,17 @@ pub struct Run {
 }
 
 impl Run {
+    /// The first response: the first row at which the first iteration (threshold `a₀`) is
+    /// complete, or the image converged.
+    pub fn first_response(&self) -> Option<&Row> {
+        let n = self.rows.len();
+        self.rows
+            .iter()
+            .enumerate()
+            .find(|(i, r)| r.iteration > 0 || *i + 1 == n)
+            .map(|(_, r)| r)
+    }
+
     /// Active time until convergence.
     pub fn converged_ms(&self) -> f64 {
         self.rows.last().map_or(0.0, |r| r.elapsed_ms)
@@ -79,7 +94,7 @@ impl Run {
 /// Every pixel of `tracer`'s view traced in one call: the non-progressive image.
 pub fn trace_all<T: Tracer + ?Sized>(tracer: &T) -> Vec<[f32; 3]> {
     let (w, h) = tracer.size();
-    let pixels: Vec<(u32, u32)> = (0..h).flat_map(|y| (0..w).map(move |x| (x, y))).collect();
+    let pixels: Vec<[u32; 2]> = (0..h).flat_map(|y| (0..w).map(move |x| [x, y])).collect();
     let mut out = vec![[0.0; 3]; pixels.len()];
     tracer.trace(&pixels, &mut out);
     out
@@ -97,7 +112,10 @@ pub fn run_interaction<B: Tracer + ?Sized, A: Tracer + ?Sized>(
     budget: Budget,
 ) -> Run {
     let final_image = trace_all(after);
-    let final_display: Vec<u8> = final_image.iter().flat_map(|&c| display_u8(c)).collect();
+    let final_display: Vec<u8> = final_image
+        .iter()
+        .flat_map(|&c| c.map(display_u8))
+        .collect();
     let error = |r: &Refiner| {
         let shown: Vec<u8> = r.display().iter().flatten().copied().collect();
         eq1_percent(&shown, &final_display)
@@ -117,11 +135,12 @@ pub fn run_interaction<B: Tracer + ?Sized, A: Tracer + ?Sized>(
         elapsed_ms: ms(active),
         rays: 0,
         error_pct: error(&refiner),
+        iteration: 0,
     }];
     let mut step = 0;
     while !refiner.is_done() {
         let t = Instant::now();
-        refiner.step(after, budget);
+        let progress = refiner.step(after, budget);
         active += t.elapsed();
         step += 1;
         rows.push(Row {
@@ -129,6 +148,7 @@ pub fn run_interaction<B: Tracer + ?Sized, A: Tracer + ?Sized>(
             elapsed_ms: ms(active),
             rays: refiner.rays_total() - rays_before,
             error_pct: error(&refiner),
+            iteration: progress.iteration,
         });
     }
     let exact = refiner.linear().len() == final_image.len()
@@ -142,4 +162,55 @@ pub fn run_interaction<B: Tracer + ?Sized, A: Tracer + ?Sized>(
 
 fn ms(d: Duration) -> f64 {
     d.as_secs_f64() * 1e3
+}
+
+/// Answers `plan` on a copy of the converged session `before` in `mode` — [`Mode::Accelerated`]
+/// commits the plan's edits, [`Mode::Scratch`] restarts — stepping with `budget` until
+/// converged, and records the error of each step against the plan's full render
+/// ([`crate::render::Renderer::render_image`]). The model rebuild is in the plan already and
+/// not timed here (both modes need it).
+pub fn run_plan(before: &Session, plan: &Plan, mode: Mode, budget: Budget) -> Run {
+    let final_image = plan.renderer.render_image();
+    let final_display = final_image.to_rgb8();
+    let error = |s: &Session| {
+        let shown: Vec<u8> = s.refiner().display().iter().flatten().copied().collect();
+        eq1_percent(&shown, &final_display)
+    };
+    let mut session = before.clone();
+    let rays_before = session.refiner().rays_total();
+    let t0 = Instant::now();
+    match mode {
+        Mode::Scratch => session.commit_from_scratch(plan.clone()),
+        Mode::Accelerated => session.commit(plan.clone()),
+    }
+    let mut active = t0.elapsed();
+    let mut rows = vec![Row {
+        step: 0,
+        elapsed_ms: ms(active),
+        rays: 0,
+        error_pct: error(&session),
+        iteration: 0,
+    }];
+    let mut step = 0;
+    while !session.refiner().is_done() {
+        let t = Instant::now();
+        let progress = session.step(budget);
+        active += t.elapsed();
+        step += 1;
+        rows.push(Row {
+            step,
+            elapsed_ms: ms(active),
+            rays: session.refiner().rays_total() - rays_before,
+            error_pct: error(&session),
+            iteration: progress.iteration,
+        });
+    }
+    let exact = session.refiner().linear().len() == final_image.rgb.len()
+        && session
+            .refiner()
+            .linear()
+            .iter()
+            .zip(&final_image.rgb)
+            .all(|(a, b)| a.map(f32::to_bits) == b.map(f32::to_bits));
+    Run { mode, rows, exact }
 }
