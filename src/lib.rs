@@ -12,7 +12,10 @@
 //! * [`render`]: the prepared model tying these together.
 //! * [`refine`]: successive adaptive refinement on a refresh surface.
 //! * [`cli`]: the command line.
+//! * `app` (feature `gui`): the eframe window; the only module that names egui.
 
+#[cfg(feature = "gui")]
+pub mod app;
 pub mod cli;
 pub mod error;
 pub mod illumination;

@@ -58,8 +58,21 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Render(args)) => render::run(&args),
         Some(Command::Probe(args)) => probe::run(&args),
         Some(Command::Bench(args)) => bench::run(&args),
-        None => anyhow::bail!(
-            "the GUI is not built yet; use `sfpview info`, `sfpview render` or `sfpview bench` (see README.md)"
-        ),
+        None => run_gui(cli.path),
     }
+}
+
+/// `sfpview [PATH]`: the window on PATH or the bundled sample.
+#[cfg(feature = "gui")]
+fn run_gui(path: Option<PathBuf>) -> anyhow::Result<()> {
+    crate::app::run(path)
+}
+
+/// `sfpview [PATH]` in a build without the `gui` feature: a clear error.
+#[cfg(not(feature = "gui"))]
+fn run_gui(path: Option<PathBuf>) -> anyhow::Result<()> {
+    let _ = path;
+    anyhow::bail!(
+        "this sfpview was built without the GUI (feature `gui`); rebuild with default features, or use `sfpview info`, `render`, `probe` or `bench`"
+    )
 }

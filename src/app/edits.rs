@@ -1,0 +1,450 @@
+//! The edits the UI emits, and the one function ([`apply`]) that maps an edit to the new
+//! scene, illumination and interpolation the worker is to show. What each change costs (a
+//! restart, a recolour, a local update or a translation) is decided from the old and new
+//! state by [`crate::refine::Session::plan`]; widgets never touch render state directly.
+
+use crate::illumination::IllumOptions;
+use crate::scene::json::{default_grey_material, default_probe, grey_channel_indices};
+use crate::scene::window::default_window;
+use crate::scene::{Camera, ChannelStyle, LabelStyle, Probe, Scene, Table, ViewGeometry};
+use crate::viewing::Interp;
+use crate::volume::Volume;
+use glam::DVec3;
+use std::collections::BTreeMap;
+
+/// Largest render size per side, pixels (the render follows the central panel up to this).
+pub const MAX_RENDER_SIDE_PX: u32 = 1024;
+
+/// What the worker is asked to show: the scene (camera included) and the rendering methods.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ViewState {
+    /// The scene, camera included.
+    pub scene: Scene,
+    /// The illumination method and its options.
+    pub illum: IllumOptions,
+    /// The viewing interpolation.
+    pub interp: Interp,
+}
+
+/// One user edit.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Edit {
+    /// Turn the view: add to yaw and pitch.
+    Rotate {
+        /// Degrees added to the yaw.
+        dyaw_deg: f64,
+        /// Degrees added to the pitch.
+        dpitch_deg: f64,
+    },
+    /// Move the picture by whole pixels (the translate acceleration).
+    Pan {
+        /// Pixels right.
+        dx_px: i64,
+        /// Pixels down.
+        dy_px: i64,
+    },
+    /// Multiply the zoom by a factor (> 0).
+    Zoom {
+        /// The factor.
+        factor: f64,
+    },
+    /// Back to yaw = pitch = 0, zoom 1, no pan (the image size is kept).
+    ResetView,
+    /// The render size follows the central panel.
+    Resize {
+        /// Width, pixels (clamped to `1..=MAX_RENDER_SIDE_PX`).
+        width_px: u32,
+        /// Height, pixels (clamped to `1..=MAX_RENDER_SIDE_PX`).
+        height_px: u32,
+    },
+    /// A grey-value channel's new style (`index` into `Scene::channels`).
+    Channel {
+        /// Index into `Scene::channels`.
+        index: usize,
+        /// Its new window and material.
+        style: ChannelStyle,
+    },
+    /// Show this file channel as labels (materials), or none.
+    LabelChannel(Option<usize>),
+    /// The exposure (≥ 0).
+    Exposure(f64),
+    /// The background colour, RGB 0..1.
+    Background([f64; 3]),
+    /// The viewing interpolation.
+    Interp(Interp),
+    /// The illumination method and options.
+    Illum(IllumOptions),
+    /// The light direction as two angles (see [`light_direction`]).
+    LightAngles {
+        /// Angle between the light's direction of travel and `+z`, degrees.
+        tilt_deg: f64,
+        /// Angle around `z` from `+x` towards `+y`, degrees.
+        azimuth_deg: f64,
+    },
+    /// The table, or none.
+    Table(Option<Table>),
+    /// The probe, or none.
+    Probe(Option<Probe>),
+    /// Move the probe's end `b` in the view plane by image pixels (ctrl-drag on the image);
+    /// a scene without a probe gets the default one first.
+    MoveProbeEnd {
+        /// Pixels right.
+        dx_px: f64,
+        /// Pixels down.
+        dy_px: f64,
+    },
+}
+
+/// The light's direction of travel `ℓ` from two angles: `ℓ = (sin t·cos a, sin t·sin a, cos t)`
+/// with `t` = `tilt_deg` (from `+z`) and `a` = `azimuth_deg` (around `z`, from `+x`).
+pub fn light_direction(tilt_deg: f64, azimuth_deg: f64) -> DVec3 {
+    let (st, ct) = tilt_deg.to_radians().sin_cos();
+    let (sa, ca) = azimuth_deg.to_radians().sin_cos();
+    DVec3::new(st * ca, st * sa, ct)
+}
+
+/// The inverse of [`light_direction`]: `(tilt_deg, azimuth_deg)` of a direction (normalised
+/// here; a zero vector gives `(0, 0)`).
+pub fn light_angles_deg(direction: DVec3) -> (f64, f64) {
+    let Some(l) = direction.try_normalize() else {
+        return (0.0, 0.0);
+    };
+    let tilt = l.z.clamp(-1.0, 1.0).acos().to_degrees();
+    let azimuth = if l.x == 0.0 && l.y == 0.0 {
+        0.0
+    } else {
+        l.y.atan2(l.x).to_degrees()
+    };
+    (tilt, azimuth)
+}
+
+/// The view state of a freshly opened volume: its default scene at `camera`'s size, the
+/// default illumination and `interp`.
+pub fn initial_state(default: Scene, camera: &Camera, interp: Interp) -> ViewState {
+    let mut scene = default;
+    scene.camera.width = camera.width;
+    scene.camera.height = camera.height;
+    ViewState {
+        scene,
+        illum: IllumOptions::default(),
+        interp,
+    }
+}
+
+/// Applies `edit` to `state` (the one place an edit becomes a new scene). Returns `true` when
+/// the state changed. Values out of range are clamped to the nearest valid one.
+pub fn apply(state: &mut ViewState, edit: &Edit, volume: &Volume) -> bool {
+    let before = state.clone();
+    let camera = &mut state.scene.camera;
+    match edit {
+        Edit::Rotate {
+            dyaw_deg,
+            dpitch_deg,
+        } => {
+            if dyaw_deg.is_finite() && dpitch_deg.is_finite() {
+                camera.yaw_deg = wrap_deg(camera.yaw_deg + dyaw_deg);
+                camera.pitch_deg = wrap_deg(camera.pitch_deg + dpitch_deg);
+            }
+        }
+        Edit::Pan { dx_px, dy_px } => {
+            camera.pan_x_px += *dx_px as f64;
+            camera.pan_y_px += *dy_px as f64;
+        }
+        Edit::Zoom { factor } => {
+            if factor.is_finite() && *factor > 0.0 {
+                camera.zoom = (camera.zoom * factor).clamp(0.05, 200.0);
+            }
+        }
+        Edit::ResetView => {
+            *camera = Camera {
+                width: camera.width,
+                height: camera.height,
+                ..Camera::default()
+            };
+        }
+        Edit::Resize {
+            width_px,
+            height_px,
+        } => {
+            camera.width = (*width_px).clamp(1, MAX_RENDER_SIDE_PX);
+            camera.height = (*height_px).clamp(1, MAX_RENDER_SIDE_PX);
+        }
+        Edit::Channel { index, style } => {
+            if let Some(slot) = state.scene.channels.get_mut(*index) {
+                *slot = sanitised_channel(style);
+            }
+        }
+        Edit::LabelChannel(channel) => set_label_channel(&mut state.scene, *channel, volume),
+        Edit::Exposure(e) => {
+            if e.is_finite() {
+                state.scene.exposure = e.max(0.0);
+            }
+        }
+        Edit::Background(rgb) => state.scene.background = rgb.map(unit),
+        Edit::Interp(interp) => state.interp = *interp,
+        Edit::Illum(illum) => {
+            state.illum = IllumOptions {
+                method: illum.method,
+                rho: illum.rho.max(1),
+                light_reduce: illum.light_reduce.max(1),
+            };
+        }
+        Edit::LightAngles {
+            tilt_deg,
+            azimuth_deg,
+        } => {
+            if tilt_deg.is_finite() && azimuth_deg.is_finite() {
+                state.scene.light.direction = light_direction(*tilt_deg, *azimuth_deg);
+            }
+        }
+        Edit::Table(table) => {
+            state.scene.table = table.map(|t| Table {
+                gap_um: finite_at_least(t.gap_um, 0.0),
+                extent: finite_at_least(t.extent, 0.0),
+                albedo: t.albedo.map(unit),
+                mirror: unit(t.mirror),
+            });
+        }
+        Edit::Probe(probe) => state.scene.probe = probe.as_ref().map(sanitised_probe),
+        Edit::MoveProbeEnd { dx_px, dy_px } => {
+            if dx_px.is_finite() && dy_px.is_finite() {
+                let geometry = ViewGeometry::new(camera, volume.extent_um());
+                let probe = state
+                    .scene
+                    .probe
+                    .get_or_insert_with(|| default_probe(volume));
+                let b = probe.b_um.unwrap_or(probe.a_um);
+                // Image right is u, image down is v; one pixel is `pixel_um`.
+                let moved = b + (geometry.u * *dx_px + geometry.v * *dy_px) * geometry.pixel_um;
+                probe.b_um = Some(moved);
+            }
+        }
+    }
+    *state != before
+}
+
+/// An angle wrapped into `(−180, 180]` degrees.
+fn wrap_deg(deg: f64) -> f64 {
+    let w = (deg + 180.0).rem_euclid(360.0) - 180.0;
+    if w == -180.0 { 180.0 } else { w }
+}
+
+/// A value clamped into `[0, 1]` (NaN → 0).
+fn unit(x: f64) -> f64 {
+    if x.is_nan() { 0.0 } else { x.clamp(0.0, 1.0) }
+}
+
+/// `x` when finite and at least `lo`, else the nearest of `lo` (NaN → `lo`).
+fn finite_at_least(x: f64, lo: f64) -> f64 {
+    if x.is_finite() { x.max(lo) } else { lo }
+}
+
+/// A channel style the model accepts: a window with `hi > lo`, non-negative finite numbers.
+fn sanitised_channel(style: &ChannelStyle) -> ChannelStyle {
+    let mut s = style.clone();
+    let [lo, hi] = s.window;
+    let lo = if lo.is_finite() { lo } else { 0.0 };
+    let hi = if hi.is_finite() && hi > lo {
+        hi
+    } else {
+        lo + 1.0
+    };
+    s.window = [lo, hi];
+    s.material.color = s.material.color.map(unit);
+    s.material.scatter = finite_at_least(s.material.scatter, 0.0);
+    s
+}
+
+/// A probe the model accepts: finite ends, radius ≥ 0.
+fn sanitised_probe(probe: &Probe) -> Probe {
+    let mut p = probe.clone();
+    if !p.a_um.is_finite() {
+        p.a_um = DVec3::ZERO;
+    }
+    if p.b_um.is_some_and(|b| !b.is_finite()) {
+        p.b_um = None;
+    }
+    p.radius_um = finite_at_least(p.radius_um, 0.0);
+    p
+}
+
+/// Shows file channel `channel` as labels (or none): the grey-channel list is rebuilt, each
+/// channel keeping its style when it stays grey and getting its default style when it
+/// becomes grey again.
+fn set_label_channel(scene: &mut Scene, channel: Option<usize>, volume: &Volume) {
+    let channel = channel.filter(|&c| c < volume.channels.len());
+    let old_label = scene.labels.as_ref().map(|l| l.channel);
+    if old_label == channel {
+        return;
+    }
+    let old_grey = grey_channel_indices(volume, old_label);
+    let new_grey = grey_channel_indices(volume, channel);
+    // Defaults as the volume would get them with this label choice.
+    let defaults = grey_channel_indices(volume, channel)
+        .into_iter()
+        .zip(default_grey_styles(volume, channel));
+    let defaults: BTreeMap<usize, ChannelStyle> = defaults.collect();
+    let kept: BTreeMap<usize, ChannelStyle> = old_grey
+        .into_iter()
+        .zip(scene.channels.iter().cloned())
+        .collect();
+    scene.channels = new_grey
+        .iter()
+        .filter_map(|c| kept.get(c).or_else(|| defaults.get(c)).cloned())
+        .collect();
+    scene.labels = channel.map(|channel| LabelStyle {
+        channel,
+        materials: BTreeMap::new(),
+    });
+}
+
+/// The default styles of the grey channels when `label` is the label channel, by file
+/// channel index (the histogram window and the default material, as a fresh scene has them).
+fn default_grey_styles(volume: &Volume, label: Option<usize>) -> Vec<ChannelStyle> {
+    let grey = grey_channel_indices(volume, label);
+    grey.iter()
+        .enumerate()
+        .map(|(i, &c)| ChannelStyle {
+            window: volume
+                .channels
+                .get(c)
+                .map_or([0.0, 1.0], |ch| default_window(&ch.data)),
+            material: default_grey_material(i, grey.len(), volume.extent_um()),
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::volume::{Channel, ChannelData, ChannelKind, SourceInfo};
+
+    fn volume() -> Volume {
+        let n = 4 * 4 * 2;
+        let grey = Channel {
+            name: Some("grey".into()),
+            kind: ChannelKind::Grey,
+            data: ChannelData::U8((0..n).map(|i| (i * 7 % 200) as u8).collect()),
+        };
+        let labels = Channel {
+            name: Some("cells".into()),
+            kind: ChannelKind::Grey,
+            data: ChannelData::U8((0..n).map(|i| u8::from(i % 16 < 8)).collect()),
+        };
+        Volume {
+            dims: [4, 4, 2],
+            voxel_size_um: Some([1.0, 1.0, 2.0]),
+            channels: vec![grey, labels],
+            source: SourceInfo::generated(),
+        }
+    }
+
+    fn state(v: &Volume) -> ViewState {
+        initial_state(
+            crate::scene::json::default_scene(v),
+            &Camera::default(),
+            Interp::Trilinear,
+        )
+    }
+
+    #[test]
+    fn light_angles_round_trip() {
+        for (t, a) in [(0.0, 0.0), (30.0, 45.0), (120.0, -60.0), (89.0, 179.0)] {
+            let d = light_direction(t, a);
+            assert!((d.length() - 1.0).abs() < 1e-12);
+            let (t2, a2) = light_angles_deg(d);
+            assert!((t - t2).abs() < 1e-9, "tilt {t}");
+            if t != 0.0 {
+                assert!((a - a2).abs() < 1e-9, "azimuth {a}");
+            }
+        }
+    }
+
+    #[test]
+    fn rotate_pan_zoom_and_reset() {
+        let v = volume();
+        let mut s = state(&v);
+        assert!(apply(
+            &mut s,
+            &Edit::Rotate {
+                dyaw_deg: 190.0,
+                dpitch_deg: -20.0
+            },
+            &v
+        ));
+        assert!((s.scene.camera.yaw_deg + 170.0).abs() < 1e-12);
+        assert!(apply(&mut s, &Edit::Pan { dx_px: 3, dy_px: -2 }, &v));
+        assert_eq!(
+            (s.scene.camera.pan_x_px, s.scene.camera.pan_y_px),
+            (3.0, -2.0)
+        );
+        assert!(!apply(&mut s, &Edit::Zoom { factor: -1.0 }, &v));
+        assert!(apply(&mut s, &Edit::Zoom { factor: 2.0 }, &v));
+        assert_eq!(s.scene.camera.zoom, 2.0);
+        assert!(apply(&mut s, &Edit::ResetView, &v));
+        assert_eq!(s.scene.camera, Camera::default());
+    }
+
+    #[test]
+    fn ctrl_drag_moves_end_b_in_the_view_plane() {
+        let v = volume();
+        let mut s = state(&v);
+        let edit = Edit::MoveProbeEnd {
+            dx_px: 10.0,
+            dy_px: 0.0,
+        };
+        assert!(apply(&mut s, &edit, &v));
+        let probe = s.scene.probe.clone().expect("probe created");
+        let b = probe.b_um.expect("b set");
+        let g = ViewGeometry::new(&s.scene.camera, v.extent_um());
+        // At yaw = pitch = 0, image right is +x.
+        assert!((b.x - probe.a_um.x - 10.0 * g.pixel_um).abs() < 1e-9);
+        assert!((b.y - probe.a_um.y).abs() < 1e-12 && (b.z - probe.a_um.z).abs() < 1e-12);
+    }
+
+    #[test]
+    fn label_toggle_rebuilds_grey_channels_keeping_styles() {
+        let v = volume();
+        let mut s = state(&v);
+        assert_eq!(s.scene.channels.len(), 2);
+        let mut grey0 = s.scene.channels[0].clone();
+        grey0.material.color = [0.1, 0.2, 0.3];
+        apply(
+            &mut s,
+            &Edit::Channel {
+                index: 0,
+                style: grey0.clone(),
+            },
+            &v,
+        );
+        assert!(apply(&mut s, &Edit::LabelChannel(Some(1)), &v));
+        assert_eq!(s.scene.channels, vec![grey0.clone()]);
+        assert_eq!(s.scene.labels.as_ref().map(|l| l.channel), Some(1));
+        assert!(apply(&mut s, &Edit::LabelChannel(None), &v));
+        assert_eq!(s.scene.channels.len(), 2);
+        assert_eq!(s.scene.channels[0], grey0);
+        assert!(s.scene.labels.is_none());
+    }
+
+    #[test]
+    fn bad_values_are_clamped_not_applied() {
+        let v = volume();
+        let mut s = state(&v);
+        let mut style = s.scene.channels[0].clone();
+        style.window = [5.0, f64::NAN];
+        style.material.scatter = -1.0;
+        apply(&mut s, &Edit::Channel { index: 0, style }, &v);
+        assert_eq!(s.scene.channels[0].window, [5.0, 6.0]);
+        assert_eq!(s.scene.channels[0].material.scatter, 0.0);
+        assert!(!apply(
+            &mut s,
+            &Edit::Channel {
+                index: 9,
+                style: s.scene.channels[0].clone()
+            },
+            &v
+        ));
+        apply(&mut s, &Edit::Exposure(f64::INFINITY), &v);
+        assert_eq!(s.scene.exposure, 1.0);
+    }
+}

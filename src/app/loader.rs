@@ -1,0 +1,167 @@
+//! Loading a volume on a background thread, with progress (planes done of total) and
+//! cancellation. The UI polls [`Loader::poll`] each frame.
+
+use crate::volume::stats::looks_like_labels;
+use crate::volume::{CancelToken, LoadOptions, Progress, Volume};
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::{Receiver, TryRecvError};
+use std::sync::{Arc, Mutex};
+
+/// Refuse volumes whose decoded size exceeds this many bytes.
+pub const LOAD_BUDGET_BYTES: u64 = 8 << 30;
+
+/// What to load.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Source {
+    /// The bundled sample.
+    Sample,
+    /// A TIFF file or a folder of single-plane TIFFs.
+    Path(PathBuf),
+}
+
+impl Source {
+    /// The name the window title shows.
+    pub fn display_name(&self) -> String {
+        match self {
+            Self::Sample => "bundled sample".to_owned(),
+            Self::Path(p) => p
+                .file_name()
+                .map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into_owned()),
+        }
+    }
+}
+
+/// A loaded volume and what the UI needs to know about it.
+#[derive(Clone, Debug)]
+pub struct Loaded {
+    /// Where it came from.
+    pub source: Source,
+    /// The volume.
+    pub volume: Arc<Volume>,
+    /// Integer channels whose values look like labels (offered as label channels).
+    pub label_candidates: Vec<usize>,
+}
+
+/// How a load ended.
+pub enum Outcome {
+    /// Still running: planes done of total (zeros until the first plane).
+    Running(Progress),
+    /// Done.
+    Loaded(Box<Loaded>),
+    /// Failed or cancelled: one line naming the file.
+    Failed(String),
+}
+
+/// A load on its own thread.
+pub struct Loader {
+    /// What is being loaded.
+    pub source: Source,
+    progress: Arc<Mutex<Progress>>,
+    cancel: CancelToken,
+    rx: Receiver<Result<Loaded, String>>,
+}
+
+impl Loader {
+    /// Starts loading `source`; `wake` is called on progress and at the end.
+    pub fn start(source: Source, wake: impl Fn() + Send + Sync + 'static) -> std::io::Result<Self> {
+        let progress = Arc::new(Mutex::new(Progress {
+            planes_done: 0,
+            planes_total: 0,
+        }));
+        let cancel = CancelToken::new();
+        let (tx, rx) = std::sync::mpsc::channel();
+        let (thread_source, thread_progress, thread_cancel) =
+            (source.clone(), Arc::clone(&progress), cancel.clone());
+        std::thread::Builder::new()
+            .name("sfpview-load".to_owned())
+            .spawn(move || {
+                let report = |p: Progress| {
+                    if let Ok(mut slot) = thread_progress.lock() {
+                        *slot = p;
+                    }
+                    wake();
+                };
+                let result = load(&thread_source, &report, &thread_cancel);
+                // The UI may have gone; nothing to tell then.
+                let _ = tx.send(result);
+                wake();
+            })?;
+        Ok(Self {
+            source,
+            progress,
+            cancel,
+            rx,
+        })
+    }
+
+    /// Asks the load to stop (it ends with "loading cancelled").
+    pub fn cancel(&self) {
+        self.cancel.cancel();
+    }
+
+    /// Planes done of total so far (zeros until the first plane).
+    pub fn progress(&self) -> Progress {
+        self.progress.lock().map_or(
+            Progress {
+                planes_done: 0,
+                planes_total: 0,
+            },
+            |p| *p,
+        )
+    }
+
+    /// Where the load stands; takes the result once it is there.
+    pub fn poll(&self) -> Outcome {
+        match self.rx.try_recv() {
+            Ok(Ok(loaded)) => Outcome::Loaded(Box::new(loaded)),
+            Ok(Err(message)) => Outcome::Failed(message),
+            Err(TryRecvError::Empty) => Outcome::Running(self.progress()),
+            Err(TryRecvError::Disconnected) => {
+                Outcome::Failed(format!("{}: the loader stopped", self.source.display_name()))
+            }
+        }
+    }
+}
+
+/// Loads `source` (the work of the loader thread).
+fn load(
+    source: &Source,
+    progress: &(dyn Fn(Progress) + Sync),
+    cancel: &CancelToken,
+) -> Result<Loaded, String> {
+    let volume = match source {
+        Source::Sample => crate::sample::bundled(),
+        Source::Path(path) => load_path(path, progress, cancel)?,
+    };
+    let label_candidates = volume
+        .channels
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| c.data.sample_type().is_integer() && looks_like_labels(&c.data, volume.dims[0]))
+        .map(|(i, _)| i)
+        .collect();
+    Ok(Loaded {
+        source: source.clone(),
+        volume: Arc::new(volume),
+        label_candidates,
+    })
+}
+
+/// Loads a file or folder; the error names it.
+fn load_path(
+    path: &Path,
+    progress: &(dyn Fn(Progress) + Sync),
+    cancel: &CancelToken,
+) -> Result<Volume, String> {
+    let options = LoadOptions {
+        memory_budget_bytes: LOAD_BUDGET_BYTES,
+        progress: Some(progress),
+        cancel: Some(cancel),
+    };
+    let volume = crate::volume::load(path, &options)
+        .map_err(|e| format!("{}: {e}", path.display()).replace('\n', " "))?;
+    if volume.voxel_count() == 0 || volume.channels.is_empty() {
+        return Err(format!("{}: the volume has no voxels", path.display()));
+    }
+    Ok(volume)
+}
