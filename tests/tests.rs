@@ -32,3 +32,6 @@ mod reader;
 
 // Light fields: template rays, layer interpolation, selective re-illumination.
 mod illumination;
+
+// The GUI, headless with egui_kittest: sample on screen, widgets to edits, errors, probe, drags.
+mod gui;

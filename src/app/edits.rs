@@ -436,14 +436,8 @@ mod tests {
         apply(&mut s, &Edit::Channel { index: 0, style }, &v);
         assert_eq!(s.scene.channels[0].window, [5.0, 6.0]);
         assert_eq!(s.scene.channels[0].material.scatter, 0.0);
-        assert!(!apply(
-            &mut s,
-            &Edit::Channel {
-                index: 9,
-                style: s.scene.channels[0].clone()
-            },
-            &v
-        ));
+        let style = s.scene.channels[0].clone();
+        assert!(!apply(&mut s, &Edit::Channel { index: 9, style }, &v));
         apply(&mut s, &Edit::Exposure(f64::INFINITY), &v);
         assert_eq!(s.scene.exposure, 1.0);
     }

@@ -18,6 +18,9 @@ const DEG_PER_POINT: f64 = 0.4;
 /// Zoom factor per point of scroll: `exp(ZOOM_PER_POINT · scroll)`.
 const ZOOM_PER_POINT: f64 = 0.002;
 
+/// Default width of the side panel, points.
+const SIDE_PANEL_WIDTH: f32 = 340.0;
+
 /// Height of the probe profile plot, points.
 const PROFILE_HEIGHT: f32 = 110.0;
 
@@ -26,7 +29,8 @@ pub fn app_ui(app: &mut SfpApp, ui: &mut egui::Ui) {
     egui::Panel::bottom("status").show(ui, |ui| status_ui(app, ui));
     egui::Panel::left("controls")
         .resizable(true)
-        .default_size(330.0)
+        .default_size(SIDE_PANEL_WIDTH)
+        .size_range(240.0..=520.0)
         .show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| controls_ui(app, ui));
         });
@@ -120,7 +124,7 @@ fn file_ui(app: &mut SfpApp, ui: &mut egui::Ui) {
     ui.horizontal(|ui| {
         let field = egui::TextEdit::singleline(&mut app.path_text)
             .hint_text("TIFF file or folder")
-            .desired_width(ui.available_width() - 110.0);
+            .desired_width(SIDE_PANEL_WIDTH - 130.0);
         let response = ui.add(field);
         let entered = response.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
         if ui.button("Open").clicked() || entered {
@@ -153,7 +157,7 @@ fn file_ui(app: &mut SfpApp, ui: &mut egui::Ui) {
             ui.add(
                 egui::ProgressBar::new(fraction)
                     .text(text)
-                    .desired_width(ui.available_width() - 70.0),
+                    .desired_width(SIDE_PANEL_WIDTH - 90.0),
             );
             cancel = ui.button("Cancel").clicked();
         });
@@ -231,6 +235,7 @@ fn channel_ui(doc: &Document, channel: usize, s: &mut ChannelStyle, ui: &mut egu
                 egui::DragValue::new(&mut absorb)
                     .speed(0.001)
                     .range(0.0..=10.0)
+                    .max_decimals(4)
                     .suffix(" /µm"),
             )
             .on_hover_text("Lower is more transparent (excitation and emission)")
@@ -245,6 +250,7 @@ fn channel_ui(doc: &Document, channel: usize, s: &mut ChannelStyle, ui: &mut egu
             egui::DragValue::new(&mut m.scatter)
                 .speed(0.001)
                 .range(0.0..=100.0)
+                .max_decimals(4)
                 .suffix(" /µm"),
         )
         .on_hover_text("Scatter (fluorescence) efficiency");
@@ -380,6 +386,7 @@ fn light_ui(doc: &Document, ui: &mut egui::Ui, edits: &mut Vec<Edit>) {
                 egui::DragValue::new(&mut tilt_deg)
                     .speed(0.5)
                     .range(0.0..=180.0)
+                    .max_decimals(1)
                     .suffix("°"),
             )
             .on_hover_text("Angle from the viewing axis z (0: light from the front)")
@@ -391,6 +398,7 @@ fn light_ui(doc: &Document, ui: &mut egui::Ui, edits: &mut Vec<Edit>) {
                 egui::DragValue::new(&mut azimuth_deg)
                     .speed(0.5)
                     .range(-180.0..=180.0)
+                    .max_decimals(1)
                     .suffix("°"),
             )
             .on_hover_text("Angle around z, from x towards y")
@@ -547,7 +555,7 @@ fn measurement_ui(doc: &Document, m: &ProbeMeasurement, ui: &mut egui::Ui) {
 
 /// Each channel's profile from a to b, scaled to its own range, in the channel's colour.
 fn profile_ui(doc: &Document, m: &ProbeMeasurement, ui: &mut egui::Ui) {
-    let width = ui.available_width().max(100.0);
+    let width = ui.available_width().clamp(100.0, SIDE_PANEL_WIDTH);
     let (rect, _) = ui.allocate_exact_size(Vec2::new(width, PROFILE_HEIGHT), Sense::hover());
     let painter = ui.painter_at(rect);
     painter.rect_filled(rect, 2.0, ui.visuals().extreme_bg_color);
@@ -591,7 +599,7 @@ fn profile_ui(doc: &Document, m: &ProbeMeasurement, ui: &mut egui::Ui) {
     }
     ui.horizontal(|ui| {
         ui.weak("a");
-        ui.add_space(ui.available_width() - 60.0);
+        ui.add_space((width - 90.0).max(0.0));
         ui.weak(format!("b, {:.1} {}", length, unit(doc)));
     });
     ui.weak("Profiles from a to b, each scaled to its own range");
