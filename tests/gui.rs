@@ -90,7 +90,10 @@ fn starts_on_the_sample_and_shows_the_image() {
         let camera = app.view_state().expect("state").scene.camera;
         app.texture_size() == Some([camera.width as usize, camera.height as usize])
     };
-    assert!(step_until(&mut h, same_size), "the texture never took the panel's size");
+    assert!(
+        step_until(&mut h, same_size),
+        "the texture never took the panel's size"
+    );
     let camera = h.state().view_state().expect("state").scene.camera;
     assert!(camera.width > 100 && camera.width < WINDOW[0] as u32);
     assert!(camera.height > 100 && camera.height < WINDOW[1] as u32);
@@ -118,9 +121,9 @@ fn channel_visibility_checkbox_changes_the_rendered_scene() {
         step_until(&mut h, |app| {
             let st = app.worker_status();
             st.edits_applied > applied
-                && st
-                    .scene
-                    .is_some_and(|s| !s.channels[0].material.visible && s.channels[1].material.visible)
+                && st.scene.is_some_and(|s| {
+                    !s.channels[0].material.visible && s.channels[1].material.visible
+                })
         }),
         "the worker never showed the scene with the vessel channel hidden"
     );
@@ -145,14 +148,18 @@ fn a_bad_file_shows_an_error_and_keeps_the_volume() {
     h.run_steps(1);
     h.get_by_label("Open").click();
     assert!(
-        step_until(&mut h, |app| !app.is_loading() && app.load_error().is_some()),
+        step_until(&mut h, |app| !app.is_loading()
+            && app.load_error().is_some()),
         "no error after opening a bad file: loading {}, error {:?}, path field {:?}",
         h.state().is_loading(),
         h.state().load_error(),
         h.get_by_role(egui::accesskit::Role::TextInput).value()
     );
     let error = h.state().load_error().expect("error").to_owned();
-    assert!(error.contains("broken.tif"), "error names the file: {error}");
+    assert!(
+        error.contains("broken.tif"),
+        "error names the file: {error}"
+    );
     assert!(!error.contains('\n'));
     h.run_steps(1);
     assert!(h.query_by_label_contains("broken.tif").is_some());
@@ -185,13 +192,24 @@ fn dragging_the_image_rotates_and_ctrl_drag_moves_the_probe() {
     let c = image_centre(&h);
     drag(&mut h, c, c + egui::vec2(60.0, 0.0), egui::Modifiers::NONE);
     let camera = h.state().view_state().expect("state").scene.camera;
-    assert!(camera.yaw_deg > 5.0, "yaw after a drag right: {}", camera.yaw_deg);
+    assert!(
+        camera.yaw_deg > 5.0,
+        "yaw after a drag right: {}",
+        camera.yaw_deg
+    );
     assert!(h.state().view_state().expect("state").scene.probe.is_none());
     // Ctrl-drag creates the probe and moves its end b in the view plane.
     drag(&mut h, c, c + egui::vec2(0.0, 40.0), egui::Modifiers::CTRL);
     let state = h.state().view_state().expect("state");
     let probe = state.scene.probe.as_ref().expect("probe created");
     let b = probe.b_um.expect("b moved");
-    assert!((b - probe.a_um).length() > 0.5, "b moved {:?}", b - probe.a_um);
-    assert_eq!(state.scene.camera.yaw_deg, camera.yaw_deg, "ctrl-drag does not rotate");
+    assert!(
+        (b - probe.a_um).length() > 0.5,
+        "b moved {:?}",
+        b - probe.a_um
+    );
+    assert_eq!(
+        state.scene.camera.yaw_deg, camera.yaw_deg,
+        "ctrl-drag does not rotate"
+    );
 }

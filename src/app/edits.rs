@@ -373,7 +373,14 @@ mod tests {
             &v
         ));
         assert!((s.scene.camera.yaw_deg + 170.0).abs() < 1e-12);
-        assert!(apply(&mut s, &Edit::Pan { dx_px: 3, dy_px: -2 }, &v));
+        assert!(apply(
+            &mut s,
+            &Edit::Pan {
+                dx_px: 3,
+                dy_px: -2
+            },
+            &v
+        ));
         assert_eq!(
             (s.scene.camera.pan_x_px, s.scene.camera.pan_y_px),
             (3.0, -2.0)

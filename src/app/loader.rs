@@ -24,9 +24,10 @@ impl Source {
     pub fn display_name(&self) -> String {
         match self {
             Self::Sample => "bundled sample".to_owned(),
-            Self::Path(p) => p
-                .file_name()
-                .map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into_owned()),
+            Self::Path(p) => p.file_name().map_or_else(
+                || p.display().to_string(),
+                |n| n.to_string_lossy().into_owned(),
+            ),
         }
     }
 }
@@ -116,9 +117,10 @@ impl Loader {
             Ok(Ok(loaded)) => Outcome::Loaded(Box::new(loaded)),
             Ok(Err(message)) => Outcome::Failed(message),
             Err(TryRecvError::Empty) => Outcome::Running(self.progress()),
-            Err(TryRecvError::Disconnected) => {
-                Outcome::Failed(format!("{}: the loader stopped", self.source.display_name()))
-            }
+            Err(TryRecvError::Disconnected) => Outcome::Failed(format!(
+                "{}: the loader stopped",
+                self.source.display_name()
+            )),
         }
     }
 }
@@ -137,7 +139,9 @@ fn load(
         .channels
         .iter()
         .enumerate()
-        .filter(|(_, c)| c.data.sample_type().is_integer() && looks_like_labels(&c.data, volume.dims[0]))
+        .filter(|(_, c)| {
+            c.data.sample_type().is_integer() && looks_like_labels(&c.data, volume.dims[0])
+        })
         .map(|(i, _)| i)
         .collect();
     Ok(Loaded {

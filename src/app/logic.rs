@@ -31,12 +31,7 @@ pub fn start_interp() -> Interp {
 /// Runs once per frame before the UI.
 pub fn logic(app: &mut SfpApp, ctx: &egui::Context) {
     // Files dropped on the window open like the path field.
-    let dropped = ctx.input(|i| {
-        i.raw
-            .dropped_files
-            .first()
-            .map(|f| f.path().to_path_buf())
-    });
+    let dropped = ctx.input(|i| i.raw.dropped_files.first().map(|f| f.path().to_path_buf()));
     if let Some(path) = dropped {
         app.path_text = path.display().to_string();
         app.open(Source::Path(path));

@@ -70,7 +70,10 @@ fn status_ui(app: &SfpApp, ui: &mut egui::Ui) {
             ));
             ui.separator();
             let ms = |d: Option<std::time::Duration>| {
-                d.map_or_else(|| "…".to_owned(), |d| format!("{:.0} ms", d.as_secs_f64() * 1e3))
+                d.map_or_else(
+                    || "…".to_owned(),
+                    |d| format!("{:.0} ms", d.as_secs_f64() * 1e3),
+                )
             };
             ui.label(format!(
                 "first response {} · exact after {}",
@@ -92,7 +95,10 @@ fn status_ui(app: &SfpApp, ui: &mut egui::Ui) {
         }
         if let Some(error) = &st.error {
             ui.separator();
-            ui.colored_label(ui.visuals().error_fg_color, format!("Render error: {error}"));
+            ui.colored_label(
+                ui.visuals().error_fg_color,
+                format!("Render error: {error}"),
+            );
         }
     });
 }
@@ -113,7 +119,12 @@ fn controls_ui(app: &mut SfpApp, ui: &mut egui::Ui) {
     ui.separator();
     table_ui(doc, ui, &mut edits);
     ui.separator();
-    probe_ui(doc, app.measurement.as_ref().map(|m| &m.measurement), ui, &mut edits);
+    probe_ui(
+        doc,
+        app.measurement.as_ref().map(|m| &m.measurement),
+        ui,
+        &mut edits,
+    );
     app.edits.extend(edits);
 }
 
@@ -133,7 +144,11 @@ fn file_ui(app: &mut SfpApp, ui: &mut egui::Ui) {
                 open = Some(Source::Path(path.into()));
             }
         }
-        if ui.button("Sample").on_hover_text("Open the bundled sample").clicked() {
+        if ui
+            .button("Sample")
+            .on_hover_text("Open the bundled sample")
+            .clicked()
+        {
             open = Some(Source::Sample);
         }
     });
@@ -199,6 +214,11 @@ fn channels_ui(doc: &Document, ui: &mut egui::Ui, edits: &mut Vec<Edit>) {
 
 /// Visibility, colour, window, absorption and brightness of one grey channel.
 fn channel_ui(doc: &Document, channel: usize, s: &mut ChannelStyle, ui: &mut egui::Ui) {
+    let per_length = if doc.volume.voxel_size_um.is_some() {
+        " /µm"
+    } else {
+        " /pixel"
+    };
     let m = &mut s.material;
     ui.horizontal(|ui| {
         let mut rgb = m.color.map(|c| c as f32);
@@ -212,50 +232,52 @@ fn channel_ui(doc: &Document, channel: usize, s: &mut ChannelStyle, ui: &mut egu
         (st.min.unwrap_or(0.0), st.max.unwrap_or(1.0))
     });
     let speed = ((max - min) / 500.0).max(1e-6);
-    egui::Grid::new("channel grid").num_columns(2).show(ui, |ui| {
-        ui.label("Window");
-        ui.horizontal(|ui| {
-            let [mut lo, mut hi] = s.window;
-            ui.add(egui::DragValue::new(&mut lo).speed(speed).range(min..=max))
-                .on_hover_text(format!("Low end; data range {min} to {max}"));
-            ui.add(egui::DragValue::new(&mut hi).speed(speed).range(min..=max))
-                .on_hover_text(format!("High end; data range {min} to {max}"));
-            if [lo, hi] != s.window {
-                // Keep hi above lo.
-                let hi = if hi > lo { hi } else { lo + speed };
-                s.window = [lo, hi];
+    egui::Grid::new("channel grid")
+        .num_columns(2)
+        .show(ui, |ui| {
+            ui.label("Window");
+            ui.horizontal(|ui| {
+                let [mut lo, mut hi] = s.window;
+                ui.add(egui::DragValue::new(&mut lo).speed(speed).range(min..=max))
+                    .on_hover_text(format!("Low end; data range {min} to {max}"));
+                ui.add(egui::DragValue::new(&mut hi).speed(speed).range(min..=max))
+                    .on_hover_text(format!("High end; data range {min} to {max}"));
+                if [lo, hi] != s.window {
+                    // Keep hi above lo.
+                    let hi = if hi > lo { hi } else { lo + speed };
+                    s.window = [lo, hi];
+                }
+            });
+            ui.end_row();
+            let m = &mut s.material;
+            ui.label("Absorption");
+            let mut absorb = absorb_of(&m.absorb_ex);
+            if ui
+                .add(
+                    egui::DragValue::new(&mut absorb)
+                        .speed(0.001)
+                        .range(0.0..=10.0)
+                        .max_decimals(4)
+                        .suffix(per_length),
+                )
+                .on_hover_text("Lower is more transparent (excitation and emission)")
+                .changed()
+            {
+                m.absorb_ex = Absorb::Scalar(absorb);
+                m.absorb_em = Absorb::Scalar(absorb);
             }
-        });
-        ui.end_row();
-        let m = &mut s.material;
-        ui.label("Absorption");
-        let mut absorb = absorb_of(&m.absorb_ex);
-        if ui
-            .add(
-                egui::DragValue::new(&mut absorb)
+            ui.end_row();
+            ui.label("Brightness");
+            ui.add(
+                egui::DragValue::new(&mut m.scatter)
                     .speed(0.001)
-                    .range(0.0..=10.0)
+                    .range(0.0..=100.0)
                     .max_decimals(4)
-                    .suffix(" /µm"),
+                    .suffix(per_length),
             )
-            .on_hover_text("Lower is more transparent (excitation and emission)")
-            .changed()
-        {
-            m.absorb_ex = Absorb::Scalar(absorb);
-            m.absorb_em = Absorb::Scalar(absorb);
-        }
-        ui.end_row();
-        ui.label("Brightness");
-        ui.add(
-            egui::DragValue::new(&mut m.scatter)
-                .speed(0.001)
-                .range(0.0..=100.0)
-                .max_decimals(4)
-                .suffix(" /µm"),
-        )
-        .on_hover_text("Scatter (fluorescence) efficiency");
-        ui.end_row();
-    });
+            .on_hover_text("Scatter (fluorescence) efficiency");
+            ui.end_row();
+        });
 }
 
 /// The value a single absorption field shows: the scalar, or the mean of a list.
@@ -271,107 +293,113 @@ fn absorb_of(a: &Absorb) -> f64 {
 fn render_ui(doc: &Document, ui: &mut egui::Ui, edits: &mut Vec<Edit>) {
     ui.heading("Rendering");
     let state = &doc.state;
-    egui::Grid::new("render grid").num_columns(2).show(ui, |ui| {
-        ui.label("Exposure");
-        let mut exposure = state.scene.exposure;
-        if ui
-            .add(egui::DragValue::new(&mut exposure).speed(0.01).range(0.0..=100.0))
-            .changed()
-        {
-            edits.push(Edit::Exposure(exposure));
-        }
-        ui.end_row();
-        ui.label("Background");
-        let mut rgb = state.scene.background.map(|c| c as f32);
-        if ui.color_edit_button_rgb(&mut rgb).changed() {
-            edits.push(Edit::Background(rgb.map(f64::from)));
-        }
-        ui.end_row();
-        ui.label("Interpolation");
-        egui::ComboBox::from_id_salt("interp")
-            .selected_text(state.interp.name())
-            .show_ui(ui, |ui| {
-                for interp in INTERPS {
-                    let built = interp.validate();
-                    let response = ui
-                        .add_enabled(
-                            built.is_ok(),
-                            egui::Button::selectable(state.interp == interp, interp.name()),
-                        )
-                        .on_disabled_hover_text(
-                            built.err().map(|e| e.to_string()).unwrap_or_default(),
-                        );
-                    if response.clicked() {
-                        edits.push(Edit::Interp(interp));
+    egui::Grid::new("render grid")
+        .num_columns(2)
+        .show(ui, |ui| {
+            ui.label("Exposure");
+            let mut exposure = state.scene.exposure;
+            if ui
+                .add(
+                    egui::DragValue::new(&mut exposure)
+                        .speed(0.01)
+                        .range(0.0..=100.0),
+                )
+                .changed()
+            {
+                edits.push(Edit::Exposure(exposure));
+            }
+            ui.end_row();
+            ui.label("Background");
+            let mut rgb = state.scene.background.map(|c| c as f32);
+            if ui.color_edit_button_rgb(&mut rgb).changed() {
+                edits.push(Edit::Background(rgb.map(f64::from)));
+            }
+            ui.end_row();
+            ui.label("Interpolation");
+            egui::ComboBox::from_id_salt("interp")
+                .selected_text(state.interp.name())
+                .show_ui(ui, |ui| {
+                    for interp in INTERPS {
+                        let built = interp.validate();
+                        let response = ui
+                            .add_enabled(
+                                built.is_ok(),
+                                egui::Button::selectable(state.interp == interp, interp.name()),
+                            )
+                            .on_disabled_hover_text(
+                                built.err().map(|e| e.to_string()).unwrap_or_default(),
+                            );
+                        if response.clicked() {
+                            edits.push(Edit::Interp(interp));
+                        }
                     }
-                }
-            });
-        ui.end_row();
-        let illum = state.illum;
-        ui.label("Illumination");
-        let names = [
-            (IllumMethod::Template, "template"),
-            (IllumMethod::Layer, "layer"),
-            (IllumMethod::Back, "back"),
-            (IllumMethod::None, "none"),
-        ];
-        let current = names
-            .iter()
-            .find(|(m, _)| *m == illum.method)
-            .map_or("", |(_, n)| n);
-        egui::ComboBox::from_id_salt("illum")
-            .selected_text(current)
-            .show_ui(ui, |ui| {
-                for (method, name) in names {
-                    if ui.selectable_label(illum.method == method, name).clicked() {
-                        // Keep the options valid for the method.
-                        edits.push(Edit::Illum(IllumOptions {
-                            method,
-                            rho: if method == IllumMethod::Template {
-                                illum.rho
-                            } else {
-                                1
-                            },
-                            light_reduce: if method == IllumMethod::Layer {
-                                1
-                            } else {
-                                illum.light_reduce
-                            },
-                        }));
+                });
+            ui.end_row();
+            let illum = state.illum;
+            ui.label("Illumination");
+            let names = [
+                (IllumMethod::Template, "template"),
+                (IllumMethod::Layer, "layer"),
+                (IllumMethod::Back, "back"),
+                (IllumMethod::None, "none"),
+            ];
+            let current = names
+                .iter()
+                .find(|(m, _)| *m == illum.method)
+                .map_or("", |(_, n)| n);
+            egui::ComboBox::from_id_salt("illum")
+                .selected_text(current)
+                .show_ui(ui, |ui| {
+                    for (method, name) in names {
+                        if ui.selectable_label(illum.method == method, name).clicked() {
+                            // Keep the options valid for the method.
+                            edits.push(Edit::Illum(IllumOptions {
+                                method,
+                                rho: if method == IllumMethod::Template {
+                                    illum.rho
+                                } else {
+                                    1
+                                },
+                                light_reduce: if method == IllumMethod::Layer {
+                                    1
+                                } else {
+                                    illum.light_reduce
+                                },
+                            }));
+                        }
                     }
-                }
-            });
-        ui.end_row();
-        ui.label("Hit density");
-        let mut rho = illum.rho;
-        if ui
-            .add_enabled(
-                illum.method == IllumMethod::Template,
-                egui::DragValue::new(&mut rho).range(1..=8),
-            )
-            .on_hover_text("Template rays per voxel side (rho)")
-            .changed()
-        {
-            edits.push(Edit::Illum(IllumOptions { rho, ..illum }));
-        }
-        ui.end_row();
-        ui.label("Light reduction");
-        let mut reduce = illum.light_reduce;
-        if ui
-            .add_enabled(
-                matches!(illum.method, IllumMethod::Template | IllumMethod::Back),
-                egui::DragValue::new(&mut reduce).range(1..=8),
-            )
-            .on_hover_text("Light buffer this many times coarser per axis")
-            .changed()
-        {
-            edits.push(Edit::Illum(IllumOptions {
-                light_reduce: reduce,
-                ..illum
-            }));
-        }
-        ui.end_row();
-    });
+                });
+            ui.end_row();
+            ui.label("Hit density");
+            let mut rho = illum.rho;
+            if ui
+                .add_enabled(
+                    illum.method == IllumMethod::Template,
+                    egui::DragValue::new(&mut rho).range(1..=8),
+                )
+                .on_hover_text("Template rays per voxel side (rho)")
+                .changed()
+            {
+                edits.push(Edit::Illum(IllumOptions { rho, ..illum }));
+            }
+            ui.end_row();
+            ui.label("Light reduction");
+            let mut reduce = illum.light_reduce;
+            if ui
+                .add_enabled(
+                    matches!(illum.method, IllumMethod::Template | IllumMethod::Back),
+                    egui::DragValue::new(&mut reduce).range(1..=8),
+                )
+                .on_hover_text("Light buffer this many times coarser per axis")
+                .changed()
+            {
+                edits.push(Edit::Illum(IllumOptions {
+                    light_reduce: reduce,
+                    ..illum
+                }));
+            }
+            ui.end_row();
+        });
 }
 
 /// The light direction as two angles.
@@ -446,7 +474,11 @@ fn table_ui(doc: &Document, ui: &mut egui::Ui, edits: &mut Vec<Edit>) {
         }
         ui.end_row();
         ui.label("Mirror");
-        ui.add(egui::DragValue::new(&mut t.mirror).speed(0.01).range(0.0..=1.0));
+        ui.add(
+            egui::DragValue::new(&mut t.mirror)
+                .speed(0.01)
+                .range(0.0..=1.0),
+        );
         ui.end_row();
     });
     if Some(t) != table {
@@ -476,7 +508,13 @@ fn probe_ui(
     };
     let mut p = probe.clone();
     let extent = doc.volume.extent_um();
-    let speed = 0.05 * extent.iter().copied().fold(f64::INFINITY, f64::min).max(1e-6) / 10.0;
+    let speed = 0.05
+        * extent
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min)
+            .max(1e-6)
+        / 10.0;
     let mut b = p.b_um.unwrap_or(p.a_um);
     egui::Grid::new("probe grid").num_columns(2).show(ui, |ui| {
         ui.label("End a");
@@ -561,7 +599,12 @@ fn profile_ui(doc: &Document, m: &ProbeMeasurement, ui: &mut egui::Ui) {
     painter.rect_filled(rect, 2.0, ui.visuals().extreme_bg_color);
     let label = doc.state.scene.labels.as_ref().map(|l| l.channel);
     let grey = crate::scene::json::grey_channel_indices(&doc.volume, label);
-    let length = m.profile_distance_um.last().copied().unwrap_or(0.0).max(1e-12);
+    let length = m
+        .profile_distance_um
+        .last()
+        .copied()
+        .unwrap_or(0.0)
+        .max(1e-12);
     for c in &m.channels {
         let color = grey
             .iter()
@@ -638,7 +681,8 @@ fn image_ui(app: &mut SfpApp, ui: &mut egui::Ui) {
             let scale = (rect.width() / tw).min(rect.height() / th);
             let image_rect = Rect::from_center_size(rect.center(), Vec2::new(tw, th) * scale);
             let uv = Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0));
-            ui.painter().image(texture.id(), image_rect, uv, Color32::WHITE);
+            ui.painter()
+                .image(texture.id(), image_rect, uv, Color32::WHITE);
             image_rect
         }
         None => rect,
@@ -661,8 +705,7 @@ fn image_ui(app: &mut SfpApp, ui: &mut egui::Ui) {
             });
         }
     }
-    if (response.dragged_by(PointerButton::Secondary)
-        || response.dragged_by(PointerButton::Middle))
+    if (response.dragged_by(PointerButton::Secondary) || response.dragged_by(PointerButton::Middle))
         && delta != Vec2::ZERO
     {
         // Whole pixels only (the translate acceleration); the rest waits for the next drag.
@@ -689,8 +732,13 @@ fn image_ui(app: &mut SfpApp, ui: &mut egui::Ui) {
     if response.double_clicked() {
         app.edits.push(Edit::ResetView);
     }
-    response.on_hover_text_at_pointer(
+    // How to use the mouse, small, in the corner.
+    ui.painter().text(
+        rect.left_bottom() + Vec2::new(6.0, -4.0),
+        egui::Align2::LEFT_BOTTOM,
         "Drag to rotate · right-drag to pan · scroll to zoom · ctrl-drag moves probe end b · double-click resets",
+        egui::FontId::proportional(11.0),
+        ui.visuals().weak_text_color(),
     );
 }
 

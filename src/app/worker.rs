@@ -178,7 +178,9 @@ fn run(rx: &Receiver<Request>, shared: &Mutex<Shared>, wake: &dyn Fn()) {
                     s.status.error = None;
                     s.status.first_response = None;
                     s.status.converged = None;
-                    s.status.scene = session.as_ref().map(|x| Arc::new(x.model().scene().clone()));
+                    s.status.scene = session
+                        .as_ref()
+                        .map(|x| Arc::new(x.model().scene().clone()));
                 }
                 Err(message) => {
                     lock(shared).status.error = Some(message);
@@ -261,5 +263,105 @@ fn apply(session: &mut Option<Session>, request: Request) -> Result<(), String> 
             s.commit(plan);
             Ok(())
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::illumination::IllumOptions;
+    use crate::viewing::Interp;
+    use crate::volume::{Channel, ChannelData, ChannelKind, SourceInfo};
+
+    fn volume() -> Arc<Volume> {
+        let data = (0..8 * 8 * 4).map(|i| (i * 37 % 251) as u8).collect();
+        Arc::new(Volume {
+            dims: [8, 8, 4],
+            voxel_size_um: Some([1.0, 1.0, 1.0]),
+            channels: vec![Channel {
+                name: None,
+                kind: ChannelKind::Grey,
+                data: ChannelData::U8(data),
+            }],
+            source: SourceInfo::generated(),
+        })
+    }
+
+    fn state(v: &Volume, yaw_deg: f64) -> Box<ViewState> {
+        let mut scene = crate::scene::json::default_scene(v);
+        scene.camera.width = 24;
+        scene.camera.height = 16;
+        scene.camera.yaw_deg = yaw_deg;
+        Box::new(ViewState {
+            scene,
+            illum: IllumOptions::default(),
+            interp: Interp::Trilinear,
+        })
+    }
+
+    /// Waits (bounded) until the worker's picture is exact and shows `yaw_deg`.
+    fn wait_for(worker: &Worker, yaw_deg: f64) -> WorkerStatus {
+        for _ in 0..2000 {
+            let st = worker.status();
+            if st.done
+                && st
+                    .scene
+                    .as_ref()
+                    .is_some_and(|s| s.camera.yaw_deg == yaw_deg)
+            {
+                return st;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        panic!(
+            "the worker never showed yaw {yaw_deg}: {:?}",
+            worker.status()
+        );
+    }
+
+    #[test]
+    fn the_newest_request_wins_and_the_frames_cover_the_image() {
+        let v = volume();
+        let worker = Worker::spawn(|| {}).expect("thread");
+        worker.send(Request::Open {
+            volume: Arc::clone(&v),
+            state: state(&v, 0.0),
+        });
+        for yaw in 1..=20 {
+            worker.send(Request::Show(state(&v, f64::from(yaw))));
+        }
+        let st = wait_for(&worker, 20.0);
+        assert!(st.error.is_none());
+        assert!(st.edits_applied <= 21, "{} edits", st.edits_applied);
+        assert!(st.converged.is_some() && st.first_response.is_some());
+        assert!((st.traced_fraction - 1.0).abs() < 1e-12);
+        let frame = worker.take_frame().expect("pixels");
+        assert_eq!(frame.size, (24, 16));
+        assert_eq!(frame.rgba.len(), frame.rect.area() * 4);
+        assert!(worker.take_frame().is_none(), "taken once");
+    }
+
+    #[test]
+    fn a_failed_request_keeps_the_picture_and_reports_one_line() {
+        let v = volume();
+        let worker = Worker::spawn(|| {}).expect("thread");
+        worker.send(Request::Open {
+            volume: Arc::clone(&v),
+            state: state(&v, 5.0),
+        });
+        wait_for(&worker, 5.0);
+        let mut bad = state(&v, 9.0);
+        bad.illum.rho = 0;
+        worker.send(Request::Show(bad));
+        for _ in 0..2000 {
+            if worker.status().error.is_some() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        let st = worker.status();
+        let error = st.error.expect("an error");
+        assert!(error.contains("rho") && !error.contains('\n'), "{error}");
+        assert_eq!(st.scene.map(|s| s.camera.yaw_deg), Some(5.0));
     }
 }
