@@ -165,7 +165,7 @@ fn ms(d: Duration) -> f64 {
 }
 
 /// Answers `plan` on a copy of the converged session `before` in `mode` — [`Mode::Accelerated`]
-/// commits the plan's edits, [`Mode::Scratch`] restarts — stepping with `budget` until
+/// commits the plan's edits, [`Mode::Scratch`] starts a fresh refiner on a blank image — stepping with `budget` until
 /// converged, and records the error of each step against the plan's full render
 /// ([`crate::render::Renderer::render_image`]). The model rebuild is in the plan already and
 /// not timed here (both modes need it).
@@ -177,12 +177,16 @@ pub fn run_plan(before: &Session, plan: &Plan, mode: Mode, budget: Budget) -> Ru
         eq1_percent(&shown, &final_display)
     };
     let mut session = before.clone();
-    let rays_before = session.refiner().rays_total();
     let t0 = Instant::now();
     match mode {
         Mode::Scratch => session.commit_from_scratch(plan.clone()),
         Mode::Accelerated => session.commit(plan.clone()),
     }
+    // A fresh refiner (scratch) counts from 0; the committed one goes on counting.
+    let rays_before = match mode {
+        Mode::Scratch => 0,
+        Mode::Accelerated => before.refiner().rays_total(),
+    };
     let mut active = t0.elapsed();
     let mut rows = vec![Row {
         step: 0,

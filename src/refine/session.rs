@@ -206,9 +206,10 @@ impl Session {
         self.renderer = plan.renderer;
     }
 
-    /// Shows `plan`'s model and view, refining from scratch (for comparison).
+    /// Shows `plan`'s model and view rendered from scratch, for comparison: a fresh refiner
+    /// with the same options, nothing on screen (black) and nothing traced.
     pub fn commit_from_scratch(&mut self, plan: Plan) {
-        self.refiner.restart(&plan.renderer);
+        self.refiner = Refiner::with_options(&plan.renderer, self.refiner.options());
         self.model = plan.model;
         self.renderer = plan.renderer;
     }
