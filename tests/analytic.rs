@@ -137,7 +137,7 @@ fn slab_lit_along_the_view_is_beer_lambert() {
     ] {
         let vol = volume([4, 4, depth], [1.0, 1.0, sz], &[&|_, _, _| 1.0]);
         let sc = scene(vec![material([1.0, 0.5, 0.25], eta, a_ex, a_em)], DVec3::Z);
-        for interp in [Interp::Reference, Interp::Trilinear] {
+        for interp in Interp::ALL {
             let img = renderer(&vol, &sc, IllumMethod::Back, interp).render_image();
             let d = depth as f64 * sz;
             let a = a_ex + a_em;
@@ -163,7 +163,7 @@ fn slab_lit_from_the_side_decays_with_depth_along_x() {
     let sc = scene(vec![material([1.0; 3], 1.0, a_ex, a_em)], DVec3::X);
     let geometry = ViewGeometry::new(&sc.camera, vol.extent_um());
     let mut cases = Vec::new();
-    for interp in [Interp::Reference, Interp::Trilinear] {
+    for interp in [Interp::Reference, Interp::Trilinear, Interp::Bilinear] {
         let img = renderer(&vol, &sc, IllumMethod::Back, interp).render_image();
         for px in [5u32, 10, 16, 22, 27] {
             let ray = geometry.ray(px, 16);
@@ -189,7 +189,7 @@ fn chord_through_a_rotated_box_with_no_illumination() {
     let geometry = ViewGeometry::new(&sc.camera, vol.extent_um());
     let half = DVec3::from(vol.extent_um()) * 0.5;
     let mut cases = Vec::new();
-    for interp in [Interp::Reference, Interp::Trilinear] {
+    for interp in Interp::ALL {
         let img = renderer(&vol, &sc, IllumMethod::None, interp).render_image();
         for (px, py) in [(16, 16), (10, 12), (20, 22), (13, 19)] {
             let ray = geometry.ray(px, py);
@@ -308,7 +308,7 @@ fn table_shows_the_shadow_of_a_slab() {
     let shadow = (-0.4 * path).exp();
     let t_bar = (-0.2f64 * 2.0).exp();
     let mut cases = Vec::new();
-    for interp in [Interp::Reference, Interp::Trilinear] {
+    for interp in Interp::ALL {
         let img = renderer(&vol, &sc, IllumMethod::Back, interp).render_image();
         for (what, x, expected) in [
             ("under the slab", 0.5, shadow * t_bar),
@@ -361,7 +361,7 @@ fn mirror_adds_the_second_view() {
     let t = (-sigma * d).exp();
     let expected = i1 + albedo * t + m * (i1 * t + bg * t * t);
     let mut cases = Vec::new();
-    for interp in [Interp::Reference, Interp::Trilinear] {
+    for interp in Interp::ALL {
         let img = renderer(&vol, &sc, IllumMethod::None, interp).render_image();
         cases.push(Case {
             what: format!("{interp:?} mirror {m}"),
@@ -440,7 +440,7 @@ fn a_label_slab_is_beer_lambert_with_density_one() {
     let a = a_ex + a_em;
     let expected = eta * (1.0 - (-a * 8.0f64).exp()) / a;
     let mut cases = Vec::new();
-    for interp in [Interp::Reference, Interp::Trilinear] {
+    for interp in Interp::ALL {
         let img = renderer(&vol, &sc, IllumMethod::Back, interp).render_image();
         for (c, colour) in [0.0, 1.0, 0.5].into_iter().enumerate().skip(1) {
             cases.push(Case {

@@ -388,13 +388,6 @@ fn methods_not_built_yet_are_clear_errors() {
             .to_string();
         assert!(err.contains("not implemented"), "{method:?}: {err}");
     }
-    let m = Arc::new(model(&vol, &sc, IllumMethod::None));
-    for interp in [Interp::Template, Interp::Nearest, Interp::Bilinear] {
-        let err = Renderer::new(Arc::clone(&m), &sc.camera, interp)
-            .unwrap_err()
-            .to_string();
-        assert!(err.contains(interp.name()), "{interp:?}: {err}");
-    }
 }
 
 // ---------------------------------------------------------------------------------------

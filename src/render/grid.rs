@@ -281,6 +281,20 @@ impl DensityGrid {
         &self.grey_sources
     }
 
+    /// The unclamped windowed grey values, `grey_materials.len()` per voxel, x fastest (for
+    /// samplers that read voxels directly, e.g. on voxel-centre planes).
+    #[inline]
+    pub fn grey_values(&self) -> &[f32] {
+        &self.grey
+    }
+
+    /// Per voxel, x fastest: 0 = no visible label, else the label material index + 1; `None`
+    /// when no label material is stored.
+    #[inline]
+    pub fn label_values(&self) -> Option<&[u16]> {
+        self.labels.as_deref()
+    }
+
     /// Sample every stored material at index coordinates `q` (SPEC §1–§2): grey channels and
     /// the probe trilinearly with clamp-to-edge, labels nearest-neighbour; outside the box
     /// every density is 0.

@@ -42,6 +42,8 @@ pub struct Scratch {
     pub tau: Vec<f64>,
     /// The ray's running state.
     pub state: RayState,
+    /// The view's template of `template` viewing (per thread, per direction).
+    pub template: super::planes::TemplateCache,
 }
 
 impl Scratch {
@@ -58,6 +60,7 @@ impl Scratch {
                 radiance: [0.0; 3],
                 spent: false,
             },
+            template: super::planes::TemplateCache::default(),
         }
     }
 }
@@ -102,6 +105,19 @@ impl RayState {
 /// for every emitting material `j` and multiplies every `T_g` by `e^{−σ_g Δ}`.
 #[inline]
 pub fn add_segment(ctx: &ViewContext<'_>, scratch: &mut Scratch, q: [f64; 3], delta_um: f64) {
+    add_segment_lit(ctx, scratch, delta_um, |light| ctx.light.sample(q, light));
+}
+
+/// [`add_segment`] with the light read by `sample_light` (which writes `L_f` of every field;
+/// called at most once, only when something emits): modes that sample on lattice planes read
+/// the light where they read the densities.
+#[inline]
+pub fn add_segment_lit(
+    ctx: &ViewContext<'_>,
+    scratch: &mut Scratch,
+    delta_um: f64,
+    sample_light: impl FnOnce(&mut [f64]),
+) {
     let Scratch {
         sample,
         sigma_em,
@@ -111,14 +127,13 @@ pub fn add_segment(ctx: &ViewContext<'_>, scratch: &mut Scratch, q: [f64; 3], de
     } = scratch;
     ctx.coeffs.sigma_em(ctx.grid, sample, sigma_em);
     // Emission: the light is sampled only where something emits.
-    let mut lit = false;
+    let mut sample_light = Some(sample_light);
     sample.for_each(ctx.grid, |k, rho| {
         let Some(e) = ctx.coeffs.emit[k] else {
             return;
         };
-        if !lit {
-            ctx.light.sample(q, light);
-            lit = true;
+        if let Some(f) = sample_light.take() {
+            f(light);
         }
         let sigma = sigma_em[e.group];
         // (1 − e^{−σΔ})/σ, exact for small σΔ via expm1; Δ when σ = 0.

@@ -4,9 +4,13 @@
 //! ([`integrator::add_segment`]); the modes differ only in where they sample. Labels are
 //! nearest-neighbour in every mode (the density grid samples them so).
 
+pub mod bilinear;
 pub mod integrator;
+pub mod nearest;
+pub mod planes;
 pub mod reference;
 pub mod table;
+pub mod template;
 pub mod trilinear;
 
 use crate::error::RenderError;
@@ -36,18 +40,23 @@ pub enum Interp {
 }
 
 impl Interp {
-    /// Check the mode; modes not built yet are a clear error, never a fallback.
+    /// Check the mode (every mode is built; kept so a future mode can refuse clearly).
     pub fn validate(self) -> Result<(), RenderError> {
         match self {
-            Self::Trilinear | Self::Reference => Ok(()),
-            Self::Template | Self::Nearest | Self::Bilinear => {
-                Err(RenderError::InvalidOptions(format!(
-                    "--interp {} is not implemented yet; use --interp trilinear or --interp reference",
-                    self.name()
-                )))
+            Self::Template | Self::Nearest | Self::Bilinear | Self::Trilinear | Self::Reference => {
+                Ok(())
             }
         }
     }
+
+    /// Every mode, cheapest first.
+    pub const ALL: [Self; 5] = [
+        Self::Template,
+        Self::Nearest,
+        Self::Bilinear,
+        Self::Trilinear,
+        Self::Reference,
+    ];
 
     /// The CLI name.
     pub fn name(self) -> &'static str {
@@ -110,11 +119,11 @@ impl ViewContext<'_> {
     /// March `ray` over `span` with this context's mode.
     fn march(&self, ray: &Ray, span: (f64, f64), scratch: &mut Scratch) -> u64 {
         match self.interp {
+            Interp::Template => template::march(self, ray, span, scratch),
+            Interp::Nearest => nearest::march(self, ray, span, scratch),
+            Interp::Bilinear => bilinear::march(self, ray, span, scratch),
+            Interp::Trilinear => trilinear::march(self, ray, span, scratch),
             Interp::Reference => reference::march(self, ray, span, scratch),
-            // Validated away before a context exists; trilinear is the nearest exact mode.
-            Interp::Trilinear | Interp::Template | Interp::Nearest | Interp::Bilinear => {
-                trilinear::march(self, ray, span, scratch)
-            }
         }
     }
 
