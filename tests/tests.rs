@@ -20,3 +20,6 @@ mod sample;
 
 // The probe: scan conversion, measurements against the sample's geometry, `sfpview probe`.
 mod probe;
+
+// Viewing modes against `reference` (Eq. 1 budgets, quality order), pixel subsets per mode.
+mod interp;

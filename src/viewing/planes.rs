@@ -74,7 +74,10 @@ impl PlaneWalk {
         // q(t) = q₀ + t·q̇ in index coordinates.
         let o = ray.origin_in_world.to_array();
         let d = ray.dir.to_array();
-        let q0 = grid::index_coords(std::array::from_fn(|a| o[a] + half_extent_um[a]), spacing_um);
+        let q0 = grid::index_coords(
+            std::array::from_fn(|a| o[a] + half_extent_um[a]),
+            spacing_um,
+        );
         let qdot: [f64; 3] = std::array::from_fn(|a| d[a] / spacing_um[a]);
         let p = principal_axis(d, spacing_um);
         if !(qdot[p].abs() > 0.0) {
@@ -504,7 +507,10 @@ mod tests {
         let half = [2.0, 2.0, 3.0];
         let span = crate::scene::camera::box_interval(&ray, DVec3::from(half)).unwrap();
         let walk = PlaneWalk::new([4, 4, 6], [1.0; 3], half, &ray, span).unwrap();
-        assert_eq!((walk.axis, walk.k_first, walk.k_step, walk.count), (2, 5, -1, 6));
+        assert_eq!(
+            (walk.axis, walk.k_first, walk.k_step, walk.count),
+            (2, 5, -1, 6)
+        );
         assert!((walk.segment_um(0) - 1.0).abs() < 1e-12);
         assert_eq!(walk.duv, [0.0, 0.0]);
         assert!((walk.uv_first[0] - 1.75).abs() < 1e-12);
