@@ -1,4 +1,5 @@
-//! Renderer benchmarks: back-sampling illumination, reference and trilinear viewing, and an
+//! Renderer benchmarks: back-sampling illumination, every viewing mode (`viewing/<mode>/<n>`,
+//! the same model and view, throughput in rays), and an
 //! end-to-end render, on a synthetic blobby volume (short runs: `sample_size(10)`, ~2 s).
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
@@ -111,7 +112,7 @@ fn benches(c: &mut Criterion) {
     let mut g = c.benchmark_group("viewing");
     g.sample_size(10).measurement_time(Duration::from_secs(2));
     g.throughput(Throughput::Elements(128 * 128));
-    for interp in [Interp::Trilinear, Interp::Reference] {
+    for interp in Interp::ALL {
         let r = match Renderer::new(Arc::clone(&lit), &sc.camera, interp) {
             Ok(r) => r,
             Err(e) => panic!("bench renderer: {e}"),
