@@ -495,3 +495,42 @@ fn modes_on_planes_take_one_sample_per_plane_like_trilinear() {
         );
     }
 }
+
+#[test]
+fn bench_methods_tables_every_mode_and_method_and_charts_them() {
+    use sfpview::cli::bench::{
+        available_illum_methods, measure_methods, methods_chart, methods_csv,
+    };
+    let volume = blobs_and_labels();
+    let mut scene = rich_scene();
+    scene.table = None;
+    scene.probe = None;
+    let rows = measure_methods(volume, &scene, 24, 1).unwrap();
+    let methods = available_illum_methods();
+    assert!(methods.contains(&IllumMethod::Back) && methods.contains(&IllumMethod::None));
+    assert_eq!(rows.len(), Interp::ALL.len() * methods.len() * 2);
+    for r in &rows {
+        if r.view == Interp::Reference && r.illum == IllumMethod::Back {
+            assert_eq!(r.error_pct, 0.0, "the reference against itself");
+        }
+        assert!(r.view_rays > 0 && r.samples > 0 && r.ms() > 0.0, "{r:?}");
+    }
+    // Reference samples ten times per voxel where trilinear samples once.
+    let samples = |v: Interp| {
+        rows.iter()
+            .find(|r| r.view == v && r.zoom == 1.0)
+            .unwrap()
+            .samples
+    };
+    assert!(samples(Interp::Reference) > 5 * samples(Interp::Trilinear));
+    let csv = methods_csv(&rows);
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next(),
+        Some("view,illum,zoom,ms,error_pct,view_rays,samples")
+    );
+    assert_eq!(lines.count(), rows.len());
+    let png = methods_chart(&rows, "test").unwrap();
+    let img = image::load_from_memory(&png).unwrap();
+    assert_eq!((img.width(), img.height()), (1400, 1000));
+}

@@ -34,6 +34,7 @@ pub enum Command {
     /// Print the probe's measurements (SPEC §3.6) as JSON.
     Probe(probe::ProbeArgs),
     /// Benchmarks: CSV files and PNG charts of speed against accuracy.
+    #[command(subcommand)]
     Bench(bench::BenchArgs),
 }
 
