@@ -84,12 +84,12 @@ fn measure(name: &str, volume: Volume, scene: Scene, cams: &[Camera]) -> Errors 
     let mut rows = Vec::new();
     for cam in cams {
         let reference = Renderer::new(Arc::clone(&model), cam, Interp::Reference)
-            .unwrap()
+            .expect("reference renderer")
             .render_image()
             .to_rgb8();
         let errs = MODES.map(|interp| {
             let img = Renderer::new(Arc::clone(&model), cam, interp)
-                .unwrap()
+                .expect("renderer")
                 .render_image();
             eq1_percent(&img.to_rgb8(), &reference)
         });
@@ -349,7 +349,9 @@ fn rich_scene() -> Scene {
             materials: label_materials,
         }),
         light: Light {
-            direction: DVec3::new(0.3, 0.5, 1.0).normalize(),
+            direction: DVec3::new(0.3, 0.5, 1.0)
+                .try_normalize()
+                .expect("unit light"),
             intensity: 1.0,
         },
         camera: Camera {

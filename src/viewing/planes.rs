@@ -80,7 +80,7 @@ impl PlaneWalk {
         );
         let qdot: [f64; 3] = std::array::from_fn(|a| d[a] / spacing_um[a]);
         let p = principal_axis(d, spacing_um);
-        if !(qdot[p].abs() > 0.0) {
+        if qdot[p] == 0.0 || !qdot[p].is_finite() {
             return None;
         }
         let in_plane = match p {
@@ -459,7 +459,7 @@ mod tests {
     fn ray_at(o: [f64; 3], d: [f64; 3]) -> Ray {
         Ray {
             origin_in_world: DVec3::from(o),
-            dir: DVec3::from(d).normalize(),
+            dir: DVec3::from(d).try_normalize().unwrap(),
         }
     }
 
@@ -495,7 +495,7 @@ mod tests {
                 span.1 - span.0
             );
             // Interior segments are whole: Δ = s_p/|d_p|.
-            let n = DVec3::from(d).normalize();
+            let n = DVec3::from(d).try_normalize().unwrap();
             let p = walk.axis;
             assert!((walk.delta_um - s[p] / n[p].abs()).abs() < 1e-12);
         }
