@@ -23,3 +23,5 @@ mod probe;
 
 // Viewing modes against `reference` (Eq. 1 budgets, quality order), pixel subsets per mode.
 mod interp;
+// The TIFF reader and `sfpview info`: generated, hostile, corpus and real files; fuzzing.
+mod reader;
