@@ -488,11 +488,11 @@ fn cli_refuses_a_bad_extension_and_leaves_no_file_on_error() {
     )
     .unwrap_err();
     assert!(format!("{err:#}").contains(".jpg"), "{err:#}");
-    // A failing render (a mode not built yet) leaves nothing behind.
+    // A failing render (an empty image) leaves nothing behind.
     let png = dir.path().join("out.png");
     let png_s = png.to_str().unwrap().to_owned();
     let err = sfpview::cli::render::render_volume(
-        &render_args(&["--interp", "bilinear", "--illum", "none", "-o", &png_s]),
+        &render_args(&["--width", "0", "--illum", "none", "-o", &png_s]),
         vol,
     )
     .unwrap_err();
