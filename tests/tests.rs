@@ -25,3 +25,6 @@ mod probe;
 mod interp;
 // The TIFF reader and `sfpview info`: generated, hostile, corpus and real files; fuzzing.
 mod reader;
+
+// Light fields: template rays, layer interpolation, selective re-illumination.
+mod illumination;
