@@ -378,22 +378,25 @@ fn screen_mask_covers_every_pixel_a_changed_block_can_reach() {
 fn methods_not_built_yet_are_clear_errors() {
     let vol = volume([4, 4, 4], [1.0; 3], &[&|_, _, _| 1.0]);
     let sc = scene(vec![material([1.0; 3], 1.0, 0.1, 0.1)], DVec3::Z);
-    for method in [IllumMethod::Template, IllumMethod::Layer] {
+    // Option combinations that mean nothing are errors naming the option.
+    for (method, rho, light_reduce, needle) in [
+        (IllumMethod::Template, 0, 1, "--rho"),
+        (IllumMethod::Template, 1, 0, "--light-reduce"),
+        (IllumMethod::Layer, 1, 2, "--light-reduce"),
+        (IllumMethod::Back, 4, 1, "--rho"),
+    ] {
         let options = IllumOptions {
             method,
-            ..IllumOptions::default()
+            rho,
+            light_reduce,
         };
         let err = Model::new(Arc::new(vol.clone()), sc.clone(), options, Arc::default())
             .unwrap_err()
             .to_string();
-        assert!(err.contains("not implemented"), "{method:?}: {err}");
-    }
-    let m = Arc::new(model(&vol, &sc, IllumMethod::None));
-    for interp in [Interp::Template, Interp::Nearest, Interp::Bilinear] {
-        let err = Renderer::new(Arc::clone(&m), &sc.camera, interp)
-            .unwrap_err()
-            .to_string();
-        assert!(err.contains(interp.name()), "{interp:?}: {err}");
+        assert!(
+            err.contains(needle),
+            "{method:?} rho {rho} R {light_reduce}: {err}"
+        );
     }
 }
 
@@ -495,11 +498,11 @@ fn cli_refuses_a_bad_extension_and_leaves_no_file_on_error() {
     )
     .unwrap_err();
     assert!(format!("{err:#}").contains(".jpg"), "{err:#}");
-    // A failing render (a mode not built yet) leaves nothing behind.
+    // A failing render (an empty image) leaves nothing behind.
     let png = dir.path().join("out.png");
     let png_s = png.to_str().unwrap().to_owned();
     let err = sfpview::cli::render::render_volume(
-        &render_args(&["--interp", "bilinear", "--illum", "none", "-o", &png_s]),
+        &render_args(&["--width", "0", "--illum", "none", "-o", &png_s]),
         vol,
     )
     .unwrap_err();

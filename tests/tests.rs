@@ -10,6 +10,9 @@ mod analytic;
 // edits, the screen mask, and `sfpview render`.
 mod render;
 
+// Selective re-illumination through the renderer: probe moves exact and cheap.
+mod selective;
+
 // Successive adaptive refinement with synthetic tracers (issue 4).
 mod progressive;
 
@@ -24,5 +27,11 @@ mod sample;
 
 // The probe: scan conversion, measurements against the sample's geometry, `sfpview probe`.
 mod probe;
+
+// Viewing modes against `reference` (Eq. 1 budgets, quality order), pixel subsets per mode.
+mod interp;
 // The TIFF reader and `sfpview info`: generated, hostile, corpus and real files; fuzzing.
 mod reader;
+
+// Light fields: template rays, layer interpolation, selective re-illumination.
+mod illumination;

@@ -386,23 +386,8 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The font family the charts use.
+/// The font family the charts use (registered by [`super::bench::register_chart_font`]).
 const FONT: &str = "sans-serif";
-
-/// Registers the bundled DejaVu Sans for plotters' text (once).
-fn register_font() -> anyhow::Result<()> {
-    static REGISTERED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    let ok = *REGISTERED.get_or_init(|| {
-        plotters::style::register_font(
-            FONT,
-            plotters::style::FontStyle::Normal,
-            include_bytes!("../../assets/fonts/DejaVuSans.ttf"),
-        )
-        .is_ok()
-    });
-    anyhow::ensure!(ok, "the bundled font cannot be read");
-    Ok(())
-}
 
 /// Chart size in pixels.
 const CHART_PX: (u32, u32) = (1200, 900);
@@ -411,7 +396,7 @@ const CHART_PX: (u32, u32) = (1200, 900);
 /// scratch and accelerated.
 pub fn chart_png(report: &Report) -> anyhow::Result<Vec<u8>> {
     use plotters::prelude::*;
-    register_font()?;
+    super::bench::register_chart_font()?;
     let (w, h) = CHART_PX;
     let mut rgb = vec![255u8; w as usize * h as usize * 3];
     {

@@ -122,8 +122,8 @@ impl ViewGeometry {
 /// The resolution of the fractional part of a pan: `2⁻¹⁶` px.
 pub const PAN_FRACTION_STEP_PX: f64 = 1.0 / 65536.0;
 
-/// A pan split into its whole pixels and its fraction: `(round(pan), f)` with `f` the rest
-/// `pan − round(pan)` rounded to a multiple of [`PAN_FRACTION_STEP_PX`] (`|f| ≤ ½`).
+/// A pan split into its whole pixels and its fraction: `(w, f)` with `w` an integer and
+/// `f ∈ [0, 1)` the rest `pan − w` rounded to a multiple of [`PAN_FRACTION_STEP_PX`].
 ///
 /// Rounding the fraction (by at most 2⁻¹⁷ px, far below anything visible) makes it the same
 /// for `pan` and `pan + k` for any whole `k`, although the f64 sum `pan + k` is itself
@@ -132,11 +132,14 @@ pub const PAN_FRACTION_STEP_PX: f64 = 1.0 / 65536.0;
 /// non-finite parts.
 #[inline]
 pub fn split_pan_px(pan_px: f64) -> (f64, f64) {
-    let whole = pan_px.round();
-    // Exact: `pan` and `round(pan)` are within ½ of each other.
-    let rest = pan_px - whole;
-    let frac = (rest / PAN_FRACTION_STEP_PX).round() * PAN_FRACTION_STEP_PX;
-    (whole, frac)
+    let whole = pan_px.floor();
+    let frac = ((pan_px - whole) / PAN_FRACTION_STEP_PX).round() * PAN_FRACTION_STEP_PX;
+    // A rest that rounds up to a whole pixel belongs to the whole part.
+    if frac >= 1.0 {
+        (whole + 1.0, frac - 1.0)
+    } else {
+        (whole, frac)
+    }
 }
 
 /// The parameter interval `[t_in, t_out]` where `ray` is inside the box `[−h, h]` (world,
@@ -246,13 +249,13 @@ mod tests {
 
     #[test]
     fn split_pan_keeps_the_fraction_within_its_step() {
-        for pan in [0.3, -0.3, 2.5, -2.5, 1234.56789, 0.0] {
+        for pan in [0.3, -0.3, 2.5, -2.5, 1234.56789, 0.0, -1e-17, 7.0 - 1e-15] {
             let (w, f) = split_pan_px(pan);
             assert!(
                 (w + f - pan).abs() <= PAN_FRACTION_STEP_PX / 2.0 + 1e-12,
                 "pan {pan}"
             );
-            assert!(f.abs() <= 0.5 && w.fract() == 0.0, "pan {pan}");
+            assert!((0.0..1.0).contains(&f) && w.fract() == 0.0, "pan {pan}");
             assert_eq!(split_pan_px(pan + 7.0), (w + 7.0, f), "pan {pan} + 7");
         }
     }
