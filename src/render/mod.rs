@@ -528,9 +528,13 @@ impl Renderer {
         let ctx = self.context();
         let geometry = &self.view.geometry;
         let counters = &self.model.counters;
+        // Small batches (the refiner's) still spread over every thread.
+        let chunk = CHUNK_PX
+            .min(pixels.len().div_ceil(4 * rayon::current_num_threads()))
+            .max(1);
         pixels
-            .par_chunks(CHUNK_PX)
-            .zip(out.par_chunks_mut(CHUNK_PX))
+            .par_chunks(chunk)
+            .zip(out.par_chunks_mut(chunk))
             .for_each_init(
                 || Scratch::new(&ctx),
                 |scratch, (px, dst)| {
