@@ -389,11 +389,14 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
 /// The font family the charts use (registered by [`super::bench::register_chart_font`]).
 const FONT: &str = "sans-serif";
 
+/// The bottom of the chart's log error axis: an exact image (0 %) is drawn here.
+const ERROR_FLOOR_PCT: f64 = 1e-3;
+
 /// Chart size in pixels.
 const CHART_PX: (u32, u32) = (1200, 900);
 
-/// `refine.png`: a 2×2 grid, one panel per interaction, error (%) against time (ms), from
-/// scratch and accelerated.
+/// `refine.png`: a 2×2 grid, one panel per interaction, error (%, log axis) against time
+/// (ms), from scratch and accelerated.
 pub fn chart_png(report: &Report) -> anyhow::Result<Vec<u8>> {
     use plotters::prelude::*;
     super::bench::register_chart_font()?;
@@ -424,8 +427,8 @@ pub fn chart_png(report: &Report) -> anyhow::Result<Vec<u8>> {
                 .iter()
                 .flat_map(|run| run.rows.iter().map(|row| row.error_pct))
                 .fold(0.0f64, f64::max)
-                .max(0.1)
-                * 1.1;
+                .max(1.0)
+                * 2.0;
             let mut chart = ChartBuilder::on(panel)
                 .caption(
                     format!("{} — {:.1}× faster", r.title, r.speedup()),
@@ -434,12 +437,12 @@ pub fn chart_png(report: &Report) -> anyhow::Result<Vec<u8>> {
                 .margin(12)
                 .x_label_area_size(40)
                 .y_label_area_size(55)
-                .build_cartesian_2d(0.0..x_max, 0.0..y_max)
+                .build_cartesian_2d(0.0..x_max, (ERROR_FLOOR_PCT..y_max).log_scale())
                 .map_err(|e| anyhow::anyhow!("{e}"))?;
             chart
                 .configure_mesh()
                 .x_desc("time (ms)")
-                .y_desc("error (%)")
+                .y_desc("error, Eq. 1 % (log; 0 drawn at 0.001)")
                 .label_style((FONT, 14))
                 .draw()
                 .map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -447,7 +450,7 @@ pub fn chart_png(report: &Report) -> anyhow::Result<Vec<u8>> {
                 let points: Vec<(f64, f64)> = run
                     .rows
                     .iter()
-                    .map(|row| (row.elapsed_ms, row.error_pct))
+                    .map(|row| (row.elapsed_ms, row.error_pct.max(ERROR_FLOOR_PCT)))
                     .collect();
                 chart
                     .draw_series(LineSeries::new(points.clone(), colour.stroke_width(2)))

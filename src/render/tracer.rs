@@ -15,21 +15,23 @@ impl Tracer for Renderer {
     }
 }
 
-use super::{Model, VoxelBox};
+use super::{DensityGrid, Model, VoxelBox};
 use crate::illumination::LightFields;
 use glam::DVec3;
 
 impl Renderer {
     /// The pixels (row-major, `width · height`) whose value can differ between `old` seen
     /// through this view and this renderer's model, when the densities changed only inside
-    /// `changed_blocks` (e.g. the probe's old and new blocks from [`super::Rebuilt`]). Exact
-    /// whatever method computed the light:
-    /// * the rays that meet a changed voxel, directly or in the mirror ([`Self::pixels_meeting`]);
+    /// `changed_blocks` (the probe's old and new blocks from [`super::Rebuilt`] after a probe
+    /// move). Exact whatever method computed the light:
+    /// * the rays that meet a changed voxel, directly or in the mirror: within the blocks,
+    ///   the voxels whose probe density differs are boxed row by row and projected with
+    ///   [`Self::pixels_meeting`] (trilinear support included);
     /// * the rays that meet a changed light value: the old and new light fields are compared
-    ///   point by point, each slice's changed points are boxed and grown by one lattice cell
-    ///   (trilinear light sampling), and those voxel regions projected the same way;
+    ///   point by point, each run of changed points is grown by one lattice cell (trilinear
+    ///   light sampling), and those regions projected the same way;
     /// * the table points whose light march (along `−ℓ`, SPEC §3.5) crosses a changed voxel:
-    ///   each changed block is projected along `ℓ` onto the table plane and then to the screen.
+    ///   each changed box is projected along `ℓ` onto the table plane and then to the screen.
     ///
     /// When the light fields cannot be compared (another lattice or number of fields) every
     /// pixel is returned.
@@ -40,6 +42,8 @@ impl Renderer {
         let Some(light_regions) = changed_light_regions(&old.light, &new.light) else {
             return vec![true; w as usize * h as usize];
         };
+        let changed_rows = changed_probe_rows(&old.grid, &new.grid, changed_blocks);
+        let changed_blocks = changed_rows.as_slice();
         let mut mask = self.pixels_meeting(changed_blocks);
         let s = new.volume.spacing_um();
         let half = new.half_extent_um();
@@ -233,4 +237,38 @@ fn changed_light_regions(
         }
     }
     Some(regions)
+}
+
+/// The voxels of `blocks` whose density can differ between the grids `old` and `new`, as
+/// one box per row `(j, k)` spanning its changed voxels. Only the probe's density is
+/// compared when both grids store the same materials (a probe move changes nothing else);
+/// otherwise the blocks are returned whole.
+fn changed_probe_rows(old: &DensityGrid, new: &DensityGrid, blocks: &[VoxelBox]) -> Vec<VoxelBox> {
+    let same_rest = old.dims == new.dims
+        && old.grey_materials == new.grey_materials
+        && old.grey_sources() == new.grey_sources()
+        && old.probe_material == new.probe_material;
+    if !same_rest {
+        return blocks.to_vec();
+    }
+    let probe = |g: &DensityGrid, i: usize, j: usize, k: usize| {
+        g.probe.as_ref().map_or(0.0, |b| b.get(i, j, k)).to_bits()
+    };
+    let mut rows = Vec::new();
+    for b in blocks.iter().filter(|b| !b.is_empty()) {
+        for k in b.lo[2]..b.hi[2] {
+            for j in b.lo[1]..b.hi[1] {
+                let changed = |i: &usize| probe(old, *i, j, k) != probe(new, *i, j, k);
+                let first = (b.lo[0]..b.hi[0]).find(changed);
+                let last = (b.lo[0]..b.hi[0]).rev().find(changed);
+                if let (Some(i0), Some(i1)) = (first, last) {
+                    rows.push(VoxelBox {
+                        lo: [i0, j, k],
+                        hi: [i1 + 1, j + 1, k + 1],
+                    });
+                }
+            }
+        }
+    }
+    rows
 }
