@@ -29,6 +29,10 @@
 //! changed), [`Refiner::recolour`] (every pixel changed a little: blur prevention),
 //! [`Refiner::invalidate`] (a localised change) and [`Refiner::translate`] (a pan by whole
 //! pixels). An edit changes the state at once, so no stale work survives it.
+//!
+//! On the real renderer, [`Session`] holds the model, the renderer and the refiner and maps a
+//! new scene (camera included) to the model rebuild and these edits ([`Session::plan`],
+//! [`Session::commit`]); see [`session`] for the table.
 
 pub mod control;
 pub mod measure;
