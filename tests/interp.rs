@@ -19,11 +19,6 @@ use std::sync::Arc;
 const BILINEAR_BUDGET_PCT: f64 = 1.5;
 /// `trilinear` (issue 3).
 const TRILINEAR_BUDGET_PCT: f64 = 1.0;
-/// `trilinear` on the strongly anisotropic spots stack (z/x ≈ 4.25). Known shortfall of the
-/// issue's 1 % target: seen along z at zoom 4, one-voxel steps of 0.4 µm through spots a few
-/// slices thick give 1.24 % (bilinear samples the same planes there and gives the same), so
-/// the stated budget here is the bilinear one.
-const TRILINEAR_SPOTS_BUDGET_PCT: f64 = 1.5;
 /// `nearest`: no interpolation, voxel-sized steps show on zoomed views.
 const NEAREST_BUDGET_PCT: f64 = 6.0;
 /// `template`: the paper's "poor quality" mode; pixels sharing a template ray look alike.
@@ -61,8 +56,10 @@ fn cameras() -> Vec<Camera> {
 /// Eq. 1 error of every non-reference mode against `reference`, per camera.
 struct Errors {
     name: String,
-    /// `(camera, [template, nearest, bilinear, trilinear])`.
+    /// `(camera, [template, nearest, bilinear, trilinear])`, all lit by `back`.
     rows: Vec<(Camera, [f64; 4])>,
+    /// Per camera: the program's default, `bilinear` viewing lit by `template` rays.
+    defaults: Vec<f64>,
 }
 
 const MODES: [Interp; 4] = [
@@ -84,7 +81,16 @@ fn measure(name: &str, volume: Volume, scene: Scene, cams: &[Camera]) -> Errors 
     )
     .unwrap_or_else(|e| panic!("{name}: model: {e}"));
     let model = Arc::new(model);
+    let templated = Model::new(
+        Arc::clone(model.volume()),
+        model.scene().clone(),
+        IllumOptions::default(),
+        Arc::new(Counters::default()),
+    )
+    .unwrap_or_else(|e| panic!("{name}: template-lit model: {e}"));
+    let templated = Arc::new(templated);
     let mut rows = Vec::new();
+    let mut defaults = Vec::new();
     for cam in cams {
         let reference = Renderer::new(Arc::clone(&model), cam, Interp::Reference)
             .expect("reference renderer")
@@ -97,10 +103,15 @@ fn measure(name: &str, volume: Volume, scene: Scene, cams: &[Camera]) -> Errors 
             eq1_percent(&img.to_rgb8(), &reference)
         });
         rows.push((*cam, errs));
+        let default_img = Renderer::new(Arc::clone(&templated), cam, Interp::Bilinear)
+            .expect("renderer")
+            .render_image();
+        defaults.push(eq1_percent(&default_img.to_rgb8(), &reference));
     }
     let errors = Errors {
         name: name.to_owned(),
         rows,
+        defaults,
     };
     errors.print();
     errors
@@ -109,13 +120,13 @@ fn measure(name: &str, volume: Volume, scene: Scene, cams: &[Camera]) -> Errors 
 impl Errors {
     fn print(&self) {
         println!(
-            "{}: Eq. 1 % against reference (template nearest bilinear trilinear)",
+            "{}: Eq. 1 % against reference (template nearest bilinear trilinear, back light; bilinear with template light)",
             self.name
         );
-        for (cam, e) in &self.rows {
+        for ((cam, e), d) in self.rows.iter().zip(&self.defaults) {
             println!(
-                "  yaw {:5.1} pitch {:5.1} zoom {}: {:6.3} {:6.3} {:6.3} {:6.3}",
-                cam.yaw_deg, cam.pitch_deg, cam.zoom, e[0], e[1], e[2], e[3]
+                "  yaw {:5.1} pitch {:5.1} zoom {}: {:6.3} {:6.3} {:6.3} {:6.3} | {:6.3}",
+                cam.yaw_deg, cam.pitch_deg, cam.zoom, e[0], e[1], e[2], e[3], d
             );
         }
     }
@@ -124,6 +135,14 @@ impl Errors {
     /// and `nearest` worse than `bilinear` (the paper's quality order).
     fn check(&self, budgets: [f64; 4]) {
         let mut failures = Vec::new();
+        for ((cam, _), &d) in self.rows.iter().zip(&self.defaults) {
+            if d >= BILINEAR_BUDGET_PCT {
+                failures.push(format!(
+                    "{}: bilinear with template light at yaw {} pitch {} zoom {}: {d:.3} % ≥ {} %",
+                    self.name, cam.yaw_deg, cam.pitch_deg, cam.zoom, BILINEAR_BUDGET_PCT
+                ));
+            }
+        }
         for (cam, e) in &self.rows {
             for ((interp, &err), &budget) in MODES.iter().zip(e).zip(&budgets) {
                 if err >= budget {
@@ -255,9 +274,7 @@ fn every_mode_within_budget_on_the_anisotropic_spots_stack() {
         return;
     };
     let scene = default_scene(&volume);
-    let mut budgets = BUDGETS;
-    budgets[3] = TRILINEAR_SPOTS_BUDGET_PCT;
-    measure("spots (z/x ≈ 4.25)", volume, scene, &cameras()).check(budgets);
+    measure("spots (z/x ≈ 4.25)", volume, scene, &cameras()).check(BUDGETS);
 }
 
 #[test]
@@ -462,7 +479,8 @@ fn pixel_subsets_equal_the_full_render_bit_for_bit_in_every_mode() {
 #[test]
 fn modes_on_planes_take_one_sample_per_plane_like_trilinear() {
     // Along z through a 40×36×14 volume (no table, no probe, transparent enough to cross):
-    // every plane mode samples each of the 14 planes once, as trilinear's one-voxel DDA does.
+    // every plane mode samples each of the 14 planes once; trilinear's DDA steps the finest
+    // voxel side (0.5 µm) through the 1.5 µm slices: three samples per plane.
     let volume = Arc::new(blobs_and_labels());
     let mut scene = rich_scene();
     scene.table = None;
@@ -497,9 +515,10 @@ fn modes_on_planes_take_one_sample_per_plane_like_trilinear() {
         r.render_image();
         let after = counters.snapshot();
         assert_eq!(after.view_rays - before.view_rays, 64, "{interp:?}: rays");
+        let per_plane = if interp == Interp::Trilinear { 3 } else { 1 };
         assert_eq!(
             after.samples - before.samples,
-            64 * 14,
+            64 * 14 * per_plane,
             "{interp:?}: samples"
         );
     }
