@@ -284,10 +284,12 @@ fn table_only(r: &Renderer, table: &Table, x: u32, y: u32) -> bool {
 #[test]
 fn probe_move_with_a_table_refines_only_the_shadowed_pixels_and_equals_the_full_render() {
     let vol = blobs(14);
-    for (mirror, method) in [
-        (0.0, IllumMethod::Back),
-        (0.4, IllumMethod::Back),
-        (0.0, IllumMethod::None),
+    for (mirror, method, interp) in [
+        (0.0, IllumMethod::Back, Interp::Trilinear),
+        (0.4, IllumMethod::Back, Interp::Trilinear),
+        (0.0, IllumMethod::None, Interp::Trilinear),
+        // The defaults: template light (re-illuminated selectively) and bilinear viewing.
+        (0.3, IllumMethod::Template, Interp::Bilinear),
     ] {
         // Oblique light and a probe near the +x side: its shadow falls on the volume and,
         // beyond the volume's edge, on the table.
@@ -306,11 +308,18 @@ fn probe_move_with_a_table_refines_only_the_shadowed_pixels_and_equals_the_full_
             p.a_um += DVec3::new(1.5, 2.0, 0.0);
             p.b_um = p.b_um.map(|b| b + DVec3::new(1.5, 2.0, 0.0));
         }
-        let what = format!("mirror {mirror}, {method:?}");
-        let before = session(&vol, &before_scene, method, fixed(4, true));
+        let what = format!("mirror {mirror}, {method:?}, {interp:?}");
+        let mut before = Session::new(
+            model(&vol, &before_scene, method),
+            &before_scene.camera,
+            interp,
+            fixed(4, true),
+        )
+        .expect("session");
+        before.converge();
         let old_image = before.image();
         let plan = before
-            .plan(after_scene.clone(), illum(method), Interp::Trilinear)
+            .plan(after_scene.clone(), illum(method), interp)
             .expect("plan");
         let Some(PlannedEdit::Invalidate(mask)) = plan.edits.first().cloned() else {
             panic!(
@@ -318,7 +327,7 @@ fn probe_move_with_a_table_refines_only_the_shadowed_pixels_and_equals_the_full_
                 plan.edits
             );
         };
-        let want = full_render(&vol, &after_scene, method, Interp::Trilinear);
+        let want = full_render(&vol, &after_scene, method, interp);
         // Every pixel that changes is in the mask; the mask is a part of the view only.
         let (w, h) = (48u32, 40u32);
         let mut changed = 0;
@@ -346,7 +355,7 @@ fn probe_move_with_a_table_refines_only_the_shadowed_pixels_and_equals_the_full_
             mask.count(),
             w * h
         );
-        if method == IllumMethod::Back {
+        if method != IllumMethod::None {
             // The probe's shadow on the table: pixels that see only the table change too.
             assert!(changed_on_table > 0, "{what}: no table pixel changed");
         }
@@ -769,18 +778,18 @@ fn bench_refine_writes_csv_and_chart_and_every_run_converges_exactly() {
 /// The four bench interactions on `vol` with its default scene (plus a table and a probe) at
 /// a small size: every run converges to the full render bit for bit, the probe move refines
 /// part of the view only, the translation only the uncovered third.
-fn interactions_are_exact_on(vol: Volume, what: &str) {
+fn interactions_are_exact_on(vol: Volume, what: &str, method: IllumMethod, interp: Interp) {
     use sfpview::cli::bench_refine::{Settings, bench};
     let sc = sfpview::scene::json::default_scene(&vol);
     let settings = Settings {
         width: 56,
         height: 48,
-        interp: Interp::Trilinear,
-        // A coarser light lattice keeps the relight short and exercises R > 1 in the mask.
+        interp,
+        // A coarser light lattice: the mask's lattice cells are R = 2 voxels.
         illum: IllumOptions {
-            method: IllumMethod::Back,
+            method,
             rho: 1,
-            light_reduce: 3,
+            light_reduce: 2,
         },
         step: Budget::Rays(300),
         options: RefinerOptions::default(),
@@ -808,7 +817,13 @@ fn interactions_are_exact_on(vol: Volume, what: &str) {
 
 #[test]
 fn the_bundled_sample_converges_exactly_for_every_interaction() {
-    interactions_are_exact_on(sfpview::sample::bundled(), "bundled sample");
+    // The defaults: template light (re-illuminated selectively), bilinear viewing.
+    interactions_are_exact_on(
+        sfpview::sample::bundled(),
+        "bundled sample",
+        IllumMethod::Template,
+        Interp::Bilinear,
+    );
 }
 
 #[test]
@@ -826,5 +841,5 @@ fn a_real_stack_converges_exactly_for_every_interaction() {
         cancel: None,
     };
     let vol = sfpview::volume::load(&path, &options).expect("the stack loads");
-    interactions_are_exact_on(vol, "dna_conf_wf");
+    interactions_are_exact_on(vol, "dna_conf_wf", IllumMethod::Template, Interp::Trilinear);
 }
