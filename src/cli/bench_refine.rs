@@ -183,6 +183,13 @@ impl InteractionResult {
         self.scratch.converged_ms() / self.accelerated.converged_ms().max(1e-9)
     }
 
+    /// Error of the first frame (the image after one step, what a GUI shows first),
+    /// scratch and accelerated, %.
+    pub fn first_frame_pct(&self) -> (f64, f64) {
+        let first = |r: &Run| r.rows.get(1).or(r.rows.first()).map_or(0.0, |r| r.error_pct);
+        (first(&self.scratch), first(&self.accelerated))
+    }
+
     /// Error and time of the first response (the first iteration complete), scratch and
     /// accelerated: `((error %, ms), (error %, ms))`.
     pub fn first_response(&self) -> ((f64, f64), (f64, f64)) {
@@ -217,8 +224,9 @@ impl Report {
     /// A human-readable table of the figures.
     pub fn summary(&self) -> String {
         let mut out = format!(
-            "bench refine, {}×{} pixels (first response: error % at ms, scratch / accelerated)\n\
-             {:<12} {:>10} {:>11} {:>14} {:>8} {:>27} {:>10} {:>6}\n",
+            "bench refine, {}×{} pixels (errors: scratch / accelerated; first frame = after one \
+             step, first iteration = error % at ms)\n\
+             {:<12} {:>10} {:>11} {:>14} {:>8} {:>15} {:>27} {:>10} {:>6}\n",
             self.size.0,
             self.size.1,
             "interaction",
@@ -226,23 +234,26 @@ impl Report {
             "scratch_ms",
             "accelerated_ms",
             "speedup",
-            "first response s / a",
+            "first frame",
+            "first iteration",
             "marked_px",
             "exact"
         );
         for r in &self.results {
+            let (fs, fa) = r.first_frame_pct();
             let ((es, ts), (ea, ta)) = r.first_response();
+            let frame = format!("{fs:.2} / {fa:.2}");
             let first = format!("{es:.2}%@{ts:.0} / {ea:.2}%@{ta:.0}");
             out.push_str(&format!(
-                "{:<12} {:>10.1} {:>11.1} {:>14.1} {:>7.2}× {:>27} {:>10} {:>6}\n",
+                "{:<12} {:>10.1} {:>11.1} {:>14.1} {:>7.2}× {:>15} {:>27} {:>10} {:>6}\n",
                 r.interaction,
                 r.prepare_ms,
                 r.scratch.converged_ms(),
                 r.accelerated.converged_ms(),
                 r.speedup(),
+                frame,
                 first,
-                r.marked_px
-                    .map_or_else(|| "-".to_owned(), |n| n.to_string()),
+                r.marked_px.map_or_else(|| "-".to_owned(), |n| n.to_string()),
                 r.scratch.exact && r.accelerated.exact
             ));
         }
