@@ -186,7 +186,12 @@ impl InteractionResult {
     /// Error of the first frame (the image after one step, what a GUI shows first),
     /// scratch and accelerated, %.
     pub fn first_frame_pct(&self) -> (f64, f64) {
-        let first = |r: &Run| r.rows.get(1).or(r.rows.first()).map_or(0.0, |r| r.error_pct);
+        let first = |r: &Run| {
+            r.rows
+                .get(1)
+                .or(r.rows.first())
+                .map_or(0.0, |r| r.error_pct)
+        };
         (first(&self.scratch), first(&self.accelerated))
     }
 
@@ -253,7 +258,8 @@ impl Report {
                 r.speedup(),
                 frame,
                 first,
-                r.marked_px.map_or_else(|| "-".to_owned(), |n| n.to_string()),
+                r.marked_px
+                    .map_or_else(|| "-".to_owned(), |n| n.to_string()),
                 r.scratch.exact && r.accelerated.exact
             ));
         }
