@@ -434,6 +434,20 @@ impl<'a> Obj<'a> {
     fn get(&self, key: &str) -> Option<(String, &'a Value)> {
         self.map.get(key).map(|v| (child_path(&self.path, key), v))
     }
+
+    /// When `key` is present, parse it with `parse` (which names the key in its errors) into
+    /// `target`; an absent key leaves `target`'s default.
+    fn set<T>(
+        &self,
+        key: &str,
+        target: &mut T,
+        parse: impl FnOnce(&str, &Value) -> Result<T, SceneError>,
+    ) -> Result<(), SceneError> {
+        if let Some((path, v)) = self.get(key) {
+            *target = parse(&path, v)?;
+        }
+        Ok(())
+    }
 }
 
 fn path_or_root(path: &str) -> &str {
@@ -581,21 +595,11 @@ const MATERIAL_KEYS: [&str; 5] = ["color", "scatter", "absorb_ex", "absorb_em", 
 
 /// Override `base` with the material keys present in `obj`.
 fn material(obj: &Obj<'_>, mut base: MaterialStyle) -> Result<MaterialStyle, SceneError> {
-    if let Some((key, v)) = obj.get("color") {
-        base.color = color(&key, v)?;
-    }
-    if let Some((key, v)) = obj.get("scatter") {
-        base.scatter = non_negative(&key, v)?;
-    }
-    if let Some((key, v)) = obj.get("absorb_ex") {
-        base.absorb_ex = absorb(&key, v)?;
-    }
-    if let Some((key, v)) = obj.get("absorb_em") {
-        base.absorb_em = absorb(&key, v)?;
-    }
-    if let Some((key, v)) = obj.get("visible") {
-        base.visible = boolean(&key, v)?;
-    }
+    obj.set("color", &mut base.color, color)?;
+    obj.set("scatter", &mut base.scatter, non_negative)?;
+    obj.set("absorb_ex", &mut base.absorb_ex, absorb)?;
+    obj.set("absorb_em", &mut base.absorb_em, absorb)?;
+    obj.set("visible", &mut base.visible, boolean)?;
     Ok(base)
 }
 
@@ -729,9 +733,7 @@ fn light(value: &Value) -> Result<Light, SceneError> {
             .try_normalize()
             .ok_or_else(|| invalid(&key, "must be a non-zero vector"))?;
     }
-    if let Some((key, v)) = obj.get("intensity") {
-        light.intensity = non_negative(&key, v)?;
-    }
+    obj.set("intensity", &mut light.intensity, non_negative)?;
     Ok(light)
 }
 
@@ -742,27 +744,13 @@ fn camera(value: &Value) -> Result<Camera, SceneError> {
         &["yaw", "pitch", "zoom", "pan_x", "pan_y", "width", "height"],
     )?;
     let mut camera = Camera::default();
-    if let Some((key, v)) = obj.get("yaw") {
-        camera.yaw_deg = number(&key, v)?;
-    }
-    if let Some((key, v)) = obj.get("pitch") {
-        camera.pitch_deg = number(&key, v)?;
-    }
-    if let Some((key, v)) = obj.get("zoom") {
-        camera.zoom = positive(&key, v)?;
-    }
-    if let Some((key, v)) = obj.get("pan_x") {
-        camera.pan_x_px = number(&key, v)?;
-    }
-    if let Some((key, v)) = obj.get("pan_y") {
-        camera.pan_y_px = number(&key, v)?;
-    }
-    if let Some((key, v)) = obj.get("width") {
-        camera.width = image_side(&key, v)?;
-    }
-    if let Some((key, v)) = obj.get("height") {
-        camera.height = image_side(&key, v)?;
-    }
+    obj.set("yaw", &mut camera.yaw_deg, number)?;
+    obj.set("pitch", &mut camera.pitch_deg, number)?;
+    obj.set("zoom", &mut camera.zoom, positive)?;
+    obj.set("pan_x", &mut camera.pan_x_px, number)?;
+    obj.set("pan_y", &mut camera.pan_y_px, number)?;
+    obj.set("width", &mut camera.width, image_side)?;
+    obj.set("height", &mut camera.height, image_side)?;
     Ok(camera)
 }
 
@@ -772,12 +760,8 @@ fn table(volume: &Volume, value: &Value) -> Result<Option<Table>, SceneError> {
     }
     let obj = Obj::new("table", value, &["gap", "extent", "albedo", "mirror"])?;
     let mut table = default_table(volume.extent_um());
-    if let Some((key, v)) = obj.get("gap") {
-        table.gap_um = non_negative(&key, v)?;
-    }
-    if let Some((key, v)) = obj.get("extent") {
-        table.extent = positive(&key, v)?;
-    }
+    obj.set("gap", &mut table.gap_um, non_negative)?;
+    obj.set("extent", &mut table.extent, positive)?;
     if let Some((key, v)) = obj.get("albedo") {
         table.albedo = if v.is_number() {
             [unit_interval(&key, v)?; 3]
@@ -785,9 +769,7 @@ fn table(volume: &Volume, value: &Value) -> Result<Option<Table>, SceneError> {
             color(&key, v)?
         };
     }
-    if let Some((key, v)) = obj.get("mirror") {
-        table.mirror = unit_interval(&key, v)?;
-    }
+    obj.set("mirror", &mut table.mirror, unit_interval)?;
     Ok(Some(table))
 }
 
@@ -809,9 +791,7 @@ fn probe(volume: &Volume, value: &Value) -> Result<Option<Probe>, SceneError> {
             Some(DVec3::from(numbers::<3>(&key, v)?))
         };
     }
-    if let Some((key, v)) = obj.get("radius") {
-        probe.radius_um = positive(&key, v)?;
-    }
+    obj.set("radius", &mut probe.radius_um, positive)?;
     probe.material = material(&obj, probe.material)?;
     Ok(Some(probe))
 }
@@ -861,12 +841,8 @@ pub fn parse(text: &str, volume: &Volume) -> Result<Scene, SceneError> {
     if let Some((_, v)) = obj.get("camera") {
         scene.camera = camera(v)?;
     }
-    if let Some((key, v)) = obj.get("exposure") {
-        scene.exposure = non_negative(&key, v)?;
-    }
-    if let Some((key, v)) = obj.get("background") {
-        scene.background = color(&key, v)?;
-    }
+    obj.set("exposure", &mut scene.exposure, non_negative)?;
+    obj.set("background", &mut scene.background, color)?;
     if let Some((_, v)) = obj.get("table") {
         scene.table = table(volume, v)?;
     }
