@@ -183,6 +183,18 @@ impl InteractionResult {
         self.scratch.converged_ms() / self.accelerated.converged_ms().max(1e-9)
     }
 
+    /// Error of the first frame (the image after one step, what a GUI shows first),
+    /// scratch and accelerated, %.
+    pub fn first_frame_pct(&self) -> (f64, f64) {
+        let first = |r: &Run| {
+            r.rows
+                .get(1)
+                .or(r.rows.first())
+                .map_or(0.0, |r| r.error_pct)
+        };
+        (first(&self.scratch), first(&self.accelerated))
+    }
+
     /// Error and time of the first response (the first iteration complete), scratch and
     /// accelerated: `((error %, ms), (error %, ms))`.
     pub fn first_response(&self) -> ((f64, f64), (f64, f64)) {
@@ -217,8 +229,9 @@ impl Report {
     /// A human-readable table of the figures.
     pub fn summary(&self) -> String {
         let mut out = format!(
-            "bench refine, {}×{} pixels (first response: error % at ms, scratch / accelerated)\n\
-             {:<12} {:>10} {:>11} {:>14} {:>8} {:>27} {:>10} {:>6}\n",
+            "bench refine, {}×{} pixels (errors: scratch / accelerated; first frame = after one \
+             step, first iteration = error % at ms)\n\
+             {:<12} {:>10} {:>11} {:>14} {:>8} {:>15} {:>27} {:>10} {:>6}\n",
             self.size.0,
             self.size.1,
             "interaction",
@@ -226,20 +239,24 @@ impl Report {
             "scratch_ms",
             "accelerated_ms",
             "speedup",
-            "first response s / a",
+            "first frame",
+            "first iteration",
             "marked_px",
             "exact"
         );
         for r in &self.results {
+            let (fs, fa) = r.first_frame_pct();
             let ((es, ts), (ea, ta)) = r.first_response();
+            let frame = format!("{fs:.2} / {fa:.2}");
             let first = format!("{es:.2}%@{ts:.0} / {ea:.2}%@{ta:.0}");
             out.push_str(&format!(
-                "{:<12} {:>10.1} {:>11.1} {:>14.1} {:>7.2}× {:>27} {:>10} {:>6}\n",
+                "{:<12} {:>10.1} {:>11.1} {:>14.1} {:>7.2}× {:>15} {:>27} {:>10} {:>6}\n",
                 r.interaction,
                 r.prepare_ms,
                 r.scratch.converged_ms(),
                 r.accelerated.converged_ms(),
                 r.speedup(),
+                frame,
                 first,
                 r.marked_px
                     .map_or_else(|| "-".to_owned(), |n| n.to_string()),
@@ -386,32 +403,20 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The font family the charts use.
+/// The font family the charts use (registered by [`super::bench::register_chart_font`]).
 const FONT: &str = "sans-serif";
 
-/// Registers the bundled DejaVu Sans for plotters' text (once).
-fn register_font() -> anyhow::Result<()> {
-    static REGISTERED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    let ok = *REGISTERED.get_or_init(|| {
-        plotters::style::register_font(
-            FONT,
-            plotters::style::FontStyle::Normal,
-            include_bytes!("../../assets/fonts/DejaVuSans.ttf"),
-        )
-        .is_ok()
-    });
-    anyhow::ensure!(ok, "the bundled font cannot be read");
-    Ok(())
-}
+/// The bottom of the chart's log error axis: an exact image (0 %) is drawn here.
+const ERROR_FLOOR_PCT: f64 = 1e-3;
 
 /// Chart size in pixels.
 const CHART_PX: (u32, u32) = (1200, 900);
 
-/// `refine.png`: a 2×2 grid, one panel per interaction, error (%) against time (ms), from
-/// scratch and accelerated.
+/// `refine.png`: a 2×2 grid, one panel per interaction, error (%, log axis) against time
+/// (ms), from scratch and accelerated.
 pub fn chart_png(report: &Report) -> anyhow::Result<Vec<u8>> {
     use plotters::prelude::*;
-    register_font()?;
+    super::bench::register_chart_font()?;
     let (w, h) = CHART_PX;
     let mut rgb = vec![255u8; w as usize * h as usize * 3];
     {
@@ -439,8 +444,8 @@ pub fn chart_png(report: &Report) -> anyhow::Result<Vec<u8>> {
                 .iter()
                 .flat_map(|run| run.rows.iter().map(|row| row.error_pct))
                 .fold(0.0f64, f64::max)
-                .max(0.1)
-                * 1.1;
+                .max(1.0)
+                * 2.0;
             let mut chart = ChartBuilder::on(panel)
                 .caption(
                     format!("{} — {:.1}× faster", r.title, r.speedup()),
@@ -449,12 +454,12 @@ pub fn chart_png(report: &Report) -> anyhow::Result<Vec<u8>> {
                 .margin(12)
                 .x_label_area_size(40)
                 .y_label_area_size(55)
-                .build_cartesian_2d(0.0..x_max, 0.0..y_max)
+                .build_cartesian_2d(0.0..x_max, (ERROR_FLOOR_PCT..y_max).log_scale())
                 .map_err(|e| anyhow::anyhow!("{e}"))?;
             chart
                 .configure_mesh()
                 .x_desc("time (ms)")
-                .y_desc("error (%)")
+                .y_desc("error, Eq. 1 % (log; 0 drawn at 0.001)")
                 .label_style((FONT, 14))
                 .draw()
                 .map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -462,7 +467,7 @@ pub fn chart_png(report: &Report) -> anyhow::Result<Vec<u8>> {
                 let points: Vec<(f64, f64)> = run
                     .rows
                     .iter()
-                    .map(|row| (row.elapsed_ms, row.error_pct))
+                    .map(|row| (row.elapsed_ms, row.error_pct.max(ERROR_FLOOR_PCT)))
                     .collect();
                 chart
                     .draw_series(LineSeries::new(points.clone(), colour.stroke_width(2)))
