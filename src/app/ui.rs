@@ -86,10 +86,11 @@ fn status_ui(app: &SfpApp, ui: &mut egui::Ui) {
                 Some([sx, sy, sz]) => format!("voxel {sx:.3} × {sy:.3} × {sz:.3} µm"),
                 None => "voxel size unknown (pixels)".to_owned(),
             };
-            ui.label(format!(
-                "{nx} × {ny} × {nz} voxels · {} channels · {voxel}",
-                doc.volume.channels.len()
-            ));
+            let channels = match doc.volume.channels.len() {
+                1 => "1 channel".to_owned(),
+                n => format!("{n} channels"),
+            };
+            ui.label(format!("{nx} × {ny} × {nz} voxels · {channels} · {voxel}"));
         } else {
             ui.label("No volume open");
         }

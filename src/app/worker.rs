@@ -151,6 +151,9 @@ fn run(rx: &Receiver<Request>, shared: &Mutex<Shared>, wake: &dyn Fn()) {
     let mut session: Option<Session> = None;
     let mut edit_started = Instant::now();
     let mut first_response_pending = false;
+    // A new session's image replaces the whole texture (its first pixels may equal the
+    // blank surface and so never count as changed).
+    let mut send_whole_image = false;
     loop {
         // Wait when there is nothing to refine; else only look.
         let idle = session.as_ref().is_none_or(|s| s.refiner().is_done());
@@ -170,9 +173,11 @@ fn run(rx: &Receiver<Request>, shared: &Mutex<Shared>, wake: &dyn Fn()) {
         }
         if let Some(request) = pending {
             edit_started = Instant::now();
+            let opens = matches!(request, Request::Open { .. });
             match apply(&mut session, request) {
                 Ok(()) => {
                     first_response_pending = true;
+                    send_whole_image |= opens;
                     let mut s = lock(shared);
                     s.status.edits_applied += 1;
                     s.status.error = None;
@@ -201,11 +206,13 @@ fn run(rx: &Receiver<Request>, shared: &Mutex<Shared>, wake: &dyn Fn()) {
             let mut out = lock(shared);
             // Merge with pixels the UI has not taken yet.
             let rect = match out.frame.take() {
+                _ if send_whole_image => Rect::full(w, h),
                 Some(old) if old.size == (w, h) => old.rect.union(progress.dirty),
                 Some(_) => Rect::full(w, h),
                 None => progress.dirty,
             }
             .clipped(w, h);
+            send_whole_image = false;
             if !rect.is_empty() {
                 out.frame = Some(FrameUpdate {
                     size: (w, h),
@@ -350,6 +357,9 @@ mod tests {
             state: state(&v, 5.0),
         });
         wait_for(&worker, 5.0);
+        // A new session's first frame covers the whole image.
+        let frame = worker.take_frame().expect("pixels");
+        assert_eq!(frame.rect, Rect::full(24, 16));
         let mut bad = state(&v, 9.0);
         bad.illum.rho = 0;
         worker.send(Request::Show(bad));
