@@ -213,3 +213,71 @@ fn dragging_the_image_rotates_and_ctrl_drag_moves_the_probe() {
         "ctrl-drag does not rotate"
     );
 }
+
+/// A file dropped on the window, as eframe hands it over.
+#[derive(Debug)]
+struct Dropped(PathBuf);
+
+impl egui::DroppedFile for Dropped {
+    fn path(&self) -> &std::path::Path {
+        &self.0
+    }
+
+    fn bytes(&self) -> Result<Vec<u8>, String> {
+        std::fs::read(&self.0).map_err(|e| e.to_string())
+    }
+}
+
+#[test]
+fn a_dropped_file_is_opened() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let bad = dir.path().join("dropped.tif");
+    std::fs::write(&bad, [0u8; 3]).expect("write");
+    let mut h = sample_harness();
+    h.input_mut()
+        .dropped_files
+        .push(std::sync::Arc::new(Dropped(bad)));
+    assert!(
+        step_until(&mut h, |app| !app.is_loading()
+            && app.load_error().is_some_and(|e| e.contains("dropped.tif"))),
+        "the dropped file was not opened: {:?}",
+        h.state().load_error()
+    );
+    assert_eq!(
+        h.state().volume().expect("volume kept").dims,
+        sfpview::sample::DIMS
+    );
+}
+
+#[test]
+fn a_label_image_is_offered_as_labels_and_shown_as_materials() {
+    let Some(path) = crate::util::shared_dir()
+        .map(|d| d.join("data/platynereis_tp7_nuclei_gt_labels.tif"))
+        .filter(|p| p.is_file())
+    else {
+        println!("skipped: ../shared/data/platynereis_tp7_nuclei_gt_labels.tif is absent");
+        return;
+    };
+    let mut h = harness(Some(path));
+    assert!(
+        step_until(&mut h, |app| app.volume().is_some()
+            && app.texture_updates() > 0),
+        "the label image never showed: {:?}",
+        h.state().load_error()
+    );
+    // No voxel size in the file: the UI says "pixels".
+    assert!(h.query_by_label_contains("(pixels)").is_some());
+    let applied = h.state().worker_status().edits_applied;
+    h.get_by_label("Show Channel 1 as labels").click();
+    assert!(
+        step_until(&mut h, |app| {
+            let st = app.worker_status();
+            st.edits_applied > applied
+                && st.scene.is_some_and(|s| {
+                    s.labels.as_ref().map(|l| l.channel) == Some(0) && s.channels.is_empty()
+                })
+        }),
+        "the worker never showed channel 1 as labels: {:?}",
+        h.state().worker_status().error
+    );
+}

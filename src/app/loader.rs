@@ -1,7 +1,7 @@
 //! Loading a volume on a background thread, with progress (planes done of total) and
 //! cancellation. The UI polls [`Loader::poll`] each frame.
 
-use crate::volume::stats::looks_like_labels;
+use crate::volume::stats::{ChannelStats, looks_like_labels, volume_stats};
 use crate::volume::{CancelToken, LoadOptions, Progress, Volume};
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, TryRecvError};
@@ -41,6 +41,8 @@ pub struct Loaded {
     pub volume: Arc<Volume>,
     /// Integer channels whose values look like labels (offered as label channels).
     pub label_candidates: Vec<usize>,
+    /// Per-channel statistics (computed here, off the UI thread).
+    pub stats: Vec<ChannelStats>,
 }
 
 /// How a load ended.
@@ -146,6 +148,7 @@ fn load(
         .collect();
     Ok(Loaded {
         source: source.clone(),
+        stats: volume_stats(&volume),
         volume: Arc::new(volume),
         label_candidates,
     })

@@ -7,7 +7,6 @@ use super::worker::Request;
 use super::{Document, MeasurementCache, SfpApp};
 use crate::scene::Camera;
 use crate::viewing::Interp;
-use crate::volume::stats::volume_stats;
 
 /// The viewing modes in the order the UI offers them.
 pub const INTERPS: [Interp; 5] = [
@@ -81,7 +80,7 @@ fn poll_loader(app: &mut SfpApp) {
                 start_interp(),
             );
             let doc = Document {
-                stats: volume_stats(&loaded.volume),
+                stats: loaded.stats,
                 source: loaded.source,
                 volume: loaded.volume,
                 label_candidates: loaded.label_candidates,
