@@ -51,12 +51,23 @@ fn image_centre(h: &Harness<'_, SfpApp>) -> egui::Pos2 {
 
 /// Presses the primary button at `from`, moves to `to` in a few steps, releases.
 fn drag(h: &mut Harness<'_, SfpApp>, from: egui::Pos2, to: egui::Pos2, modifiers: egui::Modifiers) {
+    drag_with(h, egui::PointerButton::Primary, from, to, modifiers);
+}
+
+/// Presses `button` at `from`, moves to `to` in a few steps, releases.
+fn drag_with(
+    h: &mut Harness<'_, SfpApp>,
+    button: egui::PointerButton,
+    from: egui::Pos2,
+    to: egui::Pos2,
+    modifiers: egui::Modifiers,
+) {
     h.event(egui::Event::PointerMoved(from));
     h.run_steps(1);
     h.event_modifiers(
         egui::Event::PointerButton {
             pos: from,
-            button: egui::PointerButton::Primary,
+            button,
             pressed: true,
             modifiers,
         },
@@ -71,7 +82,7 @@ fn drag(h: &mut Harness<'_, SfpApp>, from: egui::Pos2, to: egui::Pos2, modifiers
     h.event_modifiers(
         egui::Event::PointerButton {
             pos: to,
-            button: egui::PointerButton::Primary,
+            button,
             pressed: false,
             modifiers,
         },
@@ -279,5 +290,40 @@ fn a_label_image_is_offered_as_labels_and_shown_as_materials() {
         }),
         "the worker never showed channel 1 as labels: {:?}",
         h.state().worker_status().error
+    );
+}
+
+#[test]
+fn right_drag_pans_by_whole_pixels() {
+    let mut h = sample_harness();
+    let c = image_centre(&h);
+    drag_with(
+        &mut h,
+        egui::PointerButton::Secondary,
+        c,
+        c + egui::vec2(-30.0, 12.0),
+        egui::Modifiers::NONE,
+    );
+    let camera = h.state().view_state().expect("state").scene.camera;
+    assert!(
+        camera.pan_x_px < -10.0 && camera.pan_y_px > 4.0,
+        "{camera:?}"
+    );
+    assert_eq!(
+        camera.pan_x_px.fract(),
+        0.0,
+        "whole pixels: {}",
+        camera.pan_x_px
+    );
+    assert_eq!(
+        camera.pan_y_px.fract(),
+        0.0,
+        "whole pixels: {}",
+        camera.pan_y_px
+    );
+    assert_eq!(
+        (camera.yaw_deg, camera.pitch_deg),
+        (0.0, 0.0),
+        "a pan does not rotate"
     );
 }
