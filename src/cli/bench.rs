@@ -264,22 +264,6 @@ pub fn methods_csv(rows: &[MethodRow]) -> String {
     out
 }
 
-/// Write `bytes` to `path` atomically (a temp file in the same folder, renamed).
-fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
-    use std::io::Write as _;
-    let dir = path.parent().unwrap_or_else(|| Path::new("."));
-    let mut tmp = tempfile::Builder::new()
-        .prefix(".sfpview-")
-        .suffix(".part")
-        .tempfile_in(dir)
-        .with_context(|| format!("{}: cannot create", path.display()))?;
-    tmp.write_all(bytes)
-        .with_context(|| format!("{}: cannot write", path.display()))?;
-    tmp.persist(path)
-        .with_context(|| format!("{}: cannot write", path.display()))?;
-    Ok(())
-}
-
 /// The colour of a viewing mode in the chart.
 fn view_colour(view: Interp) -> plotters::style::RGBColor {
     use plotters::style::RGBColor;
@@ -443,7 +427,7 @@ pub fn run_methods(args: &MethodsArgs) -> anyhow::Result<()> {
     scene.camera.pitch_deg = args.pitch;
     let dims = volume.dims;
     let rows = measure_methods(volume, &scene, args.size, args.runs)?;
-    write_atomic(
+    super::write_atomic(
         &args.out_dir.join("methods.csv"),
         methods_csv(&rows).as_bytes(),
     )?;
@@ -451,7 +435,7 @@ pub fn run_methods(args: &MethodsArgs) -> anyhow::Result<()> {
         "{name} ({}×{}×{}), {}×{} view, yaw {}° pitch {}°: error against time per method",
         dims[0], dims[1], dims[2], args.size, args.size, args.yaw, args.pitch
     );
-    write_atomic(
+    super::write_atomic(
         &args.out_dir.join("methods.png"),
         &methods_chart(&rows, &title)?,
     )?;

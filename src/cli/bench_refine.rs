@@ -13,7 +13,6 @@ use crate::volume::Volume;
 use anyhow::Context as _;
 use clap::Args;
 use glam::DVec3;
-use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
@@ -375,31 +374,11 @@ pub fn bench(volume: Volume, scene: Scene, settings: &Settings) -> anyhow::Resul
 pub fn write_outputs(report: &Report, dir: &Path) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
     let csv_path = dir.join("refine.csv");
-    write_atomic(&csv_path, report.csv().as_bytes())
+    super::write_atomic(&csv_path, report.csv().as_bytes())
         .with_context(|| csv_path.display().to_string())?;
     let png_path = dir.join("refine.png");
     let png = chart_png(report).with_context(|| format!("{}: cannot draw", png_path.display()))?;
-    write_atomic(&png_path, &png).with_context(|| png_path.display().to_string())?;
-    Ok(())
-}
-
-/// Writes `bytes` to a temp file beside `path` and renames it into place.
-fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    let mut tmp = tempfile::Builder::new()
-        .prefix(".sfpview-")
-        .suffix(".part")
-        .tempfile_in(dir)
-        .context("cannot create the output file")?;
-    tmp.write_all(bytes)
-        .and_then(|()| tmp.flush())
-        .context("cannot write the output file")?;
-    tmp.persist(path)
-        .map_err(|e| e.error)
-        .context("cannot write the output file")?;
+    super::write_atomic(&png_path, &png).with_context(|| png_path.display().to_string())?;
     Ok(())
 }
 

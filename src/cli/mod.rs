@@ -63,3 +63,32 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         ),
     }
 }
+
+/// Write `bytes` to `path` atomically: a temp file in the same folder, renamed into place, so
+/// a failure leaves nothing behind (SPEC §6). The file gets the usual permissions (0666 less
+/// the umask), not the temp file's private 0600.
+pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> anyhow::Result<()> {
+    use anyhow::Context as _;
+    use std::io::Write as _;
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => std::path::Path::new("."),
+    };
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(".sfpview-").suffix(".part");
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt as _;
+        builder.permissions(std::fs::Permissions::from_mode(0o666));
+    }
+    let mut tmp = builder
+        .tempfile_in(dir)
+        .with_context(|| format!("{}: cannot create the output file", path.display()))?;
+    tmp.write_all(bytes)
+        .and_then(|()| tmp.flush())
+        .with_context(|| format!("{}: cannot write the output file", path.display()))?;
+    tmp.persist(path)
+        .map_err(|e| e.error)
+        .with_context(|| format!("{}: cannot write the output file", path.display()))?;
+    Ok(())
+}

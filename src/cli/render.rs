@@ -9,7 +9,6 @@ use crate::viewing::Interp;
 use crate::volume::Volume;
 use anyhow::Context as _;
 use clap::{Args, ValueEnum};
-use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -237,45 +236,30 @@ pub fn render_progressive(renderer: &Renderer) -> Image {
 
 /// Write `image` to `path` as `format`, atomically.
 pub fn write_image(image: &Image, path: &Path, format: OutputFormat) -> anyhow::Result<()> {
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    let mut tmp = tempfile::Builder::new()
-        .prefix(".sfpview-")
-        .suffix(".part")
-        .tempfile_in(dir)
-        .context("cannot create the output file")?;
-    {
-        let mut w = std::io::BufWriter::new(tmp.as_file_mut());
-        match format {
-            OutputFormat::Png => {
-                let encoder = image::codecs::png::PngEncoder::new(&mut w);
-                image::ImageEncoder::write_image(
-                    encoder,
-                    &image.to_rgb8(),
-                    image.width,
-                    image.height,
-                    image::ExtendedColorType::Rgb8,
-                )
-                .context("cannot encode PNG")?;
-            }
-            OutputFormat::Tiff => {
-                let data: Vec<f32> = image.rgb.iter().flatten().copied().collect();
-                let mut enc =
-                    tiff::encoder::TiffEncoder::new(&mut w).context("cannot encode TIFF")?;
-                enc.write_image::<tiff::encoder::colortype::RGB32Float>(
-                    image.width,
-                    image.height,
-                    &data,
-                )
-                .context("cannot encode TIFF")?;
-            }
+    let mut bytes = Vec::new();
+    match format {
+        OutputFormat::Png => {
+            let encoder = image::codecs::png::PngEncoder::new(&mut bytes);
+            image::ImageEncoder::write_image(
+                encoder,
+                &image.to_rgb8(),
+                image.width,
+                image.height,
+                image::ExtendedColorType::Rgb8,
+            )
+            .context("cannot encode PNG")?;
         }
-        w.flush().context("cannot write the output file")?;
+        OutputFormat::Tiff => {
+            let data: Vec<f32> = image.rgb.iter().flatten().copied().collect();
+            let mut enc = tiff::encoder::TiffEncoder::new(std::io::Cursor::new(&mut bytes))
+                .context("cannot encode TIFF")?;
+            enc.write_image::<tiff::encoder::colortype::RGB32Float>(
+                image.width,
+                image.height,
+                &data,
+            )
+            .context("cannot encode TIFF")?;
+        }
     }
-    tmp.persist(path)
-        .map_err(|e| e.error)
-        .context("cannot write the output file")?;
-    Ok(())
+    super::write_atomic(path, &bytes)
 }
