@@ -341,7 +341,7 @@ fn update_sigma_in_blocks(
                 let mut out = Vec::with_capacity(slice_len);
                 for j in y0..y1 {
                     for i in x0..x1 {
-                        grid.sample_trilinear([i as f64, j as f64, k as f64], &mut sample);
+                        grid.sample_voxel(i, j, k, &mut sample);
                         coeffs.sigma_ex(grid, &sample, &mut s);
                         out.extend(s.iter().map(|&x| x as f32));
                     }

@@ -314,6 +314,28 @@ impl DensityGrid {
         let m = labels[(k * self.dims[1] + j) * self.dims[0] + i];
         (m != 0).then(|| usize::from(m) - 1)
     }
+
+    /// The densities at the centre of voxel `(i, j, k)`: what [`Self::sample_trilinear`] gives
+    /// at integer index coordinates, read directly (the illumination's σ grids need every
+    /// voxel centre).
+    #[inline]
+    pub fn sample_voxel(&self, i: usize, j: usize, k: usize, out: &mut DensitySample) {
+        let [nx, ny, _] = self.dims;
+        let v = (k * ny + j) * nx + i;
+        let ns = self.grey_materials.len();
+        for (s, g) in out.grey.iter_mut().enumerate() {
+            *g = f64::from(self.grey[v * ns + s]).clamp(0.0, 1.0);
+        }
+        out.label = self
+            .labels
+            .as_ref()
+            .and_then(|l| l.get(v).copied())
+            .and_then(|m| (m != 0).then(|| usize::from(m) - 1));
+        out.probe = self
+            .probe
+            .as_ref()
+            .map_or(0.0, |b| f64::from(b.get(i, j, k)).clamp(0.0, 1.0));
+    }
 }
 
 /// The raw value range of a channel (the window of a grey channel the scene does not list).
@@ -339,6 +361,23 @@ fn data_range(volume: &Volume, channel: usize) -> [f64; 2] {
 mod tests {
     use super::*;
     use glam::DVec3;
+
+    #[test]
+    fn sample_voxel_equals_trilinear_at_the_centre() {
+        let volume = crate::sample::bundled();
+        let scene = crate::scene::json::default_scene(&volume);
+        let materials = crate::scene::material::build(&scene, &volume, &[]).unwrap();
+        let grid = DensityGrid::build(&volume, &scene, &materials, None).unwrap();
+        let mut a = DensitySample::for_grid(&grid);
+        let mut b = DensitySample::for_grid(&grid);
+        for (i, j, k) in [(0, 0, 0), (17, 40, 5), (166, 152, 32), (80, 70, 16)] {
+            grid.sample_voxel(i, j, k, &mut a);
+            grid.sample_trilinear([i as f64, j as f64, k as f64], &mut b);
+            assert_eq!(a.grey, b.grey);
+            assert_eq!(a.label, b.label);
+            assert_eq!(a.probe, b.probe);
+        }
+    }
 
     #[test]
     fn probe_point_block_peaks_at_its_centre() {
