@@ -103,9 +103,17 @@ fn benches(c: &mut Criterion) {
     let mut g = c.benchmark_group("illumination");
     g.sample_size(10).measurement_time(Duration::from_secs(2));
     g.throughput(Throughput::Elements((n * n * n) as u64));
-    g.bench_function(format!("back/{n}"), |b| {
-        b.iter(|| black_box(model(&vol, &sc, IllumMethod::Back)));
-    });
+    // The model build with each light: the ratio template / back is the paper's claim.
+    for (name, method) in [
+        ("back", IllumMethod::Back),
+        ("template", IllumMethod::Template),
+        ("layer", IllumMethod::Layer),
+        ("none", IllumMethod::None),
+    ] {
+        g.bench_function(format!("{name}/{n}"), |b| {
+            b.iter(|| black_box(model(&vol, &sc, method)));
+        });
+    }
     g.finish();
 
     let lit = Arc::new(model(&vol, &sc, IllumMethod::Back));
@@ -125,15 +133,20 @@ fn benches(c: &mut Criterion) {
 
     let mut g = c.benchmark_group("render");
     g.sample_size(10).measurement_time(Duration::from_secs(2));
-    g.bench_function(format!("render_full__trilinear_none/{n}"), |b| {
-        b.iter(|| {
-            let m = Arc::new(model(&vol, &sc, IllumMethod::None));
-            match Renderer::new(m, &sc.camera, Interp::Trilinear) {
-                Ok(r) => black_box(r.render_image()),
-                Err(e) => panic!("bench renderer: {e}"),
-            }
+    for (name, method, interp) in [
+        ("trilinear_none", IllumMethod::None, Interp::Trilinear),
+        ("bilinear_template", IllumMethod::Template, Interp::Bilinear),
+    ] {
+        g.bench_function(format!("render_full__{name}/{n}"), |b| {
+            b.iter(|| {
+                let m = Arc::new(model(&vol, &sc, method));
+                match Renderer::new(m, &sc.camera, interp) {
+                    Ok(r) => black_box(r.render_image()),
+                    Err(e) => panic!("bench renderer: {e}"),
+                }
+            });
         });
-    });
+    }
     g.finish();
 }
 
