@@ -135,6 +135,18 @@ impl Control {
 }
 
 impl Control {
+    /// Under [`Schedule::Timed`], makes the current iteration the last one (`a = −1`: every
+    /// pixel left is traced) when `estimate`, the expected time to trace every pixel left,
+    /// is within the target: a threshold would only split that work into more, smaller
+    /// iterations. A fixed schedule is never changed.
+    pub fn finish_if_within(&mut self, estimate: Duration) {
+        if let Schedule::Timed { target, .. } = self.schedule
+            && estimate <= target
+        {
+            self.threshold = -1;
+        }
+    }
+
     /// Skips the iterations that would do nothing: while `a ≥ max_variation` (no pixel left
     /// has a larger variation) `a` falls by `Δa` as if those iterations had run, untuned.
     pub fn skip_idle(&mut self, max_variation: u8) {

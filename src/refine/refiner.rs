@@ -77,8 +77,10 @@ pub struct Refiner {
     dirty: Rect,
     /// Measured cost of a ray, for sizing batches under a time budget.
     ns_per_ray: Option<f64>,
+    /// Time spent in [`Tracer::trace`] since the refiner was made, for the mean ray cost.
+    trace_ns_total: u128,
+    /// The pixels queued for the next [`Tracer::trace`] call, in visiting order.
     batch: Vec<[u32; 2]>,
-    batch_variation: Vec<u8>,
     traced: Vec<[f32; 3]>,
 }
 
@@ -102,8 +104,8 @@ impl Refiner {
             rays_total: 0,
             dirty: Rect::default(),
             ns_per_ray: None,
+            trace_ns_total: 0,
             batch: Vec::new(),
-            batch_variation: Vec::new(),
             traced: Vec::new(),
         };
         refiner.begin_edit();
@@ -288,7 +290,27 @@ impl Refiner {
             .count();
         self.work = self.untraced_bounds(Rect::full(w, h)).0;
         self.control.restart();
+        self.finish_when_cheap();
         self.cursor = Cursor::start_of(0);
+    }
+
+    /// The mean measured cost of one ray over the refiner's life, if any ray was traced.
+    fn mean_ray_cost(&self) -> Option<Duration> {
+        (self.rays_total > 0).then(|| {
+            let ns = self.trace_ns_total / u128::from(self.rays_total);
+            Duration::from_nanos(u64::try_from(ns).unwrap_or(u64::MAX))
+        })
+    }
+
+    /// Under a timed schedule, when tracing every pixel left is expected to fit in one
+    /// iteration's target time (at the mean ray cost measured so far), the current iteration
+    /// becomes the last one (`a = −1`): the answer is exact at once, in as few tracer calls
+    /// as the budget allows.
+    fn finish_when_cheap(&mut self) {
+        if let Some(cost) = self.mean_ray_cost() {
+            let n = u32::try_from(self.untraced).unwrap_or(u32::MAX);
+            self.control.finish_if_within(cost.saturating_mul(n));
+        }
     }
 
     /// Bounding box of the untraced pixels inside `within`, and the largest variation among
@@ -349,6 +371,17 @@ impl Refiner {
                 Budget::Micros(us) => self.timed_batch(us, start),
             };
             let end = self.scan(max_rays, deadline);
+            if end == ScanEnd::PassEnd
+                && self.control.threshold() < 0
+                && self.cursor.pass + 1 < self.geometry.pass_count()
+            {
+                // At a = −1 every pixel left is traced whatever its neighbours, so the passes
+                // of the iteration share batches: fewer, fuller tracer calls. The variations
+                // stored with the traced pixels are measured at flush time, in the same
+                // order, so they equal those of a flush per pass.
+                self.cursor = Cursor::start_of(self.cursor.pass + 1);
+                continue;
+            }
             rays += self.flush(tracer);
             match end {
                 ScanEnd::PassEnd => self.next_pass(&mut iteration_clock),
@@ -397,6 +430,7 @@ impl Refiner {
         let (work, max_variation) = self.untraced_bounds(self.work);
         self.work = work;
         self.control.skip_idle(max_variation);
+        self.finish_when_cheap();
         self.cursor = Cursor::start_of(1.min(self.geometry.pass_count() - 1));
     }
 
@@ -456,16 +490,16 @@ impl Refiner {
         if state.is_traced() {
             return;
         }
-        if pass == 0 {
-            // The raster is always traced.
-            self.queue(x, y, VARIATION_MAX);
+        if pass == 0 || a < 0 {
+            // The raster is always traced, and so is every pixel left once a = −1.
+            self.batch.push([x, y]);
             return;
         }
         if let Refresh::Interpolated(v) = state {
             // Neighbours unchanged since `v` was measured: trace once `a` falls below `v`,
             // otherwise keep the colour (no needless re-interpolation).
             if i16::from(v) > a {
-                self.queue(x, y, v);
+                self.batch.push([x, y]);
             }
             return;
         }
@@ -477,15 +511,29 @@ impl Refiner {
             (Some(v), Some(rgb)) if i16::from(v) <= a => {
                 self.assign(x, y, rgb, Refresh::Interpolated(v));
             }
-            (Some(v), _) => self.queue(x, y, v),
-            // No neighbour inside the image: nothing to interpolate from.
-            (None, _) => self.queue(x, y, VARIATION_MAX),
+            // Above the threshold, or no neighbour inside the image (nothing to interpolate
+            // from): traced.
+            (Some(_) | None, _) => self.batch.push([x, y]),
         }
     }
 
-    fn queue(&mut self, x: u32, y: u32, variation: u8) {
-        self.batch.push([x, y]);
-        self.batch_variation.push(variation);
+    /// The variation stored with a queued pixel once traced: `VARIATION_MAX` on the raster,
+    /// else the measured `v` of an interpolated pixel, else `v` of its neighbours now (all in
+    /// earlier passes, so already final; [`VARIATION_MAX`] when none lies inside the image).
+    fn queued_variation(&self, x: u32, y: u32) -> u8 {
+        let pass = self.geometry.pass_of(x, y);
+        if pass == 0 {
+            return VARIATION_MAX;
+        }
+        match self.surface.refresh[self.surface.index(x, y)] {
+            Refresh::Interpolated(v) | Refresh::Traced(v) => v,
+            Refresh::Empty | Refresh::Unknown => {
+                let offsets = self.geometry.neighbour_offsets(pass);
+                self.surface
+                    .variation(x, y, &offsets)
+                    .unwrap_or(VARIATION_MAX)
+            }
+        }
     }
 
     /// Traces the queued pixels in one call and stores them; returns how many.
@@ -495,23 +543,24 @@ impl Refiner {
             return 0;
         }
         let batch = std::mem::take(&mut self.batch);
-        let variation = std::mem::take(&mut self.batch_variation);
         let mut traced = std::mem::take(&mut self.traced);
         traced.clear();
         traced.resize(n, [0.0; 3]);
         let t0 = Instant::now();
         tracer.trace(&batch, &mut traced);
-        let ns = t0.elapsed().as_nanos() as f64 / n as f64;
+        let spent = t0.elapsed();
+        self.trace_ns_total += spent.as_nanos();
+        let ns = spent.as_nanos() as f64 / n as f64;
         self.ns_per_ray = Some(self.ns_per_ray.map_or(ns, |old| 0.75 * old + 0.25 * ns));
-        for ((&[x, y], &v), &rgb) in batch.iter().zip(&variation).zip(&traced) {
+        // In visiting order: a pixel's neighbours are assigned (and have broadcast) before it.
+        for (&[x, y], &rgb) in batch.iter().zip(&traced) {
+            let v = self.queued_variation(x, y);
             self.assign(x, y, rgb, Refresh::Traced(v));
         }
         self.rays_total += n as u64;
         // Keep the buffers for the next batch.
         self.batch = batch;
         self.batch.clear();
-        self.batch_variation = variation;
-        self.batch_variation.clear();
         self.traced = traced;
         n as u64
     }
