@@ -818,3 +818,120 @@ fn measured_interactions_converge_exactly_and_the_accelerated_ones_trace_less() 
         assert!(lines.iter().all(|l| l.split(',').count() == 6));
     }
 }
+
+// ---------------------------------------------------------------------------------------
+// Fewer tracer calls, same work (the accelerated paths' speed).
+
+fn calls(tracer: &Synth) -> u64 {
+    tracer.calls.load(Ordering::Relaxed)
+}
+
+#[test]
+fn stored_variations_do_not_depend_on_the_budget() {
+    // With one ray per call every pixel is assigned on its own; with no limit the last
+    // iteration's passes share batches. The refresh surfaces (the variations kept with the
+    // traced pixels, which order the work after the next edit) must agree.
+    for blur in [true, false] {
+        let new = Synth::new(
+            47,
+            33,
+            Pattern {
+                gain: 1.2,
+                ..Pattern::default()
+            },
+        );
+        let mut surfaces = Vec::new();
+        for budget in [Budget::Rays(1), Budget::Rays(u64::MAX)] {
+            let old = Synth::new(47, 33, Pattern::default());
+            let mut r = Refiner::with_options(&old, fixed(8, blur));
+            converge(&mut r, &old, budget);
+            let scratch = r.surface().refresh.clone();
+            r.recolour(&new);
+            converge(&mut r, &new, budget);
+            assert_exact(&r, &new, &format!("blur={blur} {budget:?}"));
+            surfaces.push((scratch, r.surface().refresh.clone()));
+        }
+        assert!(
+            surfaces[0] == surfaces[1],
+            "blur={blur}: refresh values depend on the budget"
+        );
+    }
+}
+
+#[test]
+fn the_last_iteration_traces_every_pass_in_one_call() {
+    let tracer = Synth::new(45, 31, Pattern::default());
+    let options = RefinerOptions {
+        spacing_px: 8,
+        // a = 1, then −1.
+        schedule: Schedule::Fixed { a0: 1, da: 2 },
+        blur_prevention: true,
+    };
+    let mut r = Refiner::with_options(&tracer, options);
+    while r.step(&tracer, Budget::Rays(1)).iteration == 0 {}
+    assert_eq!(r.step(&tracer, Budget::Rays(0)).threshold, -1);
+    let (before_calls, before_rays) = (calls(&tracer), tracer.rays());
+    assert!(!r.is_done(), "the pattern should leave pixels for a = −1");
+    let p = r.step(&tracer, Budget::Rays(u64::MAX));
+    assert!(p.done);
+    assert_eq!(
+        calls(&tracer) - before_calls,
+        1,
+        "one call for every pass left"
+    );
+    assert_eq!(tracer.rays() - before_rays, p.rays);
+    assert_exact(&r, &tracer, "a = −1");
+    assert_eq!(tracer.rays(), 45 * 31, "each pixel once");
+}
+
+#[test]
+fn a_timed_schedule_answers_a_cheap_invalidation_exactly_in_one_call() {
+    let (w, h) = (50, 36);
+    let a = Synth::new(w, h, Pattern::default());
+    let b = Synth::new(
+        w,
+        h,
+        Pattern {
+            overlays: vec![([30, 20, 35, 26], [1.0, 0.0, 1.0])],
+            ..Pattern::default()
+        },
+    );
+    let rect = Rect {
+        x: 30,
+        y: 20,
+        width: 5,
+        height: 6,
+    };
+    let mask = PixelMask::from_rects(w, h, &[rect]);
+    for (target, one_call) in [(Duration::from_secs(3600), true), (Duration::ZERO, false)] {
+        let options = RefinerOptions {
+            schedule: Schedule::Timed {
+                a0: 24,
+                da: 8,
+                target,
+            },
+            ..RefinerOptions::default()
+        };
+        let mut r = Refiner::with_options(&a, options);
+        converge(&mut r, &a, Budget::Rays(u64::MAX));
+        r.invalidate(&b, &mask);
+        let calls_before = calls(&b);
+        let p = r.step(&b, Budget::Rays(u64::MAX));
+        let what = format!("target {target:?}");
+        if one_call {
+            // Tracing the 30 marked pixels fits the target: a = −1 from the first response.
+            assert!(p.done && p.threshold == -1, "{what}: {p:?}");
+            assert_eq!(calls(&b) - calls_before, 1, "{what}");
+        } else {
+            converge(&mut r, &b, Budget::Rays(u64::MAX));
+            assert!(
+                calls(&b) - calls_before > 1,
+                "{what}: refined in iterations"
+            );
+        }
+        assert_exact(&r, &b, &what);
+        assert_eq!(b.rays(), rect.area() as u64, "{what}: only the mask");
+        b.take_log();
+        b.rays.store(0, Ordering::Relaxed);
+    }
+}

@@ -710,6 +710,7 @@ fn bench_refine_writes_csv_and_chart_and_every_run_converges_exactly() {
         illum: illum(IllumMethod::Back),
         step: Budget::Rays(200),
         options: fixed(8, true),
+        repeat: 2,
     };
     let report = bench(vol, sc, &settings).expect("bench");
     write_outputs(&report, &out_dir).expect("outputs");
@@ -793,6 +794,7 @@ fn interactions_are_exact_on(vol: Volume, what: &str, method: IllumMethod, inter
         },
         step: Budget::Rays(300),
         options: RefinerOptions::default(),
+        repeat: 1,
     };
     let report = bench(vol, sc, &settings).expect("bench");
     for r in &report.results {

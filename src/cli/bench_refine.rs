@@ -5,7 +5,7 @@ use super::VolumeSource;
 use super::render::{IllumArg, InterpArg};
 use crate::illumination::{IllumMethod, IllumOptions};
 use crate::refine::measure::{self, CSV_HEADER, Mode, Run};
-use crate::refine::{Budget, RefinerOptions, Session};
+use crate::refine::{Budget, Plan, RefinerOptions, Session};
 use crate::render::{Counters, Model};
 use crate::scene::{Scene, json};
 use crate::viewing::Interp;
@@ -43,6 +43,11 @@ pub struct RefineBenchArgs {
     /// Time budget of one refinement step (one GUI frame), ms.
     #[arg(long, default_value_t = 20)]
     pub step_ms: u64,
+    /// Runs of each interaction in each mode (alternating); the fastest to converge of each
+    /// mode is reported, so that a run slowed by other processes on a shared machine does
+    /// not decide the comparison.
+    #[arg(long, default_value_t = 3)]
+    pub repeat: u32,
 }
 
 /// The memory budget for loading a stack.
@@ -97,6 +102,7 @@ pub fn run(args: &RefineBenchArgs) -> anyhow::Result<()> {
         },
         step: Budget::Micros(args.step_ms.max(1).saturating_mul(1000)),
         options: RefinerOptions::default(),
+        repeat: args.repeat,
     };
     let report = bench(volume, scene, &settings)?;
     write_outputs(&report, &args.out_dir)?;
@@ -157,6 +163,8 @@ pub struct Settings {
     pub step: Budget,
     /// The refiner's options.
     pub options: RefinerOptions,
+    /// Runs per interaction and mode (at least 1); the fastest to converge is reported.
+    pub repeat: u32,
 }
 
 /// One interaction measured both ways.
@@ -353,8 +361,7 @@ pub fn bench(volume: Volume, scene: Scene, settings: &Settings) -> anyhow::Resul
             }
             _ => None,
         });
-        let scratch = measure::run_plan(&before, &plan, Mode::Scratch, settings.step);
-        let accelerated = measure::run_plan(&before, &plan, Mode::Accelerated, settings.step);
+        let (scratch, accelerated) = fastest_runs(&before, &plan, settings);
         results.push(InteractionResult {
             interaction,
             title,
@@ -368,6 +375,36 @@ pub fn bench(volume: Volume, scene: Scene, settings: &Settings) -> anyhow::Resul
         size: (settings.width, settings.height),
         results,
     })
+}
+
+/// `settings.repeat` runs of `plan` from scratch and accelerated, alternating so both meet
+/// the same machine load; the fastest to converge of each mode, marked exact only when every
+/// run of that mode was.
+fn fastest_runs(before: &Session, plan: &Plan, settings: &Settings) -> (Run, Run) {
+    let mut best: [Option<Run>; 2] = [None, None];
+    for _ in 0..settings.repeat.max(1) {
+        for (slot, mode) in best.iter_mut().zip([Mode::Scratch, Mode::Accelerated]) {
+            let mut run = measure::run_plan(before, plan, mode, settings.step);
+            if let Some(old) = slot.take() {
+                let exact = old.exact && run.exact;
+                if old.converged_ms() <= run.converged_ms() {
+                    run = old;
+                }
+                run.exact = exact;
+            }
+            *slot = Some(run);
+        }
+    }
+    let [scratch, accelerated] = best;
+    let empty = |mode| Run {
+        mode,
+        rows: Vec::new(),
+        exact: false,
+    };
+    (
+        scratch.unwrap_or_else(|| empty(Mode::Scratch)),
+        accelerated.unwrap_or_else(|| empty(Mode::Accelerated)),
+    )
 }
 
 /// Writes `refine.csv` and `refine.png` into `dir`, each atomically.

@@ -181,6 +181,23 @@ mod tests {
     }
 
     #[test]
+    fn a_timed_schedule_finishes_at_once_when_the_rest_fits_the_target() {
+        let target = Duration::from_millis(10);
+        let mut c = Control::new(Schedule::Timed {
+            a0: 16,
+            da: 8,
+            target,
+        });
+        c.finish_if_within(Duration::from_millis(11));
+        assert_eq!(c.threshold(), 16);
+        c.finish_if_within(target);
+        assert_eq!((c.threshold(), c.iteration()), (-1, 0));
+        let mut f = Control::new(Schedule::Fixed { a0: 16, da: 8 });
+        f.finish_if_within(Duration::ZERO);
+        assert_eq!(f.threshold(), 16, "a fixed schedule is never shortened");
+    }
+
+    #[test]
     fn timed_schedule_raises_a0_when_slow_and_da_when_fast() {
         let target = Duration::from_millis(10);
         let mut c = Control::new(Schedule::Timed {

@@ -294,22 +294,22 @@ impl Refiner {
         self.cursor = Cursor::start_of(0);
     }
 
-    /// The mean measured cost of one ray over the refiner's life, if any ray was traced.
-    fn mean_ray_cost(&self) -> Option<Duration> {
+    /// The expected time to trace every pixel left, at the mean ray cost measured over the
+    /// refiner's life; `None` before the first ray.
+    fn estimated_rest(&self) -> Option<Duration> {
         (self.rays_total > 0).then(|| {
-            let ns = self.trace_ns_total / u128::from(self.rays_total);
+            let ns = self.trace_ns_total * self.untraced as u128 / u128::from(self.rays_total);
             Duration::from_nanos(u64::try_from(ns).unwrap_or(u64::MAX))
         })
     }
 
     /// Under a timed schedule, when tracing every pixel left is expected to fit in one
-    /// iteration's target time (at the mean ray cost measured so far), the current iteration
-    /// becomes the last one (`a = −1`): the answer is exact at once, in as few tracer calls
-    /// as the budget allows.
+    /// iteration's target time ([`Self::estimated_rest`]), the current iteration becomes the
+    /// last one (`a = −1`): the answer is exact at once, in as few tracer calls as the budget
+    /// allows.
     fn finish_when_cheap(&mut self) {
-        if let Some(cost) = self.mean_ray_cost() {
-            let n = u32::try_from(self.untraced).unwrap_or(u32::MAX);
-            self.control.finish_if_within(cost.saturating_mul(n));
+        if let Some(rest) = self.estimated_rest() {
+            self.control.finish_if_within(rest);
         }
     }
 
