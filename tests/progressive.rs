@@ -935,3 +935,45 @@ fn a_timed_schedule_answers_a_cheap_invalidation_exactly_in_one_call() {
         b.rays.store(0, Ordering::Relaxed);
     }
 }
+
+#[test]
+fn translate_recomputes_the_interpolated_pixels_near_the_border_only() {
+    let (w, h) = (41, 29);
+    let tracer = Synth::new(w, h, Pattern::default());
+    let mut r = Refiner::with_options(&tracer, fixed(8, true));
+    // The first response: many pixels interpolated.
+    while r.step(&tracer, Budget::Rays(5)).iteration == 0 {}
+    let (dx, dy) = (3i64, -2i64);
+    let before = r.surface().refresh.clone();
+    let moved = Synth::new(
+        w,
+        h,
+        Pattern {
+            pan: (dx, dy),
+            ..Pattern::default()
+        },
+    );
+    r.translate(dx, dy, &moved);
+    let margin = r.geometry().spacing_px() / 2;
+    let mut recomputed = 0;
+    for y in 0..h {
+        for x in 0..w {
+            let (sx, sy) = (i64::from(x) - dx, i64::from(y) - dy);
+            if !(0..i64::from(w)).contains(&sx) || !(0..i64::from(h)).contains(&sy) {
+                assert_eq!(r.surface().refresh[(y * w + x) as usize], Refresh::Empty);
+                continue;
+            }
+            let old = before[(sy as u32 * w + sx as u32) as usize];
+            let near = x < margin || y < margin || x >= w - margin || y >= h - margin;
+            let want = match old {
+                Refresh::Interpolated(_) if near => Refresh::Unknown,
+                other => other,
+            };
+            recomputed += usize::from(want != old);
+            assert_eq!(r.surface().refresh[(y * w + x) as usize], want, "({x},{y})");
+        }
+    }
+    assert!(recomputed > 0, "some border pixels should be recomputed");
+    converge(&mut r, &moved, Budget::Rays(17));
+    assert_exact(&r, &moved, "translated");
+}

@@ -252,15 +252,17 @@ impl Refiner {
         // traced there recompute their variation.
         let (w, h) = self.size();
         let margin = self.geometry.spacing_px() / 2;
+        let (left, right) = (margin.min(w), w.saturating_sub(margin).max(margin.min(w)));
         for y in 0..h {
-            for x in 0..w {
-                let near_border = x < margin
-                    || y < margin
-                    || x >= w.saturating_sub(margin)
-                    || y >= h.saturating_sub(margin);
-                let i = self.surface.index(x, y);
-                if near_border && matches!(self.surface.refresh[i], Refresh::Interpolated(_)) {
-                    self.surface.refresh[i] = Refresh::Unknown;
+            let row = self.surface.index(0, y);
+            let band = &mut self.surface.refresh[row..row + w as usize];
+            let whole_row = y < margin || y >= h.saturating_sub(margin);
+            let (a, b) = if whole_row { (0, 0) } else { (left, right) };
+            // Only the border columns, or the whole row near the top and bottom.
+            let (head, tail) = band.split_at_mut(b as usize);
+            for r in head[..a as usize].iter_mut().chain(tail) {
+                if matches!(*r, Refresh::Interpolated(_)) {
+                    *r = Refresh::Unknown;
                 }
             }
         }

@@ -136,28 +136,41 @@ impl RefreshSurface {
         // A shift by the whole size or more uncovers everything.
         let dx_px = dx_px.clamp(-w, w);
         let dy_px = dy_px.clamp(-h, h);
-        let mut moved = Self::new(self.width, self.height);
         let mut covered = 0usize;
-        // Copy each destination row from its source row, when both are inside the image.
-        for y in 0..h {
+        // In place: rows are visited so that each source row is read before it is
+        // overwritten (bottom-up when moving down), and `copy_within` handles the overlap
+        // of a row with itself.
+        let rows: Box<dyn Iterator<Item = i64>> = if dy_px > 0 {
+            Box::new((0..h).rev())
+        } else {
+            Box::new(0..h)
+        };
+        let x0 = dx_px.max(0);
+        let x1 = (w + dx_px).min(w);
+        for y in rows {
+            let row = (y * w) as usize..((y + 1) * w) as usize;
             let sy = y - dy_px;
-            if sy < 0 || sy >= h {
-                continue;
-            }
-            let x0 = dx_px.max(0);
-            let x1 = (w + dx_px).min(w);
-            if x0 >= x1 {
+            if sy < 0 || sy >= h || x0 >= x1 {
+                self.clear(row);
                 continue;
             }
             let dst = (y * w + x0) as usize..(y * w + x1) as usize;
-            let src = (sy * w + x0 - dx_px) as usize..(sy * w + x1 - dx_px) as usize;
-            moved.refresh[dst.clone()].copy_from_slice(&self.refresh[src.clone()]);
-            moved.linear[dst.clone()].copy_from_slice(&self.linear[src.clone()]);
-            moved.display[dst.clone()].copy_from_slice(&self.display[src]);
+            let src = (sy * w + x0 - dx_px) as usize;
+            self.refresh.copy_within(src..src + dst.len(), dst.start);
+            self.linear.copy_within(src..src + dst.len(), dst.start);
+            self.display.copy_within(src..src + dst.len(), dst.start);
             covered += dst.len();
+            self.clear(row.start..dst.start);
+            self.clear(dst.end..row.end);
         }
-        *self = moved;
         self.len() - covered
+    }
+
+    /// Makes the pixels in `range` [`Refresh::Empty`] and black.
+    fn clear(&mut self, range: std::ops::Range<usize>) {
+        self.refresh[range.clone()].fill(Refresh::Empty);
+        self.linear[range.clone()].fill([0.0; 3]);
+        self.display[range].fill([0; 3]);
     }
 }
 
@@ -206,5 +219,41 @@ mod tests {
         assert_eq!(s.refresh[s.index(0, 0)], Refresh::Empty);
         assert_eq!(s.refresh[s.index(2, 2)], Refresh::Empty);
         assert_eq!(s.translate(10, 0), 12);
+    }
+
+    #[test]
+    fn translate_in_place_equals_moving_every_pixel() {
+        let (w, h) = (7u32, 5u32);
+        let mut start = RefreshSurface::new(w, h);
+        for i in 0..start.len() {
+            start.set_colour(i, [i as f32 / 40.0, 0.5, 0.0]);
+            start.refresh[i] = Refresh::Traced(i as u8);
+        }
+        for dy in -6i64..=6 {
+            for dx in -8i64..=8 {
+                let mut s = start.clone();
+                let uncovered = s.translate(dx, dy);
+                let mut n = 0;
+                for y in 0..h {
+                    for x in 0..w {
+                        let i = s.index(x, y);
+                        let (sx, sy) = (i64::from(x) - dx, i64::from(y) - dy);
+                        let inside =
+                            (0..i64::from(w)).contains(&sx) && (0..i64::from(h)).contains(&sy);
+                        let (refresh, linear, display) = if inside {
+                            let j = start.index(sx as u32, sy as u32);
+                            (start.refresh[j], start.linear[j], start.display[j])
+                        } else {
+                            n += 1;
+                            (Refresh::Empty, [0.0; 3], [0; 3])
+                        };
+                        assert_eq!(s.refresh[i], refresh, "({dx},{dy}) at ({x},{y})");
+                        assert_eq!(s.linear[i], linear, "({dx},{dy}) at ({x},{y})");
+                        assert_eq!(s.display[i], display, "({dx},{dy}) at ({x},{y})");
+                    }
+                }
+                assert_eq!(uncovered, n, "({dx},{dy})");
+            }
+        }
     }
 }
