@@ -14,6 +14,8 @@
 //! * after each later iteration, `Δa` falls by `max(1, Δa/4)` when the iteration was slower
 //!   than 5/4 of the target and rises by as much when faster than 4/5; `Δa` stays in `1..=128`
 //!   and applies from the next iteration on.
+//! * whenever tracing every pixel left is expected to take no longer than the target (see
+//!   [`Control::finish_if_within`]), the current iteration becomes the last (`a = −1`).
 //!
 //! The threshold only decides the order of work; the converged image never depends on it.
 

@@ -21,6 +21,13 @@
 //!   [`Tracer::trace`] of every pixel.
 //! * Pixels of one pass never depend on each other, so each pass is traced in batches of any
 //!   size: decisions, and so the sequence of traced pixels, do not depend on the budgets.
+//!   At `a = −1` no decision depends on the neighbours at all, so the passes of that last
+//!   iteration share batches (the variation kept with a traced pixel is measured when its
+//!   batch is stored, in visiting order, so it is the same as with a batch per pass).
+//! * Under a timed schedule, when tracing every pixel left is expected to fit one iteration's
+//!   target (at the mean ray cost measured so far) the current iteration becomes the last: a
+//!   small edit such as a probe move is answered exactly in one tracer call instead of a
+//!   call per pass and iteration.
 //!
 //! ## Driving it
 //! A GUI worker holds the tracer (an `Arc` snapshot of the model), calls [`Refiner::step`]
