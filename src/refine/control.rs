@@ -14,6 +14,8 @@
 //! * after each later iteration, `Δa` falls by `max(1, Δa/4)` when the iteration was slower
 //!   than 5/4 of the target and rises by as much when faster than 4/5; `Δa` stays in `1..=128`
 //!   and applies from the next iteration on.
+//! * whenever tracing every pixel left is expected to take no longer than the target (see
+//!   [`Control::finish_if_within`]), the current iteration becomes the last (`a = −1`).
 //!
 //! The threshold only decides the order of work; the converged image never depends on it.
 
@@ -135,6 +137,18 @@ impl Control {
 }
 
 impl Control {
+    /// Under [`Schedule::Timed`], makes the current iteration the last one (`a = −1`: every
+    /// pixel left is traced) when `estimate`, the expected time to trace every pixel left,
+    /// is within the target: a threshold would only split that work into more, smaller
+    /// iterations. A fixed schedule is never changed.
+    pub fn finish_if_within(&mut self, estimate: Duration) {
+        if let Schedule::Timed { target, .. } = self.schedule
+            && estimate <= target
+        {
+            self.threshold = -1;
+        }
+    }
+
     /// Skips the iterations that would do nothing: while `a ≥ max_variation` (no pixel left
     /// has a larger variation) `a` falls by `Δa` as if those iterations had run, untuned.
     pub fn skip_idle(&mut self, max_variation: u8) {
@@ -166,6 +180,23 @@ mod tests {
         assert_eq!((c.threshold(), c.iteration()), (4, 2));
         c.skip_idle(0);
         assert_eq!((c.threshold(), c.iteration()), (-1, 3));
+    }
+
+    #[test]
+    fn a_timed_schedule_finishes_at_once_when_the_rest_fits_the_target() {
+        let target = Duration::from_millis(10);
+        let mut c = Control::new(Schedule::Timed {
+            a0: 16,
+            da: 8,
+            target,
+        });
+        c.finish_if_within(Duration::from_millis(11));
+        assert_eq!(c.threshold(), 16);
+        c.finish_if_within(target);
+        assert_eq!((c.threshold(), c.iteration()), (-1, 0));
+        let mut f = Control::new(Schedule::Fixed { a0: 16, da: 8 });
+        f.finish_if_within(Duration::ZERO);
+        assert_eq!(f.threshold(), 16, "a fixed schedule is never shortened");
     }
 
     #[test]
