@@ -7,9 +7,6 @@ use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, TryRecvError};
 use std::sync::{Arc, Mutex};
 
-/// Refuse volumes whose decoded size exceeds this many bytes.
-pub const LOAD_BUDGET_BYTES: u64 = 8 << 30;
-
 /// What to load.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Source {
@@ -161,7 +158,7 @@ fn load_path(
     cancel: &CancelToken,
 ) -> Result<Volume, String> {
     let options = LoadOptions {
-        memory_budget_bytes: LOAD_BUDGET_BYTES,
+        memory_budget_bytes: crate::volume::tiff_io::default_memory_budget(),
         progress: Some(progress),
         cancel: Some(cancel),
     };

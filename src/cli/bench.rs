@@ -62,19 +62,12 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     }
 }
 
-/// The memory budget for loading a stack to benchmark.
-const LOAD_BUDGET_BYTES: u64 = 8 << 30;
-
 /// The volume of `path`, or the bundled sample.
 fn load_volume(path: Option<&Path>) -> anyhow::Result<Volume> {
     match path {
         None => Ok(crate::sample::bundled()),
         Some(path) => {
-            let options = crate::volume::LoadOptions {
-                memory_budget_bytes: LOAD_BUDGET_BYTES,
-                progress: None,
-                cancel: None,
-            };
+            let options = crate::volume::LoadOptions::default();
             crate::volume::load(path, &options).with_context(|| path.display().to_string())
         }
     }

@@ -50,9 +50,6 @@ pub struct RefineBenchArgs {
     pub repeat: u32,
 }
 
-/// The memory budget for loading a stack.
-const LOAD_BUDGET_BYTES: u64 = 8 << 30;
-
 /// The four interactions, in the CSV's order: name, chart title.
 pub const INTERACTIONS: [(&str, &str); 4] = [
     ("view_angle", "View angle (yaw +10°)"),
@@ -71,11 +68,7 @@ pub fn run(args: &RefineBenchArgs) -> anyhow::Result<()> {
             .path
             .as_deref()
             .context("give a stack to measure, or --sample")?;
-        let options = crate::volume::LoadOptions {
-            memory_budget_bytes: LOAD_BUDGET_BYTES,
-            progress: None,
-            cancel: None,
-        };
+        let options = crate::volume::LoadOptions::default();
         crate::volume::load(path, &options).with_context(|| path.display().to_string())?
     };
     let scene = match &args.scene {

@@ -9,9 +9,6 @@ use clap::Args;
 use std::io::Write as _;
 use std::path::PathBuf;
 
-/// Memory budget for loading a stack here (the GUI and `render` size theirs themselves).
-const LOAD_BUDGET_BYTES: u64 = 8 << 30;
-
 /// Arguments of `sfpview probe`.
 #[derive(Debug, Args)]
 pub struct ProbeArgs {
@@ -31,11 +28,7 @@ pub struct ProbeArgs {
 fn load_source(source: &VolumeSource) -> anyhow::Result<Volume> {
     match &source.path {
         Some(path) if !source.sample => {
-            let options = LoadOptions {
-                memory_budget_bytes: LOAD_BUDGET_BYTES,
-                progress: None,
-                cancel: None,
-            };
+            let options = LoadOptions::default();
             crate::volume::load(path, &options).with_context(|| path.display().to_string())
         }
         _ => Ok(crate::sample::bundled()),

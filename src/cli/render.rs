@@ -132,9 +132,6 @@ impl OutputFormat {
     }
 }
 
-/// The memory budget for loading a stack from the command line.
-const LOAD_BUDGET_BYTES: u64 = 8 << 30;
-
 /// Run `sfpview render`.
 pub fn run(args: &RenderArgs) -> anyhow::Result<()> {
     // Refuse a bad output before doing any work.
@@ -147,11 +144,7 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<()> {
             .path
             .as_deref()
             .context("give a stack to render, or --sample")?;
-        let options = crate::volume::LoadOptions {
-            memory_budget_bytes: LOAD_BUDGET_BYTES,
-            progress: None,
-            cancel: None,
-        };
+        let options = crate::volume::LoadOptions::default();
         crate::volume::load(path, &options).with_context(|| path.display().to_string())?
     };
     render_volume(args, volume)
