@@ -60,17 +60,7 @@ pub const INTERACTIONS: [(&str, &str); 4] = [
 
 /// Run `sfpview bench refine`.
 pub fn run(args: &RefineBenchArgs) -> anyhow::Result<()> {
-    let volume = if args.source.sample {
-        crate::sample::bundled()
-    } else {
-        let path = args
-            .source
-            .path
-            .as_deref()
-            .context("give a stack to measure, or --sample")?;
-        let options = crate::volume::LoadOptions::default();
-        crate::volume::load(path, &options).with_context(|| path.display().to_string())?
-    };
+    let volume = args.source.load()?;
     let scene = match &args.scene {
         Some(path) => {
             let text = std::fs::read_to_string(path)

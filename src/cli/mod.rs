@@ -51,6 +51,23 @@ pub struct VolumeSource {
     pub sample: bool,
 }
 
+impl VolumeSource {
+    /// The volume named: the file (through `volume::load`, with the path as error context)
+    /// or the bundled sample.
+    pub fn load(&self) -> anyhow::Result<crate::volume::Volume> {
+        use anyhow::Context as _;
+        if self.sample {
+            return Ok(crate::sample::bundled());
+        }
+        let path = self
+            .path
+            .as_deref()
+            .context("give a stack (a TIFF file or a folder), or --sample")?;
+        let options = crate::volume::LoadOptions::default();
+        crate::volume::load(path, &options).with_context(|| path.display().to_string())
+    }
+}
+
 /// Run the parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {

@@ -3,7 +3,6 @@
 use super::VolumeSource;
 use crate::probe::{ProbeMeasurement, measure_scene};
 use crate::scene::json;
-use crate::volume::{LoadOptions, Volume};
 use anyhow::{Context as _, anyhow};
 use clap::Args;
 use std::io::Write as _;
@@ -24,23 +23,12 @@ pub struct ProbeArgs {
     pub json: bool,
 }
 
-/// The volume named by `source`: the file (through `volume::load`) or the bundled sample.
-fn load_source(source: &VolumeSource) -> anyhow::Result<Volume> {
-    match &source.path {
-        Some(path) if !source.sample => {
-            let options = LoadOptions::default();
-            crate::volume::load(path, &options).with_context(|| path.display().to_string())
-        }
-        _ => Ok(crate::sample::bundled()),
-    }
-}
-
 /// Run `sfpview probe`.
 pub fn run(args: &ProbeArgs) -> anyhow::Result<()> {
     let scene_path = args.scene.as_ref().ok_or_else(|| {
         anyhow!("no probe to measure: give a scene file with a `probe` key (--scene FILE.json)")
     })?;
-    let volume = load_source(&args.source)?;
+    let volume = args.source.load()?;
     let text = std::fs::read_to_string(scene_path)
         .with_context(|| format!("{}: cannot read", scene_path.display()))?;
     let scene = json::parse(&text, &volume).with_context(|| scene_path.display().to_string())?;

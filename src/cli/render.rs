@@ -136,17 +136,7 @@ impl OutputFormat {
 pub fn run(args: &RenderArgs) -> anyhow::Result<()> {
     // Refuse a bad output before doing any work.
     OutputFormat::from_path(&args.output)?;
-    let volume = if args.source.sample {
-        crate::sample::bundled()
-    } else {
-        let path = args
-            .source
-            .path
-            .as_deref()
-            .context("give a stack to render, or --sample")?;
-        let options = crate::volume::LoadOptions::default();
-        crate::volume::load(path, &options).with_context(|| path.display().to_string())?
-    };
+    let volume = args.source.load()?;
     render_volume(args, volume)
 }
 
