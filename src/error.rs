@@ -10,8 +10,10 @@ use thiserror::Error;
 #[derive(Debug, Error)]
 #[non_exhaustive]
 pub enum LoadError {
+    /// The I/O error's message is part of this one (not a `source`, which the CLI's
+    /// context chain would print a second time).
     #[error("cannot read: {0}")]
-    Io(#[from] std::io::Error),
+    Io(std::io::Error),
     #[error("file is empty")]
     Empty,
     #[error("not a TIFF file")]
@@ -50,6 +52,12 @@ pub enum SceneError {
     UnknownKey { key: String },
     #[error("`{key}`: {message}")]
     Invalid { key: String, message: String },
+}
+
+impl From<std::io::Error> for LoadError {
+    fn from(e: std::io::Error) -> Self {
+        Self::Io(e)
+    }
 }
 
 // ---------------------------------------------------------------------------------------

@@ -18,6 +18,7 @@
 pub mod app;
 pub mod cli;
 pub mod error;
+pub mod hugepages;
 pub mod illumination;
 pub mod image_error;
 pub mod probe;

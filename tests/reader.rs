@@ -853,6 +853,74 @@ fn hand_written_variants() {
     }
 }
 
+/// Uncompressed strips are read straight into the volume, each run of strips that lie back to
+/// back in one read; strips stored out of order, with gaps, padding or junk after them, and
+/// in both byte orders must come out the same.
+#[test]
+fn uncompressed_strips_out_of_order_with_slack() {
+    let d = tmp();
+    // (name, big-endian, samples, bytes, format, planar, rows/strip, junk after each strip)
+    type Case = (
+        &'static str,
+        bool,
+        u16,
+        usize,
+        u16,
+        bool,
+        u32,
+        Option<usize>,
+    );
+    let cases: [Case; 8] = [
+        ("u8-odd-rows", false, 1, 1, 1, false, 3, Some(0)),
+        ("u8-junk", false, 1, 1, 1, false, 5, Some(7)),
+        ("be-u16-junk", true, 1, 2, 1, false, 4, Some(3)),
+        ("le-i16-one-strip", false, 1, 2, 2, false, 19, Some(2)),
+        ("be-f64", true, 1, 8, 3, false, 6, Some(1)),
+        ("rgb-contig-u16", false, 3, 2, 1, false, 5, Some(4)),
+        ("be-rgb-planar-u32", true, 3, 4, 1, true, 7, Some(5)),
+        ("be-rgb-planar-in-order", true, 3, 4, 1, true, 7, None),
+    ];
+    for (name, be, spp, bytes, format, planar, rps, scrambled) in cases {
+        let pages = (0..3)
+            .map(|z| {
+                let mut p = hand_page(21, 19, spp, bytes, format, z);
+                p.planar_separate = planar;
+                p.rows_per_strip = rps;
+                p.scrambled = scrambled;
+                p
+            })
+            .collect();
+        let file = writer::write(&writer::File {
+            big_endian: be,
+            bigtiff: false,
+            pages,
+        });
+        let p = put(d.path(), &format!("{name}.tif"), &file);
+        let v = load(&p).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(v.dims, [21, 19, 3], "{name}");
+        assert_eq!(v.channels.len(), usize::from(spp), "{name}");
+        check_hand(&v, format, name);
+    }
+
+    // A strip whose byte count is short of its rows is refused, not read past.
+    let mut page = hand_page(21, 19, 1, 2, 1, 0);
+    page.rows_per_strip = 4;
+    let counts: Vec<u8> = [168u32, 168, 100, 168, 126]
+        .iter()
+        .flat_map(|c| c.to_le_bytes())
+        .collect();
+    page.extra.push((279, 4, 5, counts));
+    let file = writer::write(&writer::File {
+        pages: vec![page],
+        ..Default::default()
+    });
+    let p = put(d.path(), "short-strip.tif", &file);
+    let err = load(&p)
+        .expect_err("a short strip must be refused")
+        .to_string();
+    assert!(err.contains("strip 2"), "{err}");
+}
+
 #[test]
 fn plain_resolution_counts_only_in_centimetres() {
     let d = tmp();

@@ -9,9 +9,11 @@
 //!    grid, the channels, the voxel size, and which sample of which page fills which
 //!    (channel, z) plane. The whole decoded volume is checked against the memory budget here,
 //!    before anything large is allocated.
-//! 3. **Decode** (`decode.rs`): pages in parallel (rayon), each by the `tiff` crate straight
-//!    into its plane of the channel buffers (multi-sample pages through a scratch buffer),
-//!    reporting progress after each page and checking for cancellation between pages.
+//! 3. **Decode** (`decode.rs`): pages in parallel (rayon), each straight into its plane of
+//!    the channel buffers (multi-sample pages through a scratch buffer) — uncompressed strips
+//!    by positioned reads of our own, everything else by the `tiff` crate — reporting progress
+//!    after each page and checking for cancellation between pages. The channel buffers are
+//!    advised to take huge pages first ([`crate::hugepages`]).
 
 pub(crate) mod decode;
 pub(crate) mod scan;
@@ -29,9 +31,8 @@ use std::io::BufReader;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
-/// Buffer size of the per-thread file readers. Small on purpose: reads at least this long
-/// (uncompressed strips, the decompressors' own buffers) bypass it and land straight in their
-/// destination, without a second copy.
+/// Buffer size of the per-thread file readers (for the `tiff` crate's decoders). Small on
+/// purpose: reads at least this long (the decompressors' own buffers) bypass it.
 const READ_BUFFER_BYTES: usize = 8 << 10;
 
 /// Fallback memory budget when the machine's memory cannot be read: 4 GiB.
@@ -449,9 +450,10 @@ fn plan_bytes(plan: &Plan) -> u64 {
         .unwrap_or(u64::MAX)
 }
 
-/// Zeroed storage for `n` samples of `t` (lazily mapped by the allocator).
+/// Zeroed storage for `n` samples of `t`, lazily mapped by the allocator and advised to be
+/// backed by huge pages (see [`crate::hugepages`]) before the decoder first writes to it.
 fn alloc_channel(t: SampleType, n: usize) -> ChannelData {
-    match t {
+    let mut data = match t {
         SampleType::U8 => ChannelData::U8(vec![0; n]),
         SampleType::U16 => ChannelData::U16(vec![0; n]),
         SampleType::U32 => ChannelData::U32(vec![0; n]),
@@ -460,7 +462,9 @@ fn alloc_channel(t: SampleType, n: usize) -> ChannelData {
         SampleType::I32 => ChannelData::I32(vec![0; n]),
         SampleType::F32 => ChannelData::F32(vec![0.0; n]),
         SampleType::F64 => ChannelData::F64(vec![0.0; n]),
-    }
+    };
+    crate::hugepages::advise(bytes_mut(&mut data));
+    data
 }
 
 /// The samples of a channel as native-endian bytes.
@@ -628,6 +632,9 @@ fn decode_task(
 ) -> Result<(), LoadError> {
     let page = &task.page;
     let run = |out: &mut [u8], reader: &mut BufReader<File>| {
+        if decode::is_raw(page) {
+            return decode::read_raw_page(reader.get_ref(), file.header, page, out);
+        }
         // The decoder is a third-party crate: a panic in it must not take the program down.
         std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
             decode::decode_page(reader, file.len, file.header, page, out)

@@ -153,4 +153,7 @@ fn info_errors_are_one_line_naming_the_file() {
         err.starts_with("error: ") && err.contains("missing.tif"),
         "{err}"
     );
+    // The OS's reason once, not repeated by the context chain.
+    let reason = err.trim_end().rsplit(": ").next().unwrap_or_default();
+    assert_eq!(err.matches(reason).count(), 1, "{err}");
 }

@@ -50,6 +50,9 @@ pub struct Page {
     pub resolution: Option<(f64, f64, u16)>,
     /// Tags added or replacing ours: (tag, type, count, value bytes in file order).
     pub extra: Vec<RawTag>,
+    /// Store the chunks last to first, each followed by this many junk bytes that its byte
+    /// count includes (as some writers leave): no two chunks are back to back in the file.
+    pub scrambled: Option<usize>,
 }
 
 impl Page {
@@ -81,6 +84,7 @@ impl Page {
             description: None,
             resolution: None,
             extra: Vec::new(),
+            scrambled: None,
         }
     }
 
@@ -331,15 +335,23 @@ pub fn write(file: &File) -> Vec<u8> {
     let mut prev_next_at = if o.big { 8 } else { 4 };
     for page in &file.pages {
         // Pixel data first.
-        let mut offsets = Vec::new();
-        let mut counts = Vec::new();
-        for (rows, ns) in chunks(page) {
-            let raw = encode_rows(page, &rows, ns, o.be);
-            let data = compress(page.comp, &raw);
+        let encoded: Vec<Vec<u8>> = chunks(page)
+            .into_iter()
+            .map(|(rows, ns)| compress(page.comp, &encode_rows(page, &rows, ns, o.be)))
+            .collect();
+        let mut offsets = vec![0; encoded.len()];
+        let mut counts = vec![0; encoded.len()];
+        let mut order: Vec<usize> = (0..encoded.len()).collect();
+        if page.scrambled.is_some() {
+            order.reverse();
+        }
+        for i in order {
             o.pad();
-            offsets.push(o.buf.len() as u64);
-            counts.push(data.len() as u64);
-            o.buf.extend(data);
+            offsets[i] = o.buf.len() as u64;
+            o.buf.extend(&encoded[i]);
+            let slack = page.scrambled.unwrap_or(0);
+            o.buf.extend((0..slack).map(|k| 0xA5 ^ k as u8));
+            counts[i] = (encoded[i].len() + slack) as u64;
         }
         // Tags.
         let long_or_8 = |v: &[u64], o: &Out| -> (u16, Vec<u8>) {

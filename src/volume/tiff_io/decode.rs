@@ -8,9 +8,10 @@
 //! returns raw stored values (photometric is always BlackIsZero: no colour conversion or
 //! inversion).
 
-use super::scan::{ChunkLayout, Header, PageInfo};
+use super::scan::{ChunkLayout, Compression, Header, PageInfo};
 use crate::error::LoadError;
 use crate::volume::SampleType;
+use std::fs::File;
 use std::io::{self, Read, Seek, SeekFrom};
 
 /// A reader presenting `header` at byte 0 until the header has been read once (the decoder
@@ -322,4 +323,112 @@ pub fn decode_page<R: Read + Seek>(
         }
     }
     Ok(())
+}
+
+/// Whether [`read_raw_page`] can read `page`: uncompressed strips without a predictor, whose
+/// bytes are the samples themselves (byte-swapped when the file's order is not ours).
+pub fn is_raw(page: &PageInfo) -> bool {
+    page.compression == Compression::None
+        && page.predictor == 1
+        && matches!(page.chunks, ChunkLayout::Strips { .. })
+}
+
+/// Read an uncompressed page (see [`is_raw`]) straight from `file` into `out`, in the layout
+/// [`decode_page`] gives, without the `tiff` crate: each run of strips that lie back to back in
+/// the file *and* in the page is one positioned read into its destination, so the bytes are
+/// copied once, from the page cache into the volume.
+pub fn read_raw_page(
+    file: &File,
+    header: Header,
+    page: &PageInfo,
+    out: &mut [u8],
+) -> Result<(), LoadError> {
+    let p = page.index;
+    let ChunkLayout::Strips { rows_per_strip } = page.chunks else {
+        return Err(LoadError::Malformed(format!("page {p}: not a strip page")));
+    };
+    if out.len() as u64 != page.decoded_bytes() {
+        return Err(LoadError::Malformed(format!(
+            "page {p}: decode buffer of {} bytes for a {}-byte page",
+            out.len(),
+            page.decoded_bytes()
+        )));
+    }
+    let (planes, pixel_bytes) = if page.planar_separate {
+        (usize::from(page.samples), page.sample_type.bytes())
+    } else {
+        (1, page.sample_type.bytes() * usize::from(page.samples))
+    };
+    let (h, rps) = (page.height as usize, rows_per_strip.max(1) as usize);
+    let row_bytes = page.width as usize * pixel_bytes;
+    let plane_bytes = row_bytes * h;
+    let per_plane = h.div_ceil(rps);
+    if page.chunk_offsets.len() != per_plane * planes
+        || page.chunk_bytes.len() != per_plane * planes
+    {
+        return Err(LoadError::Malformed(format!(
+            "page {p}: {} strips for {planes} plane(s) of {per_plane}",
+            page.chunk_offsets.len()
+        )));
+    }
+
+    // Destination ranges, strip by strip, merged while both file and page run on.
+    let mut run: Option<(u64, usize, usize)> = None; // (file offset, out start, length)
+    for (i, (&offset, &stored)) in page.chunk_offsets.iter().zip(&page.chunk_bytes).enumerate() {
+        let (plane, k) = (i / per_plane, i % per_plane);
+        let rows = rps.min(h - k * rps);
+        let (start, len) = (plane * plane_bytes + k * rps * row_bytes, rows * row_bytes);
+        if stored < len as u64 {
+            return Err(LoadError::Truncated(format!(
+                "page {p}: strip {i} holds {stored} bytes of the {len} its rows need"
+            )));
+        }
+        run = match run {
+            Some((o, s, l)) if o + l as u64 == offset && s + l == start => Some((o, s, l + len)),
+            previous => {
+                if let Some(r) = previous {
+                    read_run(file, p, r, out)?;
+                }
+                Some((offset, start, len))
+            }
+        };
+    }
+    if let Some(r) = run {
+        read_run(file, p, r, out)?;
+    }
+
+    let b = page.sample_type.bytes();
+    if b > 1 && header.big_endian != cfg!(target_endian = "big") {
+        for sample in out.chunks_exact_mut(b) {
+            sample.reverse();
+        }
+    }
+    Ok(())
+}
+
+/// One positioned read of `len` bytes at `offset` into `out[start..]`.
+fn read_run(
+    file: &File,
+    page: usize,
+    (offset, start, len): (u64, usize, usize),
+    out: &mut [u8],
+) -> Result<(), LoadError> {
+    let dst = &mut out[start..start + len];
+    read_exact_at(file, dst, offset).map_err(|e| match e.kind() {
+        io::ErrorKind::UnexpectedEof => {
+            LoadError::Truncated(format!("page {page}: pixel data ends early"))
+        }
+        _ => LoadError::Malformed(format!("page {page}: {e}")),
+    })
+}
+
+#[cfg(unix)]
+fn read_exact_at(file: &File, buf: &mut [u8], offset: u64) -> io::Result<()> {
+    std::os::unix::fs::FileExt::read_exact_at(file, buf, offset)
+}
+
+#[cfg(not(unix))]
+fn read_exact_at(mut file: &File, buf: &mut [u8], offset: u64) -> io::Result<()> {
+    file.seek(SeekFrom::Start(offset))?;
+    file.read_exact(buf)
 }
