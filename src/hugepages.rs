@@ -6,7 +6,10 @@
 //! Asking for transparent huge pages on the buffer (`madvise(MADV_HUGEPAGE)`, which is what
 //! numpy does for its large arrays, and hence tifffile) turns them into 32 faults of 2 MiB:
 //! measured here, a parallel read of such a stack from the page cache went from ~3.0 to
-//! ~5 GB/s. Where the kernel has THP off, or on other systems, this does nothing.
+//! ~5 GB/s. Only the volume's buffers get the advice: tried on the renderer's density, σ and
+//! light grids, huge pages made a render of a 512×512×64×2 stack slower (each 2 MiB clear
+//! evicts the cache the values then land in), and a plain copy of a light field into a fresh
+//! huge-page buffer sometimes took 180 ms instead of 35. Where the kernel has THP off, or on other systems, this does nothing.
 
 /// Size of a transparent huge page on x86-64 and aarch64 (4 KiB base pages).
 #[cfg(target_os = "linux")]

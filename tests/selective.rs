@@ -77,6 +77,53 @@ fn probe_move_relights_selectively_and_exactly() {
     }
 }
 
+/// A drag is a chain of moves, each edit starting from the last: the light of every step
+/// equals a full rebuild for the probe where it is, bit for bit — also when the probe comes
+/// back over where it was at the first build, and with two light fields.
+#[test]
+fn a_chain_of_probe_moves_stays_exact() {
+    let volume = Arc::new(sfpview::sample::bundled());
+    let mut one_field = sfpview::scene::json::default_scene(&volume);
+    one_field.light.direction = DVec3::new(-0.5, 0.3, 1.0).normalize_or_zero();
+    one_field.probe = Some(probe_at([6.0, 6.0, 2.0], [12.0, 9.0, 4.0]));
+    let mut two_fields = one_field.clone();
+    let a = two_fields.channels[0].material.absorb_ex.get(0);
+    two_fields.channels[0].material.absorb_ex =
+        sfpview::scene::Absorb::PerMaterial(vec![a, 3.0 * a, a]);
+    let path = [
+        ([14.0, 12.0, 3.0], [18.0, 16.0, 5.0]),
+        ([8.0, 7.0, 2.5], [13.0, 10.0, 4.5]), // over the first position
+        ([20.0, 4.0, 1.0], [22.0, 20.0, 6.0]),
+    ];
+    for (name, scene, fields) in [("one field", one_field, 1), ("two fields", two_fields, 2)] {
+        for (rho, light_reduce) in [(1, 1), (2, 1), (1, 2)] {
+            let illum = IllumOptions {
+                method: IllumMethod::Template,
+                rho,
+                light_reduce,
+            };
+            let mut model = Model::new(Arc::clone(&volume), scene.clone(), illum, Arc::default())
+                .expect("model");
+            assert_eq!(model.light().fields.len(), fields, "{name}");
+            for (step, (a_um, b_um)) in path.into_iter().enumerate() {
+                let mut moved = model.scene().clone();
+                moved.probe = Some(probe_at(a_um, b_um));
+                let (edited, rebuilt) = model.edit(moved.clone(), illum).expect("edit");
+                assert!(rebuilt.light && !rebuilt.changed_blocks.is_empty());
+                let fresh = Model::new(Arc::clone(&volume), moved, illum, Arc::default())
+                    .expect("fresh model");
+                for (a, b) in edited.light().fields.iter().zip(&fresh.light().fields) {
+                    assert!(
+                        a.values == b.values,
+                        "{name}, rho {rho} R {light_reduce}, step {step}: differs from a rebuild"
+                    );
+                }
+                model = edited;
+            }
+        }
+    }
+}
+
 #[test]
 fn template_and_layer_light_are_close_to_back_sampling_on_the_sample() {
     let volume = Arc::new(sfpview::sample::bundled());

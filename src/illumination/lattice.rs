@@ -57,6 +57,60 @@ impl<'a> SigmaGrid<'a> {
     }
 }
 
+/// σ^ex over a box of voxels, x fastest then y then z: the values that replace a
+/// [`SigmaGrid`]'s inside `bounds` (selective re-illumination reads the σ it kept from the
+/// first build, patched where the densities have changed since, instead of a whole new grid).
+#[derive(Clone, Debug)]
+pub struct SigmaPatch {
+    /// The voxel box, inside the grid.
+    pub bounds: IndexBox,
+    /// `bounds.count()` values.
+    pub values: Vec<f32>,
+}
+
+impl SigmaPatch {
+    /// Write the patch into `values`, a whole grid of `dims` voxels, x fastest.
+    pub fn write_into(&self, dims: [usize; 3], values: &mut [f32]) {
+        let b = self.bounds.clamped(dims);
+        if self.values.len() != self.bounds.count() || b.is_empty() {
+            return;
+        }
+        for z in b.lo[2]..b.hi[2] {
+            for y in b.lo[1]..b.hi[1] {
+                for x in b.lo[0]..b.hi[0] {
+                    if let (Some(v), Some(out)) = (
+                        self.at([x, y, z]),
+                        values.get_mut(x + dims[0] * (y + dims[1] * z)),
+                    ) {
+                        *out = v;
+                    }
+                }
+            }
+        }
+    }
+
+    /// The patched value at voxel `p`, when `p` is inside the patch.
+    #[inline]
+    fn at(&self, p: [usize; 3]) -> Option<f32> {
+        if !self.bounds.contains(p) {
+            return None;
+        }
+        let d = [0, 1, 2].map(|a| self.bounds.hi[a] - self.bounds.lo[a]);
+        let [x, y, z] = [0, 1, 2].map(|a| p[a] - self.bounds.lo[a]);
+        self.values.get(x + d[0] * (y + d[1] * z)).copied()
+    }
+}
+
+/// σ at voxel `p` of `sigma` with `patches` applied (the last patch holding `p` wins).
+#[inline]
+fn patched_at(sigma: &SigmaGrid<'_>, patches: &[&SigmaPatch], p: [usize; 3]) -> f32 {
+    patches
+        .iter()
+        .rev()
+        .find_map(|patch| patch.at(p))
+        .unwrap_or_else(|| sigma.at(p[0], p[1], p[2]))
+}
+
 /// A light field on a lattice of light-field points. reduce = R ≥ 1: point I along axis a
 /// sits at voxel index coordinate q = R·I + (R−1)/2 (voxel centres are integers, SPEC §1;
 /// R = 1: the voxel centres); ceil(n_a / R) points per axis. `values` = L (absolute, L0
@@ -415,10 +469,26 @@ pub(crate) struct LatticeSigma<'a> {
 impl<'a> LatticeSigma<'a> {
     /// The lattice σ over `window` (real lattice coordinates) of `sigma`, reduction `reduce`.
     pub(crate) fn new(sigma: &SigmaGrid<'a>, reduce: u32, window: IndexBox) -> Self {
+        Self::patched(sigma, &[], reduce, window)
+    }
+
+    /// As [`LatticeSigma::new`] of the grid `sigma` with `patches` written over it, without
+    /// making that grid: the window is copied from `sigma` row by row, then the lattice points
+    /// whose voxels meet a patch are recomputed (bit for bit what the patched grid gives).
+    pub(crate) fn patched(
+        sigma: &SigmaGrid<'a>,
+        patches: &[SigmaPatch],
+        reduce: u32,
+        window: IndexBox,
+    ) -> Self {
         let lattice = LightLattice::lattice_dims(sigma.dims, reduce);
         let window = window.clamped(lattice);
         let dims = [0, 1, 2].map(|a| window.hi[a].saturating_sub(window.lo[a]));
-        if reduce <= 1 && window.lo == [0; 3] && dims == sigma.dims {
+        let patches: Vec<&SigmaPatch> = patches
+            .iter()
+            .filter(|p| !p.bounds.is_empty() && p.values.len() == p.bounds.count())
+            .collect();
+        if reduce <= 1 && patches.is_empty() && window.lo == [0; 3] && dims == sigma.dims {
             return Self {
                 lo: [0; 3],
                 dims,
@@ -427,10 +497,51 @@ impl<'a> LatticeSigma<'a> {
         }
         let r = reduce.max(1) as usize;
         let mut values = Vec::with_capacity(dims.iter().product());
-        for z in window.lo[2]..window.hi[2] {
-            for y in window.lo[1]..window.hi[1] {
-                for x in window.lo[0]..window.hi[0] {
-                    values.push(block_mean(sigma, [x, y, z], r));
+        if r == 1 && sigma.sigma_per_um.len() == sigma.dims.iter().product::<usize>() {
+            let [nx, ny, _] = sigma.dims;
+            for z in window.lo[2]..window.hi[2] {
+                for y in window.lo[1]..window.hi[1] {
+                    let row = (z * ny + y) * nx;
+                    values.extend_from_slice(
+                        &sigma.sigma_per_um[row + window.lo[0]..row + window.hi[0]],
+                    );
+                }
+            }
+        } else {
+            for z in window.lo[2]..window.hi[2] {
+                for y in window.lo[1]..window.hi[1] {
+                    for x in window.lo[0]..window.hi[0] {
+                        values.push(block_mean(
+                            |q| sigma.at(q[0], q[1], q[2]),
+                            sigma.dims,
+                            [x, y, z],
+                            r,
+                        ));
+                    }
+                }
+            }
+        }
+        // The lattice points whose voxel blocks meet a patch: recomputed from the patched σ.
+        for patch in &patches {
+            let lat = IndexBox::new(
+                patch.bounds.lo.map(|l| l / r),
+                patch.bounds.hi.map(|h| h.div_ceil(r)),
+            );
+            let lo = [0, 1, 2].map(|a| lat.lo[a].max(window.lo[a]));
+            let hi = [0, 1, 2].map(|a| lat.hi[a].min(window.hi[a]));
+            for z in lo[2]..hi[2] {
+                for y in lo[1]..hi[1] {
+                    for x in lo[0]..hi[0] {
+                        let v = block_mean(
+                            |q| patched_at(sigma, &patches, q),
+                            sigma.dims,
+                            [x, y, z],
+                            r,
+                        );
+                        let i = (x - window.lo[0])
+                            + dims[0] * ((y - window.lo[1]) + dims[1] * (z - window.lo[2]));
+                        values[i] = v;
+                    }
                 }
             }
         }
@@ -492,20 +603,21 @@ impl<'a> LatticeSigma<'a> {
     }
 }
 
-/// The mean σ over the voxel block `[R·I, R·I + R)` of lattice point `p`, the part of it inside
-/// the volume, summed in z, y, x order (so every caller gets the same bits).
-fn block_mean(sigma: &SigmaGrid<'_>, p: [usize; 3], r: usize) -> f32 {
+/// The mean σ (`at(voxel)`) over the voxel block `[R·I, R·I + R)` of lattice point `p`, the
+/// part of it inside a grid of `dims` voxels, summed in z, y, x order (so every caller gets the
+/// same bits).
+fn block_mean(at: impl Fn([usize; 3]) -> f32, dims: [usize; 3], p: [usize; 3], r: usize) -> f32 {
     if r == 1 {
-        return sigma.at(p[0], p[1], p[2]);
+        return at(p);
     }
     let lo = p.map(|i| i * r);
-    let hi = [0, 1, 2].map(|a| (lo[a] + r).min(sigma.dims[a]));
+    let hi = [0, 1, 2].map(|a| (lo[a] + r).min(dims[a]));
     let mut sum = 0.0f64;
     let mut count = 0usize;
     for z in lo[2]..hi[2] {
         for y in lo[1]..hi[1] {
             for x in lo[0]..hi[0] {
-                sum += f64::from(sigma.at(x, y, z));
+                sum += f64::from(at([x, y, z]));
                 count += 1;
             }
         }

@@ -17,7 +17,7 @@ use crate::render::counters::Counters;
 use crate::render::grid::{DensityGrid, DensitySample, VoxelBox};
 use crate::volume::grid;
 use glam::DVec3;
-use lattice::{IndexBox, SigmaGrid};
+use lattice::{IndexBox, SigmaGrid, SigmaPatch};
 use std::sync::Arc;
 use template::TemplateIlluminator;
 
@@ -138,12 +138,17 @@ pub struct LightField {
 }
 
 /// What template-ray illumination keeps for selective re-illumination: the illuminator
-/// (templates, entry/exit indices) and the σ^ex grid of each field it was traced through.
+/// (templates, entry/exit indices) and the σ^ex grid of each field of the grid the fields were
+/// first built on. Probe moves since share both; they only patch σ where it changed, while
+/// retracing (see [`LightFields::reilluminate`]), so a move copies no σ grid.
 #[derive(Debug)]
 pub struct TemplateState {
     illuminator: Arc<TemplateIlluminator>,
-    /// `σ^ex_f` at every voxel centre, one grid per light field.
-    sigma: Vec<Vec<f32>>,
+    /// `σ^ex_f` at every voxel centre of the first grid, one grid per light field.
+    sigma: Arc<Vec<Vec<f32>>>,
+    /// The probe's voxel box in that grid: besides the boxes a move reports, the one place
+    /// where a later grid's σ can differ from `sigma`.
+    base_probe: Option<IndexBox>,
 }
 
 /// The light fields of a scene: one per distinct excitation column, or none at all for
@@ -216,7 +221,11 @@ impl LightFields {
                     .collect::<Result<Vec<_>, RenderError>>()?;
                 template_state = Some(Arc::new(TemplateState {
                     illuminator: Arc::new(illuminator),
-                    sigma,
+                    sigma: Arc::new(sigma),
+                    base_probe: grid
+                        .probe
+                        .as_ref()
+                        .map(|p| IndexBox::new(p.bounds.lo, p.bounds.hi)),
                 }));
                 fields
             }
@@ -253,33 +262,42 @@ impl LightFields {
             .filter(|b| !b.is_empty())
             .map(|b| IndexBox::new(b.lo, b.hi))
             .collect();
-        // 1. The new σ^ex inside the changed blocks only.
-        let mut sigma = state.sigma.clone();
-        update_sigma_in_blocks(grid, coeffs, &boxes, &mut sigma);
-        // 2. Retrace the rays through the blocks, field by field.
+        // 1. σ^ex of `grid` where it may differ from the kept σ: the blocks of this move and
+        // the probe's block at the first build (the grids of a chain of probe moves differ
+        // from the first one only there).
+        let mut dirty = boxes.clone();
+        dirty.extend(state.base_probe);
+        let patches = sigma_patches(grid, coeffs, &dirty);
+        // 2. Retrace the rays through the blocks, field by field, reading the kept σ patched.
         let mut fields = Vec::with_capacity(self.fields.len());
-        for (old, s) in self.fields.iter().zip(&sigma) {
+        for ((old, s), patches) in self.fields.iter().zip(state.sigma.iter()).zip(&patches) {
             let sg = SigmaGrid::new(grid.dims, grid.spacing_um, s).ok()?;
             let mut lattice = lattice::LightLattice {
                 dims: self.lattice.dims,
                 reduce: self.lattice.reduce as u32,
                 values: old.values.clone(),
             };
-            state
-                .illuminator
-                .reilluminate(&sg, self.l0 as f32, &boxes, &mut lattice, counters);
+            state.illuminator.reilluminate_patched(
+                &sg,
+                patches,
+                self.l0 as f32,
+                &boxes,
+                &mut lattice,
+                counters,
+            );
             fields.push(LightField {
                 values: lattice.values,
             });
         }
         Counters::add(&counters.light_fields_built, fields.len() as u64);
         Some(Self {
+            method: self.method,
+            lattice: self.lattice,
             fields,
-            template: Some(Arc::new(TemplateState {
-                illuminator: Arc::clone(&state.illuminator),
-                sigma,
-            })),
-            ..self.clone()
+            l0: self.l0,
+            groups: self.groups,
+            direction: self.direction,
+            template: Some(Arc::clone(state)),
         })
     }
 
@@ -311,48 +329,22 @@ fn sigma_grids(grid: &DensityGrid, coeffs: &Coeffs) -> Vec<Vec<f32>> {
     sigma
 }
 
-/// Recompute `sigma[f]` at the voxel centres inside `boxes` (parallel over z-slices).
+/// Recompute `sigma[f]` at the voxel centres inside `boxes`.
 fn update_sigma_in_blocks(
     grid: &DensityGrid,
     coeffs: &Coeffs,
     boxes: &[IndexBox],
     sigma: &mut [Vec<f32>],
 ) {
-    use rayon::prelude::*;
     let [nx, ny, _] = grid.dims;
     let fields = coeffs.fields;
     for b in boxes {
-        let [x0, y0, z0] = b.lo;
-        let [x1, y1, z1] = [
-            b.hi[0].min(grid.dims[0]),
-            b.hi[1].min(grid.dims[1]),
-            b.hi[2].min(grid.dims[2]),
-        ];
-        if x1 <= x0 || y1 <= y0 || z1 <= z0 {
-            continue;
-        }
-        // σ of the box, computed in parallel, then written into every field's grid.
-        let slice_len = (x1 - x0) * (y1 - y0) * fields;
-        let values: Vec<f32> = (z0..z1)
-            .into_par_iter()
-            .flat_map_iter(|k| {
-                let mut sample = DensitySample::for_grid(grid);
-                let mut s = vec![0.0; fields];
-                let mut out = Vec::with_capacity(slice_len);
-                for j in y0..y1 {
-                    for i in x0..x1 {
-                        grid.sample_voxel(i, j, k, &mut sample);
-                        coeffs.sigma_ex(grid, &sample, &mut s);
-                        out.extend(s.iter().map(|&x| x as f32));
-                    }
-                }
-                out
-            })
-            .collect();
+        let b = b.clamped(grid.dims);
+        let values = sigma_of_box(grid, coeffs, b);
         let mut it = values.chunks_exact(fields);
-        for k in z0..z1 {
-            for j in y0..y1 {
-                for i in x0..x1 {
+        for k in b.lo[2]..b.hi[2] {
+            for j in b.lo[1]..b.hi[1] {
+                for i in b.lo[0]..b.hi[0] {
                     if let Some(v) = it.next() {
                         let idx = (k * ny + j) * nx + i;
                         for (f, &x) in v.iter().enumerate() {
@@ -363,6 +355,55 @@ fn update_sigma_in_blocks(
             }
         }
     }
+}
+
+/// `σ^ex_f` at the voxel centres of `b` (inside the grid), all fields of a voxel together,
+/// x fastest (parallel over z-slices).
+fn sigma_of_box(grid: &DensityGrid, coeffs: &Coeffs, b: IndexBox) -> Vec<f32> {
+    use rayon::prelude::*;
+    let fields = coeffs.fields;
+    if b.is_empty() || fields == 0 {
+        return Vec::new();
+    }
+    let [x0, y0, z0] = b.lo;
+    let [x1, y1, z1] = b.hi;
+    let slice_len = (x1 - x0) * (y1 - y0) * fields;
+    (z0..z1)
+        .into_par_iter()
+        .flat_map_iter(|k| {
+            let mut sample = DensitySample::for_grid(grid);
+            let mut s = vec![0.0; fields];
+            let mut out = Vec::with_capacity(slice_len);
+            for j in y0..y1 {
+                for i in x0..x1 {
+                    grid.sample_voxel(i, j, k, &mut sample);
+                    coeffs.sigma_ex(grid, &sample, &mut s);
+                    out.extend(s.iter().map(|&x| x as f32));
+                }
+            }
+            out
+        })
+        .collect()
+}
+
+/// Per light field, the σ^ex of `grid` inside each of `boxes`, as patches.
+fn sigma_patches(grid: &DensityGrid, coeffs: &Coeffs, boxes: &[IndexBox]) -> Vec<Vec<SigmaPatch>> {
+    let fields = coeffs.fields;
+    let mut out: Vec<Vec<SigmaPatch>> = vec![Vec::with_capacity(boxes.len()); fields];
+    for b in boxes {
+        let b = b.clamped(grid.dims);
+        if b.is_empty() {
+            continue;
+        }
+        let values = sigma_of_box(grid, coeffs, b);
+        for (f, patches) in out.iter_mut().enumerate() {
+            patches.push(SigmaPatch {
+                bounds: b,
+                values: values.iter().skip(f).step_by(fields).copied().collect(),
+            });
+        }
+    }
+    out
 }
 
 /// Optical depth `τ_f = ∫ σ^ex_f` along `x(s) = start + s·dir` for `s ∈ [0, length]` (index

@@ -37,7 +37,9 @@
 
 pub mod paths;
 
-use crate::illumination::lattice::{IndexBox, LatticeSigma, LightFrame, LightLattice, SigmaGrid};
+use crate::illumination::lattice::{
+    IndexBox, LatticeSigma, LightFrame, LightLattice, SigmaGrid, SigmaPatch,
+};
 use crate::render::Counters;
 use glam::DVec3;
 pub use paths::{EntryExit, TemplatePath, hit_offsets};
@@ -344,11 +346,34 @@ impl TemplateIlluminator {
         field: &mut LightLattice,
         counters: &Counters,
     ) -> ChangedLight {
+        self.reilluminate_patched(sigma, &[], l0, blocks, field, counters)
+    }
+
+    /// [`TemplateIlluminator::reilluminate`] for the σ grid `sigma` with `patches` written
+    /// over it (see [`SigmaPatch`]): the σ the rays read is assembled only where they read it,
+    /// so no whole new σ grid is made.
+    pub fn reilluminate_patched(
+        &self,
+        sigma: &SigmaGrid<'_>,
+        patches: &[SigmaPatch],
+        l0: f32,
+        blocks: &[IndexBox],
+        field: &mut LightLattice,
+        counters: &Counters,
+    ) -> ChangedLight {
         let dims = self.frame.dims;
         let n = self.frame.len();
         let tcount = self.templates.len();
         if field.dims != dims || field.reduce != self.reduce || field.values.len() != n {
-            *field = self.illuminate(sigma, l0, counters);
+            let mut whole = sigma.sigma_per_um.to_vec();
+            for patch in patches {
+                patch.write_into(sigma.dims, &mut whole);
+            }
+            let whole = SigmaGrid {
+                sigma_per_um: &whole,
+                ..*sigma
+            };
+            *field = self.illuminate(&whole, l0, counters);
             let rays = self
                 .templates
                 .iter()
@@ -442,7 +467,12 @@ impl TemplateIlluminator {
             canon_bounds.lo[role] = canon_bounds.lo[role].saturating_sub(grow);
             canon_bounds.hi[role] = (canon_bounds.hi[role] + grow).min(self.frame.dims_c[role]);
         }
-        let sig = LatticeSigma::new(sigma, self.reduce, self.frame.real_box(&canon_bounds));
+        let sig = LatticeSigma::patched(
+            sigma,
+            patches,
+            self.reduce,
+            self.frame.real_box(&canon_bounds),
+        );
         // Recompute the marked points exactly as `illuminate` does: 0, then each template's
         // contribution in template order, then the mean.
         for idx in mask.ones() {

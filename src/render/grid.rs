@@ -13,6 +13,7 @@
 use crate::scene::material::{MaterialList, MaterialSource, label_of};
 use crate::scene::{Probe, Scene};
 use crate::volume::{Volume, grid};
+use std::sync::Arc;
 
 /// A box of voxel indices `lo ≤ (i, j, k) < hi`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -120,10 +121,12 @@ pub struct DensityGrid {
     pub grey_materials: Vec<usize>,
     /// The file channel and window `[lo, hi]` of each grey slot.
     grey_sources: Vec<(usize, [f64; 2])>,
-    /// Unclamped windowed values, `grey_materials.len()` per voxel, x fastest.
-    grey: Vec<f32>,
-    /// Per voxel: 0 = no (visible) label, else the label material index + 1.
-    labels: Option<Vec<u16>>,
+    /// Unclamped windowed values, `grey_materials.len()` per voxel, x fastest. Shared
+    /// between the grids of successive edits (a probe move or a colour change clones the
+    /// grid but not these values); a rewindow copies them first if they are shared.
+    grey: Arc<Vec<f32>>,
+    /// Per voxel: 0 = no (visible) label, else the label material index + 1. Shared, as `grey`.
+    labels: Option<Arc<Vec<u16>>>,
     /// The probe material's index when it is visible and there is a probe.
     pub probe_material: Option<usize>,
     /// The probe's geometry block.
@@ -185,13 +188,13 @@ impl DensityGrid {
             spacing_um,
             grey_materials,
             grey_sources,
-            grey: Vec::new(),
+            grey: Arc::new(Vec::new()),
             labels: None,
             probe_material,
             probe: probe_material.and(probe),
         };
         let voxels = volume.voxel_count();
-        grid.grey = vec![0.0; voxels * grid.grey_materials.len()];
+        grid.grey = Arc::new(vec![0.0; voxels * grid.grey_materials.len()]);
         for slot in 0..grid.grey_materials.len() {
             grid.write_slot(volume, slot);
         }
@@ -206,7 +209,7 @@ impl DensityGrid {
                     labels[i] = (k + 1) as u16;
                 }
             });
-            grid.labels = Some(labels);
+            grid.labels = Some(Arc::new(labels));
         }
         Ok(grid)
     }
@@ -220,7 +223,7 @@ impl DensityGrid {
         };
         let width = hi - lo;
         let scale = if width != 0.0 { 1.0 / width } else { 0.0 };
-        let grey = &mut self.grey;
+        let grey = Arc::make_mut(&mut self.grey);
         ch.data.for_each_f64(|i, v| {
             // SPEC §2: a NaN raw value counts as lo.
             let w = if v.is_nan() { 0.0 } else { (v - lo) * scale };
@@ -255,7 +258,7 @@ impl DensityGrid {
     /// when no label material is stored.
     #[inline]
     pub fn label_values(&self) -> Option<&[u16]> {
-        self.labels.as_deref()
+        self.labels.as_deref().map(Vec::as_slice)
     }
 
     /// Sample every stored material at index coordinates `q` (SPEC §1–§2): grey channels and
