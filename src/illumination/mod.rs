@@ -137,6 +137,84 @@ pub struct LightField {
     pub values: Vec<f32>,
 }
 
+impl Drop for LightField {
+    fn drop(&mut self) {
+        spare::give_back(std::mem::take(&mut self.values));
+    }
+}
+
+/// Spare light-field buffers. A probe move copies the light fields and retraces a few rays
+/// into the copy while the old fields are still shown; when the old model goes, its fields'
+/// buffers wait here for the next move's copy. Writing into memory that is already mapped
+/// takes a third of the time of a fresh allocation, whose every 4 KiB page faults (measured:
+/// 11 vs 35 ms for a 67 MB field). At most [`spare::MAX_SPARE`] buffers, all of the size of
+/// the last one asked for, are kept.
+mod spare {
+    use std::sync::{Mutex, PoisonError};
+
+    /// Buffers smaller than this (in values) are freed as usual: faulting them is cheap.
+    const MIN_VALUES: usize = 1 << 20;
+    /// Buffers kept at most: enough for the light fields of a scene with two.
+    pub(super) const MAX_SPARE: usize = 2;
+
+    static SPARE: Mutex<Vec<Vec<f32>>> = Mutex::new(Vec::new());
+
+    /// Keep `v` for a later copy, if it is large.
+    pub(super) fn give_back(v: Vec<f32>) {
+        if v.capacity() < MIN_VALUES {
+            return;
+        }
+        let mut spare = SPARE.lock().unwrap_or_else(PoisonError::into_inner);
+        if spare.len() >= MAX_SPARE {
+            spare.remove(0);
+        }
+        spare.push(v);
+    }
+
+    /// A copy of `src`, in a spare buffer of its size when there is one. Spares of another
+    /// size (a lattice of another shape: a new volume or reduction) are dropped.
+    pub(super) fn copy_of(src: &[f32]) -> Vec<f32> {
+        if src.len() < MIN_VALUES {
+            return src.to_vec();
+        }
+        let reused = {
+            let mut spare = SPARE.lock().unwrap_or_else(PoisonError::into_inner);
+            spare.retain(|v| v.capacity() >= src.len() && v.capacity() - src.len() < MIN_VALUES);
+            spare.pop()
+        };
+        match reused {
+            Some(mut v) => {
+                v.clear();
+                v.extend_from_slice(src);
+                v
+            }
+            None => src.to_vec(),
+        }
+    }
+
+    #[cfg(test)]
+    mod tests {
+        #[test]
+        fn copies_are_equal_and_reuse_only_fitting_buffers() {
+            let src: Vec<f32> = (0..super::MIN_VALUES + 5).map(|i| i as f32).collect();
+            for _ in 0..3 {
+                super::give_back(vec![7.0; super::MIN_VALUES + 5]);
+                super::give_back(vec![1.0; 4 * super::MIN_VALUES]);
+            }
+            assert!(super::SPARE.lock().unwrap().len() <= super::MAX_SPARE);
+            assert_eq!(super::copy_of(&src), src);
+            assert_eq!(super::copy_of(&src[..10]), src[..10]);
+            assert!(
+                super::SPARE
+                    .lock()
+                    .unwrap()
+                    .iter()
+                    .all(|v| v.capacity() < src.len() + super::MIN_VALUES)
+            );
+        }
+    }
+}
+
 /// What template-ray illumination keeps for selective re-illumination: the illuminator
 /// (templates, entry/exit indices) and the σ^ex grid of each field of the grid the fields were
 /// first built on. Probe moves since share both; they only patch σ where it changed, while
@@ -275,7 +353,7 @@ impl LightFields {
             let mut lattice = lattice::LightLattice {
                 dims: self.lattice.dims,
                 reduce: self.lattice.reduce as u32,
-                values: old.values.clone(),
+                values: spare::copy_of(&old.values),
             };
             state.illuminator.reilluminate_patched(
                 &sg,

@@ -18,6 +18,7 @@ impl Tracer for Renderer {
 use super::{DensityGrid, Model, VoxelBox};
 use crate::illumination::LightFields;
 use glam::DVec3;
+use rayon::prelude::*;
 
 impl Renderer {
     /// The pixels (row-major, `width · height`) whose value can differ between `old` seen
@@ -214,28 +215,43 @@ fn changed_light_regions(
             .zip(&new.fields)
             .any(|(a, b)| a.values[p].to_bits() != b.values[p].to_bits())
     };
-    let mut regions = Vec::new();
-    for k in 0..nz {
-        for j in 0..ny {
-            let row = (k * ny + j) * nx;
-            let mut i = 0;
-            while i < nx {
-                if !changed(row + i) {
-                    i += 1;
+    // Most rows are unchanged: compare them whole (as bits) first, slices in parallel.
+    let row_changed = |row: usize| {
+        old.fields.iter().zip(&new.fields).any(|(a, b)| {
+            let a: &[u32] = bytemuck::cast_slice(&a.values[row..row + nx]);
+            let b: &[u32] = bytemuck::cast_slice(&b.values[row..row + nx]);
+            a != b
+        })
+    };
+    let regions = (0..nz)
+        .into_par_iter()
+        .flat_map_iter(|k| {
+            let mut regions = Vec::new();
+            for j in 0..ny {
+                let row = (k * ny + j) * nx;
+                if !row_changed(row) {
                     continue;
                 }
-                let first = i;
-                while i + 1 < nx && changed(row + i + 1) {
+                let mut i = 0;
+                while i < nx {
+                    if !changed(row + i) {
+                        i += 1;
+                        continue;
+                    }
+                    let first = i;
+                    while i + 1 < nx && changed(row + i + 1) {
+                        i += 1;
+                    }
+                    let (x0, x1) = around(first, i);
+                    let (y0, y1) = around(j, j);
+                    let (z0, z1) = around(k, k);
+                    regions.push(([x0, y0, z0], [x1, y1, z1]));
                     i += 1;
                 }
-                let (x0, x1) = around(first, i);
-                let (y0, y1) = around(j, j);
-                let (z0, z1) = around(k, k);
-                regions.push(([x0, y0, z0], [x1, y1, z1]));
-                i += 1;
             }
-        }
-    }
+            regions
+        })
+        .collect();
     Some(regions)
 }
 
