@@ -3,7 +3,8 @@
 //! frames of a probe drag (`Session::plan` + `commit`: the model edit with selective
 //! re-illumination, the new renderer, the pixels the move changed), beside building the model
 //! of the moved probe from scratch (what a viewer without shared grids and selective
-//! re-illumination pays per move).
+//! re-illumination pays per move); and the model edits of a light drag (new light fields from
+//! the kept σ^ex) and of a window slider (one channel's densities, σ^ex and light anew).
 //!
 //! ```text
 //! cargo bench --bench edit
@@ -117,6 +118,27 @@ fn bench(c: &mut Criterion) {
                 Arc::new(Counters::default()),
             )
             .expect("model")
+        })
+    });
+    let mut model = Arc::new(
+        Model::new(Arc::clone(&volume), scene.clone(), illum, Arc::default()).expect("model"),
+    );
+    group.bench_function("light_edit/512x512x64x2", |b| {
+        b.iter(|| {
+            step += 1;
+            let mut s = model.scene().clone();
+            let t = (step % 8) as f64 * 0.05;
+            s.light.direction = DVec3::new(0.3 + t, 0.5 - t, 1.0).normalize_or_zero();
+            model = Arc::new(model.edit(s, illum).expect("light edit").0);
+        })
+    });
+    group.bench_function("window_edit/512x512x64x2", |b| {
+        b.iter(|| {
+            step += 1;
+            let mut s = model.scene().clone();
+            s.channels[0].window[1] =
+                scene.channels[0].window[1] * (1.0 + 0.02 * (step % 8) as f64);
+            model = Arc::new(model.edit(s, illum).expect("window edit").0);
         })
     });
     group.finish();

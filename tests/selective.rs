@@ -124,6 +124,64 @@ fn a_chain_of_probe_moves_stays_exact() {
     }
 }
 
+/// A light edit keeps the σ^ex grids of the fields it replaces (σ does not depend on the light);
+/// after probe moves they are those of the first build, patched at the probe's blocks. Either
+/// way the new fields equal a full rebuild bit for bit.
+#[test]
+fn a_light_edit_after_probe_moves_equals_a_rebuild() {
+    let volume = Arc::new(sfpview::sample::bundled());
+    let mut scene = sfpview::scene::json::default_scene(&volume);
+    scene.probe = Some(probe_at([6.0, 6.0, 2.0], [12.0, 9.0, 4.0]));
+    let illum = IllumOptions {
+        method: IllumMethod::Template,
+        rho: 1,
+        light_reduce: 1,
+    };
+    let check = |model: &Model, what: &str| {
+        let fresh = Model::new(
+            Arc::clone(&volume),
+            model.scene().clone(),
+            model.illum(),
+            Arc::default(),
+        )
+        .expect("fresh model");
+        for (a, b) in model.light().fields.iter().zip(&fresh.light().fields) {
+            assert!(a.values == b.values, "{what}: light differs from a rebuild");
+        }
+    };
+    let mut model =
+        Model::new(Arc::clone(&volume), scene.clone(), illum, Arc::default()).expect("model");
+    for step in 0..3 {
+        let mut moved = model.scene().clone();
+        let d = 2.0 * (step + 1) as f64;
+        moved.probe = Some(probe_at([6.0 + d, 6.0, 2.0], [12.0 + d, 9.0, 4.0]));
+        model = model.edit(moved, illum).expect("probe edit").0;
+        let mut lit = model.scene().clone();
+        lit.light.direction = DVec3::new(0.2 * step as f64 - 0.3, 0.4, 1.0).normalize_or_zero();
+        let (edited, rebuilt) = model.edit(lit, illum).expect("light edit");
+        assert!(rebuilt.light && !rebuilt.grid);
+        check(&edited, &format!("step {step}, light moved"));
+        // Another lattice (R = 2) and hit density from the same σ.
+        let coarser = IllumOptions {
+            rho: 2,
+            light_reduce: 2,
+            ..illum
+        };
+        let (other, _) = edited
+            .edit(edited.scene().clone(), coarser)
+            .expect("options edit");
+        check(&other, &format!("step {step}, rho 2 R 2"));
+        model = edited;
+    }
+    // Without a probe the σ grids are shared as they are.
+    let mut bare = scene.clone();
+    bare.probe = None;
+    let model = Model::new(Arc::clone(&volume), bare, illum, Arc::default()).expect("model");
+    let mut lit = model.scene().clone();
+    lit.light.direction = DVec3::new(-0.6, 0.1, 1.0).normalize_or_zero();
+    check(&model.edit(lit, illum).expect("light edit").0, "no probe");
+}
+
 #[test]
 fn template_and_layer_light_are_close_to_back_sampling_on_the_sample() {
     let volume = Arc::new(sfpview::sample::bundled());

@@ -259,6 +259,24 @@ impl LightFields {
         options: &IllumOptions,
         counters: &Counters,
     ) -> Result<Self, RenderError> {
+        Self::build_reusing(grid, coeffs, direction, l0, options, counters, None)
+    }
+
+    /// [`Self::build`], taking the σ^ex grids from the template state of earlier fields
+    /// `sigma_of` when the caller knows they were computed on this grid's densities with these
+    /// excitation columns (only the light direction, intensity or illumination options
+    /// changed): σ does not depend on the light, so a light edit retraces the rays without
+    /// recomputing σ at every voxel (the probe's blocks are patched, as in
+    /// [`Self::reilluminate`]).
+    pub fn build_reusing(
+        grid: &DensityGrid,
+        coeffs: &Coeffs,
+        direction: DVec3,
+        l0: f64,
+        options: &IllumOptions,
+        counters: &Counters,
+        sigma_of: Option<&TemplateState>,
+    ) -> Result<Self, RenderError> {
         options.validate()?;
         let lattice = LightLattice::new(grid.dims, options.light_reduce as usize);
         let mut template_state = None;
@@ -285,7 +303,10 @@ impl LightFields {
                     options.light_reduce,
                 )
                 .map_err(RenderError::InvalidOptions)?;
-                let sigma = sigma_grids(grid, coeffs);
+                let sigma = match sigma_of.filter(|s| s.sigma.len() == coeffs.fields) {
+                    Some(state) => sigma_patched(grid, coeffs, state),
+                    None => Arc::new(sigma_grids(grid, coeffs)),
+                };
                 let fields = sigma
                     .iter()
                     .map(|s| {
@@ -299,7 +320,7 @@ impl LightFields {
                     .collect::<Result<Vec<_>, RenderError>>()?;
                 template_state = Some(Arc::new(TemplateState {
                     illuminator: Arc::new(illuminator),
-                    sigma: Arc::new(sigma),
+                    sigma,
                     base_probe: grid
                         .probe
                         .as_ref()
@@ -397,42 +418,69 @@ impl LightFields {
     }
 }
 
+/// The σ^ex grids of `grid` from those kept in `state` (computed on a grid that differs from
+/// `grid` at most in the probe's blocks, then and now): shared when there is no probe, else
+/// copied with the two blocks recomputed.
+fn sigma_patched(grid: &DensityGrid, coeffs: &Coeffs, state: &TemplateState) -> Arc<Vec<Vec<f32>>> {
+    let mut dirty: Vec<IndexBox> = state.base_probe.into_iter().collect();
+    dirty.extend(
+        grid.probe
+            .as_ref()
+            .map(|p| IndexBox::new(p.bounds.lo, p.bounds.hi)),
+    );
+    dirty.retain(|b| !b.is_empty());
+    if dirty.is_empty() {
+        return Arc::clone(&state.sigma);
+    }
+    let patches = sigma_patches(grid, coeffs, &dirty);
+    Arc::new(
+        state
+            .sigma
+            .iter()
+            .zip(&patches)
+            .map(|(s, patches)| {
+                let mut s = s.clone();
+                for patch in patches {
+                    patch.write_into(grid.dims, &mut s);
+                }
+                s
+            })
+            .collect(),
+    )
+}
+
 /// `σ^ex_f` at every voxel centre for every light field `f` (SPEC §3.1:
 /// `σ^ex_f = Σ_k α^ex_{k,f} ρ_k`, the densities at the centre itself, so no interpolation).
 fn sigma_grids(grid: &DensityGrid, coeffs: &Coeffs) -> Vec<Vec<f32>> {
+    use rayon::prelude::*;
     let [nx, ny, nz] = grid.dims;
-    let mut sigma = vec![vec![0.0_f32; nx * ny * nz]; coeffs.fields];
-    let all = IndexBox::new([0; 3], grid.dims);
-    update_sigma_in_blocks(grid, coeffs, &[all], &mut sigma);
-    sigma
-}
-
-/// Recompute `sigma[f]` at the voxel centres inside `boxes`.
-fn update_sigma_in_blocks(
-    grid: &DensityGrid,
-    coeffs: &Coeffs,
-    boxes: &[IndexBox],
-    sigma: &mut [Vec<f32>],
-) {
-    let [nx, ny, _] = grid.dims;
     let fields = coeffs.fields;
-    for b in boxes {
-        let b = b.clamped(grid.dims);
-        let values = sigma_of_box(grid, coeffs, b);
-        let mut it = values.chunks_exact(fields);
-        for k in b.lo[2]..b.hi[2] {
-            for j in b.lo[1]..b.hi[1] {
-                for i in b.lo[0]..b.hi[0] {
-                    if let Some(v) = it.next() {
-                        let idx = (k * ny + j) * nx + i;
-                        for (f, &x) in v.iter().enumerate() {
-                            sigma[f][idx] = x;
-                        }
-                    }
+    let slice = nx * ny;
+    let mut sigma: Vec<Vec<f32>> = (0..fields).map(|_| vec![0.0_f32; slice * nz]).collect();
+    if slice == 0 {
+        return sigma;
+    }
+    // Slice k of every field's grid, filled in parallel straight in place (no temporary).
+    let mut slices: Vec<Vec<&mut [f32]>> = (0..nz).map(|_| Vec::with_capacity(fields)).collect();
+    for field in &mut sigma {
+        for (k, chunk) in field.chunks_exact_mut(slice).enumerate() {
+            slices[k].push(chunk);
+        }
+    }
+    slices.into_par_iter().enumerate().for_each(|(k, mut out)| {
+        let mut sample = DensitySample::for_grid(grid);
+        let mut s = vec![0.0; fields];
+        for j in 0..ny {
+            for i in 0..nx {
+                grid.sample_voxel(i, j, k, &mut sample);
+                coeffs.sigma_ex(grid, &sample, &mut s);
+                for (field, &x) in out.iter_mut().zip(&s) {
+                    field[j * nx + i] = x as f32;
                 }
             }
         }
-    }
+    });
+    sigma
 }
 
 /// `σ^ex_f` at the voxel centres of `b` (inside the grid), all fields of a voxel together,

@@ -18,7 +18,7 @@ pub use counters::{CounterSnapshot, Counters};
 pub use grid::{DensityGrid, ProbeBlock, VoxelBox};
 
 use crate::error::RenderError;
-use crate::illumination::{IllumOptions, LightFields};
+use crate::illumination::{IllumOptions, LightFields, TemplateState};
 use crate::scene::material::{self, MaterialList};
 use crate::scene::{Camera, Scene, ViewGeometry};
 use crate::viewing::integrator::Scratch;
@@ -161,11 +161,13 @@ impl Model {
             materials,
             GridSource::New(Box::new(grid)),
             None,
+            None,
             counters,
         )
     }
 
-    /// Put the parts together, computing the light fields unless `light` is given.
+    /// Put the parts together, computing the light fields unless `light` is given (with the
+    /// σ^ex grids of `sigma_of`, when given: see [`LightFields::build_reusing`]).
     #[expect(clippy::too_many_arguments)] // The model's parts, each needed.
     fn assemble(
         volume: Arc<Volume>,
@@ -175,6 +177,7 @@ impl Model {
         materials: MaterialList,
         grid: GridSource,
         light: Option<(Arc<LightFields>, Arc<LightKey>)>,
+        sigma_of: Option<Arc<TemplateState>>,
         counters: Arc<Counters>,
     ) -> Result<Self, RenderError> {
         let direction = light_direction(&scene)?;
@@ -199,13 +202,14 @@ impl Model {
                     l0: scene.light.intensity,
                     light_columns: materials.light.columns.clone(),
                 };
-                let fields = LightFields::build(
+                let fields = LightFields::build_reusing(
                     &grid,
                     &coeffs,
                     direction,
                     scene.light.intensity,
                     &illum,
                     &counters,
+                    sigma_of.as_deref(),
                 )?;
                 (Arc::new(fields), Arc::new(key))
             }
@@ -337,6 +341,12 @@ impl Model {
                 light = Some((Arc::new(fields), Arc::clone(&self.light_key)));
             }
         }
+        // A light edit on the same grid and excitation columns: the kept σ^ex serves again
+        // (the fields' template state was made on this grid, up to the probe's blocks).
+        let sigma_of =
+            (light.is_none() && !rebuilt.grid && key.light_columns == self.light_key.light_columns)
+                .then(|| self.light.template.clone())
+                .flatten();
         let model = Self::assemble(
             volume,
             scene,
@@ -348,6 +358,7 @@ impl Model {
                 |g| GridSource::New(Box::new(g)),
             ),
             light,
+            sigma_of,
             Arc::clone(&self.counters),
         )?;
         Ok((model, rebuilt))
