@@ -372,11 +372,14 @@ fn blur(photons: &[f32]) -> Vec<f32> {
 // ---------------------------------------------------------------------------------------
 // Noise.
 
-/// SplitMix64 (Steele, Lea & Flood 2014): tiny, fast, and the same on every machine.
-struct SplitMix64(u64);
+/// SplitMix64 (Steele, Lea & Flood 2014): tiny, fast, and the same on every machine. The
+/// sample's noise comes from it; tests and benchmarks use it for seeded cases too.
+#[derive(Clone, Debug)]
+pub struct SplitMix64(pub u64);
 
 impl SplitMix64 {
-    fn next_u64(&mut self) -> u64 {
+    /// The next 64 random bits.
+    pub fn next_u64(&mut self) -> u64 {
         self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
         let mut z = self.0;
         z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
@@ -385,8 +388,14 @@ impl SplitMix64 {
     }
 
     /// Uniform in `[0, 1)` with 53 random bits.
-    fn uniform(&mut self) -> f64 {
+    pub fn uniform(&mut self) -> f64 {
         (self.next_u64() >> 11) as f64 * (1.0 / (1_u64 << 53) as f64)
+    }
+
+    /// Uniform in `0..n` (`0` when `n` is 0), by the remainder: fine for the small `n` of
+    /// seeded cases.
+    pub fn below(&mut self, n: u64) -> u64 {
+        self.next_u64() % n.max(1)
     }
 }
 

@@ -13,22 +13,7 @@ use sfpview::illumination::template::{
 };
 use sfpview::render::Counters;
 
-/// A small deterministic generator (splitmix64).
-struct Rng(u64);
-
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
+use sfpview::sample::SplitMix64 as Rng;
 
 /// A smooth random σ field: a sum of Gaussian blobs of width ~n/5, scaled so its largest value
 /// is `max_sigma` 1/µm.
@@ -36,9 +21,9 @@ fn smooth_sigma(dims: [usize; 3], seed: u64, max_sigma: f64) -> Vec<f32> {
     let mut rng = Rng(seed);
     let blobs: Vec<([f64; 3], f64, f64)> = (0..6)
         .map(|_| {
-            let c = dims.map(|n| rng.unit() * n as f64);
-            let w = (0.12 + 0.12 * rng.unit()) * dims[0].max(dims[1]).max(dims[2]) as f64;
-            (c, w, 0.3 + rng.unit())
+            let c = dims.map(|n| rng.uniform() * n as f64);
+            let w = (0.12 + 0.12 * rng.uniform()) * dims[0].max(dims[1]).max(dims[2]) as f64;
+            (c, w, 0.3 + rng.uniform())
         })
         .collect();
     let n: usize = dims.iter().product();
@@ -530,7 +515,11 @@ fn strip_filled_entry_exit_equals_per_ray_intersection() {
         DVec3::new(0.5, 1.0, 1e-8),
     ]);
     for _ in 0..150 {
-        let d = DVec3::new(rng.unit() - 0.5, rng.unit() - 0.5, rng.unit() - 0.5);
+        let d = DVec3::new(
+            rng.uniform() - 0.5,
+            rng.uniform() - 0.5,
+            rng.uniform() - 0.5,
+        );
         dirs.push(d);
     }
     let mut compared = 0;

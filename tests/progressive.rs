@@ -122,20 +122,12 @@ impl Tracer for Synth {
     }
 }
 
-/// SplitMix64: a small seeded generator for the property loops.
-struct Rng(u64);
+/// SplitMix64 (the sample's generator) for the property loops.
+struct Rng(sfpview::sample::SplitMix64);
 
 impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
     fn below(&mut self, n: u64) -> u64 {
-        self.next() % n.max(1)
+        self.0.below(n)
     }
 
     fn range_i64(&mut self, lo: i64, hi: i64) -> i64 {
@@ -642,7 +634,7 @@ fn translate_during_refinement_converges_exactly() {
 
 #[test]
 fn random_edit_sequences_converge_to_the_last_tracers_image() {
-    let mut rng = Rng(0x5F9_2024);
+    let mut rng = Rng(sfpview::sample::SplitMix64(0x5F9_2024));
     for case in 0..60 {
         let w = match case % 6 {
             0 => 1,
