@@ -173,6 +173,22 @@ fn a_light_edit_after_probe_moves_equals_a_rebuild() {
         check(&other, &format!("step {step}, rho 2 R 2"));
         model = edited;
     }
+    // A window edit rewrites one channel's values into a new buffer (the old model still
+    // holds the shared one), chunk by chunk in parallel: the same grid as a fresh build.
+    let mut windowed = model.scene().clone();
+    windowed.channels[1].window[1] *= 0.8;
+    let (edited, rebuilt) = model.edit(windowed, illum).expect("window edit");
+    assert!(rebuilt.grid && rebuilt.light);
+    let fresh = Model::new(
+        Arc::clone(&volume),
+        edited.scene().clone(),
+        illum,
+        Arc::default(),
+    )
+    .expect("fresh model");
+    assert!(edited.grid().grey_values() == fresh.grid().grey_values());
+    assert!(model.grid().grey_values() != fresh.grid().grey_values());
+    check(&edited, "window");
     // Without a probe the σ grids are shared as they are.
     let mut bare = scene.clone();
     bare.probe = None;

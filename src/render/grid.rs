@@ -214,8 +214,13 @@ impl DensityGrid {
         Ok(grid)
     }
 
-    /// (Re)write grey slot `slot` from its channel and window.
+    /// (Re)write grey slot `slot` from its channel and window, in parallel chunks of voxels.
+    /// When the values are shared with another grid (an earlier edit's), they are written
+    /// into a new buffer instead, the other slots copied chunk by chunk on the way.
     fn write_slot(&mut self, volume: &Volume, slot: usize) {
+        use rayon::prelude::*;
+        /// Voxels per parallel chunk.
+        const CHUNK_VOXELS: usize = 1 << 15;
         let ns = self.grey_materials.len();
         let (channel, [lo, hi]) = self.grey_sources[slot];
         let Some(ch) = volume.channels.get(channel) else {
@@ -223,12 +228,30 @@ impl DensityGrid {
         };
         let width = hi - lo;
         let scale = if width != 0.0 { 1.0 / width } else { 0.0 };
-        let grey = Arc::make_mut(&mut self.grey);
-        ch.data.for_each_f64(|i, v| {
-            // SPEC §2: a NaN raw value counts as lo.
-            let w = if v.is_nan() { 0.0 } else { (v - lo) * scale };
-            grey[i * ns + slot] = w as f32;
-        });
+        let write = |first: usize, out: &mut [f32]| {
+            ch.data
+                .for_each_f64_in(first..first + out.len() / ns, |i, v| {
+                    // SPEC §2: a NaN raw value counts as lo.
+                    let w = if v.is_nan() { 0.0 } else { (v - lo) * scale };
+                    out[(i - first) * ns + slot] = w as f32;
+                });
+        };
+        let chunk = CHUNK_VOXELS * ns;
+        if let Some(grey) = Arc::get_mut(&mut self.grey) {
+            grey.par_chunks_mut(chunk)
+                .enumerate()
+                .for_each(|(c, out)| write(c * CHUNK_VOXELS, out));
+        } else {
+            let mut grey = vec![0.0; self.grey.len()];
+            grey.par_chunks_mut(chunk)
+                .zip(self.grey.par_chunks(chunk))
+                .enumerate()
+                .for_each(|(c, (out, old))| {
+                    out.copy_from_slice(old);
+                    write(c * CHUNK_VOXELS, out);
+                });
+            self.grey = Arc::new(grey);
+        }
     }
 
     /// Change the window of file channel `channel` to `window`, rewriting only its values.

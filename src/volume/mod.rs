@@ -147,6 +147,33 @@ impl ChannelData {
     }
 }
 
+impl ChannelData {
+    /// [`Self::for_each_f64`] over the samples `range` only (indices stay absolute): for
+    /// callers that split a channel into chunks to work on in parallel.
+    pub fn for_each_f64_in(&self, range: std::ops::Range<usize>, mut f: impl FnMut(usize, f64)) {
+        let start = range.start;
+        macro_rules! each {
+            ($v:expr) => {
+                if let Some(part) = $v.get(range) {
+                    for (i, &x) in part.iter().enumerate() {
+                        f(start + i, f64::from(x));
+                    }
+                }
+            };
+        }
+        match self {
+            Self::U8(v) => each!(v),
+            Self::U16(v) => each!(v),
+            Self::U32(v) => each!(v),
+            Self::I8(v) => each!(v),
+            Self::I16(v) => each!(v),
+            Self::I32(v) => each!(v),
+            Self::F32(v) => each!(v),
+            Self::F64(v) => each!(v),
+        }
+    }
+}
+
 /// Whether a channel's values are densities or material names (SPEC §1).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ChannelKind {
