@@ -354,17 +354,26 @@ pub fn methods_chart(rows: &[MethodRow], title: &str) -> anyhow::Result<Vec<u8>>
                 (x0 * 1.05, 1.5 + 0.03 * e_max),
                 ("sans-serif", 13).into_font().color(&RGBColor(200, 60, 60)),
             )))?;
-            for (i, (x, y, label, colour)) in pts.iter().enumerate() {
-                // Alternate the labels above and below so neighbours do not overlap.
-                let dy = if i % 2 == 0 { -18 } else { 6 };
+            let texts: Vec<String> = pts
+                .iter()
+                .map(|(_, y, label, _)| format!("{label} ({y:.2} %)"))
+                .collect();
+            let font = ("sans-serif", 15).into_font();
+            let at: Vec<(i32, i32)> = pts
+                .iter()
+                .map(|p| chart.backend_coord(&(p.0, p.1)))
+                .collect();
+            let sizes = texts
+                .iter()
+                .map(|t| area.estimate_text_size(t, &TextStyle::from(font.clone())))
+                .collect::<Result<Vec<_>, _>>()?;
+            let (xs, ys) = chart.plotting_area().get_pixel_range();
+            let offsets = place_labels(&at, &sizes, (xs.start, ys.start, xs.end, ys.end));
+            for (((x, y, _, colour), text), offset) in pts.iter().zip(&texts).zip(offsets) {
                 chart.draw_series(std::iter::once(
                     EmptyElement::at((*x, *y))
-                        + Circle::new((0, 0), 6, colour.filled())
-                        + Text::new(
-                            format!("{label} ({y:.2} %)"),
-                            (9, dy),
-                            ("sans-serif", 15).into_font().color(colour),
-                        ),
+                        + Circle::new((0, 0), POINT_RADIUS_PX, colour.filled())
+                        + Text::new(text.clone(), offset, font.clone().color(colour)),
                 ))?;
             }
         }
@@ -380,6 +389,65 @@ pub fn methods_chart(rows: &[MethodRow], title: &str) -> anyhow::Result<Vec<u8>>
     )
     .context("cannot encode the chart")?;
     Ok(png)
+}
+
+/// Radius of a method's point in the chart, px.
+const POINT_RADIUS_PX: i32 = 6;
+
+/// Where to put each point's label (its top-left corner, relative to the point, px) so that
+/// no label covers another or a point and all stay inside `area` (x0, y0, x1, y1): for each
+/// point in turn, the first of a few places around it (right above, right below, left above,
+/// left below, then further up or down) that is free; when none is, the first.
+fn place_labels(
+    points: &[(i32, i32)],
+    sizes: &[(u32, u32)],
+    area: (i32, i32, i32, i32),
+) -> Vec<(i32, i32)> {
+    type Rect = (i32, i32, i32, i32);
+    let overlaps = |a: Rect, b: Rect| a.0 < b.2 && b.0 < a.2 && a.1 < b.3 && b.1 < a.3;
+    let r = POINT_RADIUS_PX;
+    let dots: Vec<Rect> = points
+        .iter()
+        .map(|&(x, y)| (x - r, y - r, x + r, y + r))
+        .collect();
+    let mut placed: Vec<Rect> = Vec::new();
+    points
+        .iter()
+        .zip(sizes)
+        .enumerate()
+        .map(|(i, (&(x, y), &(w, h)))| {
+            let (w, h) = (w as i32, h as i32);
+            let gap = r + 3;
+            let candidates = [
+                (gap, -h - 2),
+                (gap, 2),
+                (-gap - w, -h - 2),
+                (-gap - w, 2),
+                (gap, -2 * h - 4),
+                (gap, h + 4),
+                (-gap - w, -2 * h - 4),
+                (-gap - w, h + 4),
+            ];
+            let free = |&(dx, dy): &(i32, i32)| {
+                let rect = (x + dx, y + dy, x + dx + w, y + dy + h);
+                let inside =
+                    rect.0 >= area.0 && rect.1 >= area.1 && rect.2 <= area.2 && rect.3 <= area.3;
+                inside
+                    && !placed.iter().any(|&p| overlaps(p, rect))
+                    && !dots
+                        .iter()
+                        .enumerate()
+                        .any(|(j, &d)| j != i && overlaps(d, rect))
+            };
+            let (dx, dy) = candidates
+                .iter()
+                .copied()
+                .find(|c| free(c))
+                .unwrap_or(candidates[0]);
+            placed.push((x + dx, y + dy, x + dx + w, y + dy + h));
+            (dx, dy)
+        })
+        .collect()
 }
 
 /// The colour of an illumination method in the chart.
@@ -455,4 +523,42 @@ pub fn methods_table(rows: &[MethodRow]) -> String {
         ));
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn labels_of_crowded_points_do_not_overlap() {
+        // Three points a few pixels apart (as the viewing modes at zoom 1), and a far one.
+        let points = [(100, 200), (104, 212), (120, 205), (400, 50)];
+        let sizes = [(110, 15), (90, 15), (100, 15), (80, 15)];
+        let offsets = super::place_labels(&points, &sizes, (0, 0, 600, 400));
+        let rects: Vec<(i32, i32, i32, i32)> = points
+            .iter()
+            .zip(&sizes)
+            .zip(&offsets)
+            .map(|((&(x, y), &(w, h)), &(dx, dy))| {
+                (x + dx, y + dy, x + dx + w as i32, y + dy + h as i32)
+            })
+            .collect();
+        for (i, a) in rects.iter().enumerate() {
+            for b in &rects[i + 1..] {
+                assert!(
+                    !(a.0 < b.2 && b.0 < a.2 && a.1 < b.3 && b.1 < a.3),
+                    "{a:?} overlaps {b:?}"
+                );
+            }
+        }
+        // A lone point keeps the first place, right of it and above; at the right edge of the
+        // plot its label goes to the left.
+        let area = (0, 0, 600, 400);
+        assert_eq!(
+            super::place_labels(&[(50, 50)], &[(40, 15)], area),
+            [(9, -17)]
+        );
+        assert_eq!(
+            super::place_labels(&[(590, 50)], &[(40, 15)], area),
+            [(-49, -17)]
+        );
+    }
 }
