@@ -161,14 +161,9 @@ mod spare {
 
     /// Keep `v` for a later copy, if it is large.
     pub(super) fn give_back(v: Vec<f32>) {
-        if v.capacity() < MIN_VALUES {
-            return;
+        if v.capacity() >= MIN_VALUES {
+            keep(&mut SPARE.lock().unwrap_or_else(PoisonError::into_inner), v);
         }
-        let mut spare = SPARE.lock().unwrap_or_else(PoisonError::into_inner);
-        if spare.len() >= MAX_SPARE {
-            spare.remove(0);
-        }
-        spare.push(v);
     }
 
     /// A copy of `src`, in a spare buffer of its size when there is one. Spares of another
@@ -177,11 +172,10 @@ mod spare {
         if src.len() < MIN_VALUES {
             return src.to_vec();
         }
-        let reused = {
-            let mut spare = SPARE.lock().unwrap_or_else(PoisonError::into_inner);
-            spare.retain(|v| v.capacity() >= src.len() && v.capacity() - src.len() < MIN_VALUES);
-            spare.pop()
-        };
+        let reused = take_fitting(
+            &mut SPARE.lock().unwrap_or_else(PoisonError::into_inner),
+            src.len(),
+        );
         match reused {
             Some(mut v) => {
                 v.clear();
@@ -192,25 +186,43 @@ mod spare {
         }
     }
 
+    /// Add `v` to `spare`, the oldest going when there are [`MAX_SPARE`].
+    fn keep(spare: &mut Vec<Vec<f32>>, v: Vec<f32>) {
+        if spare.len() >= MAX_SPARE {
+            spare.remove(0);
+        }
+        spare.push(v);
+    }
+
+    /// A buffer of `spare` that holds `len` values without wasting as much again, after
+    /// dropping those that do not fit.
+    fn take_fitting(spare: &mut Vec<Vec<f32>>, len: usize) -> Option<Vec<f32>> {
+        spare.retain(|v| v.capacity() >= len && v.capacity() - len < MIN_VALUES);
+        spare.pop()
+    }
+
     #[cfg(test)]
     mod tests {
+        use super::{MAX_SPARE, MIN_VALUES, copy_of, keep, take_fitting};
+
         #[test]
-        fn copies_are_equal_and_reuse_only_fitting_buffers() {
-            let src: Vec<f32> = (0..super::MIN_VALUES + 5).map(|i| i as f32).collect();
+        fn spares_are_bounded_and_only_fitting_ones_are_reused() {
+            let mut spare = Vec::new();
             for _ in 0..3 {
-                super::give_back(vec![7.0; super::MIN_VALUES + 5]);
-                super::give_back(vec![1.0; 4 * super::MIN_VALUES]);
+                keep(&mut spare, vec![7.0; MIN_VALUES + 5]);
+                keep(&mut spare, vec![1.0; 4 * MIN_VALUES]);
             }
-            assert!(super::SPARE.lock().unwrap().len() <= super::MAX_SPARE);
-            assert_eq!(super::copy_of(&src), src);
-            assert_eq!(super::copy_of(&src[..10]), src[..10]);
+            assert_eq!(spare.len(), MAX_SPARE);
+            let reused = take_fitting(&mut spare, MIN_VALUES + 5).expect("a fitting spare");
+            assert!(reused.capacity() >= MIN_VALUES + 5);
             assert!(
-                super::SPARE
-                    .lock()
-                    .unwrap()
-                    .iter()
-                    .all(|v| v.capacity() < src.len() + super::MIN_VALUES)
+                spare.is_empty(),
+                "the 4M-value spare does not fit and is dropped"
             );
+            assert!(take_fitting(&mut spare, 10).is_none());
+            let src: Vec<f32> = (0..MIN_VALUES + 5).map(|i| i as f32).collect();
+            assert_eq!(copy_of(&src), src);
+            assert_eq!(copy_of(&src[..10]), src[..10]);
         }
     }
 }
