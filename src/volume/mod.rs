@@ -122,32 +122,10 @@ impl ChannelData {
     }
 
     /// Calls `f(index, value)` for every sample, converted to `f64`, without a per-sample match.
-    pub fn for_each_f64(&self, mut f: impl FnMut(usize, f64)) {
-        macro_rules! each {
-            ($v:expr) => {
-                for (i, &x) in $v.iter().enumerate() {
-                    f(i, f64::from(x));
-                }
-            };
-        }
-        match self {
-            Self::U8(v) => each!(v),
-            Self::U16(v) => each!(v),
-            Self::U32(v) => each!(v),
-            Self::I8(v) => each!(v),
-            Self::I16(v) => each!(v),
-            Self::I32(v) => each!(v),
-            Self::F32(v) => each!(v),
-            Self::F64(v) => {
-                for (i, &x) in v.iter().enumerate() {
-                    f(i, x);
-                }
-            }
-        }
+    pub fn for_each_f64(&self, f: impl FnMut(usize, f64)) {
+        self.for_each_f64_in(0..self.len(), f);
     }
-}
 
-impl ChannelData {
     /// [`Self::for_each_f64`] over the samples `range` only (indices stay absolute): for
     /// callers that split a channel into chunks to work on in parallel.
     pub fn for_each_f64_in(&self, range: std::ops::Range<usize>, mut f: impl FnMut(usize, f64)) {
@@ -186,7 +164,7 @@ pub enum ChannelKind {
 /// One channel of a volume.
 #[derive(Clone, Debug)]
 pub struct Channel {
-    /// The channel's name, when the file gives one (OME `Channel Name`, ImageJ `Labels`).
+    /// The channel's name, when the file gives one (OME-XML `Channel Name`).
     pub name: Option<String>,
     /// Grey-value or label; the reader proposes, the user decides.
     pub kind: ChannelKind,
