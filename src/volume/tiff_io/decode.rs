@@ -183,14 +183,7 @@ pub fn decode_page<R: Read + Seek>(
     page: &PageInfo,
     out: &mut [u8],
 ) -> Result<(), LoadError> {
-    if out.len() as u64 != page.decoded_bytes() {
-        return Err(LoadError::Malformed(format!(
-            "page {}: decode buffer of {} bytes for a {}-byte page",
-            page.index,
-            out.len(),
-            page.decoded_bytes()
-        )));
-    }
+    check_out_len(page, out)?;
     // The virtual IFD, 8-aligned past the end of the file.
     let extra_at = file_len.max(16).next_multiple_of(8);
     let (format, bits) = format_bits(page.sample_type);
@@ -347,13 +340,7 @@ pub fn read_raw_page(
     let ChunkLayout::Strips { rows_per_strip } = page.chunks else {
         return Err(LoadError::Malformed(format!("page {p}: not a strip page")));
     };
-    if out.len() as u64 != page.decoded_bytes() {
-        return Err(LoadError::Malformed(format!(
-            "page {p}: decode buffer of {} bytes for a {}-byte page",
-            out.len(),
-            page.decoded_bytes()
-        )));
-    }
+    check_out_len(page, out)?;
     let (planes, pixel_bytes) = if page.planar_separate {
         (usize::from(page.samples), page.sample_type.bytes())
     } else {
@@ -414,12 +401,20 @@ fn read_run(
     out: &mut [u8],
 ) -> Result<(), LoadError> {
     let dst = &mut out[start..start + len];
-    read_exact_at(file, dst, offset).map_err(|e| match e.kind() {
-        io::ErrorKind::UnexpectedEof => {
-            LoadError::Truncated(format!("page {page}: pixel data ends early"))
-        }
-        _ => LoadError::Malformed(format!("page {page}: {e}")),
-    })
+    read_exact_at(file, dst, offset).map_err(|e| tiff_error(page, tiff::TiffError::IoError(e)))
+}
+
+/// `out` must hold exactly the decoded page.
+fn check_out_len(page: &PageInfo, out: &[u8]) -> Result<(), LoadError> {
+    if out.len() as u64 == page.decoded_bytes() {
+        return Ok(());
+    }
+    Err(LoadError::Malformed(format!(
+        "page {}: decode buffer of {} bytes for a {}-byte page",
+        page.index,
+        out.len(),
+        page.decoded_bytes()
+    )))
 }
 
 #[cfg(unix)]
