@@ -89,6 +89,15 @@ impl SigmaPatch {
         }
     }
 
+    /// A copy of the whole grid `values` (of `dims` voxels) with `patches` written over it.
+    pub fn patched_copy(values: &[f32], dims: [usize; 3], patches: &[Self]) -> Vec<f32> {
+        let mut out = values.to_vec();
+        for patch in patches {
+            patch.write_into(dims, &mut out);
+        }
+        out
+    }
+
     /// The patched value at voxel `p`, when `p` is inside the patch.
     #[inline]
     fn at(&self, p: [usize; 3]) -> Option<f32> {

@@ -450,13 +450,7 @@ fn sigma_patched(grid: &DensityGrid, coeffs: &Coeffs, state: &TemplateState) -> 
             .sigma
             .iter()
             .zip(&patches)
-            .map(|(s, patches)| {
-                let mut s = s.clone();
-                for patch in patches {
-                    patch.write_into(grid.dims, &mut s);
-                }
-                s
-            })
+            .map(|(s, patches)| SigmaPatch::patched_copy(s, grid.dims, patches))
             .collect(),
     )
 }
@@ -480,19 +474,34 @@ fn sigma_grids(grid: &DensityGrid, coeffs: &Coeffs) -> Vec<Vec<f32>> {
         }
     }
     slices.into_par_iter().enumerate().for_each(|(k, mut out)| {
-        let mut sample = DensitySample::for_grid(grid);
-        let mut s = vec![0.0; fields];
-        for j in 0..ny {
-            for i in 0..nx {
-                grid.sample_voxel(i, j, k, &mut sample);
-                coeffs.sigma_ex(grid, &sample, &mut s);
-                for (field, &x) in out.iter_mut().zip(&s) {
-                    field[j * nx + i] = x as f32;
-                }
+        sigma_in_slice(grid, coeffs, k, 0..ny, 0..nx, |i, j, s| {
+            for (field, &x) in out.iter_mut().zip(s) {
+                field[j * nx + i] = x as f32;
             }
-        }
+        });
     });
     sigma
+}
+
+/// `σ^ex_f` of every field at the voxels `(i, j, k)` of slice `k`, `j` in `ys`, `i` in `xs`
+/// (x fastest), handed to `emit(i, j, σ)`.
+fn sigma_in_slice(
+    grid: &DensityGrid,
+    coeffs: &Coeffs,
+    k: usize,
+    ys: std::ops::Range<usize>,
+    xs: std::ops::Range<usize>,
+    mut emit: impl FnMut(usize, usize, &[f64]),
+) {
+    let mut sample = DensitySample::for_grid(grid);
+    let mut s = vec![0.0; coeffs.fields];
+    for j in ys {
+        for i in xs.clone() {
+            grid.sample_voxel(i, j, k, &mut sample);
+            coeffs.sigma_ex(grid, &sample, &mut s);
+            emit(i, j, &s);
+        }
+    }
 }
 
 /// `σ^ex_f` at the voxel centres of `b` (inside the grid), all fields of a voxel together,
@@ -509,16 +518,10 @@ fn sigma_of_box(grid: &DensityGrid, coeffs: &Coeffs, b: IndexBox) -> Vec<f32> {
     (z0..z1)
         .into_par_iter()
         .flat_map_iter(|k| {
-            let mut sample = DensitySample::for_grid(grid);
-            let mut s = vec![0.0; fields];
             let mut out = Vec::with_capacity(slice_len);
-            for j in y0..y1 {
-                for i in x0..x1 {
-                    grid.sample_voxel(i, j, k, &mut sample);
-                    coeffs.sigma_ex(grid, &sample, &mut s);
-                    out.extend(s.iter().map(|&x| x as f32));
-                }
-            }
+            sigma_in_slice(grid, coeffs, k, y0..y1, x0..x1, |_, _, s| {
+                out.extend(s.iter().map(|&x| x as f32));
+            });
             out
         })
         .collect()

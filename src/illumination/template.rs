@@ -365,10 +365,7 @@ impl TemplateIlluminator {
         let n = self.frame.len();
         let tcount = self.templates.len();
         if field.dims != dims || field.reduce != self.reduce || field.values.len() != n {
-            let mut whole = sigma.sigma_per_um.to_vec();
-            for patch in patches {
-                patch.write_into(sigma.dims, &mut whole);
-            }
+            let whole = SigmaPatch::patched_copy(sigma.sigma_per_um, sigma.dims, patches);
             let whole = SigmaGrid {
                 sigma_per_um: &whole,
                 ..*sigma
