@@ -6,7 +6,7 @@
 //! Absorption scalars are expanded to `N`-vectors here, so the rest of the program only sees
 //! full matrices `α^ex[k][j]`, `α^em[k][j]`.
 
-use super::{Absorb, MaterialStyle, Scene, json};
+use super::{Absorb, MaterialStyle, Scene, defaults};
 use crate::error::SceneError;
 use crate::volume::{ChannelKind, Volume};
 use std::collections::{BTreeMap, BTreeSet};
@@ -183,7 +183,7 @@ pub fn build(
             continue;
         }
         let style = scene.channels.get(grey_index).map_or_else(
-            || json::default_grey_material(grey_index, grey_count, volume.extent_um()),
+            || defaults::default_grey_material(grey_index, grey_count, volume.extent_um()),
             |s| s.material.clone(),
         );
         entries.push((
@@ -205,7 +205,7 @@ pub fn build(
             let style = listed
                 .get(&value)
                 .cloned()
-                .unwrap_or_else(|| json::default_label_material(value, volume.extent_um()));
+                .unwrap_or_else(|| defaults::default_label_material(value, volume.extent_um()));
             entries.push((
                 MaterialSource::Label { value },
                 style,

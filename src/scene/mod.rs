@@ -1,12 +1,18 @@
 //! The scene: how each material looks, the light, the camera, table and probe (SPEC §3, §7).
 //!
 //! `Scene` is the resolved, in-memory form every part of the program works with: every key
-//! has its value (a default or the file's). `json` parses a scene file strictly into it;
-//! `material` turns a scene and a volume into the numbered material list of SPEC §3.
+//! has its value (a default or the file's). A scene file is read in two steps: `json` reads
+//! the text into the typed sections of `file` (serde derive: syntax, unknown keys, the kind
+//! of each value), then `validate` checks every value against its rule and fills in the
+//! defaults of `defaults`. `material` turns a scene and a volume into the numbered material
+//! list of SPEC §3; `window` computes a channel's default display window.
 
 pub mod camera;
+pub mod defaults;
+pub mod file;
 pub mod json;
 pub mod material;
+pub mod validate;
 pub mod window;
 
 pub use camera::{Camera, Ray, ViewGeometry};
