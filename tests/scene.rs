@@ -7,6 +7,9 @@ use sfpview::scene::json::{self, SCENE_DEFAULTS_HELP};
 use sfpview::scene::{Absorb, Scene};
 use sfpview::volume::{Channel, ChannelData, ChannelKind, SourceInfo, Volume};
 
+// Every command-line option through its scene key's rule, through the binary.
+mod options;
+
 /// A small volume: `nx × ny × nz` voxels of 0.5 × 0.5 × 1 µm, one channel per entry.
 fn volume(channels: Vec<(ChannelKind, ChannelData)>) -> Volume {
     Volume {

@@ -8,6 +8,7 @@
 
 use crate::illumination::{IllumMethod, IllumOptions};
 use crate::render::{Counters, Model, Renderer};
+use crate::scene::file::CameraFile;
 use crate::scene::{Camera, Scene};
 use crate::viewing::Interp;
 use crate::volume::Volume;
@@ -40,7 +41,7 @@ pub struct MethodsArgs {
     /// Folder for methods.csv and methods.png (created when missing).
     #[arg(long = "out-dir")]
     pub out_dir: PathBuf,
-    /// View width and height, pixels.
+    /// View width and height, pixels (1..=16384).
     #[arg(long, default_value_t = 256)]
     pub size: u32,
     /// Camera yaw, degrees (oblique by default, so no mode is favoured by an axis view).
@@ -463,9 +464,19 @@ fn illum_colour(method: IllumMethod) -> plotters::style::RGBColor {
 
 /// Run `sfpview bench methods`.
 pub fn run_methods(args: &MethodsArgs) -> anyhow::Result<()> {
-    if args.size == 0 {
-        anyhow::bail!("--size must be at least 1");
-    }
+    // The options through their scene keys' rules, before any work.
+    let camera_keys = CameraFile {
+        yaw: Some(args.yaw).into(),
+        pitch: Some(args.pitch).into(),
+        width: Some(f64::from(args.size)).into(),
+        height: Some(f64::from(args.size)).into(),
+        ..CameraFile::default()
+    };
+    let camera = super::camera_with_options(Camera::default(), &camera_keys, |key| match key {
+        "width" | "height" => "--size".to_owned(),
+        key => super::option_of_key(key),
+    })?;
+    super::at_least_one("--runs", args.runs.into())?;
     std::fs::create_dir_all(&args.out_dir)
         .with_context(|| format!("{}: cannot create the folder", args.out_dir.display()))?;
     let path = if args.sample {
@@ -483,9 +494,9 @@ pub fn run_methods(args: &MethodsArgs) -> anyhow::Result<()> {
             )
         },
     );
-    let mut scene = crate::scene::json::default_scene(&volume);
-    scene.camera.yaw_deg = args.yaw;
-    scene.camera.pitch_deg = args.pitch;
+    let mut scene = crate::scene::defaults::default_scene(&volume);
+    scene.camera.yaw_deg = camera.yaw_deg;
+    scene.camera.pitch_deg = camera.pitch_deg;
     let dims = volume.dims;
     let rows = measure_methods(volume, &scene, args.size, args.runs)?;
     super::write_atomic(

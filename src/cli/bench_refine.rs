@@ -3,11 +3,12 @@
 
 use super::VolumeSource;
 use super::render::{IllumArg, InterpArg};
-use crate::illumination::{IllumMethod, IllumOptions};
+use crate::illumination::IllumOptions;
 use crate::refine::measure::{self, CSV_HEADER, Mode, Run};
 use crate::refine::{Budget, Plan, RefinerOptions, Session};
 use crate::render::{Counters, Model};
-use crate::scene::{Scene, json};
+use crate::scene::file::CameraFile;
+use crate::scene::{Camera, Scene, defaults, json};
 use crate::viewing::Interp;
 use crate::volume::Volume;
 use anyhow::Context as _;
@@ -28,24 +29,24 @@ pub struct RefineBenchArgs {
     /// Scene file (SPEC §7); a table and a probe are added when it has none.
     #[arg(long)]
     pub scene: Option<PathBuf>,
-    /// Image width in pixels.
+    /// Image width in pixels (1..=16384).
     #[arg(long, default_value_t = 512)]
     pub width: u32,
-    /// Image height in pixels.
+    /// Image height in pixels (1..=16384).
     #[arg(long, default_value_t = 512)]
     pub height: u32,
-    /// Sampling along view rays (default: bilinear when built, else trilinear).
-    #[arg(long, value_enum)]
-    pub interp: Option<InterpArg>,
-    /// How light fields are computed (default: template when built, else back).
-    #[arg(long, value_enum)]
-    pub illum: Option<IllumArg>,
-    /// Time budget of one refinement step (one GUI frame), ms.
+    /// Sampling along view rays.
+    #[arg(long, value_enum, default_value = "bilinear")]
+    pub interp: InterpArg,
+    /// How light fields are computed.
+    #[arg(long, value_enum, default_value = "template")]
+    pub illum: IllumArg,
+    /// Time budget of one refinement step (one GUI frame), ms (at least 1).
     #[arg(long, default_value_t = 20)]
     pub step_ms: u64,
-    /// Runs of each interaction in each mode (alternating); the fastest to converge of each
-    /// mode is reported, so that a run slowed by other processes on a shared machine does
-    /// not decide the comparison.
+    /// Runs of each interaction in each mode (alternating; at least 1); the fastest to
+    /// converge of each mode is reported, so that a run slowed by other processes on a shared
+    /// machine does not decide the comparison.
     #[arg(long, default_value_t = 3)]
     pub repeat: u32,
 }
@@ -60,15 +61,24 @@ pub const INTERACTIONS: [(&str, &str); 4] = [
 
 /// Run `sfpview bench refine`.
 pub fn run(args: &RefineBenchArgs) -> anyhow::Result<()> {
+    // The options through their scene keys' rules, before any work.
+    let camera_keys = CameraFile {
+        width: Some(f64::from(args.width)).into(),
+        height: Some(f64::from(args.height)).into(),
+        ..CameraFile::default()
+    };
+    super::camera_with_options(Camera::default(), &camera_keys, super::option_of_key)?;
+    super::at_least_one("--step-ms", args.step_ms)?;
+    super::at_least_one("--repeat", args.repeat.into())?;
     let volume = args.source.load()?;
     let scene = match &args.scene {
         Some(path) => {
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("{}: cannot read the scene file", path.display()))?;
-            crate::scene::json::parse(&text, &volume).with_context(|| path.display().to_string())?
+            json::parse(&text, &volume).with_context(|| path.display().to_string())?
         }
         None => {
-            let mut s = crate::scene::json::default_scene(&volume);
+            let mut s = defaults::default_scene(&volume);
             // A GUI-like oblique view that shows the table.
             s.camera.yaw_deg = 25.0;
             s.camera.pitch_deg = -20.0;
@@ -78,12 +88,12 @@ pub fn run(args: &RefineBenchArgs) -> anyhow::Result<()> {
     let settings = Settings {
         width: args.width,
         height: args.height,
-        interp: args.interp.map_or_else(default_interp, Into::into),
+        interp: args.interp.into(),
         illum: IllumOptions {
-            method: args.illum.map_or_else(default_illum, Into::into),
+            method: args.illum.into(),
             ..IllumOptions::default()
         },
-        step: Budget::Micros(args.step_ms.max(1).saturating_mul(1000)),
+        step: Budget::Micros(args.step_ms.saturating_mul(1000)),
         options: RefinerOptions::default(),
         repeat: args.repeat,
     };
@@ -107,28 +117,6 @@ pub fn run(args: &RefineBenchArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
-}
-
-/// The bilinear mode once it is built, else trilinear.
-fn default_interp() -> Interp {
-    if Interp::Bilinear.validate().is_ok() {
-        Interp::Bilinear
-    } else {
-        Interp::Trilinear
-    }
-}
-
-/// Template rays once they are built, else back sampling.
-fn default_illum() -> IllumMethod {
-    let template = IllumOptions {
-        method: IllumMethod::Template,
-        ..IllumOptions::default()
-    };
-    if template.validate().is_ok() {
-        IllumMethod::Template
-    } else {
-        IllumMethod::Back
-    }
 }
 
 /// How the bench runs.
@@ -264,10 +252,10 @@ pub fn bench_scene(mut scene: Scene, volume: &Volume, width: u32, height: u32) -
     scene.camera.height = height;
     let e = DVec3::from(volume.extent_um());
     if scene.table.is_none() {
-        scene.table = Some(json::default_table(volume.extent_um()));
+        scene.table = Some(defaults::default_table(volume.extent_um()));
     }
     if scene.probe.is_none() {
-        let mut probe = json::default_probe(volume);
+        let mut probe = defaults::default_probe(volume);
         probe.a_um = e * DVec3::new(0.35, 0.4, 0.4);
         probe.b_um = Some(e * DVec3::new(0.5, 0.5, 0.5));
         scene.probe = Some(probe);

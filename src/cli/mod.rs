@@ -31,7 +31,7 @@ pub enum Command {
     /// Describe a file: dims, channels, sample type, voxel size, format, statistics.
     Info(info::InfoArgs),
     /// Render a view to PNG (8-bit display) or TIFF (32-bit float linear radiance).
-    #[command(after_help = crate::scene::json::SCENE_DEFAULTS_HELP)]
+    #[command(after_help = crate::scene::defaults::SCENE_DEFAULTS_HELP)]
     Render(Box<render::RenderArgs>),
     /// Print the probe's measurements (SPEC §3.6) as JSON.
     Probe(probe::ProbeArgs),
@@ -66,6 +66,32 @@ impl VolumeSource {
         let options = crate::volume::LoadOptions::default();
         crate::volume::load(path, &options).with_context(|| path.display().to_string())
     }
+}
+
+/// `base` with the camera options of the command line, each through the rule of its scene
+/// key (`scene::validate::camera`: the same ranges as `camera.yaw`, `camera.width`, …). An
+/// error names the option: `option_of` turns a key (`pan_x`) into its option (`--pan-x`,
+/// [`option_of_key`]).
+pub fn camera_with_options(
+    base: crate::scene::Camera,
+    given: &crate::scene::file::CameraFile,
+    option_of: impl Fn(&str) -> String,
+) -> anyhow::Result<crate::scene::Camera> {
+    crate::scene::validate::camera(base, given)
+        .map_err(|e| anyhow::anyhow!("{}: {}", option_of(e.key), e.message))
+}
+
+/// The option that sets scene key `key` of the camera: `pan_x` → `--pan-x` (clap's names).
+pub fn option_of_key(key: &str) -> String {
+    format!("--{}", key.replace('_', "-"))
+}
+
+/// A count option (`--runs`, `--repeat`, `--step-ms`): at least 1.
+pub fn at_least_one(option: &str, value: u64) -> anyhow::Result<()> {
+    if value == 0 {
+        anyhow::bail!("{option}: must be at least 1, got 0");
+    }
+    Ok(())
 }
 
 /// Run the parsed command line.

@@ -4,7 +4,8 @@ use super::VolumeSource;
 use crate::illumination::{IllumMethod, IllumOptions};
 use crate::refine::{Budget, Refiner};
 use crate::render::{Counters, Image, Model, Renderer};
-use crate::scene::Scene;
+use crate::scene::file::CameraFile;
+use crate::scene::{Camera, Scene};
 use crate::viewing::Interp;
 use crate::volume::Volume;
 use anyhow::Context as _;
@@ -54,7 +55,9 @@ impl From<IllumArg> for IllumMethod {
     }
 }
 
-/// Arguments of `sfpview render` (SPEC §6); each overrides the scene file.
+/// Arguments of `sfpview render` (SPEC §6); each overrides the scene file. The camera options
+/// follow the rules of their scene keys (`camera.width`, …: see `--help`), checked before
+/// any work ([`RenderArgs::check_options`]).
 #[derive(Debug, Args)]
 pub struct RenderArgs {
     #[command(flatten)]
@@ -65,8 +68,10 @@ pub struct RenderArgs {
     /// Output: `.png` (8-bit display image) or `.tif`/`.tiff` (32-bit float linear RGB).
     #[arg(short = 'o', long = "output")]
     pub output: PathBuf,
+    /// Image width, pixels (1..=16384).
     #[arg(long)]
     pub width: Option<u32>,
+    /// Image height, pixels (1..=16384).
     #[arg(long)]
     pub height: Option<u32>,
     /// Degrees.
@@ -75,7 +80,8 @@ pub struct RenderArgs {
     /// Degrees.
     #[arg(long, allow_hyphen_values = true)]
     pub pitch: Option<f64>,
-    #[arg(long)]
+    /// Magnification (> 0); 1 fits the box diagonal into the shorter image side.
+    #[arg(long, allow_hyphen_values = true)]
     pub zoom: Option<f64>,
     /// Pixels; positive moves the picture right.
     #[arg(long, allow_hyphen_values = true)]
@@ -89,15 +95,50 @@ pub struct RenderArgs {
     /// How light fields are computed.
     #[arg(long, value_enum, default_value = "template")]
     pub illum: IllumArg,
-    /// Illumination hit density: templates at N distinct sub-voxel offsets.
+    /// Illumination hit density: templates at N distinct sub-voxel offsets (--illum template
+    /// only).
     #[arg(long, default_value_t = 1)]
     pub rho: u32,
-    /// Light-buffer reduction: a light field R times coarser per axis.
+    /// Light-buffer reduction: a light field R times coarser per axis (not with --illum
+    /// layer).
     #[arg(long = "light-reduce", default_value_t = 1)]
     pub light_reduce: u32,
     /// Render through the adaptive refiner to convergence (equal to the plain render).
     #[arg(long)]
     pub progressive: bool,
+}
+
+impl RenderArgs {
+    /// The camera keys the options set (`None` where an option is absent).
+    pub fn camera_keys(&self) -> CameraFile {
+        CameraFile {
+            yaw: self.yaw.into(),
+            pitch: self.pitch.into(),
+            zoom: self.zoom.into(),
+            pan_x: self.pan_x.into(),
+            pan_y: self.pan_y.into(),
+            width: self.width.map(f64::from).into(),
+            height: self.height.map(f64::from).into(),
+        }
+    }
+
+    /// The illumination options (`--illum`, `--rho`, `--light-reduce`).
+    pub fn illum_options(&self) -> IllumOptions {
+        IllumOptions {
+            method: self.illum.into(),
+            rho: self.rho,
+            light_reduce: self.light_reduce,
+        }
+    }
+
+    /// Every option checked against its rule (the camera options against their scene keys'
+    /// rules, the illumination options against `IllumOptions::validate`): an error names the
+    /// option.
+    pub fn check_options(&self) -> anyhow::Result<()> {
+        super::camera_with_options(Camera::default(), &self.camera_keys(), super::option_of_key)?;
+        self.illum_options().validate()?;
+        Ok(())
+    }
 }
 
 /// What `-o` asks for, from its extension.
@@ -134,8 +175,9 @@ impl OutputFormat {
 
 /// Run `sfpview render`.
 pub fn run(args: &RenderArgs) -> anyhow::Result<()> {
-    // Refuse a bad output before doing any work.
+    // Refuse a bad output or option before doing any work.
     OutputFormat::from_path(&args.output)?;
+    args.check_options()?;
     let volume = args.source.load()?;
     render_volume(args, volume)
 }
@@ -148,30 +190,10 @@ pub fn scene_for(args: &RenderArgs, volume: &Volume) -> anyhow::Result<Scene> {
                 .with_context(|| format!("{}: cannot read the scene file", path.display()))?;
             crate::scene::json::parse(&text, volume).with_context(|| path.display().to_string())?
         }
-        None => crate::scene::json::default_scene(volume),
+        None => crate::scene::defaults::default_scene(volume),
     };
-    let cam = &mut scene.camera;
-    if let Some(w) = args.width {
-        cam.width = w;
-    }
-    if let Some(h) = args.height {
-        cam.height = h;
-    }
-    if let Some(y) = args.yaw {
-        cam.yaw_deg = y;
-    }
-    if let Some(p) = args.pitch {
-        cam.pitch_deg = p;
-    }
-    if let Some(z) = args.zoom {
-        cam.zoom = z;
-    }
-    if let Some(x) = args.pan_x {
-        cam.pan_x_px = x;
-    }
-    if let Some(y) = args.pan_y {
-        cam.pan_y_px = y;
-    }
+    scene.camera =
+        super::camera_with_options(scene.camera, &args.camera_keys(), super::option_of_key)?;
     Ok(scene)
 }
 
@@ -180,13 +202,13 @@ pub fn scene_for(args: &RenderArgs, volume: &Volume) -> anyhow::Result<Scene> {
 pub fn render_volume(args: &RenderArgs, volume: Volume) -> anyhow::Result<()> {
     let format = OutputFormat::from_path(&args.output)?;
     let out = &args.output;
+    args.check_options()
+        .with_context(|| format!("{}: cannot render", out.display()))?;
     let scene = scene_for(args, &volume)?;
     let camera = scene.camera;
-    let illum = IllumOptions {
-        method: args.illum.into(),
-        rho: args.rho,
-        light_reduce: args.light_reduce,
-    };
+    check_image_memory(&camera, format, args.progressive, memory_budget_bytes())
+        .with_context(|| format!("{}: cannot render", out.display()))?;
+    let illum = args.illum_options();
     let model = Model::new(
         Arc::new(volume),
         scene,
@@ -202,6 +224,53 @@ pub fn render_volume(args: &RenderArgs, volume: Volume) -> anyhow::Result<()> {
         renderer.render_image()
     };
     write_image(&image, out, format).with_context(|| out.display().to_string())
+}
+
+/// The memory budget the image buffers are checked against.
+// TODO(lead): point this at the process's real budget (`src/memory.rs`: the available
+// memory, RLIMIT_AS and the cgroup limit, `--memory-limit`) when it is merged.
+pub fn memory_budget_bytes() -> u64 {
+    crate::volume::tiff_io::default_memory_budget()
+}
+
+/// The most bytes the image buffers of one `render` of `camera` hold at once: per pixel,
+/// the larger of
+/// * rendering — the pixel list (8 B) and the linear RGB image (12 B); progressively, the
+///   refiner's surface (refresh 2 B, linear 12 B, display 3 B; batches are bounded) and the
+///   image copied out of it (12 B);
+/// * writing — the image (12 B) and its encoding: for PNG the 8-bit copy (3 B) and the
+///   encoded bytes (at most 3 B, up to twice that while their buffer grows); for TIFF the
+///   flat f32 copy (12 B) and the encoded bytes (12 B, up to twice while growing).
+pub fn image_bytes(camera: &Camera, format: OutputFormat, progressive: bool) -> u64 {
+    let render_px: u64 = if progressive { 2 + 12 + 3 + 12 } else { 8 + 12 };
+    let write_px: u64 = match format {
+        OutputFormat::Png => 12 + 3 + 2 * 3,
+        OutputFormat::Tiff => 12 + 12 + 2 * 12,
+    };
+    u64::from(camera.width) * u64::from(camera.height) * render_px.max(write_px)
+}
+
+/// Refuse an image whose buffers ([`image_bytes`]) exceed `budget_bytes`, before any of
+/// them is allocated.
+pub fn check_image_memory(
+    camera: &Camera,
+    format: OutputFormat,
+    progressive: bool,
+    budget_bytes: u64,
+) -> anyhow::Result<()> {
+    let needed = image_bytes(camera, format, progressive);
+    if needed > budget_bytes {
+        let gb = |b: u64| b as f64 / 1e9;
+        anyhow::bail!(
+            "a {}×{} image needs {:.2} GB to render and write; the memory budget is {:.2} GB: \
+             use a smaller --width/--height",
+            camera.width,
+            camera.height,
+            gb(needed),
+            gb(budget_bytes)
+        );
+    }
+    Ok(())
 }
 
 /// The image of `renderer` through the adaptive refiner, stepped to convergence: every pixel
