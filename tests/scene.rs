@@ -7,6 +7,9 @@ use sfpview::scene::json::{self, SCENE_DEFAULTS_HELP};
 use sfpview::scene::{Absorb, Scene};
 use sfpview::volume::{Channel, ChannelData, ChannelKind, SourceInfo, Volume};
 
+// Seeded mutations of valid scene files.
+mod fuzz;
+
 // Every command-line option through its scene key's rule, through the binary.
 mod options;
 
