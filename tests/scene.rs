@@ -440,47 +440,179 @@ fn empty_scene_is_the_default_scene() {
     assert_eq!(json::parse(" { } ", s).unwrap(), json::default_scene(s));
 }
 
-#[test]
-fn defaults_on_the_sample() {
-    let volume = bundled();
-    let truth = sfpview::sample::truth();
-    let scene = json::default_scene(volume);
-    assert_eq!(scene.channels.len(), 2);
-    assert!(scene.labels.is_none());
-    // Colour-blind-safe pair: magenta and green.
-    assert_eq!(scene.channels[0].material.color, [1.0, 0.0, 1.0]);
-    assert_eq!(scene.channels[1].material.color, [0.0, 1.0, 0.0]);
-    for (c, ch) in scene.channels.iter().enumerate() {
-        let [lo, hi] = ch.window;
-        // Just above the background (112 ± 7 counts), below the objects' brightest.
-        assert!(
-            lo > truth.background_level + 5.0 && lo < truth.background_level + 60.0,
-            "channel {c}: lo {lo}"
-        );
-        assert!(hi > 600.0 && hi < 2500.0, "channel {c}: hi {hi}");
-        assert!(ch.material.visible);
-    }
-    // Absorption α = 2 / (0.25 · L_c), L_c the geometric mean of the extents; η = 2 α.
-    let [x, y, z] = volume.extent_um();
-    let alpha = 2.0 / (0.25 * (x * y * z).cbrt());
-    for ch in &scene.channels {
-        assert_eq!(ch.material.absorb_ex, Absorb::Scalar(alpha));
-        assert_eq!(ch.material.absorb_em, Absorb::Scalar(alpha));
-        assert!((ch.material.scatter - 2.0 * alpha).abs() < 1e-12);
-    }
-    // A dense region a quarter of the box across has optical depth 2.
-    assert!((alpha * 0.25 * (x * y * z).cbrt() - 2.0).abs() < 1e-12);
+/// `sfpview render --help`, as a user reads it.
+fn render_help() -> String {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_sfpview"))
+        .args(["render", "--help"])
+        .output()
+        .expect("run sfpview render --help");
+    assert!(out.status.success());
+    String::from_utf8(out.stdout).expect("UTF-8 help")
+}
 
-    let l = DVec3::new(0.3, 0.5, 1.0) / DVec3::new(0.3, 0.5, 1.0).length();
-    assert!((scene.light.direction - l).length() < 1e-12);
-    assert_eq!(scene.light.intensity, 1.0);
+/// The text after the first `phrase` of the help, its lines joined.
+fn after<'a>(help: &'a str, phrase: &str) -> &'a str {
+    let at = help
+        .find(phrase)
+        .unwrap_or_else(|| panic!("the help does not say `{phrase}`"));
+    &help[at + phrase.len()..]
+}
+
+/// The number the help gives right after `phrase` ("zoom 1," → 1).
+fn number_after(help: &str, phrase: &str) -> f64 {
+    let rest = after(help, phrase).trim_start();
+    let end = rest
+        .find(|c: char| !(c.is_ascii_digit() || c == '.' || c == '-'))
+        .unwrap_or(rest.len());
+    let text = rest[..end].trim_end_matches('.');
+    text.parse()
+        .unwrap_or_else(|_| panic!("`{phrase}` is followed by `{text}`, not a number"))
+}
+
+/// The list the help gives right after `phrase` ("direction [0.3, 0.5, 1.0]").
+fn list_after(help: &str, phrase: &str) -> Vec<f64> {
+    let rest = after(help, phrase).trim_start();
+    let end = rest.find(']').map_or(0, |e| e + 1);
+    serde_json::from_str(&rest[..end])
+        .unwrap_or_else(|_| panic!("`{phrase}` is followed by `{}`, not a list", &rest[..end]))
+}
+
+/// The defaults as `sfpview render --help` documents them, read from the binary's help text,
+/// against the scene an empty file gives the sample (and `{"table": {}, "probe": {}}`); the
+/// window against its documented rule computed independently, from the raw values sorted and
+/// counted and from the noise the sample was made with (Poisson background photons × gain).
+#[test]
+fn documented_defaults_hold_on_the_sample() {
+    let full_help = render_help();
+    let help = after(&full_help, "Absent keys take");
+    let section = |name: &str| after(help, &format!("\n  {name} "));
+    let volume = bundled();
+    let scene = json::parse("{}", volume).unwrap();
+    let sections = json::parse(r#"{"table": {}, "probe": {}}"#, volume).unwrap();
+    let truth = sfpview::sample::truth();
+    let extent: Vec<f64> = (0..3)
+        .map(|a| truth.dims[a] as f64 * truth.voxel_size_um[a])
+        .collect();
+
+    // Light, camera, exposure, background.
+    let light = section("light");
+    let d = list_after(light, "direction");
+    let d = DVec3::new(d[0], d[1], d[2]);
+    assert!((scene.light.direction - d / d.length()).length() < 1e-15);
+    assert_eq!(scene.light.intensity, number_after(light, "intensity"));
+    let camera = section("camera");
     let cam = scene.camera;
-    assert_eq!((cam.yaw_deg, cam.pitch_deg, cam.zoom), (0.0, 0.0, 1.0));
-    assert_eq!((cam.pan_x_px, cam.pan_y_px), (0.0, 0.0));
-    assert_eq!((cam.width, cam.height), (512, 512));
-    assert_eq!(scene.exposure, 1.0);
-    assert_eq!(scene.background, [0.0; 3]);
-    assert!(scene.table.is_none() && scene.probe.is_none());
+    assert_eq!(cam.yaw_deg, number_after(camera, "yaw"));
+    assert_eq!(cam.pitch_deg, number_after(camera, "pitch"));
+    assert_eq!(cam.zoom, number_after(camera, "zoom"));
+    assert_eq!(cam.pan_x_px, number_after(camera, "pan_x"));
+    assert_eq!(cam.pan_y_px, number_after(camera, "pan_y"));
+    assert_eq!(f64::from(cam.width), number_after(camera, "width"));
+    assert_eq!(f64::from(cam.height), number_after(camera, "height"));
+    assert_eq!(
+        number_after(camera, "(1..="),
+        f64::from(sfpview::scene::validate::MAX_IMAGE_SIDE_PX)
+    );
+    assert_eq!(scene.exposure, number_after(section("exposure"), ""));
+    assert_eq!(
+        scene.background.to_vec(),
+        list_after(section("background"), "")
+    );
+    // No label channel in the sample: none in the scene; no table, no probe.
+    assert!(scene.labels.is_none() && scene.table.is_none() && scene.probe.is_none());
+
+    // Materials: "two magenta [1,0,1] and green [0,1,0]"; "alpha = A / (F * Lc)" with Lc
+    // the geometric mean of the extents; "scatter S * alpha".
+    let channels = section("channels[i]");
+    assert_eq!(scene.channels.len(), 2);
+    assert_eq!(
+        scene.channels[0].material.color.to_vec(),
+        list_after(channels, "two magenta")
+    );
+    assert_eq!(
+        scene.channels[1].material.color.to_vec(),
+        list_after(channels, "and green")
+    );
+    let l_c = (extent[0] * extent[1] * extent[2]).cbrt();
+    let alpha = number_after(channels, "alpha =") / (number_after(channels, "/ (") * l_c);
+    let scatter = number_after(channels, "\n    scatter") * alpha;
+    for ch in &scene.channels {
+        let m = &ch.material;
+        for a in [&m.absorb_ex, &m.absorb_em] {
+            let Absorb::Scalar(a) = a else {
+                panic!("per-material default absorption {a:?}")
+            };
+            assert!((a - alpha).abs() < 1e-12 * alpha, "alpha {a} vs {alpha}");
+        }
+        assert!((m.scatter - scatter).abs() < 1e-12 * scatter);
+        let visible = after(channels, "\n    visible").trim_start();
+        assert!(m.visible && visible.starts_with("true"), "{visible}");
+    }
+
+    // Windows: "lo = the background level (the histogram's mode) + K noise sigmas, hi = the
+    // Q % quantile", against the raw values sorted and counted.
+    let k = number_after(channels, "(the histogram's mode) +");
+    let q = number_after(channels, "hi = the") / 100.0;
+    let noise_sigma = sfpview::sample::GAIN * sfpview::sample::BACKGROUND_PHOTONS.sqrt();
+    for (c, ch) in scene.channels.iter().enumerate() {
+        let ChannelData::U16(raw) = &volume.channels[c].data else {
+            panic!("the sample is uint16")
+        };
+        let mut sorted = raw.clone();
+        sorted.sort_unstable();
+        // The smallest value with at least a fraction q of the values at or below it.
+        let rank = (q * sorted.len() as f64).ceil() as usize;
+        let quantile = f64::from(sorted[rank - 1]);
+        let mut counts = vec![0_u32; 1 << 16];
+        for &v in raw {
+            counts[usize::from(v)] += 1;
+        }
+        let mode = (0..counts.len())
+            .max_by_key(|&v| (counts[v], usize::MAX - v))
+            .unwrap();
+        let [lo, hi] = ch.window;
+        assert_eq!(hi, quantile, "channel {c}: hi");
+        // The histogram's noise estimate against the noise the sample was made with.
+        let sigma = (lo - mode as f64) / k;
+        assert!(
+            (sigma - noise_sigma).abs() < 0.2 * noise_sigma,
+            "channel {c}: lo {lo} = mode {mode} + {k} × {sigma:.2}; the noise is {noise_sigma:.2}"
+        );
+    }
+
+    // Table and probe opened with `{}`: "gap = F * box depth (um), extent E, albedo [..],
+    // mirror M"; "a = the box centre (um), b absent, radius = R * min voxel side (um),
+    // color [..], scatter S, absorb_ex A, absorb_em A".
+    let table_help = section("table");
+    let table = sections.table.unwrap();
+    let gap = number_after(table_help, "gap =") * extent[2];
+    assert!((table.gap_um - gap).abs() < 1e-12);
+    assert_eq!(table.extent, number_after(table_help, "extent"));
+    assert_eq!(table.albedo.to_vec(), list_after(table_help, "albedo"));
+    assert_eq!(table.mirror, number_after(table_help, "mirror"));
+    let probe_help = section("probe");
+    let probe = sections.probe.unwrap();
+    let centre = DVec3::new(extent[0], extent[1], extent[2]) / 2.0;
+    assert!((probe.a_um - centre).length() < 1e-12, "{:?}", probe.a_um);
+    assert!(probe.b_um.is_none() && probe_help.contains("b absent"));
+    let min_side = truth
+        .voxel_size_um
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min);
+    let radius = number_after(probe_help, "radius =") * min_side;
+    assert!((probe.radius_um - radius).abs() < 1e-12);
+    let m = &probe.material;
+    assert_eq!(m.color.to_vec(), list_after(probe_help, "color"));
+    assert_eq!(m.scatter, number_after(probe_help, "scatter"));
+    assert_eq!(
+        m.absorb_ex,
+        Absorb::Scalar(number_after(probe_help, "absorb_ex"))
+    );
+    assert_eq!(
+        m.absorb_em,
+        Absorb::Scalar(number_after(probe_help, "absorb_em"))
+    );
 }
 
 #[test]
