@@ -235,8 +235,9 @@ impl<'de> Shape<'de> for Materials {
     const EXPECTED: &'static str = "an object";
     fn from_map<A: MapAccess<'de>>(mut map: A) -> Result<Self, A::Error> {
         let mut entries: Vec<(String, Object<MaterialFile>)> = Vec::new();
+        let mut seen = std::collections::HashSet::new();
         while let Some(key) = map.next_key::<String>()? {
-            if entries.iter().any(|(k, _)| *k == key) {
+            if !seen.insert(key.clone()) {
                 return Err(de::Error::custom(format!("duplicate key `{key}`")));
             }
             let value = map.next_value()?;
