@@ -5,10 +5,7 @@
 //! directly: it builds its own interleaved, windowed `f32` grid (see `crate::render`), so that
 //! all materials at one voxel sit in one cache line.
 
-pub mod folder;
 pub mod grid;
-pub mod imagej;
-pub mod ome;
 pub mod stats;
 pub mod tiff_io;
 

@@ -8,10 +8,10 @@
 //! returns raw stored values (photometric is always BlackIsZero: no colour conversion or
 //! inversion).
 
-use super::scan::{ChunkLayout, Compression, Header, PageInfo};
+use super::bytes::Header;
+use super::page::{ChunkLayout, PageInfo};
 use crate::error::LoadError;
 use crate::volume::SampleType;
-use std::fs::File;
 use std::io::{self, Read, Seek, SeekFrom};
 
 /// A reader presenting `header` at byte 0 until the header has been read once (the decoder
@@ -184,7 +184,45 @@ pub fn decode_page<R: Read + Seek>(
     out: &mut [u8],
 ) -> Result<(), LoadError> {
     check_out_len(page, out)?;
-    // The virtual IFD, 8-aligned past the end of the file.
+    let reader = virtual_tiff(file, file_len, header, page);
+
+    // Limits: we allocate the output ourselves and the walker bounded every chunk by the file.
+    let mut limits = tiff::decoder::Limits::default();
+    limits.decoding_buffer_size = out.len().max(1);
+    limits.ifd_value_size = reader.extra.len().max(1 << 20);
+    limits.intermediate_buffer_size = usize::try_from(file_len).unwrap_or(usize::MAX).max(1);
+    let p = page.index;
+    let mut decoder = tiff::decoder::Decoder::new(reader)
+        .map_err(|e| tiff_error(p, e))?
+        .with_limits(limits);
+
+    // Chunk by chunk into place: strips straight into their rows, tiles through `scratch`
+    // (edge tiles are cropped here, not by the crate).
+    let layout = PlaneLayout::of(page);
+    let mut scratch = Vec::new();
+    for i in 0..page.chunk_offsets.len() {
+        let index = u32::try_from(i).map_err(|_| tiff_error(p, tiff::TiffError::IntSizeError))?;
+        match page.chunks {
+            ChunkLayout::Strips { rows_per_strip } => {
+                read_strip(&mut decoder, &layout, p, index, rows_per_strip, out)?;
+            }
+            ChunkLayout::Tiles { width, height } => {
+                let tile = (width as usize, height as usize);
+                read_tile(&mut decoder, &layout, p, index, tile, &mut scratch, out)?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The page wrapped as the `tiff` crate's input: the real file behind a virtual BigTIFF
+/// header and one virtual IFD, 8-aligned past the end of the file.
+fn virtual_tiff<'a, R>(
+    file: &'a mut R,
+    file_len: u64,
+    header: Header,
+    page: &PageInfo,
+) -> VirtualTiff<'a, R> {
     let extra_at = file_len.max(16).next_multiple_of(8);
     let (format, bits) = format_bits(page.sample_type);
     let samples = u64::from(page.samples);
@@ -223,8 +261,7 @@ pub fn decode_page<R: Read + Seek>(
         hdr[..8].copy_from_slice(&[b'I', b'I', 43, 0, 8, 0, 0, 0]);
         hdr[8..].copy_from_slice(&extra_at.to_le_bytes());
     }
-    let extra_len = extra.len();
-    let reader = VirtualTiff {
+    VirtualTiff {
         file,
         file_len,
         header: hdr,
@@ -233,179 +270,116 @@ pub fn decode_page<R: Read + Seek>(
         extra,
         pos: 0,
         file_pos: None,
-    };
+    }
+}
 
-    // Limits: we allocate the output ourselves and the walker bounded every chunk by the file.
-    let mut limits = tiff::decoder::Limits::default();
-    limits.decoding_buffer_size = out.len().max(1);
-    limits.ifd_value_size = extra_len.max(1 << 20);
-    limits.intermediate_buffer_size = usize::try_from(file_len).unwrap_or(usize::MAX).max(1);
-    let p = page.index;
-    let mut decoder = tiff::decoder::Decoder::new(reader)
-        .map_err(|e| tiff_error(p, e))?
-        .with_limits(limits);
+/// Where the decoded chunks of a page go in its output buffer.
+struct PlaneLayout {
+    width: usize,
+    height: usize,
+    /// Bytes of one pixel of one plane (all samples of a contiguous page, one of a planar one).
+    pixel_bytes: usize,
+    row_bytes: usize,
+    plane_bytes: usize,
+    /// Chunks per plane.
+    per_plane: usize,
+}
 
-    // Chunk by chunk into place: strips straight into their rows, tiles through `scratch`
-    // (edge tiles are cropped here, not by the crate).
-    let (w, h) = (page.width as usize, page.height as usize);
-    let pixel_bytes = page.sample_type.bytes()
-        * if page.planar_separate {
-            1
-        } else {
+impl PlaneLayout {
+    fn of(page: &PageInfo) -> Self {
+        let (width, height) = (page.width as usize, page.height as usize);
+        let planes = if page.planar_separate {
             usize::from(page.samples)
+        } else {
+            1
         };
-    let row_bytes = w * pixel_bytes;
-    let plane_bytes = row_bytes * h;
-    let planes = if page.planar_separate {
-        usize::from(page.samples)
-    } else {
-        1
-    };
-    let per_plane = page.chunk_offsets.len() / planes;
-    let mut scratch = Vec::new();
-    for i in 0..page.chunk_offsets.len() {
-        let (plane, k) = (i / per_plane, i % per_plane);
-        let index = u32::try_from(i).map_err(|_| tiff_error(p, tiff::TiffError::IntSizeError))?;
-        let len = decoder
-            .image_chunk_buffer_layout(index)
-            .map_err(|e| tiff_error(p, e))?
-            .len;
-        let base = plane * plane_bytes;
-        match page.chunks {
-            ChunkLayout::Strips { rows_per_strip } => {
-                let y0 = k * rows_per_strip as usize;
-                let rows = (rows_per_strip as usize).min(h.saturating_sub(y0));
-                let start = base + y0 * row_bytes;
-                let dst = out
-                    .get_mut(start..start + rows * row_bytes)
-                    .filter(|d| d.len() == len);
-                let Some(dst) = dst else {
-                    return Err(LoadError::Malformed(format!(
-                        "page {p}: strip {i} does not fit the page"
-                    )));
-                };
-                decoder
-                    .read_chunk_bytes(index, dst)
-                    .map_err(|e| tiff_error(p, e))?;
-            }
-            ChunkLayout::Tiles { width, height } => {
-                let across = w.div_ceil(width as usize);
-                let (x0, y0) = (
-                    (k % across) * width as usize,
-                    (k / across) * height as usize,
-                );
-                let (cw, ch) = decoder.chunk_data_dimensions(index);
-                let (cw, ch) = (cw as usize, ch as usize);
-                let stride = cw * pixel_bytes;
-                let (cols, rows) = (cw.min(w.saturating_sub(x0)), ch.min(h.saturating_sub(y0)));
-                if len < stride * ch || cols == 0 || rows == 0 {
-                    return Err(LoadError::Malformed(format!(
-                        "page {p}: tile {i} does not fit the page"
-                    )));
-                }
-                scratch.resize(len, 0);
-                decoder
-                    .read_chunk_bytes(index, &mut scratch)
-                    .map_err(|e| tiff_error(p, e))?;
-                for r in 0..rows {
-                    let src = &scratch[r * stride..r * stride + cols * pixel_bytes];
-                    let at = base + (y0 + r) * row_bytes + x0 * pixel_bytes;
-                    out[at..at + src.len()].copy_from_slice(src);
-                }
-            }
+        let pixel_bytes = page.sample_type.bytes() * usize::from(page.samples) / planes;
+        let row_bytes = width * pixel_bytes;
+        Self {
+            width,
+            height,
+            pixel_bytes,
+            row_bytes,
+            plane_bytes: row_bytes * height,
+            per_plane: page.chunk_offsets.len() / planes,
         }
     }
-    Ok(())
 }
 
-/// Whether [`read_raw_page`] can read `page`: uncompressed strips without a predictor, whose
-/// bytes are the samples themselves (byte-swapped when the file's order is not ours).
-pub fn is_raw(page: &PageInfo) -> bool {
-    page.compression == Compression::None
-        && page.predictor == 1
-        && matches!(page.chunks, ChunkLayout::Strips { .. })
-}
-
-/// Read an uncompressed page (see [`is_raw`]) straight from `file` into `out`, in the layout
-/// [`decode_page`] gives, without the `tiff` crate: each run of strips that lie back to back in
-/// the file *and* in the page is one positioned read into its destination, so the bytes are
-/// copied once, from the page cache into the volume.
-pub fn read_raw_page(
-    file: &File,
-    header: Header,
-    page: &PageInfo,
+/// Strip `index` straight into its rows of `out`.
+fn read_strip<R: Read + Seek>(
+    decoder: &mut tiff::decoder::Decoder<R>,
+    layout: &PlaneLayout,
+    p: usize,
+    index: u32,
+    rows_per_strip: u32,
     out: &mut [u8],
 ) -> Result<(), LoadError> {
-    let p = page.index;
-    let ChunkLayout::Strips { rows_per_strip } = page.chunks else {
-        return Err(LoadError::Malformed(format!("page {p}: not a strip page")));
-    };
-    check_out_len(page, out)?;
-    let (planes, pixel_bytes) = if page.planar_separate {
-        (usize::from(page.samples), page.sample_type.bytes())
-    } else {
-        (1, page.sample_type.bytes() * usize::from(page.samples))
-    };
-    let (h, rps) = (page.height as usize, rows_per_strip.max(1) as usize);
-    let row_bytes = page.width as usize * pixel_bytes;
-    let plane_bytes = row_bytes * h;
-    let per_plane = h.div_ceil(rps);
-    if page.chunk_offsets.len() != per_plane * planes
-        || page.chunk_bytes.len() != per_plane * planes
-    {
+    let i = index as usize;
+    let (plane, k) = (i / layout.per_plane, i % layout.per_plane);
+    let len = decoder
+        .image_chunk_buffer_layout(index)
+        .map_err(|e| tiff_error(p, e))?
+        .len;
+    let y0 = k * rows_per_strip as usize;
+    let rows = (rows_per_strip as usize).min(layout.height.saturating_sub(y0));
+    let start = plane * layout.plane_bytes + y0 * layout.row_bytes;
+    let dst = out
+        .get_mut(start..start + rows * layout.row_bytes)
+        .filter(|d| d.len() == len);
+    let Some(dst) = dst else {
         return Err(LoadError::Malformed(format!(
-            "page {p}: {} strips for {planes} plane(s) of {per_plane}",
-            page.chunk_offsets.len()
+            "page {p}: strip {i} does not fit the page"
+        )));
+    };
+    decoder
+        .read_chunk_bytes(index, dst)
+        .map_err(|e| tiff_error(p, e))
+}
+
+/// Tile `index` through `scratch`, cropped at the page's edges, into `out`.
+fn read_tile<R: Read + Seek>(
+    decoder: &mut tiff::decoder::Decoder<R>,
+    layout: &PlaneLayout,
+    p: usize,
+    index: u32,
+    (width, height): (usize, usize),
+    scratch: &mut Vec<u8>,
+    out: &mut [u8],
+) -> Result<(), LoadError> {
+    let i = index as usize;
+    let (plane, k) = (i / layout.per_plane, i % layout.per_plane);
+    let len = decoder
+        .image_chunk_buffer_layout(index)
+        .map_err(|e| tiff_error(p, e))?
+        .len;
+    let (w, h, pixel_bytes) = (layout.width, layout.height, layout.pixel_bytes);
+    let across = w.div_ceil(width);
+    let (x0, y0) = ((k % across) * width, (k / across) * height);
+    let (cw, ch) = decoder.chunk_data_dimensions(index);
+    let (cw, ch) = (cw as usize, ch as usize);
+    let stride = cw * pixel_bytes;
+    let (cols, rows) = (cw.min(w.saturating_sub(x0)), ch.min(h.saturating_sub(y0)));
+    if len < stride * ch || cols == 0 || rows == 0 {
+        return Err(LoadError::Malformed(format!(
+            "page {p}: tile {i} does not fit the page"
         )));
     }
-
-    // Destination ranges, strip by strip, merged while both file and page run on.
-    let mut run: Option<(u64, usize, usize)> = None; // (file offset, out start, length)
-    for (i, (&offset, &stored)) in page.chunk_offsets.iter().zip(&page.chunk_bytes).enumerate() {
-        let (plane, k) = (i / per_plane, i % per_plane);
-        let rows = rps.min(h - k * rps);
-        let (start, len) = (plane * plane_bytes + k * rps * row_bytes, rows * row_bytes);
-        if stored < len as u64 {
-            return Err(LoadError::Truncated(format!(
-                "page {p}: strip {i} holds {stored} bytes of the {len} its rows need"
-            )));
-        }
-        run = match run {
-            Some((o, s, l)) if o + l as u64 == offset && s + l == start => Some((o, s, l + len)),
-            previous => {
-                if let Some(r) = previous {
-                    read_run(file, p, r, out)?;
-                }
-                Some((offset, start, len))
-            }
-        };
-    }
-    if let Some(r) = run {
-        read_run(file, p, r, out)?;
-    }
-
-    let b = page.sample_type.bytes();
-    if b > 1 && header.big_endian != cfg!(target_endian = "big") {
-        for sample in out.chunks_exact_mut(b) {
-            sample.reverse();
-        }
+    scratch.resize(len, 0);
+    decoder
+        .read_chunk_bytes(index, scratch)
+        .map_err(|e| tiff_error(p, e))?;
+    let base = plane * layout.plane_bytes;
+    for r in 0..rows {
+        let src = &scratch[r * stride..r * stride + cols * pixel_bytes];
+        let at = base + (y0 + r) * layout.row_bytes + x0 * pixel_bytes;
+        out[at..at + src.len()].copy_from_slice(src);
     }
     Ok(())
-}
-
-/// One positioned read of `len` bytes at `offset` into `out[start..]`.
-fn read_run(
-    file: &File,
-    page: usize,
-    (offset, start, len): (u64, usize, usize),
-    out: &mut [u8],
-) -> Result<(), LoadError> {
-    let dst = &mut out[start..start + len];
-    read_exact_at(file, dst, offset).map_err(|e| tiff_error(page, tiff::TiffError::IoError(e)))
 }
 
 /// `out` must hold exactly the decoded page.
-fn check_out_len(page: &PageInfo, out: &[u8]) -> Result<(), LoadError> {
+pub fn check_out_len(page: &PageInfo, out: &[u8]) -> Result<(), LoadError> {
     if out.len() as u64 == page.decoded_bytes() {
         return Ok(());
     }
@@ -415,15 +389,4 @@ fn check_out_len(page: &PageInfo, out: &[u8]) -> Result<(), LoadError> {
         out.len(),
         page.decoded_bytes()
     )))
-}
-
-#[cfg(unix)]
-fn read_exact_at(file: &File, buf: &mut [u8], offset: u64) -> io::Result<()> {
-    std::os::unix::fs::FileExt::read_exact_at(file, buf, offset)
-}
-
-#[cfg(not(unix))]
-fn read_exact_at(mut file: &File, buf: &mut [u8], offset: u64) -> io::Result<()> {
-    file.seek(SeekFrom::Start(offset))?;
-    file.read_exact(buf)
 }

@@ -4,9 +4,10 @@
 //! order (`z2` before `z10`). Each must hold one plane; all must share width, height, samples
 //! and sample type. The first file's metadata gives the voxel size.
 
-use super::tiff_io::{self, Plan, PlannedPage};
-use super::{FileFormat, LoadOptions, Volume};
+use super::execute::execute;
+use super::plan::{Plan, PlannedPage, plan_file};
 use crate::error::LoadError;
+use crate::volume::{FileFormat, LoadOptions, Volume};
 use std::path::{Path, PathBuf};
 
 /// The TIFF files of a folder in natural sort order.
@@ -34,7 +35,7 @@ pub fn load(dir: &Path, options: &LoadOptions<'_>) -> Result<Volume, LoadError> 
         ));
     };
     let budget = options.memory_budget_bytes;
-    let (first_file, first_plan) = tiff_io::plan_file(first_path, budget)?;
+    let (first_file, first_plan) = plan_file(first_path, budget)?;
     let first_pages = single_slice(&first_plan, first_path)?;
     let reference = first_pages[0].page.clone();
 
@@ -56,7 +57,7 @@ pub fn load(dir: &Path, options: &LoadOptions<'_>) -> Result<Volume, LoadError> 
         if options.cancel.is_some_and(|c| c.is_cancelled()) {
             return Err(LoadError::Cancelled);
         }
-        let (file, plan) = tiff_io::plan_file(path, budget)?;
+        let (file, plan) = plan_file(path, budget)?;
         let slice = single_slice(&plan, path)?;
         if plan.channels != first_plan.channels || !slice[0].page.same_geometry(&reference) {
             return Err(LoadError::Inconsistent(format!(
@@ -80,7 +81,7 @@ pub fn load(dir: &Path, options: &LoadOptions<'_>) -> Result<Volume, LoadError> 
         time_points: 1,
         ..first_plan
     };
-    tiff_io::execute(plan, &files, options)
+    execute(plan, &files, options)
 }
 
 /// The pages of a folder file, which must hold one z slice (one page per channel at most).

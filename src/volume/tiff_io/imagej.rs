@@ -5,7 +5,7 @@
 //! `zunit` when they differ) and `spacing` give the calibration together with the
 //! XResolution/YResolution tags (pixels per unit), SPEC §1.
 
-use super::tiff_io::units::um_per_unit;
+use super::units::um_per_unit;
 
 /// What an ImageJ description says.
 #[derive(Clone, Debug, PartialEq)]

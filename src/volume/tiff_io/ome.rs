@@ -4,7 +4,7 @@
 //! physical voxel size with units (SPEC §1: µm when no unit is given, an absent size is 1 µm),
 //! the channel names, and the `TiffData` elements that map planes to IFDs.
 
-use super::tiff_io::units::um_per_unit;
+use super::units::um_per_unit;
 use crate::error::LoadError;
 
 /// Is this an OME-XML description?
@@ -66,30 +66,51 @@ pub fn parse(xml: &str, file_name: Option<&str>) -> Result<OmeMeta, LoadError> {
         .find(|n| n.has_tag_name_local("Pixels"))
         .ok_or_else(|| LoadError::Malformed("OME-XML Image has no Pixels element".to_owned()))?;
 
-    let size = |name: &str, required: bool| -> Result<usize, LoadError> {
-        match pixels.attribute(name) {
-            Some(v) => v
-                .trim()
-                .parse::<usize>()
-                .ok()
-                .filter(|&n| (1..=MAX_SIZE).contains(&n))
-                .ok_or_else(|| LoadError::Malformed(format!("OME-XML {name}=\"{v}\""))),
-            None if required => Err(LoadError::Malformed(format!(
-                "OME-XML Pixels has no {name}"
-            ))),
-            None => Ok(1),
-        }
-    };
-    let size_x = size("SizeX", true)?;
-    let size_y = size("SizeY", true)?;
-    let size_z = size("SizeZ", false)?;
-    let size_c = size("SizeC", false)?;
-    let size_t = size("SizeT", false)?;
+    let size_x = size(pixels, "SizeX", true)?;
+    let size_y = size(pixels, "SizeY", true)?;
+    let size_z = size(pixels, "SizeZ", false)?;
+    let size_c = size(pixels, "SizeC", false)?;
+    let size_t = size(pixels, "SizeT", false)?;
+    let order = parse_order(pixels.attribute("DimensionOrder").unwrap_or("XYZCT"))?;
+    let (voxel_size_um, unit) = voxel_size(pixels)?;
+    let (channel_names, channel_samples) = channels(pixels);
+    let tiff_data = tiff_data(pixels, file_name)?;
+    Ok(OmeMeta {
+        size_x,
+        size_y,
+        size_z,
+        size_c,
+        size_t,
+        order,
+        voxel_size_um,
+        unit,
+        channel_names,
+        channel_samples,
+        tiff_data,
+    })
+}
 
-    let order_attr = pixels.attribute("DimensionOrder").unwrap_or("XYZCT");
-    let order = parse_order(order_attr)?;
+/// A `Size*` attribute of `Pixels`: 1..=[`MAX_SIZE`]; 1 when absent and not `required`.
+fn size(pixels: roxmltree::Node<'_, '_>, name: &str, required: bool) -> Result<usize, LoadError> {
+    match pixels.attribute(name) {
+        Some(v) => v
+            .trim()
+            .parse::<usize>()
+            .ok()
+            .filter(|&n| (1..=MAX_SIZE).contains(&n))
+            .ok_or_else(|| LoadError::Malformed(format!("OME-XML {name}=\"{v}\""))),
+        None if required => Err(LoadError::Malformed(format!(
+            "OME-XML Pixels has no {name}"
+        ))),
+        None => Ok(1),
+    }
+}
 
-    // Physical sizes: µm when no unit; an absent size is 1 µm; none at all: no voxel size.
+/// The voxel size in µm and the unit of `PhysicalSizeX` as written. Physical sizes are in µm
+/// when no unit is given; an absent size is 1 µm; none at all: no voxel size.
+fn voxel_size(
+    pixels: roxmltree::Node<'_, '_>,
+) -> Result<(Option<[f64; 3]>, Option<String>), LoadError> {
     let physical = |axis: &str| -> Result<Option<f64>, LoadError> {
         let Some(v) = pixels.attribute(format!("PhysicalSize{axis}").as_str()) else {
             return Ok(None);
@@ -117,7 +138,11 @@ pub fn parse(xml: &str, file_name: Option<&str>) -> Result<OmeMeta, LoadError> {
             .unwrap_or("µm")
             .to_owned()
     });
+    Ok((voxel_size_um, unit))
+}
 
+/// `Channel Name` and `Channel SamplesPerPixel` (1 when absent) per `Channel` element.
+fn channels(pixels: roxmltree::Node<'_, '_>) -> (Vec<Option<String>>, Vec<usize>) {
     let mut channel_names = Vec::new();
     let mut channel_samples = Vec::new();
     for ch in pixels
@@ -137,7 +162,14 @@ pub fn parse(xml: &str, file_name: Option<&str>) -> Result<OmeMeta, LoadError> {
             .unwrap_or(1);
         channel_samples.push(spp);
     }
+    (channel_names, channel_samples)
+}
 
+/// The `TiffData` elements; one naming another file than `file_name` is refused.
+fn tiff_data(
+    pixels: roxmltree::Node<'_, '_>,
+    file_name: Option<&str>,
+) -> Result<Vec<TiffData>, LoadError> {
     let mut tiff_data = Vec::new();
     for td in pixels
         .children()
@@ -176,20 +208,7 @@ pub fn parse(xml: &str, file_name: Option<&str>) -> Result<OmeMeta, LoadError> {
             plane_count: attr("PlaneCount")?,
         });
     }
-
-    Ok(OmeMeta {
-        size_x,
-        size_y,
-        size_z,
-        size_c,
-        size_t,
-        order,
-        voxel_size_um,
-        unit,
-        channel_names,
-        channel_samples,
-        tiff_data,
-    })
+    Ok(tiff_data)
 }
 
 /// `XYZCT` → `[Z, C, T]`: the axes after X and Y, fastest first.
