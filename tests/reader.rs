@@ -19,6 +19,9 @@ mod shared;
 #[path = "reader/cli.rs"]
 mod cli;
 
+#[path = "reader/formats.rs"]
+mod formats;
+
 use sfpview::error::LoadError;
 use sfpview::volume::{
     self, CancelToken, ChannelData, FileFormat, LoadOptions, Progress, SampleType, Volume,
@@ -1195,14 +1198,31 @@ fn unsupported_sample_formats_and_absurd_counts() {
         })
     };
     let cases: Vec<(&str, Vec<writer::RawTag>)> = vec![
-        ("12-bit", vec![(258, 3, 1, 12u16.to_le_bytes().to_vec())]),
+        ("64-bit", vec![(258, 3, 1, 64u16.to_le_bytes().to_vec())]),
         (
-            "16-bit float",
-            vec![(339, 3, 1, 3u16.to_le_bytes().to_vec())],
+            "24-bit float",
+            vec![
+                (258, 3, 1, 24u16.to_le_bytes().to_vec()),
+                (339, 3, 1, 3u16.to_le_bytes().to_vec()),
+            ],
+        ),
+        (
+            "12-bit signed",
+            vec![
+                (258, 3, 1, 12u16.to_le_bytes().to_vec()),
+                (339, 3, 1, 2u16.to_le_bytes().to_vec()),
+            ],
         ),
         ("complex", vec![(339, 3, 1, 6u16.to_le_bytes().to_vec())]),
         ("void", vec![(339, 3, 1, 4u16.to_le_bytes().to_vec())]),
-        ("jpeg", vec![(259, 3, 1, 7u16.to_le_bytes().to_vec())]),
+        (
+            "old-style jpeg",
+            vec![(259, 3, 1, 6u16.to_le_bytes().to_vec())],
+        ),
+        (
+            "jpeg of 16-bit samples",
+            vec![(259, 3, 1, 7u16.to_le_bytes().to_vec())],
+        ),
         (
             "64 samples",
             vec![(277, 3, 1, 65u16.to_le_bytes().to_vec())],

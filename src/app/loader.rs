@@ -139,7 +139,9 @@ fn load(
         .iter()
         .enumerate()
         .filter(|(_, c)| {
-            c.data.sample_type().is_integer() && looks_like_labels(&c.data, volume.dims[0])
+            c.data.sample_type().is_integer()
+                && (volume.source.stored.offers_labels()
+                    || looks_like_labels(&c.data, volume.dims[0]))
         })
         .map(|(i, _)| i)
         .collect();

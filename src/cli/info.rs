@@ -94,6 +94,20 @@ fn num(v: f64, digits: usize) -> String {
     }
 }
 
+/// The sample type, with the stored bit depth where it differs ("uint16, 12-bit samples").
+fn sample_type_line(volume: &Volume) -> String {
+    let t = volume.sample_type();
+    match volume.source.stored.bits {
+        Some(1) => format!(
+            "{} (1-bit bilevel samples stored, read as 0 and 1)",
+            t.name()
+        ),
+        Some(16) if t == SampleType::F32 => format!("{} (float16 samples stored)", t.name()),
+        Some(bits) => format!("{} ({bits}-bit samples stored)", t.name()),
+        None => t.name().to_owned(),
+    }
+}
+
 /// The readable summary of `info` without `--json`.
 pub fn summary(path: &str, volume: &Volume, stats: &[ChannelStats]) -> String {
     let src = &volume.source;
@@ -115,7 +129,20 @@ pub fn summary(path: &str, volume: &Volume, stats: &[ChannelStats]) -> String {
         container.join(", ")
     );
     let _ = writeln!(s, "dimensions   {nx} × {ny} × {nz} voxels (x × y × z)");
-    let _ = writeln!(s, "sample type  {}", volume.sample_type().name());
+    let _ = writeln!(s, "sample type  {}", sample_type_line(volume));
+    if src.stored.min_is_white {
+        let _ = writeln!(
+            s,
+            "photometric  MinIsWhite (0 means white; values shown as stored)"
+        );
+    }
+    if let Some(palette) = &src.stored.palette {
+        let _ = writeln!(
+            s,
+            "palette      {} colours (values are indices, offered as labels in their colours)",
+            palette.len()
+        );
+    }
     match volume.voxel_size_um {
         Some([sx, sy, sz]) => {
             let unit = src
@@ -157,7 +184,9 @@ pub fn summary(path: &str, volume: &Volume, stats: &[ChannelStats]) -> String {
             .as_deref()
             .map_or(String::new(), |n| format!(" \"{n}\""));
         let f = |v: Option<f64>| v.map_or("n/a".to_owned(), |v| num(v, 6));
-        let labels = if stats::looks_like_labels(&ch.data, nx) {
+        let labels = if src.stored.offers_labels() {
+            "  (labels by the file)"
+        } else if stats::looks_like_labels(&ch.data, nx) {
             "  (looks like labels)"
         } else {
             ""

@@ -189,6 +189,16 @@ pub fn default_label_material(value: i64, extent_um: [f64; 3]) -> MaterialStyle 
     }
 }
 
+/// [`default_label_material`] of `volume`: in the file's colour for `value` where it gives
+/// one (a palette page's), else the default colour.
+pub fn default_label_material_of(volume: &Volume, value: i64) -> MaterialStyle {
+    let mut m = default_label_material(value, volume.extent_um());
+    if let Some(color) = volume.source.stored.label_color(value) {
+        m.color = color;
+    }
+    m
+}
+
 /// The probe's default material (SPEC §3.6): white, scatter 1, `absorb_ex = absorb_em = 0.1`.
 pub fn default_probe_material() -> MaterialStyle {
     MaterialStyle {
@@ -663,7 +673,7 @@ fn labels(volume: &Volume, value: Option<&Value>) -> Result<Option<LabelStyle>, 
                 return Err(invalid(&key, "label 0 is empty and has no material"));
             }
             let obj = Obj::new(&key, style, &MATERIAL_KEYS)?;
-            let style = material(&obj, default_label_material(value, volume.extent_um()))?;
+            let style = material(&obj, default_label_material_of(volume, value))?;
             materials.insert(value, style);
         }
     }

@@ -205,7 +205,7 @@ pub fn build(
             let style = listed
                 .get(&value)
                 .cloned()
-                .unwrap_or_else(|| json::default_label_material(value, volume.extent_um()));
+                .unwrap_or_else(|| json::default_label_material_of(volume, value));
             entries.push((
                 MaterialSource::Label { value },
                 style,

@@ -209,6 +209,35 @@ pub struct SourceInfo {
     pub big_endian: bool,
     /// Unit string as written in the file, when one was given (for display).
     pub unit: Option<String>,
+    /// How the file stored the samples, where that says more than the sample type.
+    pub stored: StoredSamples,
+}
+
+/// How a file stored its samples, where that says more than the volume's sample type. The
+/// values are always the stored ones (SPEC §6: statistics over the raw stored values).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct StoredSamples {
+    /// Bits per stored sample when they differ from the sample type's: 12 for a 12-bit
+    /// camera's `uint16` channel, 1 for a bilevel mask's `uint8`, 16 for float16 in `float32`.
+    pub bits: Option<u16>,
+    /// PhotometricInterpretation MinIsWhite: the file means 0 as white (kept as stored).
+    pub min_is_white: bool,
+    /// A palette (colour-map) page: value `i` is an index whose colour is `palette[i]`
+    /// (RGB, each 0..=1).
+    pub palette: Option<Vec<[f64; 3]>>,
+}
+
+impl StoredSamples {
+    /// The file marks the values as labels: palette indices, or a bilevel (0/1) mask.
+    pub fn offers_labels(&self) -> bool {
+        self.palette.is_some() || self.bits == Some(1)
+    }
+
+    /// The file's colour for label `value` (a palette page's), when it gives one.
+    pub fn label_color(&self, value: i64) -> Option<[f64; 3]> {
+        let palette = self.palette.as_ref()?;
+        palette.get(usize::try_from(value).ok()?).copied()
+    }
 }
 
 impl SourceInfo {
@@ -221,6 +250,7 @@ impl SourceInfo {
             bigtiff: false,
             big_endian: false,
             unit: None,
+            stored: StoredSamples::default(),
         }
     }
 }

@@ -206,6 +206,49 @@ fn seeds(dir: &Path) -> Vec<Vec<u8>> {
         pages: vec![fp],
         ..Default::default()
     }));
+    // Issue 10's formats: packed, float16, bilevel (Group 4), palette, JPEG, WebP, old LZW,
+    // tiles under StripOffsets.
+    let one = |page: Page, be: bool| {
+        writer::write(&writer::File {
+            big_endian: be,
+            bigtiff: false,
+            pages: vec![page],
+        })
+    };
+    let bytes_page = |w: u32, h: u32, spp: u16, bytes: usize, f: &dyn Fn(usize) -> u64| {
+        let n = (w * h) as usize * usize::from(spp);
+        let data = (0..n)
+            .flat_map(|i| f(i).to_le_bytes()[..bytes].to_vec())
+            .collect();
+        Page::new(w, h, spp, bytes, 1, data)
+    };
+    let mut p = bytes_page(20, 11, 1, 2, &|i| (i as u64 * 37) % 4096);
+    (p.bits, p.tiles, p.comp, p.predictor) = (Some(12), Some((16, 16)), Comp::Deflate, 2);
+    out.push(one(p, true));
+    let mut p = bytes_page(18, 9, 1, 2, &|i| {
+        u64::from(half::f16::from_f32(i as f32 * 0.25).to_bits())
+    });
+    (p.format, p.comp, p.predictor, p.rows_per_strip) = (3, Comp::Lzw, 3, 4);
+    out.push(one(p, false));
+    let mut p = bytes_page(33, 17, 1, 1, &|i| u64::from((i % 33) * (i / 33) % 7 == 0));
+    (p.bits, p.comp, p.photometric) = (Some(1), Comp::Fax4, Some(0));
+    out.push(one(p, false));
+    let mut p = bytes_page(15, 10, 1, 1, &|i| (i % 16) as u64);
+    (p.bits, p.photometric, p.comp) = (Some(4), Some(3), Comp::PackBits);
+    p.colormap = Some((0..48).map(|i| i * 1000).collect());
+    out.push(one(p, true));
+    let mut p = bytes_page(32, 24, 3, 1, &|i| (i % 200) as u64);
+    (p.tiles, p.comp, p.photometric) = (Some((16, 16)), Comp::Jpeg, Some(6));
+    out.push(one(p, false));
+    let mut p = bytes_page(20, 18, 4, 1, &|i| (i * 3 % 256) as u64);
+    (p.tiles, p.comp) = (Some((16, 16)), Comp::WebP);
+    out.push(one(p, false));
+    let mut p = bytes_page(21, 9, 1, 2, &|i| (i * 91 % 60000) as u64);
+    (p.comp, p.predictor, p.rows_per_strip) = (Comp::LzwOld, 2, 4);
+    out.push(one(p, true));
+    let mut p = bytes_page(20, 12, 1, 2, &|i| i as u64);
+    (p.tiles, p.tiles_under_strips) = (Some((16, 8)), true);
+    out.push(one(p, true));
     if let Some(shared) = crate::util::shared_dir() {
         for sub in ["corpus/valid", "corpus/bad"] {
             if let Ok(rd) = std::fs::read_dir(shared.join(sub)) {
@@ -239,7 +282,7 @@ fn mutants_never_panic() {
     let (mut ok, mut err) = (0, 0);
     let mut failures = Vec::new();
     // Bounded: a few seconds in --release.
-    for round in 0..1500 {
+    for round in 0..2500 {
         let seed = &seeds[round % seeds.len()];
         if seed.is_empty() {
             continue;

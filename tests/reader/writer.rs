@@ -1,6 +1,7 @@
 //! A small TIFF writer for tests: the variants the `tiff` encoder cannot write (big-endian,
-//! tiles, planar-separate, the floating-point predictor, Zstd, hand-made PackBits) and
-//! deliberately broken files (extra or overridden tags).
+//! tiles, planar-separate, the floating-point predictor, Zstd, hand-made PackBits, packed bit
+//! depths, float16, palettes, old-style LZW, JPEG with shared tables, WebP, CCITT Group 4,
+//! tiles listed under StripOffsets) and deliberately broken files (extra or overridden tags).
 
 use std::io::Write as _;
 
@@ -11,6 +12,16 @@ pub enum Comp {
     PackBits,
     Deflate,
     Zstd,
+    /// TIFF LZW (MSB first, early code-width change).
+    Lzw,
+    /// The old LSB-first LZW libtiff still reads.
+    LzwOld,
+    /// JPEG at quality 100 (8-bit grey or RGB, YCbCr-coded), tables in JPEGTables.
+    Jpeg,
+    /// Lossless WebP (8-bit RGB or RGBA).
+    WebP,
+    /// CCITT Group 4 of a bilevel page (1 is black).
+    Fax4,
 }
 
 impl Comp {
@@ -20,7 +31,16 @@ impl Comp {
             Self::PackBits => 32773,
             Self::Deflate => 8,
             Self::Zstd => 50000,
+            Self::Lzw | Self::LzwOld => 5,
+            Self::Jpeg => 7,
+            Self::WebP => 50001,
+            Self::Fax4 => 4,
         }
+    }
+
+    /// Codecs that take whole chunks of pixels.
+    fn is_image(self) -> bool {
+        matches!(self, Self::Jpeg | Self::WebP | Self::Fax4)
     }
 }
 
@@ -53,6 +73,14 @@ pub struct Page {
     /// Store the chunks last to first, each followed by this many junk bytes that its byte
     /// count includes (as some writers leave): no two chunks are back to back in the file.
     pub scrambled: Option<usize>,
+    /// Packed samples of this many bits (the values sit in `bytes`-byte containers in `data`).
+    pub bits: Option<u16>,
+    /// PhotometricInterpretation (default: RGB for 3 samples, else BlackIsZero).
+    pub photometric: Option<u16>,
+    /// A ColorMap (3 · 2^bits values).
+    pub colormap: Option<Vec<u16>>,
+    /// Tile offsets and byte counts written under StripOffsets/StripByteCounts.
+    pub tiles_under_strips: bool,
 }
 
 impl Page {
@@ -85,6 +113,10 @@ impl Page {
             resolution: None,
             extra: Vec::new(),
             scrambled: None,
+            bits: None,
+            photometric: None,
+            colormap: None,
+            tiles_under_strips: false,
         }
     }
 
@@ -202,6 +234,30 @@ fn encode_rows(page: &Page, rows: &[Vec<u8>], spp: usize, be: bool) -> Vec<u8> {
                 u64::from_le_bytes(a)
             })
             .collect();
+        if let Some(bits) = page.bits {
+            // Differences in the container's arithmetic, then the low `bits` bits of each,
+            // MSB first, the row padded to a byte.
+            let mask = (1u64 << (8 * b).min(63)) - 1;
+            let (mut acc, mut have) = (0u64, 0u32);
+            for (i, v) in vals.iter().enumerate() {
+                let d = if page.predictor == 2 && i >= spp {
+                    v.wrapping_sub(vals[i - spp]) & mask
+                } else {
+                    *v
+                };
+                acc = (acc << bits) | (d & ((1u64 << bits) - 1));
+                have += u32::from(bits);
+                while have >= 8 {
+                    out.push((acc >> (have - 8)) as u8);
+                    have -= 8;
+                }
+                acc &= (1u64 << have) - 1;
+            }
+            if have > 0 {
+                out.push((acc << (8 - have)) as u8);
+            }
+            continue;
+        }
         match page.predictor {
             2 => {
                 let mask = if b == 8 {
@@ -253,6 +309,90 @@ fn compress(comp: Comp, raw: &[u8]) -> Vec<u8> {
             e.finish().unwrap()
         }
         Comp::Zstd => zstd::encode_all(raw, 3).unwrap(),
+        Comp::Lzw => weezl::encode::Encoder::with_tiff_size_switch(weezl::BitOrder::Msb, 8)
+            .encode(raw)
+            .unwrap(),
+        Comp::LzwOld => weezl::encode::Encoder::new(weezl::BitOrder::Lsb, 8)
+            .encode(raw)
+            .unwrap(),
+        Comp::Jpeg | Comp::WebP | Comp::Fax4 => unreachable!("image codecs take pixels"),
+    }
+}
+
+/// The JPEG segments that go into JPEGTables (quantisation and Huffman tables).
+const JPEG_TABLE_MARKERS: [u8; 2] = [0xDB, 0xC4];
+
+/// Split a JPEG stream into JPEGTables (SOI, its DQT and DHT segments, EOI) and the chunk
+/// without them, as TIFF writers store JPEG.
+pub fn split_jpeg_tables(jpeg: &[u8]) -> (Vec<u8>, Vec<u8>) {
+    let mut tables = vec![0xFF, 0xD8];
+    let mut chunk = vec![0xFF, 0xD8];
+    let mut i = 2;
+    while i + 4 <= jpeg.len() && jpeg[i] == 0xFF {
+        let marker = jpeg[i + 1];
+        let len = u16::from_be_bytes([jpeg[i + 2], jpeg[i + 3]]) as usize;
+        if marker == 0xDA {
+            chunk.extend_from_slice(&jpeg[i..]);
+            break;
+        }
+        let seg = &jpeg[i..i + 2 + len];
+        if JPEG_TABLE_MARKERS.contains(&marker) {
+            tables.extend_from_slice(seg);
+        } else {
+            chunk.extend_from_slice(seg);
+        }
+        i += 2 + len;
+    }
+    tables.extend_from_slice(&[0xFF, 0xD9]);
+    (tables, chunk)
+}
+
+/// An image codec's chunk of `rows` (each `w` pixels of `ns` 8-bit samples, or 0/1 bytes
+/// for Group 4); JPEG also gives its tables.
+fn image_chunk(comp: Comp, rows: &[Vec<u8>], w: usize, ns: usize) -> (Vec<u8>, Option<Vec<u8>>) {
+    let h = rows.len();
+    let pixels: Vec<u8> = rows.concat();
+    match comp {
+        Comp::Jpeg => {
+            let mut out = Vec::new();
+            let color = if ns == 3 {
+                image::ExtendedColorType::Rgb8
+            } else {
+                image::ExtendedColorType::L8
+            };
+            image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 100)
+                .encode(&pixels, w as u32, h as u32, color)
+                .unwrap();
+            let (tables, chunk) = split_jpeg_tables(&out);
+            (chunk, Some(tables))
+        }
+        Comp::WebP => {
+            let mut out = Vec::new();
+            let color = if ns == 4 {
+                image_webp::ColorType::Rgba8
+            } else {
+                image_webp::ColorType::Rgb8
+            };
+            image_webp::WebPEncoder::new(&mut out)
+                .encode(&pixels, w as u32, h as u32, color)
+                .unwrap();
+            (out, None)
+        }
+        Comp::Fax4 => {
+            let mut enc = fax::encoder::Encoder::new(fax::VecWriter::new());
+            for row in rows {
+                let pels = row[..w].iter().map(|&v| {
+                    if v == 1 {
+                        fax::Color::Black
+                    } else {
+                        fax::Color::White
+                    }
+                });
+                enc.encode_line(pels, w as u16).unwrap();
+            }
+            (enc.finish().unwrap().finish(), None)
+        }
+        _ => unreachable!("not an image codec"),
     }
 }
 
@@ -335,9 +475,19 @@ pub fn write(file: &File) -> Vec<u8> {
     let mut prev_next_at = if o.big { 8 } else { 4 };
     for page in &file.pages {
         // Pixel data first.
+        let mut jpeg_tables = None;
+        let chunk_width = page.tiles.map_or(page.width as usize, |t| t.0 as usize);
         let encoded: Vec<Vec<u8>> = chunks(page)
             .into_iter()
-            .map(|(rows, ns)| compress(page.comp, &encode_rows(page, &rows, ns, o.be)))
+            .map(|(rows, ns)| {
+                if page.comp.is_image() {
+                    let (chunk, tables) = image_chunk(page.comp, &rows, chunk_width, ns);
+                    jpeg_tables = tables.or(jpeg_tables.take());
+                    chunk
+                } else {
+                    compress(page.comp, &encode_rows(page, &rows, ns, o.be))
+                }
+            })
             .collect();
         let mut offsets = vec![0; encoded.len()];
         let mut counts = vec![0; encoded.len()];
@@ -370,10 +520,15 @@ pub fn write(file: &File) -> Vec<u8> {
                 258,
                 3,
                 spp as u64,
-                short(&vec![(8 * page.bytes) as u16; spp], &o),
+                short(&vec![page.bits.unwrap_or((8 * page.bytes) as u16); spp], &o),
             ),
             (259, 3, 1, o.u16(page.comp.code())),
-            (262, 3, 1, o.u16(if spp == 3 { 2 } else { 1 })),
+            (
+                262,
+                3,
+                1,
+                o.u16(page.photometric.unwrap_or(if spp == 3 { 2 } else { 1 })),
+            ),
             (277, 3, 1, o.u16(page.samples)),
             (284, 3, 1, o.u16(if page.planar_separate { 2 } else { 1 })),
             (339, 3, spp as u64, short(&vec![page.format; spp], &o)),
@@ -393,9 +548,20 @@ pub fn write(file: &File) -> Vec<u8> {
             Some((tw, th)) => {
                 tags.push((322, 4, 1, o.u32(tw)));
                 tags.push((323, 4, 1, o.u32(th)));
-                tags.push((324, ty, n, off_bytes));
-                tags.push((325, ty, n, cnt_bytes));
+                let (off_tag, cnt_tag) = if page.tiles_under_strips {
+                    (273, 279)
+                } else {
+                    (324, 325)
+                };
+                tags.push((off_tag, ty, n, off_bytes));
+                tags.push((cnt_tag, ty, n, cnt_bytes));
             }
+        }
+        if let Some(t) = jpeg_tables {
+            tags.push((347, 7, t.len() as u64, t));
+        }
+        if let Some(map) = &page.colormap {
+            tags.push((320, 3, map.len() as u64, short(map, &o)));
         }
         if let Some(d) = &page.description {
             let mut b = d.as_bytes().to_vec();

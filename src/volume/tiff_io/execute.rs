@@ -11,12 +11,7 @@ use crate::volume::{
 };
 use rayon::prelude::*;
 use std::fs::File;
-use std::io::BufReader;
 use std::sync::Mutex;
-
-/// Buffer size of the per-thread file readers (for the `tiff` crate's decoders). Small on
-/// purpose: reads at least this long (the decompressors' own buffers) bypass it.
-const READ_BUFFER_BYTES: usize = 8 << 10;
 
 /// Zeroed storage for `n` samples of `t`, lazily mapped by the allocator and advised to be
 /// backed by huge pages (see [`crate::hugepages`]) before the decoder first writes to it.
@@ -93,6 +88,7 @@ pub fn execute(
             bigtiff: first.is_some_and(|f| f.header.bigtiff),
             big_endian: first.is_some_and(|f| f.header.big_endian),
             unit: plan.unit,
+            stored: plan.stored,
         },
     })
 }
@@ -191,8 +187,13 @@ fn decode_all(
         .sum();
     let done = Mutex::new(0usize);
     tasks.into_par_iter().try_for_each_init(
-        || (Vec::<Option<BufReader<File>>>::new(), Vec::<u8>::new()),
-        |(readers, scratch), mut task| -> Result<(), LoadError> {
+        || {
+            (
+                Vec::<Option<File>>::new(),
+                (decode::Buffers::default(), Vec::<u8>::new()),
+            )
+        },
+        |(readers, bufs), mut task| -> Result<(), LoadError> {
             if options.cancel.is_some_and(|c| c.is_cancelled()) {
                 return Err(LoadError::Cancelled);
             }
@@ -204,12 +205,9 @@ fn decode_all(
             }
             let reader = match &mut readers[task.file] {
                 Some(r) => r,
-                slot => slot.insert(BufReader::with_capacity(
-                    READ_BUFFER_BYTES,
-                    File::open(&file.path)?,
-                )),
+                slot => slot.insert(File::open(&file.path)?),
             };
-            decode_task(reader, file, &mut task, scratch, plane_bytes)?;
+            decode_task(reader, file, &mut task, bufs, plane_bytes)?;
             let planes = task.outputs.iter().flatten().count();
             if let Some(progress) = options.progress {
                 let mut done = done
@@ -228,20 +226,21 @@ fn decode_all(
 
 /// Decode one page into its output planes.
 fn decode_task(
-    reader: &mut BufReader<File>,
-    file: &FileRef,
+    file: &File,
+    file_ref: &FileRef,
     task: &mut Task<'_>,
-    scratch: &mut Vec<u8>,
+    bufs: &mut (decode::Buffers, Vec<u8>),
     plane_bytes: usize,
 ) -> Result<(), LoadError> {
     let page = &task.page;
-    let run = |out: &mut [u8], reader: &mut BufReader<File>| {
+    let (buffers, scratch) = bufs;
+    let mut run = |out: &mut [u8]| {
         if raw::is_raw(page) {
-            return raw::read_raw_page(reader.get_ref(), file.header, page, out);
+            return raw::read_raw_page(file, file_ref.header, page, out);
         }
-        // The decoder is a third-party crate: a panic in it must not take the program down.
+        // The codecs are third-party crates: a panic in one must not take the program down.
         std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            decode::decode_page(reader, file.len, file.header, page, out)
+            decode::decode_page(file, file_ref.header, page, out, buffers)
         }))
         .unwrap_or_else(|_| {
             Err(LoadError::Malformed(format!(
@@ -252,11 +251,22 @@ fn decode_task(
     };
     // One sample per pixel: decode straight into the plane.
     if let [Some(out)] = task.outputs.as_mut_slice() {
-        return run(out, reader);
+        return run(out);
     }
     let spp = usize::from(page.samples);
-    scratch.resize(plane_bytes * spp, 0);
-    run(scratch, reader)?;
+    let len = plane_bytes * spp;
+    if len > scratch.len() {
+        scratch
+            .try_reserve_exact(len - scratch.len())
+            .map_err(|_| {
+                LoadError::Malformed(format!(
+                    "page {}: no memory for a {len}-byte page buffer",
+                    page.index
+                ))
+            })?;
+    }
+    scratch.resize(len, 0);
+    run(scratch)?;
     let b = page.sample_type.bytes();
     for (s, out) in task.outputs.iter_mut().enumerate() {
         let Some(out) = out else { continue };

@@ -23,6 +23,7 @@
 //! `execute.rs`; this file only chooses between a file and a folder.
 
 mod bytes;
+mod codec;
 mod decode;
 mod execute;
 pub mod folder;
@@ -32,6 +33,7 @@ pub mod ome;
 mod page;
 mod plan;
 mod raw;
+mod samples;
 mod scan;
 pub mod units;
 

@@ -3,11 +3,11 @@
 //! which (channel, z) plane.
 
 use super::bytes::{self, ByteSource, Header};
-use super::page::{Compression, PageInfo};
+use super::page::{Compression, PageInfo, photometric};
 use super::scan::{self, Walker};
 use super::{imagej, ome, units};
 use crate::error::LoadError;
-use crate::volume::{FileFormat, SampleType};
+use crate::volume::{FileFormat, SampleType, StoredSamples};
 use std::fs::File;
 use std::io::BufReader;
 use std::path::{Path, PathBuf};
@@ -16,7 +16,6 @@ use std::path::{Path, PathBuf};
 #[derive(Clone, Debug)]
 pub struct FileRef {
     pub path: PathBuf,
-    pub len: u64,
     pub header: Header,
 }
 
@@ -42,6 +41,24 @@ pub struct Plan {
     pub unit: Option<String>,
     pub format: FileFormat,
     pub time_points: usize,
+    /// How the first page stores its samples.
+    pub stored: StoredSamples,
+}
+
+/// What `page` says of its stored samples beyond their type.
+fn stored_samples(page: &PageInfo) -> StoredSamples {
+    let bits = (usize::from(page.bits) != 8 * page.sample_type.bytes()).then_some(page.bits);
+    let palette = page.colormap.as_ref().map(|map| {
+        let n = map.len() / 3;
+        (0..n)
+            .map(|i| [map[i], map[n + i], map[2 * n + i]].map(|v| f64::from(v) / 65535.0))
+            .collect()
+    });
+    StoredSamples {
+        bits,
+        min_is_white: page.photometric == photometric::MIN_IS_WHITE,
+        palette,
+    }
 }
 
 /// Open a file, walk the IFDs it needs and plan the load.
@@ -66,7 +83,6 @@ pub fn plan_file(path: &Path, budget_bytes: u64) -> Result<(FileRef, Plan), Load
     };
     let file = FileRef {
         path: path.to_owned(),
-        len,
         header,
     };
     Ok((file, plan))
@@ -133,7 +149,25 @@ fn plan_plain<R: std::io::Read + std::io::Seek>(
                     budget_bytes,
                 });
             }
+            let sub_ifds = p.sub_ifds.clone();
             kept.push(p);
+            // SubIFDs of the page's geometry are slices too, after it (as tifffile reads
+            // them); others (pyramid levels, thumbnails) and broken ones are passed over.
+            for offset in sub_ifds {
+                if let Ok(Some(sub)) = walker.page_at(offset)
+                    && !sub.reduced
+                    && kept[0].same_geometry(&sub)
+                {
+                    total = total.saturating_add(sub.decoded_bytes());
+                    if total > budget_bytes {
+                        return Err(LoadError::TooLarge {
+                            needed_bytes: total,
+                            budget_bytes,
+                        });
+                    }
+                    kept.push(sub);
+                }
+            }
         }
         page = walker.next_page(false)?;
     }
@@ -145,6 +179,7 @@ fn plan_plain<R: std::io::Read + std::io::Seek>(
         return Err(LoadError::Malformed("the file holds no image".to_owned()));
     };
     let spp = f.samples;
+    let stored = stored_samples(f);
     let sample_type = f.sample_type;
     let voxel_size_um = plain_voxel_size_um(f);
     let dims = [f.width as usize, f.height as usize, kept.len()];
@@ -168,6 +203,7 @@ fn plan_plain<R: std::io::Read + std::io::Seek>(
         unit,
         format: FileFormat::Plain,
         time_points: 1,
+        stored,
     })
 }
 
@@ -217,6 +253,7 @@ fn plan_imagej<R: std::io::Read + std::io::Seek>(
         })?;
     }
     let spp = pages[0].samples;
+    let stored = stored_samples(&pages[0]);
     for p in &pages[1..] {
         check_same(&pages[0], p)?;
     }
@@ -242,6 +279,7 @@ fn plan_imagej<R: std::io::Read + std::io::Seek>(
         unit,
         format: FileFormat::ImageJ,
         time_points: meta.frames,
+        stored,
     })
 }
 
@@ -294,6 +332,7 @@ fn plan_ome<R: std::io::Read + std::io::Seek>(
 ) -> Result<Plan, LoadError> {
     // The pages' own samples decide how many OME channels one plane holds.
     let spp = first.samples;
+    let stored = stored_samples(&first);
     if !meta.size_c.is_multiple_of(usize::from(spp)) {
         return Err(LoadError::Inconsistent(format!(
             "OME-XML SizeC={} but the pages hold {spp} samples per pixel",
@@ -375,5 +414,6 @@ fn plan_ome<R: std::io::Read + std::io::Seek>(
         unit,
         format: FileFormat::Ome,
         time_points: meta.size_t,
+        stored,
     })
 }

@@ -3,17 +3,19 @@
 //! is not ours).
 
 use super::bytes::Header;
-use super::decode::{check_out_len, tiff_error};
-use super::page::{ChunkLayout, Compression, PageInfo};
+use super::decode::{check_out_len, io_error, read_exact_at};
+use super::page::{ChunkLayout, Compression, PageInfo, SampleFormat};
 use crate::error::LoadError;
 use std::fs::File;
-use std::io;
 
 /// Whether [`read_raw_page`] can read `page`: uncompressed strips without a predictor, whose
 /// bytes are the samples themselves (byte-swapped when the file's order is not ours).
 pub fn is_raw(page: &PageInfo) -> bool {
     page.compression == Compression::None
         && page.predictor == 1
+        && !page.lsb_first
+        && usize::from(page.bits) == 8 * page.sample_type.bytes()
+        && !(page.format == SampleFormat::Float && page.bits == 16)
         && matches!(page.chunks, ChunkLayout::Strips { .. })
 }
 
@@ -92,17 +94,5 @@ fn read_run(
     out: &mut [u8],
 ) -> Result<(), LoadError> {
     let dst = &mut out[start..start + len];
-    read_exact_at(file, dst, offset).map_err(|e| tiff_error(page, tiff::TiffError::IoError(e)))
-}
-
-#[cfg(unix)]
-fn read_exact_at(file: &File, buf: &mut [u8], offset: u64) -> io::Result<()> {
-    std::os::unix::fs::FileExt::read_exact_at(file, buf, offset)
-}
-
-#[cfg(not(unix))]
-fn read_exact_at(mut file: &File, buf: &mut [u8], offset: u64) -> io::Result<()> {
-    use std::io::{Read as _, Seek as _};
-    file.seek(io::SeekFrom::Start(offset))?;
-    file.read_exact(buf)
+    read_exact_at(file, dst, offset).map_err(|e| io_error(page, e))
 }

@@ -52,6 +52,31 @@ impl<'a, R: Read + Seek> Walker<'a, R> {
                 page: index.saturating_sub(1),
             });
         }
+        let (page, next) = self.read_page(offset, index, want_description)?;
+        self.next = next;
+        self.pages += 1;
+        Ok(Some(page))
+    }
+
+    /// Read the IFD at `offset` outside the chain (a SubIFD), without its own chain; `None`
+    /// when it was read before (a loop).
+    pub fn page_at(&mut self, offset: u64) -> Result<Option<PageInfo>, LoadError> {
+        let index = self.pages;
+        if index >= MAX_PAGES || !self.seen.insert(offset) {
+            return Ok(None);
+        }
+        let (page, _) = self.read_page(offset, index, false)?;
+        self.pages += 1;
+        Ok(Some(page))
+    }
+
+    /// Read and check IFD number `index` at `offset`; also gives the next IFD's offset.
+    fn read_page(
+        &mut self,
+        offset: u64,
+        index: usize,
+        want_description: bool,
+    ) -> Result<(PageInfo, u64), LoadError> {
         let (entries, next) = ifd::read_entries(self.src, self.header, offset, index)?;
         let mut ifd = Ifd {
             src: self.src,
@@ -60,8 +85,6 @@ impl<'a, R: Read + Seek> Walker<'a, R> {
             page: index,
         };
         let page = page::interpret(&mut ifd, self.budget_bytes, want_description)?;
-        self.next = next;
-        self.pages += 1;
-        Ok(Some(page))
+        Ok((page, next))
     }
 }
