@@ -24,13 +24,19 @@ pub enum LoadError {
     Truncated(String),
     #[error("IFD loop: page {page} points back to an earlier page")]
     IfdLoop { page: usize },
+    /// Refused before allocating: the decoded stack would exceed the memory budget.
     #[error(
-        "volume too large: {needed_bytes} bytes needed, the memory budget is {budget_bytes} bytes"
+        "this stack needs {}; the memory budget allows {} (the smallest of the available memory, the address-space and the cgroup limit, or --memory-limit); try a smaller stack, or --memory-limit SIZE if more memory is free",
+        crate::memory::format_bytes(*needed_bytes),
+        crate::memory::format_bytes(*budget_bytes)
     )]
     TooLarge {
         needed_bytes: u64,
         budget_bytes: u64,
     },
+    /// An allocation the budget let through failed all the same.
+    #[error(transparent)]
+    OutOfMemory(#[from] crate::memory::MemoryError),
     #[error("pages differ: {0}")]
     Inconsistent(String),
     #[error("unsupported: {0}")]

@@ -21,6 +21,7 @@ pub mod error;
 pub mod hugepages;
 pub mod illumination;
 pub mod image_error;
+pub mod memory;
 pub mod probe;
 pub mod refine;
 pub mod render;

@@ -262,11 +262,8 @@ fn a_dropped_file_is_opened() {
 
 #[test]
 fn a_label_image_is_offered_as_labels_and_shown_as_materials() {
-    let Some(path) = crate::util::shared_dir()
-        .map(|d| d.join("data/platynereis_tp7_nuclei_gt_labels.tif"))
-        .filter(|p| p.is_file())
+    let Some(path) = crate::util::require_shared_file("data/platynereis_tp7_nuclei_gt_labels.tif")
     else {
-        println!("skipped: ../shared/data/platynereis_tp7_nuclei_gt_labels.tif is absent");
         return;
     };
     let mut h = harness(Some(path));

@@ -220,15 +220,7 @@ fn centre_crop(volume: &Volume, max: [usize; 3]) -> Volume {
 
 /// A stack of `../shared/data`, or `None` (printing why) when it is absent.
 fn shared_stack(name: &str) -> Option<Volume> {
-    let Some(dir) = crate::util::shared_dir() else {
-        println!("skipped: ../shared is absent");
-        return None;
-    };
-    let path = dir.join("data").join(name);
-    if !path.is_file() {
-        println!("skipped: {} is absent", path.display());
-        return None;
-    }
+    let path = crate::util::require_shared_file(&format!("data/{name}"))?;
     let options = LoadOptions {
         memory_budget_bytes: 1 << 30,
         progress: None,

@@ -830,11 +830,7 @@ fn the_bundled_sample_converges_exactly_for_every_interaction() {
 
 #[test]
 fn a_real_stack_converges_exactly_for_every_interaction() {
-    let Some(path) = crate::util::shared_dir()
-        .map(|d| d.join("data/xyzc_16bit__dna_conf_wf.tif"))
-        .filter(|p| p.is_file())
-    else {
-        println!("skipped: ../shared/data/xyzc_16bit__dna_conf_wf.tif is absent");
+    let Some(path) = crate::util::require_shared_file("data/xyzc_16bit__dna_conf_wf.tif") else {
         return;
     };
     let options = sfpview::volume::LoadOptions {

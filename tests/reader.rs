@@ -22,6 +22,9 @@ mod cli;
 #[path = "reader/formats.rs"]
 mod formats;
 
+#[path = "reader/limits.rs"]
+mod limits;
+
 use sfpview::error::LoadError;
 use sfpview::volume::{
     self, CancelToken, ChannelData, FileFormat, LoadOptions, Progress, SampleType, Volume,
@@ -1306,7 +1309,15 @@ fn regression_files_all_give_errors() {
         }
         for f in std::fs::read_dir(kind.path()).unwrap().flatten() {
             if f.path().extension().is_some_and(|e| e == "tif") {
-                assert!(load(&f.path()).is_err(), "{} loaded", f.path().display());
+                // An ordinary error: not the message of a panic caught inside a codec.
+                match load(&f.path()) {
+                    Ok(_) => panic!("{} loaded", f.path().display()),
+                    Err(e) => assert!(
+                        !e.to_string().contains("the TIFF decoder failed"),
+                        "{}: a codec panicked ({e})",
+                        f.path().display()
+                    ),
+                }
                 checked += 1;
             }
         }

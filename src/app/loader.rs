@@ -160,7 +160,7 @@ fn load_path(
     cancel: &CancelToken,
 ) -> Result<Volume, String> {
     let options = LoadOptions {
-        memory_budget_bytes: crate::volume::tiff_io::default_memory_budget(),
+        memory_budget_bytes: crate::memory::budget().bytes,
         progress: Some(progress),
         cancel: Some(cancel),
     };

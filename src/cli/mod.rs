@@ -23,6 +23,11 @@ pub struct Cli {
     /// Stack to open in the GUI (a TIFF file or a folder of single-plane TIFFs); the bundled
     /// sample when none is given.
     pub path: Option<PathBuf>,
+    /// Memory the program may use, e.g. 512M or 2G, instead of the measured budget (the
+    /// smallest of the available memory, the address-space limit and the cgroup limit). Give
+    /// it after the subcommand: `sfpview info --memory-limit 2G PATH`.
+    #[arg(long, global = true, value_name = "SIZE", value_parser = crate::memory::parse_size)]
+    pub memory_limit: Option<u64>,
 }
 
 /// The subcommands.
@@ -70,6 +75,7 @@ impl VolumeSource {
 
 /// Run the parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
+    crate::memory::set_override(cli.memory_limit);
     match cli.command {
         Some(Command::Info(args)) => info::run(&args),
         Some(Command::Render(args)) => render::run(&args),

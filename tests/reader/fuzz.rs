@@ -249,7 +249,7 @@ fn seeds(dir: &Path) -> Vec<Vec<u8>> {
     let mut p = bytes_page(20, 12, 1, 2, &|i| i as u64);
     (p.tiles, p.tiles_under_strips) = (Some((16, 8)), true);
     out.push(one(p, true));
-    if let Some(shared) = crate::util::shared_dir() {
+    if let Some(shared) = crate::util::require_shared("the corpus seeds of the mutation test") {
         for sub in ["corpus/valid", "corpus/bad"] {
             if let Ok(rd) = std::fs::read_dir(shared.join(sub)) {
                 let mut files: Vec<PathBuf> = rd.flatten().map(|e| e.path()).collect();

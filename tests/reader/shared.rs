@@ -1,5 +1,5 @@
 //! `../shared`: the corpus (`valid/expected.json`, `bad/manifest.json`) and the real stacks of
-//! `data/README.md`. Skipped, saying so, when `../shared` is absent.
+//! `data/README.md`. Skipped, saying so, when `../shared` is absent (failed under `SFPVIEW_REQUIRE_SHARED=1`).
 
 use super::load;
 use serde_json::Value;
@@ -7,14 +7,10 @@ use sfpview::volume::Volume;
 use sfpview::volume::stats::{self, ChannelStats};
 use std::path::PathBuf;
 
+/// `../shared/{sub}`; absent, the test passes with nothing checked unless
+/// `SFPVIEW_REQUIRE_SHARED=1` (see `util::require_shared`).
 fn shared(sub: &str) -> Option<PathBuf> {
-    let dir = crate::util::shared_dir()
-        .map(|d| d.join(sub))
-        .filter(|d| d.is_dir());
-    if dir.is_none() {
-        println!("skipped: ../shared/{sub} is absent");
-    }
-    dir
+    crate::util::require_shared_file(sub)
 }
 
 fn rel_ok(a: f64, e: f64, tol: f64) -> bool {

@@ -308,7 +308,8 @@ fn compress(comp: Comp, raw: &[u8]) -> Vec<u8> {
             e.write_all(raw).unwrap();
             e.finish().unwrap()
         }
-        Comp::Zstd => zstd::encode_all(raw, 3).unwrap(),
+        // The bulk API writes the frame's content size, as most writers do.
+        Comp::Zstd => zstd::bulk::compress(raw, 3).unwrap(),
         Comp::Lzw => weezl::encode::Encoder::with_tiff_size_switch(weezl::BitOrder::Msb, 8)
             .encode(raw)
             .unwrap(),

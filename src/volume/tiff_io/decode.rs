@@ -125,20 +125,6 @@ pub fn check_out_len(page: &PageInfo, out: &[u8]) -> Result<(), LoadError> {
     )))
 }
 
-/// Resize `buf` to `len` bytes, failing with an error instead of aborting when the memory is
-/// not there.
-fn fit(buf: &mut Vec<u8>, len: usize, page: usize) -> Result<(), LoadError> {
-    if len > buf.len() {
-        buf.try_reserve_exact(len - buf.len()).map_err(|_| {
-            LoadError::Malformed(format!(
-                "page {page}: no memory for a {len}-byte chunk buffer"
-            ))
-        })?;
-    }
-    buf.resize(len, 0);
-    Ok(())
-}
-
 /// Decode `page` of `file` (byte order from `header`) into `out`: the page's samples as the
 /// volume stores them, native endian — interleaved for contiguous pages, one plane per
 /// sample after another for planar-separate pages. `out` must be exactly
@@ -174,7 +160,7 @@ pub fn decode_page(
         };
         let read_len = usize::try_from(read_len)
             .map_err(|_| LoadError::Malformed(format!("page {p}: {name} {i} is {count} bytes")))?;
-        fit(&mut bufs.compressed, read_len, p)?;
+        crate::memory::try_resize(&mut bufs.compressed, read_len, "a chunk buffer")?;
         read_exact_at(file, &mut bufs.compressed, offset).map_err(|e| io_error(p, e))?;
         if page.lsb_first && !page.compression.is_image_codec() {
             for b in &mut bufs.compressed {
@@ -204,7 +190,7 @@ pub fn decode_page(
             }
             continue;
         }
-        fit(&mut bufs.stored, stored_len, p)?;
+        crate::memory::try_resize(&mut bufs.stored, stored_len, "a chunk buffer")?;
         codec::decompress(page, place.stored, &bufs.compressed, &mut bufs.stored).map_err(what)?;
         let stored_row = page.stored_row_bytes(place.stored.width);
         let base = place.plane * layout.plane_bytes;

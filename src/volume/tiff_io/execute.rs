@@ -13,21 +13,24 @@ use rayon::prelude::*;
 use std::fs::File;
 use std::sync::Mutex;
 
-/// Zeroed storage for `n` samples of `t`, lazily mapped by the allocator and advised to be
-/// backed by huge pages (see [`crate::hugepages`]) before the decoder first writes to it.
-fn alloc_channel(t: SampleType, n: usize) -> ChannelData {
+/// Zeroed storage for `n` samples of `t` (made fallibly, so a failure is an error), lazily
+/// mapped by the allocator and advised to be backed by huge pages (see [`crate::hugepages`])
+/// before the decoder first writes to it.
+fn alloc_channel(t: SampleType, n: usize) -> Result<ChannelData, LoadError> {
+    use crate::memory::try_zeroed_vec as zeroed;
+    let what = "a channel of the stack";
     let mut data = match t {
-        SampleType::U8 => ChannelData::U8(vec![0; n]),
-        SampleType::U16 => ChannelData::U16(vec![0; n]),
-        SampleType::U32 => ChannelData::U32(vec![0; n]),
-        SampleType::I8 => ChannelData::I8(vec![0; n]),
-        SampleType::I16 => ChannelData::I16(vec![0; n]),
-        SampleType::I32 => ChannelData::I32(vec![0; n]),
-        SampleType::F32 => ChannelData::F32(vec![0.0; n]),
-        SampleType::F64 => ChannelData::F64(vec![0.0; n]),
+        SampleType::U8 => ChannelData::U8(zeroed(n, what)?),
+        SampleType::U16 => ChannelData::U16(zeroed(n, what)?),
+        SampleType::U32 => ChannelData::U32(zeroed(n, what)?),
+        SampleType::I8 => ChannelData::I8(zeroed(n, what)?),
+        SampleType::I16 => ChannelData::I16(zeroed(n, what)?),
+        SampleType::I32 => ChannelData::I32(zeroed(n, what)?),
+        SampleType::F32 => ChannelData::F32(zeroed(n, what)?),
+        SampleType::F64 => ChannelData::F64(zeroed(n, what)?),
     };
     crate::hugepages::advise(bytes_mut(&mut data));
-    data
+    Ok(data)
 }
 
 /// The samples of a channel as native-endian bytes.
@@ -63,7 +66,7 @@ pub fn execute(
     let plane_bytes = plane_len * plan.sample_type.bytes();
     let mut data: Vec<ChannelData> = (0..plan.channels)
         .map(|_| alloc_channel(plan.sample_type, plane_len * nz))
-        .collect();
+        .collect::<Result<_, _>>()?;
     let (tasks, compressions) = assign_planes(plan.pages, &mut data, plane_bytes, nz)?;
     decode_all(tasks, files, options, plane_bytes)?;
 
@@ -254,18 +257,7 @@ fn decode_task(
         return run(out);
     }
     let spp = usize::from(page.samples);
-    let len = plane_bytes * spp;
-    if len > scratch.len() {
-        scratch
-            .try_reserve_exact(len - scratch.len())
-            .map_err(|_| {
-                LoadError::Malformed(format!(
-                    "page {}: no memory for a {len}-byte page buffer",
-                    page.index
-                ))
-            })?;
-    }
-    scratch.resize(len, 0);
+    crate::memory::try_resize(scratch, plane_bytes * spp, "a page buffer")?;
     run(scratch)?;
     let b = page.sample_type.bytes();
     for (s, out) in task.outputs.iter_mut().enumerate() {

@@ -41,30 +41,12 @@ use crate::error::LoadError;
 use crate::volume::{LoadOptions, Volume};
 use std::path::Path;
 
-/// Fallback memory budget when the machine's memory cannot be read: 4 GiB.
-const FALLBACK_BUDGET_BYTES: u64 = 4 << 30;
-
-/// The default memory budget for a decoded volume: half of the memory the kernel reports as
-/// available (`MemAvailable` in `/proc/meminfo`), or 4 GiB where that cannot be read.
-pub fn default_memory_budget() -> u64 {
-    std::fs::read_to_string("/proc/meminfo")
-        .ok()
-        .and_then(|s| mem_available_bytes(&s))
-        .map_or(FALLBACK_BUDGET_BYTES, |b| b / 2)
-}
-
-/// `MemAvailable` of a `/proc/meminfo` text, in bytes.
-fn mem_available_bytes(meminfo: &str) -> Option<u64> {
-    let line = meminfo.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    kib.checked_mul(1024).filter(|&b| b > 0)
-}
-
 impl Default for LoadOptions<'_> {
-    /// The default budget ([`default_memory_budget`]), no progress callback, no cancellation.
+    /// The program's memory budget ([`crate::memory::budget`]), no progress callback, no
+    /// cancellation.
     fn default() -> Self {
         Self {
-            memory_budget_bytes: default_memory_budget(),
+            memory_budget_bytes: crate::memory::budget().bytes,
             progress: None,
             cancel: None,
         }
@@ -78,17 +60,4 @@ pub fn load(path: &Path, options: &LoadOptions<'_>) -> Result<Volume, LoadError>
     }
     let (file, plan) = plan::plan_file(path, options.memory_budget_bytes)?;
     execute::execute(plan, &[file], options)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn meminfo_parsing() {
-        let s = "MemTotal:       24000000 kB\nMemFree:  100 kB\nMemAvailable:   16000000 kB\n";
-        assert_eq!(mem_available_bytes(s), Some(16_000_000 * 1024));
-        assert_eq!(mem_available_bytes("MemTotal: 5 kB\n"), None);
-        assert!(default_memory_budget() > 0);
-    }
 }
