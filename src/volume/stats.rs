@@ -8,7 +8,6 @@
 
 use super::{ChannelData, Volume};
 use rayon::prelude::*;
-use std::collections::HashSet;
 
 /// Statistics of one channel over its raw stored values.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -72,22 +71,21 @@ impl Partial {
     }
 }
 
-/// Integer chunk: exact sum.
-fn int_partial<T: Copy + Into<i64>>(v: &[T]) -> Partial {
+/// Integer chunk: exact sum. The chunk's sum fits an `i64` (at most [`CHUNK`] values of 32
+/// bits), so it adds in `i64` and compares in the stored type.
+fn int_partial<T: Copy + Ord + Into<i64>>(v: &[T]) -> Partial {
     let mut p = Partial::EMPTY;
-    let (mut lo, mut hi, mut sum) = (i64::MAX, i64::MIN, 0i128);
-    for &x in v {
-        let x: i64 = x.into();
-        lo = lo.min(x);
-        hi = hi.max(x);
-        sum += i128::from(x);
-    }
-    if !v.is_empty() {
-        p.min = lo as f64;
-        p.max = hi as f64;
-        p.isum = sum;
-        p.count = v.len() as u64;
-    }
+    let (Some(&first), true) = (v.first(), v.len() <= CHUNK) else {
+        return v.chunks(CHUNK).map(int_partial).fold(p, Partial::merge);
+    };
+    // Three simple passes over a chunk that stays in cache: each vectorises on its own.
+    let lo = v.iter().copied().fold(first, Ord::min);
+    let hi = v.iter().copied().fold(first, Ord::max);
+    let sum: i64 = v.iter().map(|&x| x.into()).sum();
+    p.min = lo.into() as f64;
+    p.max = hi.into() as f64;
+    p.isum = i128::from(sum);
+    p.count = v.len() as u64;
     p
 }
 
@@ -109,7 +107,7 @@ fn float_partial<T: Copy + Into<f64>>(v: &[T]) -> Partial {
 
 /// Statistics of one channel.
 pub fn channel_stats(data: &ChannelData) -> ChannelStats {
-    fn ints<T: Copy + Into<i64> + Sync>(v: &[T]) -> Partial {
+    fn ints<T: Copy + Ord + Into<i64> + Sync>(v: &[T]) -> Partial {
         v.par_chunks(CHUNK)
             .map(int_partial)
             .reduce(|| Partial::EMPTY, Partial::merge)
@@ -169,29 +167,13 @@ pub const MAX_LABELS: usize = 4096;
 /// is piecewise constant: where a voxel is labelled (non-zero), its right-hand neighbour almost
 /// always carries the same label. Grey-value images fail that test even when they are dark,
 /// because noise makes neighbouring foreground values differ. `row_len` is the image width.
+///
+/// The neighbour test runs first, over all rows in parallel (a count that vectorises); only a
+/// channel that passes it has its distinct values counted (a bitmap for 8- and 16-bit
+/// values, a small hash set otherwise), stopping at the first value past [`MAX_LABELS`].
 pub fn looks_like_labels(data: &ChannelData, row_len: usize) -> bool {
-    fn check<T: Copy + Eq + std::hash::Hash + Default>(v: &[T], row_len: usize) -> bool {
-        let zero = T::default();
-        let mut distinct: HashSet<T> = HashSet::new();
-        let (mut foreground_pairs, mut equal_pairs) = (0u64, 0u64);
-        for row in v.chunks(row_len.max(1)) {
-            for (i, &x) in row.iter().enumerate() {
-                if distinct.len() <= MAX_LABELS {
-                    distinct.insert(x);
-                } else {
-                    return false;
-                }
-                if x != zero
-                    && let Some(&next) = row.get(i + 1)
-                {
-                    foreground_pairs += 1;
-                    equal_pairs += u64::from(next == x);
-                }
-            }
-        }
-        distinct.len() <= MAX_LABELS
-            && foreground_pairs > 0
-            && equal_pairs as f64 >= 0.8 * foreground_pairs as f64
+    fn check<T: Copy + Eq + Default + Send + Sync + Into<i64>>(v: &[T], row_len: usize) -> bool {
+        piecewise_constant(v, row_len) && few_distinct(v)
     }
     match data {
         ChannelData::U8(v) => check(v, row_len),
@@ -202,6 +184,78 @@ pub fn looks_like_labels(data: &ChannelData, row_len: usize) -> bool {
         ChannelData::I32(v) => check(v, row_len),
         ChannelData::F32(_) | ChannelData::F64(_) => false,
     }
+}
+
+/// Rows per parallel work item of the label tests.
+const LABEL_ROWS: usize = 256;
+
+/// At least one foreground (non-zero) pair of row neighbours, and at least 80 % of them equal.
+fn piecewise_constant<T: Copy + Eq + Default + Sync>(v: &[T], row_len: usize) -> bool {
+    let row_len = row_len.max(1);
+    let zero = T::default();
+    let (foreground, equal) = v
+        .par_chunks(row_len * LABEL_ROWS)
+        .map(|rows| {
+            let (mut foreground, mut equal) = (0u64, 0u64);
+            for row in rows.chunks(row_len) {
+                let pairs = row.iter().zip(&row[1..]);
+                let f = pairs.clone().filter(|&(&x, _)| x != zero).count() as u64;
+                let e = pairs.filter(|&(&x, &next)| x != zero && next == x).count() as u64;
+                foreground += f;
+                equal += e;
+            }
+            (foreground, equal)
+        })
+        .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+    foreground > 0 && equal as f64 >= 0.8 * foreground as f64
+}
+
+/// At most [`MAX_LABELS`] distinct values.
+fn few_distinct<T: Copy + Into<i64>>(v: &[T]) -> bool {
+    let width = std::mem::size_of::<T>();
+    if width <= 2 {
+        // A bitmap over every value of the type (8 KiB for 16 bits).
+        let mask = (1u64 << (8 * width)) - 1;
+        let mut bits = vec![0u64; (1 << (8 * width)) / 64];
+        let mut distinct = 0usize;
+        for &x in v {
+            // The value's own bits (two's complement for signed types) index the bitmap.
+            let raw: i64 = x.into();
+            let i = (raw as u64 & mask) as usize;
+            let (word, bit) = (i / 64, 1u64 << (i % 64));
+            if bits[word] & bit == 0 {
+                bits[word] |= bit;
+                distinct += 1;
+                if distinct > MAX_LABELS {
+                    return false;
+                }
+            }
+        }
+        return true;
+    }
+    // A small open-addressed set of 2 · MAX_LABELS slots, Fibonacci hashing.
+    let slots = (2 * MAX_LABELS).next_power_of_two();
+    let mut table: Vec<Option<i64>> = vec![None; slots];
+    let mut distinct = 0usize;
+    for &x in v {
+        let key: i64 = x.into();
+        let mut i = ((key as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 32) as usize & (slots - 1);
+        loop {
+            match table[i] {
+                Some(k) if k == key => break,
+                Some(_) => i = (i + 1) & (slots - 1),
+                None => {
+                    table[i] = Some(key);
+                    distinct += 1;
+                    if distinct > MAX_LABELS {
+                        return false;
+                    }
+                    break;
+                }
+            }
+        }
+    }
+    true
 }
 
 #[cfg(test)]
@@ -263,6 +317,18 @@ mod tests {
             .collect();
         assert!(!looks_like_labels(&ChannelData::U8(grey), 64));
         assert!(!looks_like_labels(&ChannelData::U8(vec![0; 100]), 10));
+        // Piecewise constant (runs of 8), but 5000 distinct values; then 4000.
+        let many: Vec<u16> = (0..40_000u32).map(|i| (i / 8) as u16 + 1).collect();
+        assert!(!looks_like_labels(&ChannelData::U16(many.clone()), 100));
+        let few: Vec<u16> = many.iter().map(|&v| v % 4000).collect();
+        assert!(looks_like_labels(&ChannelData::U16(few), 100));
+        // Signed labels, negatives included; 32-bit ones through the hash set.
+        let signed: Vec<i16> = (0..4000).map(|i| ((i / 8) % 50) as i16 - 25).collect();
+        assert!(looks_like_labels(&ChannelData::I16(signed), 40));
+        let wide: Vec<i32> = (0..80_000).map(|i| (i / 8) * 1_000_003).collect();
+        assert!(!looks_like_labels(&ChannelData::I32(wide), 100));
+        let wide_few: Vec<i32> = (0..80_000).map(|i| (i / 8 % 3000) * 1_000_003).collect();
+        assert!(looks_like_labels(&ChannelData::I32(wide_few), 100));
         assert!(!looks_like_labels(&ChannelData::F32(vec![1.0; 100]), 10));
     }
 }
