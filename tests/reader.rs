@@ -1362,3 +1362,59 @@ fn int_labels_are_recognised() {
     let g = load(&grey).unwrap();
     assert!(!volume::stats::looks_like_labels(&g.channels[0].data, 16));
 }
+
+/// The statistics and label counts the reader makes while decoding each plane are those of
+/// the whole channel computed afterwards.
+// See: issue 9
+#[test]
+fn scans_made_while_reading_equal_the_statistics_of_the_volume() {
+    let d = tmp();
+    let mut files = vec![stack_file(d.path(), 3)];
+    for (spp, bytes, format, planar) in [
+        (3u16, 2usize, 1u16, true),
+        (2, 4, 3, false),
+        (1, 1, 2, false),
+    ] {
+        let pages = (0..3)
+            .map(|z| {
+                let mut p = hand_page(9, 7, spp, bytes, format, z);
+                p.planar_separate = planar;
+                p.comp = Comp::Deflate;
+                p
+            })
+            .collect();
+        files.push(put(
+            d.path(),
+            &format!("s{spp}-{bytes}-{format}.tif"),
+            &writer::write(&writer::File {
+                pages,
+                ..Default::default()
+            }),
+        ));
+    }
+    for f in &files {
+        let v = load(f).unwrap();
+        assert_eq!(v.source.scans.len(), v.channels.len(), "{}", f.display());
+        let from_scans = volume::stats::volume_stats(&v);
+        for (c, ch) in v.channels.iter().enumerate() {
+            assert_eq!(
+                from_scans[c],
+                volume::stats::channel_stats(&ch.data),
+                "{} channel {c}",
+                f.display()
+            );
+        }
+        let direct: Vec<usize> = (0..v.channels.len())
+            .filter(|&c| {
+                v.channels[c].data.sample_type().is_integer()
+                    && volume::stats::looks_like_labels(&v.channels[c].data, v.dims[0])
+            })
+            .collect();
+        assert_eq!(
+            volume::stats::label_candidates(&v),
+            direct,
+            "{}",
+            f.display()
+        );
+    }
+}

@@ -178,6 +178,7 @@ pub fn summary(path: &str, volume: &Volume, stats: &[ChannelStats]) -> String {
     };
     let _ = writeln!(s, "time points  {frames}");
     let _ = writeln!(s, "channels     {}", volume.channels.len());
+    let candidates = stats::label_candidates(volume);
     for (i, (ch, st)) in volume.channels.iter().zip(stats).enumerate() {
         let name = ch
             .name
@@ -186,7 +187,7 @@ pub fn summary(path: &str, volume: &Volume, stats: &[ChannelStats]) -> String {
         let f = |v: Option<f64>| v.map_or("n/a".to_owned(), |v| num(v, 6));
         let labels = if src.stored.offers_labels() {
             "  (labels by the file)"
-        } else if stats::looks_like_labels(&ch.data, nx) {
+        } else if candidates.contains(&i) {
             "  (looks like labels)"
         } else {
             ""

@@ -211,6 +211,9 @@ pub struct SourceInfo {
     pub unit: Option<String>,
     /// How the file stored the samples, where that says more than the sample type.
     pub stored: StoredSamples,
+    /// One scan per channel made while reading (statistics and the label test's neighbour
+    /// counts, see [`stats::Scan`]); empty when the volume was not read that way.
+    pub scans: Vec<stats::Scan>,
 }
 
 /// How a file stored its samples, where that says more than the volume's sample type. The
@@ -251,6 +254,7 @@ impl SourceInfo {
             big_endian: false,
             unit: None,
             stored: StoredSamples::default(),
+            scans: Vec::new(),
         }
     }
 }

@@ -6,7 +6,7 @@
 //! tolerance of the corpus however many voxels there are. NaN values are skipped; infinities
 //! count (they make the mean infinite, as they should).
 
-use super::{ChannelData, Volume};
+use super::{ChannelData, SampleType, Volume};
 use rayon::prelude::*;
 
 /// Statistics of one channel over its raw stored values.
@@ -26,7 +26,7 @@ pub struct ChannelStats {
 const CHUNK: usize = 1 << 16;
 
 /// A partial result over one chunk.
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Debug)]
 struct Partial {
     min: f64,
     max: f64,
@@ -127,6 +127,11 @@ pub fn channel_stats(data: &ChannelData) -> ChannelStats {
         ChannelData::F32(v) => (floats(v), false),
         ChannelData::F64(v) => (floats(v), false),
     };
+    finish(p, integer)
+}
+
+/// The statistics of a merged partial result.
+fn finish(p: Partial, integer: bool) -> ChannelStats {
     if p.count == 0 {
         return ChannelStats {
             min: None,
@@ -148,13 +153,149 @@ pub fn channel_stats(data: &ChannelData) -> ChannelStats {
     }
 }
 
-/// Statistics of every channel of a volume, in channel order.
+/// Statistics of every channel of a volume, in channel order: the reader's scans when it
+/// made them (see [`Scan`]), else computed here.
 pub fn volume_stats(volume: &Volume) -> Vec<ChannelStats> {
+    if let Some(scans) = reader_scans(volume) {
+        return scans.iter().map(Scan::stats).collect();
+    }
     volume
         .channels
         .iter()
         .map(|c| channel_stats(&c.data))
         .collect()
+}
+
+/// The reader's scans of `volume`, one per channel, when it made them.
+fn reader_scans(volume: &Volume) -> Option<&[Scan]> {
+    let scans = &volume.source.scans;
+    (!scans.is_empty() && scans.len() == volume.channels.len()).then_some(scans.as_slice())
+}
+
+/// What one pass over part of a channel found: its statistics so far and the row-neighbour
+/// counts of the label test. The reader scans each plane right after decoding it, while it
+/// is still in cache, so that statistics and label advice need no further pass over the
+/// volume. Scans of parts merge into the scan of the whole.
+#[derive(Clone, Copy, Debug)]
+pub struct Scan {
+    partial: Partial,
+    integer: bool,
+    /// Foreground (non-zero) row-neighbour pairs, and how many of them are equal.
+    foreground: u64,
+    equal: u64,
+}
+
+impl Scan {
+    /// Scan `bytes`: native-endian samples of `t` in rows of `row_len`. `None` when the bytes
+    /// are not aligned for `t` (then the statistics are computed later, from the volume).
+    pub fn of_bytes(t: SampleType, bytes: &[u8], row_len: usize) -> Option<Self> {
+        fn ints<T: Copy + Ord + Eq + Default + Into<i64> + bytemuck::Pod>(
+            bytes: &[u8],
+            row_len: usize,
+        ) -> Option<Scan> {
+            let v: &[T] = bytemuck::try_cast_slice(bytes).ok()?;
+            let (foreground, equal) = neighbour_counts(v, row_len);
+            Some(Scan {
+                partial: int_partial(v),
+                integer: true,
+                foreground,
+                equal,
+            })
+        }
+        fn floats<T: Copy + Into<f64> + bytemuck::Pod>(bytes: &[u8]) -> Option<Scan> {
+            let v: &[T] = bytemuck::try_cast_slice(bytes).ok()?;
+            Some(Scan {
+                partial: float_partial(v),
+                integer: false,
+                foreground: 0,
+                equal: 0,
+            })
+        }
+        match t {
+            SampleType::U8 => ints::<u8>(bytes, row_len),
+            SampleType::U16 => ints::<u16>(bytes, row_len),
+            SampleType::U32 => ints::<u32>(bytes, row_len),
+            SampleType::I8 => ints::<i8>(bytes, row_len),
+            SampleType::I16 => ints::<i16>(bytes, row_len),
+            SampleType::I32 => ints::<i32>(bytes, row_len),
+            SampleType::F32 => floats::<f32>(bytes),
+            SampleType::F64 => floats::<f64>(bytes),
+        }
+    }
+
+    /// The scan of both parts.
+    pub fn merge(self, o: Self) -> Self {
+        Self {
+            partial: self.partial.merge(o.partial),
+            integer: self.integer,
+            foreground: self.foreground + o.foreground,
+            equal: self.equal + o.equal,
+        }
+    }
+
+    /// The statistics of the scanned values.
+    pub fn stats(&self) -> ChannelStats {
+        finish(self.partial, self.integer)
+    }
+
+    /// The label test's neighbour half (see [`looks_like_labels`]).
+    fn piecewise_constant(&self) -> bool {
+        self.integer && self.foreground > 0 && self.equal as f64 >= 0.8 * self.foreground as f64
+    }
+}
+
+/// The channels of `volume` to offer as labels: integer channels the file marks as labels
+/// (palette indices, bilevel masks) or that look like labels ([`looks_like_labels`]; the
+/// reader's scans answer its neighbour test when it made them).
+pub fn label_candidates(volume: &Volume) -> Vec<usize> {
+    let scans = reader_scans(volume);
+    let row_len = volume.dims[0];
+    (0..volume.channels.len())
+        .filter(|&c| {
+            let data = &volume.channels[c].data;
+            if !data.sample_type().is_integer() {
+                return false;
+            }
+            if volume.source.stored.offers_labels() {
+                return true;
+            }
+            match scans {
+                Some(s) => s[c].piecewise_constant() && few_distinct_in(data),
+                None => looks_like_labels(data, row_len),
+            }
+        })
+        .collect()
+}
+
+/// [`few_distinct`] of an integer channel.
+fn few_distinct_in(data: &ChannelData) -> bool {
+    match data {
+        ChannelData::U8(v) => few_distinct(v),
+        ChannelData::U16(v) => few_distinct(v),
+        ChannelData::U32(v) => few_distinct(v),
+        ChannelData::I8(v) => few_distinct(v),
+        ChannelData::I16(v) => few_distinct(v),
+        ChannelData::I32(v) => few_distinct(v),
+        ChannelData::F32(_) | ChannelData::F64(_) => false,
+    }
+}
+
+/// Row-neighbour pairs of `v` (rows of `row_len`) whose left value is non-zero, and how many
+/// of them are equal.
+fn neighbour_counts<T: Copy + Eq + Default>(v: &[T], row_len: usize) -> (u64, u64) {
+    let zero = T::default();
+    let (mut foreground, mut equal) = (0u64, 0u64);
+    for row in v.chunks(row_len.max(1)) {
+        let (mut f, mut e) = (0u32, 0u32);
+        for (&x, &next) in row.iter().zip(&row[1..]) {
+            let labelled = x != zero;
+            f += u32::from(labelled);
+            e += u32::from(labelled & (next == x));
+        }
+        foreground += u64::from(f);
+        equal += u64::from(e);
+    }
+    (foreground, equal)
 }
 
 /// More distinct values than this and an integer channel is not offered as labels.
@@ -192,20 +333,9 @@ const LABEL_ROWS: usize = 256;
 /// At least one foreground (non-zero) pair of row neighbours, and at least 80 % of them equal.
 fn piecewise_constant<T: Copy + Eq + Default + Sync>(v: &[T], row_len: usize) -> bool {
     let row_len = row_len.max(1);
-    let zero = T::default();
     let (foreground, equal) = v
         .par_chunks(row_len * LABEL_ROWS)
-        .map(|rows| {
-            let (mut foreground, mut equal) = (0u64, 0u64);
-            for row in rows.chunks(row_len) {
-                let pairs = row.iter().zip(&row[1..]);
-                let f = pairs.clone().filter(|&(&x, _)| x != zero).count() as u64;
-                let e = pairs.filter(|&(&x, &next)| x != zero && next == x).count() as u64;
-                foreground += f;
-                equal += e;
-            }
-            (foreground, equal)
-        })
+        .map(|rows| neighbour_counts(rows, row_len))
         .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
     foreground > 0 && equal as f64 >= 0.8 * foreground as f64
 }

@@ -6,6 +6,7 @@ use super::page::PageInfo;
 use super::plan::{FileRef, Plan, PlannedPage};
 use super::raw;
 use crate::error::LoadError;
+use crate::volume::stats::Scan;
 use crate::volume::{
     Channel, ChannelData, ChannelKind, LoadOptions, Progress, SampleType, SourceInfo, Volume,
 };
@@ -52,6 +53,8 @@ struct Task<'a> {
     file: usize,
     page: PageInfo,
     outputs: Vec<Option<&'a mut [u8]>>,
+    /// The (channel, z) plane of each output.
+    targets: Vec<Option<(usize, usize)>>,
 }
 
 /// Check the budget, allocate the channels and decode every planned page into them.
@@ -68,7 +71,20 @@ pub fn execute(
         .map(|_| alloc_channel(plan.sample_type, plane_len * nz))
         .collect::<Result<_, _>>()?;
     let (tasks, compressions) = assign_planes(plan.pages, &mut data, plane_bytes, nz)?;
-    decode_all(tasks, files, options, plane_bytes)?;
+    let scan_slots = Mutex::new(vec![None; plan.channels * nz]);
+    let scanning = Scanning {
+        sample_type: plan.sample_type,
+        row_len: nx,
+        nz,
+        slots: &scan_slots,
+    };
+    decode_all(tasks, files, options, plane_bytes, &scanning)?;
+    let scans = merge_scans(
+        scan_slots
+            .into_inner()
+            .unwrap_or_else(std::sync::PoisonError::into_inner),
+        nz,
+    );
 
     let channels = data
         .into_iter()
@@ -92,6 +108,7 @@ pub fn execute(
             big_endian: first.is_some_and(|f| f.header.big_endian),
             unit: plan.unit,
             stored: plan.stored,
+            scans,
         },
     })
 }
@@ -164,6 +181,7 @@ fn assign_planes<'a>(
             file: planned.file,
             page: planned.page,
             outputs,
+            targets: planned.targets,
         });
     }
     if let Some(missing) = slots.iter().position(Option::is_some) {
@@ -176,13 +194,61 @@ fn assign_planes<'a>(
     Ok((tasks, compressions))
 }
 
-/// Decode the tasks in parallel, each thread with its own file readers; progress is
-/// reported in order under a lock, cancellation checked before each page.
+/// Where the scans of decoded planes go (statistics and label counts made while each plane
+/// is still in cache; see [`Scan`]).
+struct Scanning<'a> {
+    sample_type: SampleType,
+    row_len: usize,
+    nz: usize,
+    /// One per (channel, z) plane, at `c · nz + z`.
+    slots: &'a Mutex<Vec<Option<Scan>>>,
+}
+
+impl Scanning<'_> {
+    /// Scan the planes `task` filled.
+    fn scan(&self, task: &Task<'_>) {
+        for (target, out) in task.targets.iter().zip(&task.outputs) {
+            let (Some((c, z)), Some(out)) = (target, out) else {
+                continue;
+            };
+            let scan = Scan::of_bytes(self.sample_type, out, self.row_len);
+            let mut slots = self
+                .slots
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
+            if let Some(slot) = slots.get_mut(c * self.nz + z) {
+                *slot = scan;
+            }
+        }
+    }
+}
+
+/// One scan per channel, its planes merged in z order; none when a plane has no scan.
+fn merge_scans(slots: Vec<Option<Scan>>, nz: usize) -> Vec<Scan> {
+    let mut out = Vec::new();
+    for planes in slots.chunks(nz.max(1)) {
+        let Some(merged) = planes
+            .iter()
+            .copied()
+            .collect::<Option<Vec<Scan>>>()
+            .and_then(|p| p.into_iter().reduce(Scan::merge))
+        else {
+            return Vec::new();
+        };
+        out.push(merged);
+    }
+    out
+}
+
+/// Decode the tasks in parallel, each thread with its own file readers, and scan each plane
+/// right after; progress is reported in order under a lock, cancellation checked before each
+/// page.
 fn decode_all(
     tasks: Vec<Task<'_>>,
     files: &[FileRef],
     options: &LoadOptions<'_>,
     plane_bytes: usize,
+    scanning: &Scanning<'_>,
 ) -> Result<(), LoadError> {
     let planes_total: usize = tasks
         .iter()
@@ -211,6 +277,7 @@ fn decode_all(
                 slot => slot.insert(File::open(&file.path)?),
             };
             decode_task(reader, file, &mut task, bufs, plane_bytes)?;
+            scanning.scan(&task);
             let planes = task.outputs.iter().flatten().count();
             if let Some(progress) = options.progress {
                 let mut done = done
