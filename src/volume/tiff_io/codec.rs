@@ -8,107 +8,14 @@
 //! (fax; black is 1, white 0, as libtiff decodes them), JPEG (zune-jpeg) and WebP
 //! (image-webp), the last two giving 8-bit pixels.
 //!
-//! Before anything is allocated for a page, [`check_expansion`] refuses a chunk whose
+//! Before anything is allocated for a page, `coding::check_expansion` refuses a chunk whose
 //! compressed size cannot hold what its codec would have to expand to, and the image codecs'
 //! own headers must declare the chunk's size before they decode.
 
-use super::page::{Compression, PageInfo, SampleFormat, photometric};
+use super::coding::{Compression, photometric};
+use super::page::PageInfo;
 use std::convert::Infallible;
 use std::io::Cursor;
-
-/// Deflate's largest expansion: a 258-byte match per 2-bit code, about 1032:1.
-const DEFLATE_MAX_RATIO: u64 = 1032;
-
-/// LZW's largest expansion: codes of at least 9 bits, each emitting at most 4096 bytes.
-const LZW_MAX_RATIO: u64 = 4096 * 8 / 9 + 1;
-
-/// PackBits' largest expansion: a 2-byte run of 128 bytes.
-const PACKBITS_MAX_RATIO: u64 = 64;
-
-/// Zstd's largest expansion: a 128 KiB RLE block from a 4-byte block (3-byte header + byte).
-const ZSTD_MAX_RATIO: u64 = (128 << 10) / 4;
-
-/// JPEG's largest expansion: baseline and progressive coding spend at least one bit per 8×8
-/// block and component; with 4×4 chroma subsampling 18 blocks (≥ 18 bits) give 32×32 pixels
-/// of 3 bytes, about 1365:1.
-const JPEG_MAX_RATIO: u64 = 2048;
-
-/// Slack for headers and end markers in the expansion bounds.
-const EXPANSION_SLACK_BYTES: u64 = 4096;
-
-/// What [`check_samples`] needs to know of a page.
-pub struct SampleView {
-    pub compression: Compression,
-    pub bits: u16,
-    pub format: SampleFormat,
-    /// Samples per pixel in one chunk.
-    pub chunk_samples: u16,
-    pub t4_options: u32,
-}
-
-/// `Err(what)` when the page's codec cannot decode its samples ("12-bit samples").
-pub fn check_samples(v: &SampleView, t6_options: u64) -> Result<(), String> {
-    let eight_bit = v.bits == 8 && v.format == SampleFormat::Uint;
-    match v.compression {
-        Compression::Jpeg if !eight_bit => Err(format!("{}-bit samples", v.bits)),
-        Compression::Jpeg if !matches!(v.chunk_samples, 1 | 3 | 4) => {
-            Err(format!("{} samples per pixel", v.chunk_samples))
-        }
-        Compression::WebP if !eight_bit || !matches!(v.chunk_samples, 3 | 4) => Err(format!(
-            "{} samples per pixel of {} bits (WebP holds 8-bit RGB or RGBA)",
-            v.chunk_samples, v.bits
-        )),
-        Compression::Fax3 | Compression::Fax4 if v.bits != 1 || v.chunk_samples != 1 => {
-            Err(format!(
-                "{} samples of {} bits (fax pages are bilevel)",
-                v.chunk_samples, v.bits
-            ))
-        }
-        Compression::Fax3 if v.t4_options & 1 == 1 => {
-            Err("two-dimensional coding (T4Options bit 0)".to_owned())
-        }
-        Compression::Fax3 | Compression::Fax4 if v.t4_options & 2 == 2 || t6_options & 2 == 2 => {
-            Err("uncompressed mode".to_owned())
-        }
-        _ => Ok(()),
-    }
-}
-
-/// `Err(why)` when `compressed` bytes of `compression` cannot decode to the `stored` bytes a
-/// chunk of `rows` rows holds (the codec's largest expansion is smaller).
-pub fn check_expansion(
-    compression: Compression,
-    compressed: u64,
-    stored: u64,
-    rows: u64,
-) -> Result<(), String> {
-    let most = match compression {
-        Compression::None | Compression::WebP => return Ok(()),
-        Compression::Deflate => compressed.saturating_mul(DEFLATE_MAX_RATIO),
-        Compression::Lzw => compressed.saturating_mul(LZW_MAX_RATIO),
-        Compression::PackBits => compressed.saturating_mul(PACKBITS_MAX_RATIO),
-        Compression::Zstd => compressed.saturating_mul(ZSTD_MAX_RATIO),
-        Compression::Jpeg => compressed.saturating_mul(JPEG_MAX_RATIO),
-        // At least one bit per coded row.
-        Compression::Fax3 | Compression::Fax4 => {
-            let coded_rows = compressed.saturating_mul(8);
-            if rows > coded_rows.saturating_add(1) {
-                return Err(format!(
-                    "{compressed} bytes of {} data cannot code {rows} rows",
-                    compression.name()
-                ));
-            }
-            return Ok(());
-        }
-    };
-    if stored > most.saturating_add(EXPANSION_SLACK_BYTES) {
-        return Err(format!(
-            "{compressed} bytes of {} data cannot expand to the {stored} bytes the chunk holds",
-            compression.name()
-        ));
-    }
-    Ok(())
-}
 
 /// One chunk to decode: its stored pixels across and rows.
 #[derive(Clone, Copy, Debug)]

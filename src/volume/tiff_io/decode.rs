@@ -153,7 +153,7 @@ pub fn decode_page(
         }
         let stored_len = page.stored_row_bytes(place.stored.width) * place.stored.rows;
         // Uncompressed chunks may carry slack after their rows: read only the rows.
-        let read_len = if page.compression == super::page::Compression::None {
+        let read_len = if page.compression == super::coding::Compression::None {
             stored_len as u64
         } else {
             count

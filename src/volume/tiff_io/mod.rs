@@ -4,13 +4,15 @@
 //! Loading runs in three steps, each in its own files (each file uses only the ones listed
 //! before it):
 //! 1. **Walk**: `bytes.rs` (the byte source and the header), `ifd.rs` (one IFD's raw entries
-//!    and their values), `page.rs` (the entries turned into a checked [`page::PageInfo`]),
+//!    and their values), `coding.rs` (compressions, sample formats, what each codec can
+//!    decode and expand to), `page.rs` (the entries turned into a checked [`page::PageInfo`]),
 //!    `scan.rs` (the IFD chain). Our own parser checks every offset against the file length,
 //!    detects IFD loops and refuses absurd counts before reading what they declare.
 //! 2. **Plan**: `plan.rs`, with `units.rs`, `imagej.rs` and `ome.rs` for the descriptions.
 //!    From the first page's description (OME-XML, `ImageJ=`, or neither) decide the grid, the
 //!    channels, the voxel size, and which sample of which page fills which (channel, z) plane.
-//! 3. **Execute**: `execute.rs`, decoding with `raw.rs` and `decode.rs`. The whole decoded
+//! 3. **Execute**: `execute.rs`, decoding with `raw.rs` and `decode.rs` (which uses
+//!    `codec.rs` to decompress and `samples.rs` to unpack). The whole decoded
 //!    volume is checked against the memory budget before anything large is allocated; then
 //!    pages are decoded in parallel (rayon), each straight into its plane of the channel
 //!    buffers (multi-sample pages through a scratch buffer) — uncompressed strips by
@@ -24,6 +26,7 @@
 
 mod bytes;
 mod codec;
+mod coding;
 mod decode;
 mod execute;
 pub mod folder;

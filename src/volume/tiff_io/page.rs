@@ -2,7 +2,7 @@
 //! lists bounded by the file, and the metadata the plan reads. Pixel decoding (`decode.rs`,
 //! `raw.rs`) only ever sees pages that passed these checks.
 
-use super::codec;
+use super::coding::{self as codec, Compression, SampleFormat, photometric};
 use super::ifd::Ifd;
 use crate::error::LoadError;
 use crate::volume::SampleType;
@@ -24,94 +24,6 @@ pub enum ChunkLayout {
     Strips { rows_per_strip: u32 },
     /// Tiles of `width × height` pixels (edge tiles are padded in the file).
     Tiles { width: u32, height: u32 },
-}
-
-/// The compression schemes the reader decodes (`codec.rs`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Compression {
-    None,
-    /// LZW: TIFF's (MSB-first, early code-width change), or the old LSB-first variant libtiff
-    /// still reads, told apart by the stream's first bytes.
-    Lzw,
-    Deflate,
-    PackBits,
-    Zstd,
-    /// CCITT Group 3 (T.4), one-dimensional coding.
-    Fax3,
-    /// CCITT Group 4 (T.6).
-    Fax4,
-    /// JPEG ("new-style", compression 7), 8-bit samples.
-    Jpeg,
-    WebP,
-}
-
-impl Compression {
-    fn from_code(code: u16) -> Result<Self, LoadError> {
-        Ok(match code {
-            1 => Self::None,
-            3 => Self::Fax3,
-            4 => Self::Fax4,
-            5 => Self::Lzw,
-            7 => Self::Jpeg,
-            8 | 32946 => Self::Deflate,
-            32773 => Self::PackBits,
-            50000 => Self::Zstd,
-            50001 => Self::WebP,
-            _ => {
-                let name = match code {
-                    2 => "CCITT RLE",
-                    6 => "old-style JPEG",
-                    33003 | 33005 | 34712 => "JPEG 2000",
-                    34887 => "LERC",
-                    34925 => "LZMA",
-                    34933 => "PNG",
-                    34934 => "JPEG XR",
-                    50002 | 52546 => "JPEG XL",
-                    _ => "unknown",
-                };
-                return Err(LoadError::Unsupported(format!(
-                    "compression {name} (code {code})"
-                )));
-            }
-        })
-    }
-
-    /// Name for `sfpview info`.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::None => "none",
-            Self::Lzw => "LZW",
-            Self::Deflate => "Deflate",
-            Self::PackBits => "PackBits",
-            Self::Zstd => "Zstd",
-            Self::Fax3 => "CCITT Group 3",
-            Self::Fax4 => "CCITT Group 4",
-            Self::Jpeg => "JPEG",
-            Self::WebP => "WebP",
-        }
-    }
-
-    /// Codecs that produce whole decoded images (their own pixel layout), not a byte stream
-    /// of packed samples: no fill order, no predictor.
-    pub fn is_image_codec(self) -> bool {
-        matches!(self, Self::Jpeg | Self::WebP)
-    }
-}
-
-/// How a stored sample is to be read (SampleFormat).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum SampleFormat {
-    Uint,
-    Int,
-    Float,
-}
-
-/// PhotometricInterpretation values the reader acts on.
-pub mod photometric {
-    pub const MIN_IS_WHITE: u16 = 0;
-    pub const RGB: u16 = 2;
-    pub const PALETTE: u16 = 3;
-    pub const YCBCR: u16 = 6;
 }
 
 /// One validated page (IFD) of a TIFF file.

@@ -3,7 +3,8 @@
 //! which (channel, z) plane.
 
 use super::bytes::{self, ByteSource, Header};
-use super::page::{Compression, PageInfo, photometric};
+use super::coding::{Compression, photometric};
+use super::page::PageInfo;
 use super::scan::{self, Walker};
 use super::{imagej, ome, units};
 use crate::error::LoadError;

@@ -3,8 +3,9 @@
 //! is not ours).
 
 use super::bytes::Header;
+use super::coding::{Compression, SampleFormat};
 use super::decode::{check_out_len, io_error, read_exact_at};
-use super::page::{ChunkLayout, Compression, PageInfo, SampleFormat};
+use super::page::{ChunkLayout, PageInfo};
 use crate::error::LoadError;
 use std::fs::File;
 

@@ -8,7 +8,8 @@
 //! planes, most significant first) and comes first.
 
 use super::bytes::Header;
-use super::page::{PageInfo, SampleFormat};
+use super::coding::SampleFormat;
+use super::page::PageInfo;
 
 /// How the stored samples of one page's chunks turn into the volume's.
 #[derive(Clone, Copy, Debug)]
