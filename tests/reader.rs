@@ -19,6 +19,12 @@ mod shared;
 #[path = "reader/cli.rs"]
 mod cli;
 
+#[path = "reader/formats.rs"]
+mod formats;
+
+#[path = "reader/limits.rs"]
+mod limits;
+
 use sfpview::error::LoadError;
 use sfpview::volume::{
     self, CancelToken, ChannelData, FileFormat, LoadOptions, Progress, SampleType, Volume,
@@ -1195,14 +1201,31 @@ fn unsupported_sample_formats_and_absurd_counts() {
         })
     };
     let cases: Vec<(&str, Vec<writer::RawTag>)> = vec![
-        ("12-bit", vec![(258, 3, 1, 12u16.to_le_bytes().to_vec())]),
+        ("64-bit", vec![(258, 3, 1, 64u16.to_le_bytes().to_vec())]),
         (
-            "16-bit float",
-            vec![(339, 3, 1, 3u16.to_le_bytes().to_vec())],
+            "24-bit float",
+            vec![
+                (258, 3, 1, 24u16.to_le_bytes().to_vec()),
+                (339, 3, 1, 3u16.to_le_bytes().to_vec()),
+            ],
+        ),
+        (
+            "12-bit signed",
+            vec![
+                (258, 3, 1, 12u16.to_le_bytes().to_vec()),
+                (339, 3, 1, 2u16.to_le_bytes().to_vec()),
+            ],
         ),
         ("complex", vec![(339, 3, 1, 6u16.to_le_bytes().to_vec())]),
         ("void", vec![(339, 3, 1, 4u16.to_le_bytes().to_vec())]),
-        ("jpeg", vec![(259, 3, 1, 7u16.to_le_bytes().to_vec())]),
+        (
+            "old-style jpeg",
+            vec![(259, 3, 1, 6u16.to_le_bytes().to_vec())],
+        ),
+        (
+            "jpeg of 16-bit samples",
+            vec![(259, 3, 1, 7u16.to_le_bytes().to_vec())],
+        ),
         (
             "64 samples",
             vec![(277, 3, 1, 65u16.to_le_bytes().to_vec())],
@@ -1286,7 +1309,15 @@ fn regression_files_all_give_errors() {
         }
         for f in std::fs::read_dir(kind.path()).unwrap().flatten() {
             if f.path().extension().is_some_and(|e| e == "tif") {
-                assert!(load(&f.path()).is_err(), "{} loaded", f.path().display());
+                // An ordinary error: not the message of a panic caught inside a codec.
+                match load(&f.path()) {
+                    Ok(_) => panic!("{} loaded", f.path().display()),
+                    Err(e) => assert!(
+                        !e.to_string().contains("the TIFF decoder failed"),
+                        "{}: a codec panicked ({e})",
+                        f.path().display()
+                    ),
+                }
                 checked += 1;
             }
         }
@@ -1330,4 +1361,60 @@ fn int_labels_are_recognised() {
     let grey = stack_file(d.path(), 3);
     let g = load(&grey).unwrap();
     assert!(!volume::stats::looks_like_labels(&g.channels[0].data, 16));
+}
+
+/// The statistics and label counts the reader makes while decoding each plane are those of
+/// the whole channel computed afterwards.
+// See: issue 9
+#[test]
+fn scans_made_while_reading_equal_the_statistics_of_the_volume() {
+    let d = tmp();
+    let mut files = vec![stack_file(d.path(), 3)];
+    for (spp, bytes, format, planar) in [
+        (3u16, 2usize, 1u16, true),
+        (2, 4, 3, false),
+        (1, 1, 2, false),
+    ] {
+        let pages = (0..3)
+            .map(|z| {
+                let mut p = hand_page(9, 7, spp, bytes, format, z);
+                p.planar_separate = planar;
+                p.comp = Comp::Deflate;
+                p
+            })
+            .collect();
+        files.push(put(
+            d.path(),
+            &format!("s{spp}-{bytes}-{format}.tif"),
+            &writer::write(&writer::File {
+                pages,
+                ..Default::default()
+            }),
+        ));
+    }
+    for f in &files {
+        let v = load(f).unwrap();
+        assert_eq!(v.source.scans.len(), v.channels.len(), "{}", f.display());
+        let from_scans = volume::stats::volume_stats(&v);
+        for (c, ch) in v.channels.iter().enumerate() {
+            assert_eq!(
+                from_scans[c],
+                volume::stats::channel_stats(&ch.data),
+                "{} channel {c}",
+                f.display()
+            );
+        }
+        let direct: Vec<usize> = (0..v.channels.len())
+            .filter(|&c| {
+                v.channels[c].data.sample_type().is_integer()
+                    && volume::stats::looks_like_labels(&v.channels[c].data, v.dims[0])
+            })
+            .collect();
+        assert_eq!(
+            volume::stats::label_candidates(&v),
+            direct,
+            "{}",
+            f.display()
+        );
+    }
 }

@@ -16,7 +16,8 @@ use serde_path_to_error::Segment;
 // Callers outside `scene` that name the defaults through `json` (the window, the renderer's
 // tests); new code names `scene::defaults`.
 pub use super::defaults::{
-    SCENE_DEFAULTS_HELP, default_grey_material, default_label_material, default_probe,
+    SCENE_DEFAULTS_HELP, default_grey_material, default_label_material, default_label_material_of,
+    default_probe,
     default_probe_material, default_scene, default_table, grey_channel_indices,
 };
 
