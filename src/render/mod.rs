@@ -12,6 +12,7 @@
 pub mod coeffs;
 pub mod counters;
 pub mod grid;
+pub mod pick;
 pub mod tracer;
 
 pub use counters::{CounterSnapshot, Counters};

@@ -8,6 +8,7 @@ pub mod camera;
 pub mod json;
 pub mod material;
 pub mod window;
+pub mod write;
 
 pub use camera::{Camera, Ray, ViewGeometry};
 use glam::DVec3;
