@@ -1,11 +1,16 @@
-//! The `sfpview` binary: parse, run, print one `error:` line on failure.
+//! The `sfpview` binary: parse, run a subcommand or open the window, print one `error:` line
+//! on failure.
 
 use clap::Parser as _;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
     let cli = sfpview::cli::Cli::parse();
-    match sfpview::cli::run(cli) {
+    let result = match cli.command {
+        Some(command) => sfpview::cli::run(command),
+        None => window(cli.path, &cli.window),
+    };
+    match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {
             // One line: the whole context chain, joined by ": ".
@@ -17,4 +22,19 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// `sfpview [PATH]`: the window on PATH or the bundled sample.
+#[cfg(feature = "gui")]
+fn window(path: Option<std::path::PathBuf>, args: &sfpview::cli::WindowArgs) -> anyhow::Result<()> {
+    sfpview::app::run_from_args(path, args)
+}
+
+/// `sfpview [PATH]` in a build without the `gui` feature: a clear error.
+#[cfg(not(feature = "gui"))]
+fn window(path: Option<std::path::PathBuf>, args: &sfpview::cli::WindowArgs) -> anyhow::Result<()> {
+    let _ = (path, args);
+    anyhow::bail!(
+        "this sfpview was built without the GUI (feature `gui`); rebuild with default features, or use `sfpview info`, `render`, `probe` or `bench`"
+    )
 }

@@ -1,57 +1,128 @@
 #![cfg(feature = "gui")]
 //! The GUI, headless (egui_kittest, no GPU): the app on the bundled sample, its widgets found
 //! by their AccessKit labels. A refining app keeps asking for repaints, so these tests use
-//! `run_steps`, never `run`, and poll the background threads with a bounded number of steps.
+//! `run_steps`, never `run`. Between steps they wait on the app's background events (the
+//! loader's and the render thread's), never sleep; the render thread refines by a ray budget
+//! with a fixed schedule, so the work done does not depend on the machine's load.
+//!
+//! The last test runs the real binary under a display (Xvfb in CI): its `--screenshot` is the
+//! image `sfpview render` writes for the same scene.
 
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable as _;
 use glam::DVec3;
-use sfpview::app::{Edit, SfpApp};
+use sfpview::app::worker::WorkerOptions;
+use sfpview::app::{AppOptions, ClickTool, Edit, FileAction, FilePicker, ProbeEnd, SfpApp};
+use sfpview::refine::{Budget, RefinerOptions, Schedule};
+use sfpview::scene::ViewGeometry;
 use sfpview::scene::json::default_probe;
-use std::path::PathBuf;
-use std::time::Duration;
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
 
 /// The window size of the tests: small, so the render is small.
-const WINDOW: [f32; 2] = [760.0, 520.0];
+const WINDOW: [f32; 2] = [900.0, 560.0];
 
-fn harness(path: Option<PathBuf>) -> Harness<'static, SfpApp> {
+/// Answers the file dialogs with the paths queued by the test.
+#[derive(Default)]
+struct Answers(Mutex<VecDeque<PathBuf>>);
+
+impl Answers {
+    fn push(&self, path: &Path) {
+        self.0
+            .lock()
+            .expect("answers")
+            .push_back(path.to_path_buf());
+    }
+}
+
+impl FilePicker for Answers {
+    fn pick(&self, _: FileAction, _: &str, _: Option<&Path>) -> Option<PathBuf> {
+        self.0.lock().expect("answers").pop_front()
+    }
+}
+
+/// A ray budget and a fixed schedule: the same work on every run.
+fn worker_options() -> WorkerOptions {
+    WorkerOptions {
+        budget: Budget::Rays(20_000),
+        refiner: RefinerOptions {
+            schedule: Schedule::Fixed { a0: 24, da: 8 },
+            ..RefinerOptions::default()
+        },
+    }
+}
+
+fn harness_with(path: Option<PathBuf>, answers: &Arc<Answers>) -> Harness<'static, SfpApp> {
+    let options = AppOptions {
+        path,
+        worker: worker_options(),
+        picker: Arc::clone(answers) as Arc<dyn FilePicker>,
+        ..AppOptions::default()
+    };
     Harness::builder()
         .with_size(WINDOW)
-        .build_eframe(move |cc| SfpApp::new(&cc.egui_ctx, path).expect("app starts"))
+        .build_eframe(move |cc| SfpApp::new(&cc.egui_ctx, options).expect("app starts"))
 }
 
-/// Steps the UI until `done` holds (the loader and the worker run on their own threads);
-/// `false` when it did not within a generous bound.
-fn step_until(h: &mut Harness<'_, SfpApp>, mut done: impl FnMut(&SfpApp) -> bool) -> bool {
-    for _ in 0..4000 {
+fn harness(path: Option<PathBuf>) -> Harness<'static, SfpApp> {
+    harness_with(path, &Arc::new(Answers::default()))
+}
+
+/// Steps the UI until `done` holds, waiting on the background threads between steps; fails
+/// naming `what` when it does not within two minutes.
+fn step_until(h: &mut Harness<'_, SfpApp>, what: &str, mut done: impl FnMut(&SfpApp) -> bool) {
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        let seen = h.state().background_events();
         h.run_steps(1);
         if done(h.state()) {
-            return true;
+            return;
         }
-        std::thread::sleep(Duration::from_millis(5));
+        assert!(
+            Instant::now() < deadline,
+            "{what} did not happen: notice {:?}, status {:?}",
+            h.state().notice(),
+            h.state().worker_status()
+        );
+        h.state()
+            .wait_for_background(seen, Duration::from_millis(200));
     }
-    false
 }
 
-/// A harness with the sample loaded and its first pixels on screen.
+/// The picture is exact and shows the state the UI holds.
+fn exact(app: &SfpApp) -> bool {
+    let st = app.worker_status();
+    st.done && st.shown.as_deref() == app.view_state() && !app.is_loading()
+}
+
+/// A harness with the sample loaded and its picture exact.
 fn sample_harness() -> Harness<'static, SfpApp> {
-    let mut h = harness(None);
-    assert!(
-        step_until(&mut h, |app| app.texture_updates() > 0),
-        "the sample's image never reached the texture"
-    );
+    sample_harness_with(&Arc::new(Answers::default()))
+}
+
+fn sample_harness_with(answers: &Arc<Answers>) -> Harness<'static, SfpApp> {
+    let mut h = harness_with(None, answers);
+    step_until(&mut h, "the sample's exact picture", |app| {
+        exact(app) && app.texture_updates() > 0
+    });
     h
 }
 
-/// The centre of the image area (right of the side panel, above the status bar).
-fn image_centre(h: &Harness<'_, SfpApp>) -> egui::Pos2 {
-    let _ = h;
-    egui::Pos2::new(WINDOW[0] - 160.0, WINDOW[1] / 2.0)
+/// Where a point of the volume (µm, box corner at 0) is on screen now.
+fn screen_of(app: &SfpApp, p_um: DVec3) -> egui::Pos2 {
+    let state = app.view_state().expect("state");
+    let extent = app.volume().expect("volume").extent_um();
+    let g = ViewGeometry::new(&state.scene.camera, extent);
+    let map = app.picture().expect("the picture was drawn");
+    map.to_screen(g.project(p_um - DVec3::from(extent) * 0.5))
 }
 
-/// Presses the primary button at `from`, moves to `to` in a few steps, releases.
-fn drag(h: &mut Harness<'_, SfpApp>, from: egui::Pos2, to: egui::Pos2, modifiers: egui::Modifiers) {
-    drag_with(h, egui::PointerButton::Primary, from, to, modifiers);
+/// The centre of the picture.
+fn picture_centre(app: &SfpApp) -> egui::Pos2 {
+    app.picture().expect("the picture was drawn").rect.center()
 }
 
 /// Presses `button` at `from`, moves to `to` in a few steps, releases.
@@ -91,58 +162,81 @@ fn drag_with(
     h.run_steps(2);
 }
 
+fn drag(h: &mut Harness<'_, SfpApp>, from: egui::Pos2, to: egui::Pos2, modifiers: egui::Modifiers) {
+    drag_with(h, egui::PointerButton::Primary, from, to, modifiers);
+}
+
+/// A click of the primary button at `pos`.
+fn click_at(h: &mut Harness<'_, SfpApp>, pos: egui::Pos2) {
+    h.event(egui::Event::PointerMoved(pos));
+    h.run_steps(1);
+    for pressed in [true, false] {
+        h.event(egui::Event::PointerButton {
+            pos,
+            button: egui::PointerButton::Primary,
+            pressed,
+            modifiers: egui::Modifiers::NONE,
+        });
+        h.run_steps(1);
+    }
+    h.run_steps(1);
+}
+
+/// Clicks the widget labelled `label`, scrolled into view first (the side panel scrolls).
+fn press(h: &mut Harness<'_, SfpApp>, label: &str) {
+    h.get_by_label(label).scroll_to_me();
+    h.run_steps(4);
+    h.get_by_label(label).click();
+    h.run_steps(1);
+}
+
+/// A key press (and release).
+fn key(h: &mut Harness<'_, SfpApp>, key: egui::Key, modifiers: egui::Modifiers) {
+    h.key_press_modifiers(modifiers, key);
+    h.run_steps(2);
+}
+
+fn probe_of(app: &SfpApp) -> Option<sfpview::scene::Probe> {
+    app.view_state().and_then(|s| s.scene.probe.clone())
+}
+
 #[test]
 fn starts_on_the_sample_and_shows_the_image() {
-    let mut h = sample_harness();
+    let h = sample_harness();
     let volume = h.state().volume().expect("a volume is open");
     assert_eq!(volume.dims, sfpview::sample::DIMS);
     // The texture takes the render size, which follows the central panel.
-    let same_size = |app: &SfpApp| {
-        let camera = app.view_state().expect("state").scene.camera;
-        app.texture_size() == Some([camera.width as usize, camera.height as usize])
-    };
-    assert!(
-        step_until(&mut h, same_size),
-        "the texture never took the panel's size"
-    );
     let camera = h.state().view_state().expect("state").scene.camera;
-    assert!(camera.width > 100 && camera.width < WINDOW[0] as u32);
-    assert!(camera.height > 100 && camera.height < WINDOW[1] as u32);
+    assert_eq!(
+        h.state().texture_size(),
+        Some([camera.width as usize, camera.height as usize])
+    );
+    let map = h.state().picture().expect("picture");
+    assert!(
+        (map.rect.width() - camera.width as f32).abs() <= 1.0,
+        "{map:?} {camera:?}"
+    );
+    assert!(camera.width > 300 && camera.width < WINDOW[0] as u32);
+    assert!(camera.height > 300 && camera.height < WINDOW[1] as u32);
     // The status bar and the channel names from the file are shown.
     assert!(h.query_by_label("vessel").is_some());
     assert!(h.query_by_label("nerve").is_some());
     assert!(h.query_by_label_contains("167 × 153 × 33 voxels").is_some());
-    // More steps land more refinement passes.
-    let before = h.state().texture_updates();
-    assert!(step_until(&mut h, |app| app.texture_updates() > before + 2));
+    assert!(h.query_by_label_contains("exact · pass").is_some());
 }
 
 #[test]
 fn channel_visibility_checkbox_changes_the_rendered_scene() {
     let mut h = sample_harness();
     let applied = h.state().worker_status().edits_applied;
-    assert!(
-        h.state().view_state().expect("state").scene.channels[0]
-            .material
-            .visible
-    );
     h.get_by_label("vessel").click();
-    // The worker plans, commits and renders the new scene.
-    assert!(
-        step_until(&mut h, |app| {
-            let st = app.worker_status();
-            st.edits_applied > applied
-                && st.scene.is_some_and(|s| {
-                    !s.channels[0].material.visible && s.channels[1].material.visible
-                })
-        }),
-        "the worker never showed the scene with the vessel channel hidden"
-    );
-    assert!(
-        !h.state().view_state().expect("state").scene.channels[0]
-            .material
-            .visible
-    );
+    step_until(&mut h, "the vessel channel hidden in the picture", |app| {
+        let st = app.worker_status();
+        st.edits_applied > applied
+            && st.shown.is_some_and(|s| {
+                !s.scene.channels[0].material.visible && s.scene.channels[1].material.visible
+            })
+    });
 }
 
 #[test]
@@ -151,21 +245,16 @@ fn a_bad_file_shows_an_error_and_keeps_the_volume() {
     let bad = dir.path().join("broken.tif");
     std::fs::write(&bad, b"this is not a TIFF file at all").expect("write");
     let mut h = sample_harness();
-    let dims = h.state().volume().expect("volume").dims;
+    let before = h.state().view_state().cloned();
     h.get_by_role(egui::accesskit::Role::TextInput).focus();
     h.run_steps(1);
     h.get_by_role(egui::accesskit::Role::TextInput)
         .type_text(&bad.display().to_string());
     h.run_steps(1);
     h.get_by_label("Open").click();
-    assert!(
-        step_until(&mut h, |app| !app.is_loading()
-            && app.load_error().is_some()),
-        "no error after opening a bad file: loading {}, error {:?}, path field {:?}",
-        h.state().is_loading(),
-        h.state().load_error(),
-        h.get_by_role(egui::accesskit::Role::TextInput).value()
-    );
+    step_until(&mut h, "an error for the bad file", |app| {
+        !app.is_loading() && app.load_error().is_some()
+    });
     let error = h.state().load_error().expect("error").to_owned();
     assert!(
         error.contains("broken.tif"),
@@ -173,13 +262,16 @@ fn a_bad_file_shows_an_error_and_keeps_the_volume() {
     );
     assert!(!error.contains('\n'));
     h.run_steps(1);
-    assert!(h.query_by_label_contains("broken.tif").is_some());
-    assert_eq!(h.state().volume().expect("volume kept").dims, dims);
-    assert!(h.state().load_error().is_some());
+    assert!(h.query_all_by_label_contains("broken.tif").count() >= 1);
+    assert_eq!(
+        h.state().volume().expect("volume kept").dims,
+        sfpview::sample::DIMS
+    );
+    assert_eq!(h.state().view_state().cloned(), before, "settings kept");
 }
 
 #[test]
-fn the_probe_panel_shows_the_length_of_the_probe() {
+fn the_probe_panel_shows_the_measurement() {
     let mut h = sample_harness();
     let volume = h.state().volume().expect("volume").clone();
     let mut probe = default_probe(&volume);
@@ -187,42 +279,152 @@ fn the_probe_panel_shows_the_length_of_the_probe() {
     probe.b_um = Some(DVec3::new(8.0, 10.0, 2.0));
     h.state_mut().push_edit(Edit::Probe(Some(probe)));
     h.run_steps(3);
-    // |(3, 4, 0)| = 5 µm.
+    // |(3, 4, 0)| = 5 µm; a = (5, 6, 2) µm is voxel index (30.75, 37, 9.5).
+    assert!(h.query_by_label("Length 5.00 µm").is_some(), "no length");
     assert!(
-        h.query_by_label("Length 5.00 µm").is_some(),
-        "no probe length shown"
+        h.query_by_label("5.00, 6.00, 2.00").is_some(),
+        "no position"
     );
-    assert!(h.query_by_label("vessel value").is_some());
-    let st = h.state();
-    assert!(st.view_state().expect("state").scene.probe.is_some());
+    assert!(
+        h.query_by_label("30.75, 37.00, 9.50").is_some(),
+        "no voxel index"
+    );
+    assert!(h.query_by_label("Copy").is_some() && h.query_by_label("Export…").is_some());
+}
+
+/// The screen point over the sample's vessel axis, halfway along it.
+fn over_the_vessel(app: &SfpApp) -> egui::Pos2 {
+    let t = sfpview::sample::truth();
+    let [p, q] = t.vessel_axis_um.map(DVec3::from);
+    screen_of(app, (p + q) * 0.5)
 }
 
 #[test]
-fn dragging_the_image_rotates_and_ctrl_drag_moves_the_probe() {
+fn a_click_places_the_probe_at_the_depth_the_picture_shows_on_the_vessel() {
     let mut h = sample_harness();
-    let c = image_centre(&h);
-    drag(&mut h, c, c + egui::vec2(60.0, 0.0), egui::Modifiers::NONE);
+    press(&mut h, "Place…");
+    assert_eq!(h.state().tool(), ClickTool::PlaceProbe(ProbeEnd::A));
+    let click = over_the_vessel(h.state());
+    click_at(&mut h, click);
+    let probe = probe_of(h.state()).expect("end a placed");
+    assert_eq!(probe.b_um, None);
+    assert_eq!(h.state().tool(), ClickTool::PlaceProbe(ProbeEnd::B));
+    // The point lies on the ray of the clicked point…
+    let on_screen = screen_of(h.state(), probe.a_um);
+    assert!(
+        on_screen.distance(click) < 0.01,
+        "{on_screen:?} vs {click:?}"
+    );
+    // …and, seen along +z (yaw = pitch = 0) through the axis, at the vessel's near wall:
+    // the wall towards the viewer emits more than half of what reaches it (the far wall is
+    // seen through the tube). The box centre or the entry face would be ≥ 1.3 µm off.
+    let t = sfpview::sample::truth();
+    let a = probe.a_um.to_array();
+    let radial = t.distance_to_vessel_axis_um(a);
+    let wall = t.vessel_wall_fwhm_um + 2.0 * t.psf_sigma_um[2];
+    assert!(
+        (radial - t.vessel_radius_um).abs() <= wall,
+        "end a at {a:?}: {radial} µm from the axis, the wall is at {} ± {wall}",
+        t.vessel_radius_um
+    );
+    let axis_z = (t.vessel_axis_um[0][2] + t.vessel_axis_um[1][2]) / 2.0;
+    assert!(a[2] < axis_z, "the near wall (z {} < {axis_z})", a[2]);
+    // A second click places b, and the tool is done.
+    let click_b = click + egui::vec2(60.0, 16.0);
+    click_at(&mut h, click_b);
+    let probe = probe_of(h.state()).expect("probe");
+    let b = probe.b_um.expect("end b placed");
+    assert!(screen_of(h.state(), b).distance(click_b) < 0.01);
+    assert_eq!(h.state().tool(), ClickTool::Navigate);
+    // The worker shows the probe, casting its shadow, through the local update.
+    step_until(&mut h, "the probe in the exact picture", |app| {
+        exact(app)
+            && app
+                .worker_status()
+                .shown
+                .is_some_and(|s| s.scene.probe.as_ref() == Some(&probe))
+    });
+}
+
+#[test]
+fn a_click_on_nothing_says_so_and_places_nothing() {
+    let mut h = sample_harness();
+    key(&mut h, egui::Key::P, egui::Modifiers::NONE);
+    assert_eq!(h.state().tool(), ClickTool::PlaceProbe(ProbeEnd::A));
+    // The picture's corner is outside the volume's box.
+    let corner = h.state().picture().expect("picture").rect.left_top() + egui::vec2(3.0, 3.0);
+    click_at(&mut h, corner);
+    assert!(probe_of(h.state()).is_none());
+    let notice = h.state().notice().expect("a notice").text.clone();
+    assert!(notice.contains("Nothing under the cursor"), "{notice}");
+    assert_eq!(h.state().tool(), ClickTool::PlaceProbe(ProbeEnd::A));
+    key(&mut h, egui::Key::Escape, egui::Modifiers::NONE);
+    assert_eq!(h.state().tool(), ClickTool::Navigate);
+}
+
+#[test]
+fn dragging_an_end_moves_it_parallel_to_the_screen_and_shift_drag_in_depth() {
+    let mut h = sample_harness();
+    // A turned view, so the screen plane is not a volume plane.
+    h.state_mut().push_edit(Edit::Rotate {
+        dyaw_deg: 30.0,
+        dpitch_deg: -20.0,
+    });
+    let volume = h.state().volume().expect("volume").clone();
+    let mut probe = default_probe(&volume);
+    probe.b_um = Some(probe.a_um + DVec3::new(4.0, 1.0, 0.5));
+    h.state_mut().push_edit(Edit::Probe(Some(probe.clone())));
+    h.run_steps(2);
     let camera = h.state().view_state().expect("state").scene.camera;
-    assert!(
-        camera.yaw_deg > 5.0,
-        "yaw after a drag right: {}",
-        camera.yaw_deg
+    let g = ViewGeometry::new(&camera, volume.extent_um());
+    let px_per_point = h.state().picture().expect("picture").px_per_point;
+    // Drag end a by (40, −20) points: it moves by that many pixels along u and v.
+    let from = screen_of(h.state(), probe.a_um);
+    drag(
+        &mut h,
+        from,
+        from + egui::vec2(40.0, -20.0),
+        egui::Modifiers::NONE,
     );
-    assert!(h.state().view_state().expect("state").scene.probe.is_none());
-    // Ctrl-drag creates the probe and moves its end b in the view plane.
-    drag(&mut h, c, c + egui::vec2(0.0, 40.0), egui::Modifiers::CTRL);
-    let state = h.state().view_state().expect("state");
-    let probe = state.scene.probe.as_ref().expect("probe created");
-    let b = probe.b_um.expect("b moved");
+    let moved = probe_of(h.state()).expect("probe");
+    let shift = moved.a_um - probe.a_um;
+    assert!(shift.dot(g.d).abs() < 1e-9, "stays at its depth: {shift:?}");
+    let expected = (g.u * 40.0 - g.v * 20.0) * px_per_point * g.pixel_um;
     assert!(
-        (b - probe.a_um).length() > 0.5,
-        "b moved {:?}",
-        b - probe.a_um
+        (shift - expected).length() < 1e-6,
+        "{shift:?} vs {expected:?}"
     );
+    assert_eq!(moved.b_um, probe.b_um, "b stays");
     assert_eq!(
-        state.scene.camera.yaw_deg, camera.yaw_deg,
-        "ctrl-drag does not rotate"
+        h.state().view_state().expect("state").scene.camera,
+        camera,
+        "an end drag does not rotate"
     );
+    // Shift-drag of end b moves it along the view direction only.
+    let b = moved.b_um.expect("b");
+    let from = screen_of(h.state(), b);
+    drag(
+        &mut h,
+        from,
+        from + egui::vec2(0.0, 30.0),
+        egui::Modifiers::SHIFT,
+    );
+    let deeper = probe_of(h.state()).expect("probe").b_um.expect("b");
+    let along = deeper - b;
+    assert!((along - g.d * along.dot(g.d)).length() < 1e-9, "{along:?}");
+    assert!(
+        (along.dot(g.d) - 30.0 * px_per_point * g.pixel_um).abs() < 1e-6,
+        "down is away from the viewer: {along:?}"
+    );
+    assert!(
+        screen_of(h.state(), deeper).distance(from) < 0.01,
+        "same place on screen"
+    );
+    // Elsewhere a drag rotates.
+    let c = picture_centre(h.state()) + egui::vec2(0.0, 120.0);
+    drag(&mut h, c, c + egui::vec2(60.0, 0.0), egui::Modifiers::NONE);
+    let yaw = h.state().view_state().expect("state").scene.camera.yaw_deg;
+    assert!(yaw > camera.yaw_deg + 5.0, "yaw after a drag right: {yaw}");
 }
 
 /// A file dropped on the window, as eframe hands it over.
@@ -248,12 +450,9 @@ fn a_dropped_file_is_opened() {
     h.input_mut()
         .dropped_files
         .push(std::sync::Arc::new(Dropped(bad)));
-    assert!(
-        step_until(&mut h, |app| !app.is_loading()
-            && app.load_error().is_some_and(|e| e.contains("dropped.tif"))),
-        "the dropped file was not opened: {:?}",
-        h.state().load_error()
-    );
+    step_until(&mut h, "the dropped file opened", |app| {
+        !app.is_loading() && app.load_error().is_some_and(|e| e.contains("dropped.tif"))
+    });
     assert_eq!(
         h.state().volume().expect("volume kept").dims,
         sfpview::sample::DIMS
@@ -270,33 +469,26 @@ fn a_label_image_is_offered_as_labels_and_shown_as_materials() {
         return;
     };
     let mut h = harness(Some(path));
-    assert!(
-        step_until(&mut h, |app| app.volume().is_some()
-            && app.texture_updates() > 0),
-        "the label image never showed: {:?}",
-        h.state().load_error()
-    );
+    step_until(&mut h, "the label image shown", |app| {
+        app.volume().is_some() && app.texture_updates() > 0
+    });
     // No voxel size in the file: the UI says "pixels".
     assert!(h.query_by_label_contains("(pixels)").is_some());
     let applied = h.state().worker_status().edits_applied;
     h.get_by_label("Show Channel 1 as labels").click();
-    assert!(
-        step_until(&mut h, |app| {
-            let st = app.worker_status();
-            st.edits_applied > applied
-                && st.scene.is_some_and(|s| {
-                    s.labels.as_ref().map(|l| l.channel) == Some(0) && s.channels.is_empty()
-                })
-        }),
-        "the worker never showed channel 1 as labels: {:?}",
-        h.state().worker_status().error
-    );
+    step_until(&mut h, "channel 1 shown as labels", |app| {
+        let st = app.worker_status();
+        st.edits_applied > applied
+            && st.shown.is_some_and(|s| {
+                s.scene.labels.as_ref().map(|l| l.channel) == Some(0) && s.scene.channels.is_empty()
+            })
+    });
 }
 
 #[test]
 fn right_drag_pans_by_whole_pixels() {
     let mut h = sample_harness();
-    let c = image_centre(&h);
+    let c = picture_centre(h.state());
     drag_with(
         &mut h,
         egui::PointerButton::Secondary,
@@ -326,4 +518,365 @@ fn right_drag_pans_by_whole_pixels() {
         (0.0, 0.0),
         "a pan does not rotate"
     );
+}
+
+/// Clicks `bar` → `item` in the menu bar (an item's label ends with its shortcut).
+fn menu(h: &mut Harness<'_, SfpApp>, bar: &str, item: &str) {
+    h.get_by_label(bar).click();
+    h.run_steps(2);
+    h.get_by_label_contains(item).click();
+    h.run_steps(2);
+}
+
+#[test]
+fn the_profile_and_csv_equal_those_of_sfpview_probe_for_the_saved_scene() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let answers = Arc::new(Answers::default());
+    let mut h = sample_harness_with(&answers);
+    let volume = h.state().volume().expect("volume").clone();
+    let t = sfpview::sample::truth();
+    let mut probe = default_probe(&volume);
+    // Across the vessel at its middle, in y.
+    let [p, q] = t.vessel_axis_um.map(DVec3::from);
+    let mid = (p + q) * 0.5;
+    probe.a_um = mid - DVec3::new(0.0, 3.0, 0.0);
+    probe.b_um = Some(mid + DVec3::new(0.0, 3.0, 0.0));
+    h.state_mut().push_edit(Edit::Probe(Some(probe)));
+    h.run_steps(2);
+    let scene_path = dir.path().join("probe.json");
+    answers.push(&scene_path);
+    menu(&mut h, "File", "Save scene…");
+    step_until(&mut h, "the scene saved", |_| scene_path.is_file());
+    let csv_path = dir.path().join("probe.csv");
+    answers.push(&csv_path);
+    press(&mut h, "Export…");
+    step_until(&mut h, "the CSV exported", |_| csv_path.is_file());
+    let out = Command::new(env!("CARGO_BIN_EXE_sfpview"))
+        .args(["probe", "--sample", "--json", "--scene"])
+        .arg(&scene_path)
+        .output()
+        .expect("sfpview probe runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let csv = std::fs::read_to_string(&csv_path).expect("CSV");
+    let rows: Vec<Vec<&str>> = csv.lines().map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows[0][8..], ["vessel", "nerve"]);
+    let num = |s: &str| s.parse::<f64>().expect("a number");
+    let at = |v: &serde_json::Value| v.as_f64().expect("a number");
+    // The ends and the length.
+    assert_eq!(rows[1][0], "a");
+    for i in 0..3 {
+        assert_eq!(num(rows[1][2 + i]), at(&json["a_um"][i]));
+        assert_eq!(num(rows[2][2 + i]), at(&json["b_um"][i]));
+        assert_eq!(num(rows[1][5 + i]), at(&json["a_index"][i]));
+    }
+    assert_eq!(num(rows[2][1]), at(&json["length_um"]));
+    // The values at the ends and the whole profile, every channel, to the last bit.
+    for c in 0..2 {
+        assert_eq!(num(rows[1][8 + c]), at(&json["channels"][c]["value_at_a"]));
+        assert_eq!(num(rows[2][8 + c]), at(&json["channels"][c]["value_at_b"]));
+    }
+    let profile = &rows[3..];
+    let distances = json["profile_distance_um"].as_array().expect("distances");
+    assert_eq!(profile.len(), distances.len());
+    assert!(profile.len() > 50, "{} samples", profile.len());
+    for (k, row) in profile.iter().enumerate() {
+        assert_eq!(row[0], "profile");
+        assert_eq!(num(row[1]), at(&distances[k]));
+        for c in 0..2 {
+            assert_eq!(
+                num(row[8 + c]),
+                at(&json["channels"][c]["profile"][k]),
+                "sample {k}"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_saved_scene_reopens_to_the_same_state() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let answers = Arc::new(Answers::default());
+    let mut h = sample_harness_with(&answers);
+    let volume = h.state().volume().expect("volume").clone();
+    h.state_mut().push_edit(Edit::Rotate {
+        dyaw_deg: 33.0,
+        dpitch_deg: -21.5,
+    });
+    h.state_mut().push_edit(Edit::Exposure(1.4));
+    h.state_mut()
+        .push_edit(Edit::Table(Some(sfpview::scene::json::default_table(
+            volume.extent_um(),
+        ))));
+    let mut probe = default_probe(&volume);
+    probe.b_um = Some(probe.a_um + DVec3::new(2.0, -1.0, 0.3));
+    h.state_mut().push_edit(Edit::Probe(Some(probe)));
+    h.run_steps(2);
+    let path = dir.path().join("view.json");
+    answers.push(&path);
+    key(
+        &mut h,
+        egui::Key::S,
+        egui::Modifiers::COMMAND | egui::Modifiers::SHIFT,
+    );
+    step_until(&mut h, "the scene saved", |_| path.is_file());
+    h.run_steps(2);
+    let saved = h.state().view_state().expect("state").scene.clone();
+    let text = std::fs::read_to_string(&path).expect("scene");
+    assert_eq!(
+        sfpview::scene::json::parse(&text, &volume).expect("parses"),
+        saved
+    );
+    // Change the view, then open the scene again.
+    h.state_mut().push_edit(Edit::ResetView);
+    h.state_mut().push_edit(Edit::Probe(None));
+    h.run_steps(2);
+    assert_ne!(h.state().view_state().expect("state").scene, saved);
+    answers.push(&path);
+    menu(&mut h, "File", "Open scene…");
+    step_until(&mut h, "the scene opened", |app| {
+        app.view_state().is_some_and(|s| s.scene == saved)
+    });
+    assert_eq!(
+        h.state().fixed_size(),
+        Some((saved.camera.width, saved.camera.height))
+    );
+    // A scene with a bad key is refused, naming it; the view stays.
+    let bad = dir.path().join("bad.json");
+    std::fs::write(&bad, r#"{"camera": {"zoom": -1}}"#).expect("write");
+    answers.push(&bad);
+    menu(&mut h, "File", "Open scene…");
+    step_until(&mut h, "the bad scene refused", |app| {
+        app.load_error().is_some()
+    });
+    let error = h.state().load_error().expect("error").to_owned();
+    assert!(
+        error.contains("camera.zoom") && error.contains("bad.json"),
+        "{error}"
+    );
+    assert_eq!(h.state().view_state().expect("state").scene, saved);
+}
+
+#[test]
+fn save_image_writes_the_exact_view_as_sfpview_render_does() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let answers = Arc::new(Answers::default());
+    let mut h = sample_harness_with(&answers);
+    h.state_mut().push_edit(Edit::Rotate {
+        dyaw_deg: 20.0,
+        dpitch_deg: 10.0,
+    });
+    h.run_steps(2);
+    let png = dir.path().join("view.png");
+    answers.push(&png);
+    menu(&mut h, "File", "Save image…");
+    step_until(&mut h, "the image saved", |_| png.is_file());
+    let state = h.state().view_state().expect("state").clone();
+    let volume = h.state().volume().expect("volume").clone();
+    let model = sfpview::render::Model::new(
+        volume,
+        state.scene.clone(),
+        state.illum,
+        Arc::new(sfpview::render::Counters::default()),
+    )
+    .expect("model");
+    let plain = sfpview::render::Renderer::new(Arc::new(model), &state.scene.camera, state.interp)
+        .expect("renderer")
+        .render_image();
+    let written = image::open(&png).expect("a PNG").to_rgb8();
+    assert_eq!(
+        (written.width(), written.height()),
+        (plain.width, plain.height)
+    );
+    assert_eq!(written.into_raw(), plain.to_rgb8(), "the exact pixels");
+    // A bad extension is refused at once.
+    answers.push(&dir.path().join("view.jpg"));
+    key(&mut h, egui::Key::S, egui::Modifiers::COMMAND);
+    step_until(&mut h, "the bad extension refused", |app| {
+        app.load_error().is_some()
+    });
+    assert!(h.state().load_error().expect("error").contains(".jpg"));
+}
+
+#[test]
+fn an_edit_that_cannot_be_rendered_keeps_the_last_good_view() {
+    let mut h = sample_harness();
+    let good = h.state().view_state().expect("state").clone();
+    // Back sampling takes no hit density: the worker refuses the model.
+    h.state_mut()
+        .push_edit(Edit::Illum(sfpview::illumination::IllumOptions {
+            method: sfpview::illumination::IllumMethod::Back,
+            rho: 2,
+            light_reduce: 1,
+        }));
+    step_until(&mut h, "the failure reported", |app| {
+        app.load_error().is_some()
+    });
+    let error = h.state().load_error().expect("error").to_owned();
+    assert!(
+        error.contains("cannot render this view") && error.contains("rho"),
+        "{error}"
+    );
+    assert_eq!(
+        h.state().view_state(),
+        Some(&good),
+        "the settings of the picture shown"
+    );
+    assert_eq!(h.state().worker_status().shown.as_deref(), Some(&good));
+    // The next edit renders again.
+    h.state_mut().push_edit(Edit::Exposure(1.2));
+    step_until(&mut h, "the next edit shown", |app| {
+        exact(app) && app.view_state().is_some_and(|s| s.scene.exposure == 1.2)
+    });
+}
+
+#[test]
+fn shortcuts_reset_the_view_toggle_the_table_and_open_the_help() {
+    let mut h = sample_harness();
+    h.state_mut().push_edit(Edit::Zoom { factor: 2.0 });
+    h.run_steps(2);
+    key(&mut h, egui::Key::R, egui::Modifiers::NONE);
+    assert_eq!(
+        h.state().view_state().expect("state").scene.camera.zoom,
+        1.0
+    );
+    key(&mut h, egui::Key::T, egui::Modifiers::NONE);
+    let table = h
+        .state()
+        .view_state()
+        .expect("state")
+        .scene
+        .table
+        .expect("a table");
+    // Not a white sheet: the table is about as bright as the specimen looks.
+    assert!(table.albedo[0] < 0.8, "{table:?}");
+    key(&mut h, egui::Key::T, egui::Modifiers::NONE);
+    assert!(h.state().view_state().expect("state").scene.table.is_none());
+    key(&mut h, egui::Key::F1, egui::Modifiers::NONE);
+    assert!(h.state().help_open());
+    h.run_steps(1);
+    assert!(
+        h.query_by_label("Rotate the view").is_some(),
+        "the help lists the mouse"
+    );
+    assert!(h.query_by_label("Save the scene").is_some(), "and the keys");
+}
+
+#[test]
+fn dragging_a_window_end_on_the_histogram_and_auto() {
+    let mut h = sample_harness();
+    let before = h.state().view_state().expect("state").scene.channels[0].window;
+    let rect = h
+        .get_all_by_label("Drag the window's high end (density 1 above it)")
+        .next()
+        .expect("a handle")
+        .rect();
+    let from = rect.center();
+    drag(
+        &mut h,
+        from,
+        from + egui::vec2(-30.0, 0.0),
+        egui::Modifiers::NONE,
+    );
+    let after = h.state().view_state().expect("state").scene.channels[0].window;
+    assert_eq!(after[0], before[0]);
+    assert!(after[1] < before[1] - 1.0, "{before:?} → {after:?}");
+    h.get_all_by_label("Auto").next().expect("Auto").click();
+    h.run_steps(2);
+    assert_eq!(
+        h.state().view_state().expect("state").scene.channels[0].window,
+        before
+    );
+}
+
+/// `sfpview` itself, under the display of `DISPLAY` or a new Xvfb (`xvfb-run`): `None` when
+/// neither is there (then the test is skipped, unless `SFPVIEW_REQUIRE_DISPLAY=1`).
+fn windowed_sfpview() -> Option<Command> {
+    let bin = env!("CARGO_BIN_EXE_sfpview");
+    if std::env::var_os("DISPLAY").is_some() {
+        return Some(Command::new(bin));
+    }
+    let xvfb_run = Command::new("xvfb-run").arg("--help").output().is_ok();
+    if xvfb_run {
+        let mut c = Command::new("xvfb-run");
+        c.args(["-a", "-s", "-screen 0 1280x1024x24", bin]);
+        return Some(c);
+    }
+    assert!(
+        std::env::var("SFPVIEW_REQUIRE_DISPLAY").as_deref() != Ok("1"),
+        "no display: install xvfb (xvfb-run)"
+    );
+    None
+}
+
+#[test]
+fn the_windows_screenshot_is_the_image_sfpview_render_writes() {
+    let Some(mut gui) = windowed_sfpview() else {
+        println!("skipped: no display and no xvfb-run");
+        return;
+    };
+    let dir = tempfile::tempdir().expect("temp dir");
+    let scene = dir.path().join("scene.json");
+    std::fs::write(
+        &scene,
+        r#"{"camera": {"yaw": 25, "pitch": -20, "zoom": 1.3, "pan_x": 7, "width": 320, "height": 240},
+            "table": {}, "probe": {"a": [6, 8, 3], "b": [20, 14, 4], "radius": 0.4}}"#,
+    )
+    .expect("write");
+    let shot = dir.path().join("shot.png");
+    let out = gui
+        .arg("--scene")
+        .arg(&scene)
+        .arg("--screenshot")
+        .arg(&shot)
+        .arg("--exit-when-exact")
+        .output()
+        .expect("sfpview runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rendered = dir.path().join("render.png");
+    let out = Command::new(env!("CARGO_BIN_EXE_sfpview"))
+        .args(["render", "--sample", "--scene"])
+        .arg(&scene)
+        .arg("-o")
+        .arg(&rendered)
+        .output()
+        .expect("render runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let a = image::open(&shot).expect("screenshot").to_rgb8();
+    let b = image::open(&rendered).expect("render").to_rgb8();
+    assert_eq!(a.dimensions(), (320, 240));
+    assert_eq!(a.into_raw(), b.into_raw(), "the same pixels");
+    // A bad scene ends the run with one error line and no image.
+    let bad = dir.path().join("bad.json");
+    std::fs::write(&bad, r#"{"camera": {"width": 0}}"#).expect("write");
+    let shot2 = dir.path().join("shot2.png");
+    let Some(mut gui) = windowed_sfpview() else {
+        return;
+    };
+    let out = gui
+        .arg("--scene")
+        .arg(&bad)
+        .arg("--screenshot")
+        .arg(&shot2)
+        .arg("--exit-when-exact")
+        .output()
+        .expect("sfpview runs");
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let errors: Vec<&str> = stderr.lines().filter(|l| l.starts_with("error:")).collect();
+    assert_eq!(errors.len(), 1, "{stderr}");
+    assert!(errors[0].contains("camera.width"), "{stderr}");
+    assert!(!shot2.exists());
 }

@@ -12,8 +12,9 @@ use crate::volume::Volume;
 use glam::DVec3;
 use std::collections::BTreeMap;
 
-/// Largest render size per side, pixels (the render follows the central panel up to this).
-pub const MAX_RENDER_SIDE_PX: u32 = 1024;
+/// Largest render size per side, pixels: a scene's `camera.width` / `height` limit. The render
+/// follows the central panel in physical pixels (HiDPI screens included) up to this.
+pub const MAX_RENDER_SIDE_PX: u32 = 16384;
 
 /// What the worker is asked to show: the scene (camera included) and the rendering methods.
 #[derive(Clone, Debug, PartialEq)]
@@ -85,14 +86,44 @@ pub enum Edit {
     Table(Option<Table>),
     /// The probe, or none.
     Probe(Option<Probe>),
-    /// Move the probe's end `b` in the view plane by image pixels (ctrl-drag on the image);
-    /// a scene without a probe gets the default one first.
+    /// Place an end of the probe at a point (a click on the picture at the depth it shows):
+    /// end `a` starts a new probe (a point; radius and material kept), end `b` makes it a
+    /// segment (a probe without one gets `a` there instead).
+    PlaceProbeEnd {
+        /// Which end.
+        end: ProbeEnd,
+        /// Where, µm, volume frame.
+        pos_um: DVec3,
+    },
+    /// Move an end of the probe parallel to the screen by image pixels, at its depth (a drag
+    /// of the end's handle); end `b` of a point probe starts at `a`.
     MoveProbeEnd {
+        /// Which end.
+        end: ProbeEnd,
         /// Pixels right.
         dx_px: f64,
         /// Pixels down.
         dy_px: f64,
     },
+    /// Move an end of the probe along the view direction by image pixels' worth of µm
+    /// (shift-drag or the wheel over the handle); positive is away from the viewer.
+    MoveProbeEndInDepth {
+        /// Which end.
+        end: ProbeEnd,
+        /// Pixels of depth (one pixel is the view's pixel size in µm).
+        d_px: f64,
+    },
+    /// A whole new scene (an opened scene file), camera and render size included.
+    Scene(Box<Scene>),
+}
+
+/// One end of the probe.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ProbeEnd {
+    /// End `a`.
+    A,
+    /// End `b`.
+    B,
 }
 
 /// The light's direction of travel `ℓ` from two angles: `ℓ = (sin t·cos a, sin t·sin a, cos t)`
@@ -206,21 +237,61 @@ pub fn apply(state: &mut ViewState, edit: &Edit, volume: &Volume) -> bool {
             });
         }
         Edit::Probe(probe) => state.scene.probe = probe.as_ref().map(sanitised_probe),
-        Edit::MoveProbeEnd { dx_px, dy_px } => {
-            if dx_px.is_finite() && dy_px.is_finite() {
-                let geometry = ViewGeometry::new(camera, volume.extent_um());
-                let probe = state
-                    .scene
-                    .probe
-                    .get_or_insert_with(|| default_probe(volume));
-                let b = probe.b_um.unwrap_or(probe.a_um);
-                // Image right is u, image down is v; one pixel is `pixel_um`.
-                let moved = b + (geometry.u * *dx_px + geometry.v * *dy_px) * geometry.pixel_um;
-                probe.b_um = Some(moved);
-            }
+        Edit::PlaceProbeEnd { end, pos_um } => {
+            place_probe_end(&mut state.scene, *end, *pos_um, volume)
         }
+        Edit::MoveProbeEnd { end, dx_px, dy_px } => {
+            let geometry = ViewGeometry::new(camera, volume.extent_um());
+            let shift = (geometry.u * *dx_px + geometry.v * *dy_px) * geometry.pixel_um;
+            move_probe_end(&mut state.scene, *end, shift);
+        }
+        Edit::MoveProbeEndInDepth { end, d_px } => {
+            let geometry = ViewGeometry::new(camera, volume.extent_um());
+            move_probe_end(
+                &mut state.scene,
+                *end,
+                geometry.d * *d_px * geometry.pixel_um,
+            );
+        }
+        Edit::Scene(scene) => state.scene = (**scene).clone(),
     }
     *state != before
+}
+
+/// [`Edit::PlaceProbeEnd`]: a new point probe at `pos_um` for end `a` (or when there is no
+/// probe), else end `b` at `pos_um`. Non-finite positions are ignored.
+fn place_probe_end(scene: &mut Scene, end: ProbeEnd, pos_um: DVec3, volume: &Volume) {
+    if !pos_um.is_finite() {
+        return;
+    }
+    match (&mut scene.probe, end) {
+        (Some(probe), ProbeEnd::B) => probe.b_um = Some(pos_um),
+        (Some(probe), ProbeEnd::A) => {
+            probe.a_um = pos_um;
+            probe.b_um = None;
+        }
+        (None, _) => {
+            scene.probe = Some(Probe {
+                a_um: pos_um,
+                ..default_probe(volume)
+            });
+        }
+    }
+}
+
+/// Moves end `end` of the scene's probe by `shift_um` (no probe: nothing; end `b` of a point
+/// probe starts at `a`). A non-finite shift is ignored.
+fn move_probe_end(scene: &mut Scene, end: ProbeEnd, shift_um: DVec3) {
+    let Some(probe) = scene.probe.as_mut() else {
+        return;
+    };
+    if !shift_um.is_finite() || shift_um == DVec3::ZERO {
+        return;
+    }
+    match end {
+        ProbeEnd::A => probe.a_um += shift_um,
+        ProbeEnd::B => probe.b_um = Some(probe.b_um.unwrap_or(probe.a_um) + shift_um),
+    }
 }
 
 /// An angle wrapped into `(−180, 180]` degrees.
@@ -393,20 +464,71 @@ mod tests {
     }
 
     #[test]
-    fn ctrl_drag_moves_end_b_in_the_view_plane() {
+    fn clicks_place_the_ends_and_drags_move_them_in_the_view_plane_and_in_depth() {
         let v = volume();
         let mut s = state(&v);
+        s.scene.camera.yaw_deg = 90.0;
+        let a = DVec3::new(1.0, 2.0, 1.5);
+        assert!(apply(
+            &mut s,
+            &Edit::PlaceProbeEnd {
+                end: ProbeEnd::B,
+                pos_um: a
+            },
+            &v
+        ));
+        let probe = s.scene.probe.clone().expect("a probe");
+        assert_eq!(
+            (probe.a_um, probe.b_um),
+            (a, None),
+            "no probe yet: b places a"
+        );
+        let b = DVec3::new(3.0, 1.0, 2.5);
+        apply(
+            &mut s,
+            &Edit::PlaceProbeEnd {
+                end: ProbeEnd::B,
+                pos_um: b,
+            },
+            &v,
+        );
+        assert_eq!(s.scene.probe.as_ref().and_then(|p| p.b_um), Some(b));
+        // At yaw 90° image right is −z and the view direction +x.
+        let g = ViewGeometry::new(&s.scene.camera, v.extent_um());
         let edit = Edit::MoveProbeEnd {
+            end: ProbeEnd::A,
             dx_px: 10.0,
             dy_px: 0.0,
         };
         assert!(apply(&mut s, &edit, &v));
-        let probe = s.scene.probe.clone().expect("probe created");
-        let b = probe.b_um.expect("b set");
-        let g = ViewGeometry::new(&s.scene.camera, v.extent_um());
-        // At yaw = pitch = 0, image right is +x.
-        assert!((b.x - probe.a_um.x - 10.0 * g.pixel_um).abs() < 1e-9);
-        assert!((b.y - probe.a_um.y).abs() < 1e-12 && (b.z - probe.a_um.z).abs() < 1e-12);
+        let moved = s.scene.probe.as_ref().expect("probe").a_um;
+        assert!((moved - (a + DVec3::new(0.0, 0.0, -10.0 * g.pixel_um))).length() < 1e-9);
+        let edit = Edit::MoveProbeEndInDepth {
+            end: ProbeEnd::B,
+            d_px: -4.0,
+        };
+        assert!(apply(&mut s, &edit, &v));
+        let b2 = s.scene.probe.as_ref().and_then(|p| p.b_um).expect("b");
+        assert!((b2 - (b + DVec3::new(-4.0 * g.pixel_um, 0.0, 0.0))).length() < 1e-9);
+        // A new end a starts a new point probe.
+        apply(
+            &mut s,
+            &Edit::PlaceProbeEnd {
+                end: ProbeEnd::A,
+                pos_um: b,
+            },
+            &v,
+        );
+        let p = s.scene.probe.as_ref().expect("probe");
+        assert_eq!((p.a_um, p.b_um), (b, None));
+        assert!(!apply(
+            &mut s,
+            &Edit::PlaceProbeEnd {
+                end: ProbeEnd::A,
+                pos_um: DVec3::NAN
+            },
+            &v
+        ));
     }
 
     #[test]

@@ -1,6 +1,7 @@
 //! Loading a volume on a background thread, with progress (planes done of total) and
 //! cancellation. The UI polls [`Loader::poll`] each frame.
 
+use super::histogram::{DisplayHistogram, display_histogram};
 use crate::volume::stats::{ChannelStats, looks_like_labels, volume_stats};
 use crate::volume::{CancelToken, LoadOptions, Progress, Volume};
 use std::path::{Path, PathBuf};
@@ -40,6 +41,8 @@ pub struct Loaded {
     pub label_candidates: Vec<usize>,
     /// Per-channel statistics (computed here, off the UI thread).
     pub stats: Vec<ChannelStats>,
+    /// Per-channel histograms to draw under the windows.
+    pub histograms: Vec<Option<DisplayHistogram>>,
 }
 
 /// How a load ended.
@@ -64,6 +67,23 @@ pub struct Loader {
 impl Loader {
     /// Starts loading `source`; `wake` is called on progress and at the end.
     pub fn start(source: Source, wake: impl Fn() + Send + Sync + 'static) -> std::io::Result<Self> {
+        let what = source.clone();
+        Self::start_with(source, wake, move |progress, cancel| match &what {
+            Source::Sample => Ok(crate::sample::bundled()),
+            Source::Path(path) => load_path(path, progress, cancel),
+        })
+    }
+
+    /// Starts making the volume of `source` with `work` (a load, or a volume derived from the
+    /// open one: another voxel size, a crop) on the loader thread; `wake` is called on progress
+    /// and at the end. The statistics and label candidates are computed there too.
+    pub fn start_with(
+        source: Source,
+        wake: impl Fn() + Send + Sync + 'static,
+        work: impl FnOnce(&(dyn Fn(Progress) + Sync), &CancelToken) -> Result<Volume, String>
+        + Send
+        + 'static,
+    ) -> std::io::Result<Self> {
         let progress = Arc::new(Mutex::new(Progress {
             planes_done: 0,
             planes_total: 0,
@@ -81,7 +101,7 @@ impl Loader {
                     }
                     wake();
                 };
-                let result = load(&thread_source, &report, &thread_cancel);
+                let result = work(&report, &thread_cancel).map(|v| describe(thread_source, v));
                 // The UI may have gone; nothing to tell then.
                 let _ = tx.send(result);
                 wake();
@@ -124,16 +144,9 @@ impl Loader {
     }
 }
 
-/// Loads `source` (the work of the loader thread).
-fn load(
-    source: &Source,
-    progress: &(dyn Fn(Progress) + Sync),
-    cancel: &CancelToken,
-) -> Result<Loaded, String> {
-    let volume = match source {
-        Source::Sample => crate::sample::bundled(),
-        Source::Path(path) => load_path(path, progress, cancel)?,
-    };
+/// What the UI needs to know about a fresh volume (the work of the loader thread after the
+/// volume is there).
+fn describe(source: Source, volume: Volume) -> Loaded {
     let label_candidates = volume
         .channels
         .iter()
@@ -143,12 +156,17 @@ fn load(
         })
         .map(|(i, _)| i)
         .collect();
-    Ok(Loaded {
-        source: source.clone(),
+    Loaded {
+        source,
         stats: volume_stats(&volume),
+        histograms: volume
+            .channels
+            .iter()
+            .map(|c| display_histogram(&c.data))
+            .collect(),
         volume: Arc::new(volume),
         label_candidates,
-    })
+    }
 }
 
 /// Loads a file or folder; the error names it.

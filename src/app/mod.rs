@@ -1,32 +1,84 @@
 //! The GUI (`sfpview [PATH]`): an eframe window on the CPU renderer. The only module that
 //! names egui or eframe.
 //!
-//! * `mod.rs`: the app state ([`SfpApp`]) and its `eframe::App` impl;
-//! * [`logic`]: drains the loader and the worker, applies the edits the UI emitted;
-//! * [`ui`]: the panels (functions taking `&mut egui::Ui` end in `_ui`);
+//! * `mod.rs`: the app state ([`SfpApp`]), its options and its `eframe::App` impl;
+//! * [`logic`]: drains the loader and the worker, applies the edits the UI emitted, finishes
+//!   saves and the command line's screenshot;
+//! * [`ui`]: the menu bar, the side panel and the status bar (functions taking `&mut egui::Ui`
+//!   end in `_ui`);
+//! * [`view`]: the picture: mouse and wheel, the probe placed by a click, overlays;
+//! * [`measure_ui`]: the probe's section: ends, values, the profile plot, copy and export;
+//! * [`csv`]: the measurement and profile as CSV;
+//! * [`files`]: file dialogs, opening and saving stacks, scenes, images, recent files;
+//! * [`settings`]: what is kept between runs;
+//! * [`looks`]: defaults that look right: the colour-blind-safe palette, the table's albedo;
+//! * [`help`]: the keyboard shortcuts and the help window;
+//! * [`histogram`]: the histogram under each channel's window, its ends to drag;
 //! * [`worker`]: the render thread owning the [`crate::refine::Session`];
 //! * [`texture`]: the image texture, updated in place per refinement step;
 //! * [`edits`]: the [`Edit`] enum and the one function mapping an edit to a new scene;
 //! * [`loader`]: loading on a background thread with progress and cancel.
 
+pub mod csv;
 pub mod edits;
+pub mod files;
+pub mod help;
+pub mod histogram;
 pub mod loader;
 pub mod logic;
+pub mod looks;
+pub mod measure_ui;
+pub mod settings;
 pub mod texture;
 pub mod ui;
+pub mod view;
 pub mod worker;
 
-pub use edits::{Edit, ViewState};
+pub use edits::{Edit, ProbeEnd, ViewState};
+pub use files::{FileAction, FilePicker, NativePicker};
 use loader::{Loader, Source};
+use settings::Settings;
 use std::path::PathBuf;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
 use texture::ImageTexture;
-use worker::{Worker, WorkerStatus};
+use worker::{Notifier, Worker, WorkerOptions, WorkerStatus};
 
 use crate::probe::measure::ProbeMeasurement;
 use crate::scene::Probe;
 use crate::volume::Volume;
 use crate::volume::stats::ChannelStats;
+
+/// How the window starts.
+#[derive(Clone)]
+pub struct AppOptions {
+    /// The stack to open (the bundled sample when `None`).
+    pub path: Option<PathBuf>,
+    /// A scene file (SPEC §7) to show once the stack is open; its camera's width × height
+    /// becomes the render size.
+    pub scene: Option<PathBuf>,
+    /// Write the view image here (PNG 8-bit or TIFF 32-bit float) once it is exact.
+    pub screenshot: Option<PathBuf>,
+    /// Close the window after writing the screenshot.
+    pub exit_when_exact: bool,
+    /// How the render thread refines (tests inject a ray budget).
+    pub worker: WorkerOptions,
+    /// The file dialogs (tests inject answers).
+    pub picker: Arc<dyn FilePicker>,
+}
+
+impl Default for AppOptions {
+    fn default() -> Self {
+        Self {
+            path: None,
+            scene: None,
+            screenshot: None,
+            exit_when_exact: false,
+            worker: WorkerOptions::default(),
+            picker: Arc::new(NativePicker),
+        }
+    }
+}
 
 /// The open volume and what is shown of it.
 pub struct Document {
@@ -38,8 +90,40 @@ pub struct Document {
     pub stats: Vec<ChannelStats>,
     /// Integer channels that look like labels.
     pub label_candidates: Vec<usize>,
+    /// Per-channel histograms (drawn under the windows).
+    pub histograms: Vec<Option<histogram::DisplayHistogram>>,
     /// What the worker is asked to show.
     pub state: ViewState,
+}
+
+impl Document {
+    /// The unit of positions: "µm", or "pixels" when the file states no voxel size.
+    pub fn unit(&self) -> &'static str {
+        if self.volume.voxel_size_um.is_some() {
+            "µm"
+        } else {
+            "pixels"
+        }
+    }
+
+    /// A channel's display name: the file's, or "Channel N" (1-based).
+    pub fn channel_name(&self, channel: usize) -> String {
+        self.volume
+            .channels
+            .get(channel)
+            .and_then(|c| c.name.clone())
+            .filter(|n| !n.trim().is_empty())
+            .unwrap_or_else(|| format!("Channel {}", channel + 1))
+    }
+}
+
+/// A loaded volume waiting for its first model: the open document stays until the worker
+/// has built it, and stays when that fails.
+pub struct Opening {
+    /// The new document.
+    pub doc: Document,
+    /// The request that shows it.
+    pub seq: u64,
 }
 
 /// The probe's measurements for one probe (recomputed when the probe or labels change).
@@ -52,65 +136,192 @@ pub struct MeasurementCache {
     pub measurement: ProbeMeasurement,
 }
 
+/// A line for the user: what happened, or what went wrong and what to change.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Notice {
+    /// The text, one line.
+    pub text: String,
+    /// An error (red), or information.
+    pub error: bool,
+}
+
+impl Notice {
+    /// Information.
+    pub fn info(text: impl Into<String>) -> Self {
+        Self {
+            text: text.into(),
+            error: false,
+        }
+    }
+
+    /// An error.
+    pub fn error(text: impl Into<String>) -> Self {
+        Self {
+            text: text.into(),
+            error: true,
+        }
+    }
+}
+
+/// What a click on the picture does.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ClickTool {
+    /// Nothing (drags rotate).
+    #[default]
+    Navigate,
+    /// The next click places this end of the probe (a: a new probe; b: its other end).
+    PlaceProbe(ProbeEnd),
+}
+
+/// What the command line asked the window to do once the stack is open.
+#[derive(Clone, Debug, Default)]
+pub struct Startup {
+    /// The scene file to show, until it is applied.
+    pub scene: Option<PathBuf>,
+    /// Where to write the exact view image.
+    pub screenshot: Option<PathBuf>,
+    /// Close the window after the screenshot.
+    pub exit_when_exact: bool,
+}
+
+/// An image save waiting for the exact picture of `state`.
+#[derive(Clone, Debug)]
+pub struct PendingImage {
+    /// Where.
+    pub path: PathBuf,
+    /// What (the state when the user asked).
+    pub state: ViewState,
+    /// Close the window afterwards (the command line's `--exit-when-exact`).
+    pub exit: bool,
+}
+
 /// The application state.
 pub struct SfpApp {
     /// The open volume, once one has loaded.
     pub(crate) doc: Option<Document>,
+    /// A loaded volume waiting for its first model.
+    pub(crate) opening: Option<Opening>,
     pub(crate) worker: Worker,
+    pub(crate) notifier: Arc<Notifier>,
     pub(crate) texture: ImageTexture,
     pub(crate) loader: Option<Loader>,
-    /// The last load error, one line.
-    pub(crate) load_error: Option<String>,
+    /// The last message for the user.
+    pub(crate) notice: Option<Notice>,
     /// The path field.
     pub(crate) path_text: String,
     /// Edits emitted by the widgets this frame, applied at the end of the frame.
     pub(crate) edits: Vec<Edit>,
+    /// The number of the last request sent to the worker.
+    pub(crate) seq: u64,
+    /// The state last sent.
+    pub(crate) sent: Option<ViewState>,
     /// Pan drag not yet sent (less than a whole pixel), pixels.
     pub(crate) pan_remainder_px: [f32; 2],
     pub(crate) measurement: Option<MeasurementCache>,
+    /// What a click on the picture does.
+    pub(crate) tool: ClickTool,
+    /// The probe end being dragged, and whether in depth.
+    pub(crate) dragging_end: Option<(ProbeEnd, bool)>,
+    /// The render size when fixed by a scene file (`None`: it follows the panel).
+    pub(crate) fixed_size: Option<(u32, u32)>,
+    pub(crate) startup: Startup,
+    /// Image saves waiting for the exact picture.
+    pub(crate) pending_images: Vec<PendingImage>,
+    pub(crate) files: files::Dialogs,
+    pub(crate) settings: Settings,
+    /// The help window is open.
+    pub(crate) show_help: bool,
+    /// Where the picture was drawn in the last frame.
+    pub(crate) picture: Option<view::ImageMap>,
+    /// Where the command line's run ends: an error to print, set before closing.
+    pub(crate) exit_error: Arc<Mutex<Option<String>>>,
     /// The window title last sent.
     pub(crate) title: String,
     pub(crate) ctx: egui::Context,
 }
 
 impl SfpApp {
-    /// The app on `ctx`, loading `path` (or the bundled sample) in the background.
-    pub fn new(ctx: &egui::Context, path: Option<PathBuf>) -> std::io::Result<Self> {
-        let wake_ctx = ctx.clone();
-        let worker = Worker::spawn(move || wake_ctx.request_repaint())?;
+    /// The app on `ctx` with `options`, loading its stack (or the bundled sample) in the
+    /// background; `settings` are what the last run kept.
+    pub fn new(ctx: &egui::Context, options: AppOptions) -> std::io::Result<Self> {
+        Self::with_settings(ctx, options, Settings::default())
+    }
+
+    /// [`Self::new`] with the settings kept by the last run.
+    pub fn with_settings(
+        ctx: &egui::Context,
+        options: AppOptions,
+        settings: Settings,
+    ) -> std::io::Result<Self> {
+        let notifier = Arc::new(Notifier::default());
+        let (wake_ctx, wake_notifier) = (ctx.clone(), Arc::clone(&notifier));
+        let worker = Worker::spawn(options.worker, move || {
+            wake_notifier.notify();
+            wake_ctx.request_repaint();
+        })?;
         let mut app = Self {
             doc: None,
+            opening: None,
             worker,
+            notifier,
             texture: ImageTexture::default(),
             loader: None,
-            load_error: None,
-            path_text: path
+            notice: None,
+            path_text: options
+                .path
                 .as_ref()
                 .map(|p| p.display().to_string())
                 .unwrap_or_default(),
             edits: Vec::new(),
+            seq: 0,
+            sent: None,
             pan_remainder_px: [0.0; 2],
             measurement: None,
+            tool: ClickTool::Navigate,
+            dragging_end: None,
+            fixed_size: None,
+            startup: Startup {
+                scene: options.scene,
+                screenshot: options.screenshot,
+                exit_when_exact: options.exit_when_exact,
+            },
+            pending_images: Vec::new(),
+            files: files::Dialogs::new(options.picker),
+            settings,
+            show_help: false,
+            picture: None,
+            exit_error: Arc::new(Mutex::new(None)),
             title: String::new(),
             ctx: ctx.clone(),
         };
-        app.open(path.map_or(Source::Sample, Source::Path));
+        app.open(options.path.map_or(Source::Sample, Source::Path));
         Ok(app)
     }
 
     /// Starts loading `source` in the background (a load under way is cancelled). The open
-    /// volume stays until the new one has loaded; a failed load keeps it.
+    /// volume stays until the new one is shown; a failed load keeps it.
     pub fn open(&mut self, source: Source) {
+        let wake = self.wake();
+        self.start_loader(Loader::start(source, wake));
+    }
+
+    /// Takes a loader just started (or the reason it could not start).
+    pub(crate) fn start_loader(&mut self, loader: std::io::Result<Loader>) {
         if let Some(old) = self.loader.take() {
             old.cancel();
         }
-        let wake_ctx = self.ctx.clone();
-        match Loader::start(source, move || wake_ctx.request_repaint()) {
-            Ok(loader) => {
-                self.load_error = None;
-                self.loader = Some(loader);
-            }
-            Err(e) => self.load_error = Some(format!("cannot start loading: {e}")),
+        match loader {
+            Ok(loader) => self.loader = Some(loader),
+            Err(e) => self.notice = Some(Notice::error(format!("cannot start loading: {e}"))),
+        }
+    }
+
+    /// A wake-up for a background thread: counts the event and repaints.
+    pub(crate) fn wake(&self) -> impl Fn() + Send + Sync + 'static {
+        let (ctx, notifier) = (self.ctx.clone(), Arc::clone(&self.notifier));
+        move || {
+            notifier.notify();
+            ctx.request_repaint();
         }
     }
 
@@ -134,14 +345,22 @@ impl SfpApp {
         self.worker.status()
     }
 
-    /// The last load error.
-    pub fn load_error(&self) -> Option<&str> {
-        self.load_error.as_deref()
+    /// The last message for the user.
+    pub fn notice(&self) -> Option<&Notice> {
+        self.notice.as_ref()
     }
 
-    /// True while a load runs.
+    /// The last error message (a failed load, render or save).
+    pub fn load_error(&self) -> Option<&str> {
+        self.notice
+            .as_ref()
+            .filter(|n| n.error)
+            .map(|n| n.text.as_str())
+    }
+
+    /// True while a load runs or a loaded volume waits for its first model.
     pub fn is_loading(&self) -> bool {
-        self.loader.is_some()
+        self.loader.is_some() || self.opening.is_some()
     }
 
     /// Texture updates applied so far (each a landed refinement step).
@@ -152,6 +371,56 @@ impl SfpApp {
     /// The texture's size, once the first pixels arrived.
     pub fn texture_size(&self) -> Option<[usize; 2]> {
         self.texture.handle().map(egui::TextureHandle::size)
+    }
+
+    /// The probe's measurements, when there is a probe.
+    pub fn measurement(&self) -> Option<&ProbeMeasurement> {
+        self.measurement.as_ref().map(|m| &m.measurement)
+    }
+
+    /// What a click on the picture does.
+    pub fn tool(&self) -> ClickTool {
+        self.tool
+    }
+
+    /// The settings kept between runs.
+    pub fn settings(&self) -> &Settings {
+        &self.settings
+    }
+
+    /// The render size fixed by a scene file, if any.
+    pub fn fixed_size(&self) -> Option<(u32, u32)> {
+        self.fixed_size
+    }
+
+    /// Where the picture was drawn in the last frame (its rect and render pixels per point).
+    pub fn picture(&self) -> Option<view::ImageMap> {
+        self.picture
+    }
+
+    /// True while the help window is open.
+    pub fn help_open(&self) -> bool {
+        self.show_help
+    }
+
+    /// Events of the background threads so far (loads, refinement steps, dialogs).
+    pub fn background_events(&self) -> u64 {
+        self.notifier.count()
+    }
+
+    /// Waits until a background thread reports something after event `seen` (see
+    /// [`Self::background_events`]) or `timeout` passes; returns the event count. Tests wait
+    /// on this instead of sleeping.
+    pub fn wait_for_background(&self, seen: u64, timeout: Duration) -> u64 {
+        self.notifier.wait_past(seen, timeout)
+    }
+
+    /// The error the command line's run ends with, if any.
+    pub fn exit_error(&self) -> Option<String> {
+        self.exit_error
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .clone()
     }
 }
 
@@ -164,21 +433,66 @@ impl eframe::App for SfpApp {
         ui::app_ui(self, ui);
         logic::apply_edits(self);
     }
+
+    fn save(&mut self, storage: &mut dyn eframe::Storage) {
+        settings::store(self, storage);
+    }
 }
 
-/// Opens the window on `path` (or the bundled sample) and runs until it is closed.
-pub fn run(path: Option<PathBuf>) -> anyhow::Result<()> {
-    let options = eframe::NativeOptions {
-        viewport: egui::ViewportBuilder::default()
-            .with_title("sfpview")
-            .with_inner_size([1280.0, 800.0])
-            .with_drag_and_drop(true),
+/// `sfpview [PATH] [--scene S.json] [--screenshot OUT] [--exit-when-exact]`: the window on
+/// PATH (or the bundled sample) as the command line asks. A bad screenshot name is refused
+/// before the window opens.
+pub fn run_from_args(path: Option<PathBuf>, args: &crate::cli::WindowArgs) -> anyhow::Result<()> {
+    if let Some(out) = &args.screenshot {
+        crate::cli::render::OutputFormat::from_path(out)?;
+    }
+    run(AppOptions {
+        path,
+        scene: args.scene.clone(),
+        screenshot: args.screenshot.clone(),
+        exit_when_exact: args.exit_when_exact,
+        ..AppOptions::default()
+    })
+}
+
+/// Opens the window as `options` say and runs until it is closed. With a screenshot to take
+/// and `exit_when_exact`, an error on the way (a bad stack, scene or output) closes the
+/// window and is returned.
+pub fn run(options: AppOptions) -> anyhow::Result<()> {
+    let headless_job = options.screenshot.is_some() && options.exit_when_exact;
+    let viewport = egui::ViewportBuilder::default()
+        .with_title("sfpview")
+        .with_inner_size([1280.0, 800.0])
+        .with_drag_and_drop(true);
+    let native = eframe::NativeOptions {
+        viewport,
+        // A screenshot run must not take the last session's window or view.
+        persist_window: !headless_job,
         ..Default::default()
     };
+    let exit_error: Arc<Mutex<Option<String>>> = Arc::new(Mutex::new(None));
+    let app_exit = Arc::clone(&exit_error);
     eframe::run_native(
         "sfpview",
-        options,
-        Box::new(move |cc| Ok(Box::new(SfpApp::new(&cc.egui_ctx, path)?))),
+        native,
+        Box::new(move |cc| {
+            let settings = if headless_job {
+                Settings::default()
+            } else {
+                cc.storage.map(settings::load).unwrap_or_default()
+            };
+            let mut app = SfpApp::with_settings(&cc.egui_ctx, options, settings)?;
+            app.exit_error = app_exit;
+            Ok(Box::new(app))
+        }),
     )
-    .map_err(|e| anyhow::anyhow!("cannot open the window: {e}"))
+    .map_err(|e| anyhow::anyhow!("cannot open the window: {e}"))?;
+    let error = exit_error
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+        .take();
+    match error {
+        Some(message) => Err(anyhow::anyhow!(message)),
+        None => Ok(()),
+    }
 }

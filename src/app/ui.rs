@@ -1,65 +1,118 @@
-//! The panels. Widgets edit copies of the state and emit [`Edit`]s; they never touch the
-//! render state.
+//! The menu bar, the side panel and the status bar. Widgets edit copies of the state and
+//! emit [`Edit`]s; they never touch the render state.
 
 use super::edits::{Edit, light_angles_deg};
+use super::files::{self, FileAction};
+use super::help::{self, Command};
 use super::loader::Source;
-use super::logic::{INTERPS, render_size_px};
-use super::{Document, SfpApp};
+use super::logic::INTERPS;
+use super::looks::{default_table_for, palette};
+use super::{Document, SfpApp, measure_ui, view};
 use crate::illumination::{IllumMethod, IllumOptions};
-use crate::probe::measure::ProbeMeasurement;
-use crate::scene::json::{default_probe, default_table};
-use crate::scene::{Absorb, ChannelStyle, ViewGeometry};
-use egui::{Color32, PointerButton, Pos2, Rect, Sense, Stroke, Vec2};
-use glam::DVec3;
-
-/// Degrees of rotation per point of drag.
-const DEG_PER_POINT: f64 = 0.4;
-
-/// Zoom factor per point of scroll: `exp(ZOOM_PER_POINT · scroll)`.
-const ZOOM_PER_POINT: f64 = 0.002;
+use crate::scene::window::default_window;
+use crate::scene::{Absorb, ChannelStyle, Table};
+use egui::Color32;
 
 /// Default width of the side panel, points.
-const SIDE_PANEL_WIDTH: f32 = 340.0;
+const SIDE_PANEL_WIDTH: f32 = 360.0;
 
-/// Height of the probe profile plot, points.
-const PROFILE_HEIGHT: f32 = 110.0;
-
-/// The whole window: side panel, status bar, image.
+/// The whole window: menu bar, side panel, status bar, picture, help.
 pub fn app_ui(app: &mut SfpApp, ui: &mut egui::Ui) {
+    egui::Panel::top("menu").show(ui, |ui| menu_bar_ui(app, ui));
     egui::Panel::bottom("status").show(ui, |ui| status_ui(app, ui));
     egui::Panel::left("controls")
         .resizable(true)
         .default_size(SIDE_PANEL_WIDTH)
-        .size_range(240.0..=520.0)
+        .size_range(260.0..=560.0)
         .show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| controls_ui(app, ui));
         });
-    egui::CentralPanel::no_frame().show(ui, |ui| image_ui(app, ui));
+    egui::CentralPanel::no_frame().show(ui, |ui| view::image_ui(app, ui));
+    let ctx = ui.ctx().clone();
+    help::help_window(app, &ctx);
 }
 
-/// The unit of positions: "µm", or "pixels" when the file states no voxel size.
-fn unit(doc: &Document) -> &'static str {
-    if doc.volume.voxel_size_um.is_some() {
-        "µm"
-    } else {
-        "pixels"
+/// A menu entry with its shortcut, running `command` when clicked.
+fn command_button(app: &mut SfpApp, ui: &mut egui::Ui, text: &str, command: Command) {
+    let shortcut = help::shortcut_text(ui.ctx(), command);
+    if ui
+        .add(egui::Button::new(text).shortcut_text(shortcut))
+        .clicked()
+    {
+        let ctx = ui.ctx().clone();
+        help::run(app, &ctx, command);
     }
 }
 
-/// A channel's display name: the file's, or "Channel N" (1-based).
-fn channel_name(doc: &Document, channel: usize) -> String {
-    doc.volume
-        .channels
-        .get(channel)
-        .and_then(|c| c.name.clone())
-        .filter(|n| !n.trim().is_empty())
-        .unwrap_or_else(|| format!("Channel {}", channel + 1))
+/// File, View and Help menus.
+fn menu_bar_ui(app: &mut SfpApp, ui: &mut egui::Ui) {
+    egui::MenuBar::new().ui(ui, |ui| {
+        ui.menu_button("File", |ui| {
+            command_button(app, ui, "Open…", Command::Open);
+            if ui.button("Open folder…").clicked() {
+                files::ask(app, FileAction::OpenFolder);
+            }
+            let recent = app.settings.recent.clone();
+            ui.add_enabled_ui(!recent.is_empty(), |ui| {
+                ui.menu_button("Open recent", |ui| {
+                    for path in recent {
+                        if ui.button(path.display().to_string()).clicked() {
+                            app.path_text = path.display().to_string();
+                            app.open(Source::Path(path));
+                        }
+                    }
+                });
+            });
+            if ui.button("Open the sample").clicked() {
+                app.open(Source::Sample);
+            }
+            ui.separator();
+            let open = app.doc.is_some();
+            ui.add_enabled_ui(open, |ui| {
+                command_button(app, ui, "Open scene…", Command::OpenScene);
+                command_button(app, ui, "Save scene…", Command::SaveScene);
+                command_button(app, ui, "Save image…", Command::SaveImage);
+            });
+            ui.separator();
+            if ui.button("Quit").clicked() {
+                ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
+            }
+        });
+        ui.menu_button("View", |ui| {
+            command_button(app, ui, "Reset view", Command::ResetView);
+            command_button(app, ui, "Full screen", Command::FullScreen);
+            ui.separator();
+            let o = &mut app.settings.overlays;
+            ui.checkbox(&mut o.bounding_box, "Bounding box")
+                .on_hover_text("The volume's box, drawn over the picture");
+            ui.checkbox(&mut o.axes, "Axes")
+                .on_hover_text("x (red), y (green), z (blue) from the box corner at 0");
+            ui.checkbox(&mut o.scale_bar, "Scale bar")
+                .on_hover_text("A bar of a round length in µm, following the zoom");
+            ui.separator();
+            let mut follow = app.fixed_size.is_none();
+            if ui
+                .checkbox(&mut follow, "Render size follows the window")
+                .on_hover_text(
+                    "Off after opening a scene file: the picture keeps the scene's width × height",
+                )
+                .changed()
+                && follow
+            {
+                app.fixed_size = None;
+            }
+        });
+        ui.menu_button("Help", |ui| {
+            command_button(app, ui, "Keys and mouse", Command::Help);
+        });
+    });
 }
 
-/// The status bar: refinement state, timing, volume.
+/// The status bar: refinement state, timing, volume, the last notice.
 fn status_ui(app: &SfpApp, ui: &mut egui::Ui) {
     let st = app.worker.status();
-    ui.horizontal_wrapped(|ui| {
+    // One line (long text is cut): a taller bar would shrink the picture and re-render it.
+    ui.horizontal(|ui| {
         if let Some(doc) = &app.doc {
             let state = if st.done { "exact" } else { "refining" };
             ui.label(format!(
@@ -90,56 +143,83 @@ fn status_ui(app: &SfpApp, ui: &mut egui::Ui) {
                 1 => "1 channel".to_owned(),
                 n => format!("{n} channels"),
             };
-            ui.label(format!("{nx} × {ny} × {nz} voxels · {channels} · {voxel}"));
+            let camera = doc.state.scene.camera;
+            ui.label(format!(
+                "{nx} × {ny} × {nz} voxels · {channels} · {voxel} · view {} × {} px",
+                camera.width, camera.height
+            ));
         } else {
             ui.label("No volume open");
         }
-        if let Some(error) = &st.error {
+        if let Some(n) = &app.notice {
             ui.separator();
-            ui.colored_label(
-                ui.visuals().error_fg_color,
-                format!("Render error: {error}"),
-            );
+            let text = egui::RichText::new(&n.text);
+            let text = if n.error {
+                text.color(ui.visuals().error_fg_color)
+            } else {
+                text
+            };
+            ui.add(egui::Label::new(text).truncate());
         }
     });
+}
+
+/// A notice, red when it is an error.
+fn notice_label(ui: &mut egui::Ui, n: &super::Notice) {
+    if n.error {
+        ui.colored_label(ui.visuals().error_fg_color, &n.text);
+    } else {
+        ui.label(&n.text);
+    }
 }
 
 /// The side panel.
 fn controls_ui(app: &mut SfpApp, ui: &mut egui::Ui) {
     file_ui(app, ui);
-    let Some(doc) = &app.doc else {
+    if app.doc.is_none() {
         return;
-    };
-    let mut edits = Vec::new();
-    ui.separator();
-    channels_ui(doc, ui, &mut edits);
-    ui.separator();
-    render_ui(doc, ui, &mut edits);
-    ui.separator();
-    light_ui(doc, ui, &mut edits);
-    ui.separator();
-    table_ui(doc, ui, &mut edits);
-    ui.separator();
-    probe_ui(
-        doc,
-        app.measurement.as_ref().map(|m| &m.measurement),
-        ui,
-        &mut edits,
-    );
-    app.edits.extend(edits);
+    }
+    let enabled = app.opening.is_none();
+    ui.add_enabled_ui(enabled, |ui| {
+        let Some(doc) = &app.doc else {
+            return;
+        };
+        let mut edits = Vec::new();
+        ui.separator();
+        channels_ui(doc, ui, &mut edits);
+        ui.separator();
+        render_ui(doc, ui, &mut edits);
+        ui.separator();
+        light_ui(doc, ui, &mut edits);
+        ui.separator();
+        let table = default_table_for(app);
+        if let Some(doc) = &app.doc {
+            table_ui(doc, table, ui, &mut edits);
+        }
+        app.edits.extend(edits);
+        ui.separator();
+        measure_ui::probe_ui(app, ui);
+    });
 }
 
-/// Path field, Open, sample, progress and the last error.
+/// Path field, Open, sample, progress and the last notice.
 fn file_ui(app: &mut SfpApp, ui: &mut egui::Ui) {
-    ui.heading("File");
+    ui.heading("Stack");
     let mut open = None;
     ui.horizontal(|ui| {
         let field = egui::TextEdit::singleline(&mut app.path_text)
             .hint_text("TIFF file or folder")
-            .desired_width(SIDE_PANEL_WIDTH - 130.0);
-        let response = ui.add(field);
+            .desired_width(SIDE_PANEL_WIDTH - 150.0);
+        let response = ui
+            .add(field)
+            .on_hover_text("Type a path and press Enter, or use File > Open…");
         let entered = response.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
-        if ui.button("Open").clicked() || entered {
+        if ui
+            .button("Open")
+            .on_hover_text("Open the stack at this path")
+            .clicked()
+            || entered
+        {
             let path = app.path_text.trim();
             if !path.is_empty() {
                 open = Some(Source::Path(path.into()));
@@ -173,16 +253,25 @@ fn file_ui(app: &mut SfpApp, ui: &mut egui::Ui) {
             ui.add(
                 egui::ProgressBar::new(fraction)
                     .text(text)
-                    .desired_width(SIDE_PANEL_WIDTH - 90.0),
+                    .desired_width(SIDE_PANEL_WIDTH - 100.0),
             );
-            cancel = ui.button("Cancel").clicked();
+            cancel = ui
+                .button("Cancel")
+                .on_hover_text("Stop loading; the open volume stays")
+                .clicked();
         });
         if cancel {
             loader.cancel();
         }
     }
-    if let Some(error) = &app.load_error {
-        ui.colored_label(ui.visuals().error_fg_color, error);
+    if let Some(opening) = &app.opening {
+        ui.label(format!(
+            "Preparing the render of {}…",
+            opening.doc.source.display_name()
+        ));
+    }
+    if let Some(n) = &app.notice {
+        notice_label(ui, n);
     }
 }
 
@@ -202,7 +291,7 @@ fn channels_ui(doc: &Document, ui: &mut egui::Ui, edits: &mut Vec<Edit>) {
     }
     for &c in &doc.label_candidates {
         let mut on = label == Some(c);
-        let text = format!("Show {} as labels", channel_name(doc, c));
+        let text = format!("Show {} as labels", doc.channel_name(c));
         if ui
             .checkbox(&mut on, text)
             .on_hover_text("Each integer value a material of its own, label 0 empty")
@@ -213,20 +302,46 @@ fn channels_ui(doc: &Document, ui: &mut egui::Ui, edits: &mut Vec<Edit>) {
     }
 }
 
-/// Visibility, colour, window, absorption and brightness of one grey channel.
+/// A colour button with the colour-blind-safe palette beside it.
+fn color_ui(color: &mut [f64; 3], ui: &mut egui::Ui) {
+    let mut rgb = color.map(|c| c as f32);
+    if ui
+        .color_edit_button_rgb(&mut rgb)
+        .on_hover_text("The channel's emission colour")
+        .changed()
+    {
+        *color = rgb.map(f64::from);
+    }
+    ui.menu_button("Palette", |ui| {
+        ui.label("Colour-blind safe");
+        for (name, c) in palette() {
+            let [r, g, b] = c.map(|x| (x * 255.0).round() as u8);
+            ui.horizontal(|ui| {
+                let (swatch, _) =
+                    ui.allocate_exact_size(egui::vec2(14.0, 14.0), egui::Sense::hover());
+                ui.painter()
+                    .rect_filled(swatch, 2.0, Color32::from_rgb(r, g, b));
+                if ui.button(name).clicked() {
+                    *color = c;
+                }
+            });
+        }
+    })
+    .response
+    .on_hover_text("Colour-blind-safe colours (Okabe–Ito, magenta/green)");
+}
+
+/// Visibility, colour, window (with its histogram), absorption and brightness of one grey
+/// channel.
 fn channel_ui(doc: &Document, channel: usize, s: &mut ChannelStyle, ui: &mut egui::Ui) {
     let per_length = if doc.volume.voxel_size_um.is_some() {
         " /µm"
     } else {
         " /pixel"
     };
-    let m = &mut s.material;
     ui.horizontal(|ui| {
-        let mut rgb = m.color.map(|c| c as f32);
-        if ui.color_edit_button_rgb(&mut rgb).changed() {
-            m.color = rgb.map(f64::from);
-        }
-        ui.checkbox(&mut m.visible, channel_name(doc, channel))
+        color_ui(&mut s.material.color, ui);
+        ui.checkbox(&mut s.material.visible, doc.channel_name(channel))
             .on_hover_text("Show or hide this channel");
     });
     let (min, max) = doc.stats.get(channel).map_or((0.0, 1.0), |st| {
@@ -240,13 +355,21 @@ fn channel_ui(doc: &Document, channel: usize, s: &mut ChannelStyle, ui: &mut egu
             ui.horizontal(|ui| {
                 let [mut lo, mut hi] = s.window;
                 ui.add(egui::DragValue::new(&mut lo).speed(speed).range(min..=max))
-                    .on_hover_text(format!("Low end; data range {min} to {max}"));
+                    .on_hover_text(format!("Low end (density 0); data range {min} to {max}"));
                 ui.add(egui::DragValue::new(&mut hi).speed(speed).range(min..=max))
-                    .on_hover_text(format!("High end; data range {min} to {max}"));
+                    .on_hover_text(format!("High end (density 1); data range {min} to {max}"));
                 if [lo, hi] != s.window {
                     // Keep hi above lo.
                     let hi = if hi > lo { hi } else { lo + speed };
                     s.window = [lo, hi];
+                }
+                if ui
+                    .button("Auto")
+                    .on_hover_text("Background + 3 noise sigmas to the 99.9 % quantile")
+                    .clicked()
+                    && let Some(c) = doc.volume.channels.get(channel)
+                {
+                    s.window = default_window(&c.data);
                 }
             });
             ui.end_row();
@@ -279,6 +402,14 @@ fn channel_ui(doc: &Document, channel: usize, s: &mut ChannelStyle, ui: &mut egu
             .on_hover_text("Scatter (fluorescence) efficiency");
             ui.end_row();
         });
+    if let Some(Some(hist)) = doc.histograms.get(channel) {
+        let [r, g, b] = s.material.color.map(|x| (x.clamp(0.0, 1.0) * 255.0) as u8);
+        if let Some(window) =
+            super::histogram::window_ui(ui, hist, s.window, Color32::from_rgb(r, g, b))
+        {
+            s.window = window;
+        }
+    }
 }
 
 /// The value a single absorption field shows: the scalar, or the mean of a list.
@@ -287,6 +418,16 @@ fn absorb_of(a: &Absorb) -> f64 {
         Absorb::Scalar(x) => *x,
         Absorb::PerMaterial(v) if v.is_empty() => 0.0,
         Absorb::PerMaterial(v) => v.iter().sum::<f64>() / v.len() as f64,
+    }
+}
+
+/// The CLI name of an illumination method.
+fn illum_name(method: IllumMethod) -> &'static str {
+    match method {
+        IllumMethod::Template => "template",
+        IllumMethod::Layer => "layer",
+        IllumMethod::Back => "back",
+        IllumMethod::None => "none",
     }
 }
 
@@ -305,6 +446,7 @@ fn render_ui(doc: &Document, ui: &mut egui::Ui, edits: &mut Vec<Edit>) {
                         .speed(0.01)
                         .range(0.0..=100.0),
                 )
+                .on_hover_text("Scales everything shown, background and table included")
                 .changed()
             {
                 edits.push(Edit::Exposure(exposure));
@@ -312,7 +454,11 @@ fn render_ui(doc: &Document, ui: &mut egui::Ui, edits: &mut Vec<Edit>) {
             ui.end_row();
             ui.label("Background");
             let mut rgb = state.scene.background.map(|c| c as f32);
-            if ui.color_edit_button_rgb(&mut rgb).changed() {
+            if ui
+                .color_edit_button_rgb(&mut rgb)
+                .on_hover_text("The colour behind the volume")
+                .changed()
+            {
                 edits.push(Edit::Background(rgb.map(f64::from)));
             }
             ui.end_row();
@@ -334,25 +480,25 @@ fn render_ui(doc: &Document, ui: &mut egui::Ui, edits: &mut Vec<Edit>) {
                             edits.push(Edit::Interp(interp));
                         }
                     }
-                });
+                })
+                .response
+                .on_hover_text("Sampling along view rays (bilinear: fast and accurate)");
             ui.end_row();
             let illum = state.illum;
             ui.label("Illumination");
-            let names = [
-                (IllumMethod::Template, "template"),
-                (IllumMethod::Layer, "layer"),
-                (IllumMethod::Back, "back"),
-                (IllumMethod::None, "none"),
-            ];
-            let current = names
-                .iter()
-                .find(|(m, _)| *m == illum.method)
-                .map_or("", |(_, n)| n);
             egui::ComboBox::from_id_salt("illum")
-                .selected_text(current)
+                .selected_text(illum_name(illum.method))
                 .show_ui(ui, |ui| {
-                    for (method, name) in names {
-                        if ui.selectable_label(illum.method == method, name).clicked() {
+                    for method in [
+                        IllumMethod::Template,
+                        IllumMethod::Layer,
+                        IllumMethod::Back,
+                        IllumMethod::None,
+                    ] {
+                        if ui
+                            .selectable_label(illum.method == method, illum_name(method))
+                            .clicked()
+                        {
                             // Keep the options valid for the method.
                             edits.push(Edit::Illum(IllumOptions {
                                 method,
@@ -369,7 +515,9 @@ fn render_ui(doc: &Document, ui: &mut egui::Ui, edits: &mut Vec<Edit>) {
                             }));
                         }
                     }
-                });
+                })
+                .response
+                .on_hover_text("How the shadows are computed (template: the paper's rays)");
             ui.end_row();
             ui.label("Hit density");
             let mut rho = illum.rho;
@@ -443,18 +591,19 @@ fn light_ui(doc: &Document, ui: &mut egui::Ui, edits: &mut Vec<Edit>) {
 }
 
 /// The table behind the volume.
-fn table_ui(doc: &Document, ui: &mut egui::Ui, edits: &mut Vec<Edit>) {
-    let unit = unit(doc);
+fn table_ui(doc: &Document, default: Table, ui: &mut egui::Ui, edits: &mut Vec<Edit>) {
+    let unit = doc.unit();
     let table = doc.state.scene.table;
     let mut on = table.is_some();
+    let shortcut = help::shortcut_text(ui.ctx(), Command::ToggleTable);
     if ui
         .checkbox(&mut on, "Table")
-        .on_hover_text("A plane behind the volume that catches its shadow")
+        .on_hover_text(format!(
+            "A plane behind the volume that catches its shadow ({shortcut})"
+        ))
         .changed()
     {
-        edits.push(Edit::Table(
-            on.then(|| default_table(doc.volume.extent_um())),
-        ));
+        edits.push(Edit::Table(on.then_some(default)));
     }
     let Some(mut t) = table else {
         return;
@@ -466,11 +615,16 @@ fn table_ui(doc: &Document, ui: &mut egui::Ui, edits: &mut Vec<Edit>) {
                 .speed(0.1)
                 .range(0.0..=f64::MAX)
                 .suffix(format!(" {unit}")),
-        );
+        )
+        .on_hover_text("Distance from the volume's back face");
         ui.end_row();
         ui.label("Albedo");
         let mut rgb = t.albedo.map(|c| c as f32);
-        if ui.color_edit_button_rgb(&mut rgb).changed() {
+        if ui
+            .color_edit_button_rgb(&mut rgb)
+            .on_hover_text("How much light the table reflects, per colour")
+            .changed()
+        {
             t.albedo = rgb.map(f64::from);
         }
         ui.end_row();
@@ -479,287 +633,11 @@ fn table_ui(doc: &Document, ui: &mut egui::Ui, edits: &mut Vec<Edit>) {
             egui::DragValue::new(&mut t.mirror)
                 .speed(0.01)
                 .range(0.0..=1.0),
-        );
+        )
+        .on_hover_text("Mirror reflectance: a second view of the specimen from below");
         ui.end_row();
     });
     if Some(t) != table {
         edits.push(Edit::Table(Some(t)));
-    }
-}
-
-/// The probe: on/off, end points, radius, measurements and profiles.
-fn probe_ui(
-    doc: &Document,
-    measurement: Option<&ProbeMeasurement>,
-    ui: &mut egui::Ui,
-    edits: &mut Vec<Edit>,
-) {
-    let unit = unit(doc);
-    let probe = &doc.state.scene.probe;
-    let mut on = probe.is_some();
-    if ui
-        .checkbox(&mut on, "Probe")
-        .on_hover_text("A line segment a → b to measure along; ctrl-drag on the image moves b")
-        .changed()
-    {
-        edits.push(Edit::Probe(on.then(|| default_probe(&doc.volume))));
-    }
-    let Some(probe) = probe else {
-        return;
-    };
-    let mut p = probe.clone();
-    let extent = doc.volume.extent_um();
-    let speed = 0.05
-        * extent
-            .iter()
-            .copied()
-            .fold(f64::INFINITY, f64::min)
-            .max(1e-6)
-        / 10.0;
-    let mut b = p.b_um.unwrap_or(p.a_um);
-    egui::Grid::new("probe grid").num_columns(2).show(ui, |ui| {
-        ui.label("End a");
-        point_ui(&mut p.a_um, speed, unit, ui);
-        ui.end_row();
-        ui.label("End b");
-        point_ui(&mut b, speed, unit, ui);
-        ui.end_row();
-        ui.label("Radius");
-        ui.add(
-            egui::DragValue::new(&mut p.radius_um)
-                .speed(speed)
-                .range(0.0..=f64::MAX)
-                .suffix(format!(" {unit}")),
-        );
-        ui.end_row();
-    });
-    p.b_um = (b != p.a_um || p.b_um.is_some()).then_some(b);
-    if p != *probe {
-        edits.push(Edit::Probe(Some(p)));
-    }
-    if let Some(m) = measurement {
-        measurement_ui(doc, m, ui);
-    }
-}
-
-/// Three drag values for a point.
-fn point_ui(p: &mut DVec3, speed: f64, unit: &str, ui: &mut egui::Ui) {
-    ui.horizontal(|ui| {
-        for (axis, name) in ["x", "y", "z"].iter().enumerate() {
-            ui.add(
-                egui::DragValue::new(&mut p[axis])
-                    .speed(speed)
-                    .max_decimals(2)
-                    .prefix(format!("{name} ")),
-            )
-            .on_hover_text(format!("{name} in {unit}, volume frame (box corner at 0)"));
-        }
-    });
-}
-
-/// The probe's measurements (SPEC §3.6) and a profile plot per channel.
-fn measurement_ui(doc: &Document, m: &ProbeMeasurement, ui: &mut egui::Ui) {
-    let unit = unit(doc);
-    let fmt3 = |v: [f64; 3]| format!("{:.2}, {:.2}, {:.2}", v[0], v[1], v[2]);
-    let value = |v: Option<f64>| v.map_or_else(|| "outside".to_owned(), |x| format!("{x:.1}"));
-    ui.label(egui::RichText::new("Measurements").strong());
-    egui::Grid::new("measurement grid")
-        .num_columns(3)
-        .striped(true)
-        .show(ui, |ui| {
-            ui.label("");
-            ui.label(format!("a ({unit})"));
-            ui.label(format!("b ({unit})"));
-            ui.end_row();
-            ui.label("Position");
-            ui.label(fmt3(m.a_um));
-            ui.label(fmt3(m.b_um));
-            ui.end_row();
-            ui.label("Voxel index");
-            ui.label(fmt3(m.a_index));
-            ui.label(fmt3(m.b_index));
-            ui.end_row();
-            for c in &m.channels {
-                ui.label(format!("{} value", channel_name(doc, c.channel)));
-                ui.label(value(c.value_at_a));
-                ui.label(value(c.value_at_b));
-                ui.end_row();
-            }
-        });
-    ui.label(format!("Length {:.2} {unit}", m.length_um));
-    if m.profile_distance_um.len() >= 2 {
-        profile_ui(doc, m, ui);
-    }
-}
-
-/// Each channel's profile from a to b, scaled to its own range, in the channel's colour.
-fn profile_ui(doc: &Document, m: &ProbeMeasurement, ui: &mut egui::Ui) {
-    let width = ui.available_width().clamp(100.0, SIDE_PANEL_WIDTH);
-    let (rect, _) = ui.allocate_exact_size(Vec2::new(width, PROFILE_HEIGHT), Sense::hover());
-    let painter = ui.painter_at(rect);
-    painter.rect_filled(rect, 2.0, ui.visuals().extreme_bg_color);
-    let label = doc.state.scene.labels.as_ref().map(|l| l.channel);
-    let grey = crate::scene::json::grey_channel_indices(&doc.volume, label);
-    let length = m
-        .profile_distance_um
-        .last()
-        .copied()
-        .unwrap_or(0.0)
-        .max(1e-12);
-    for c in &m.channels {
-        let color = grey
-            .iter()
-            .position(|&g| g == c.channel)
-            .and_then(|i| doc.state.scene.channels.get(i))
-            .map_or(Color32::LIGHT_GRAY, |s| {
-                let [r, g, b] = s.material.color.map(|x| (x.clamp(0.0, 1.0) * 255.0) as u8);
-                Color32::from_rgb(r, g, b)
-            });
-        let (lo, hi) = c
-            .profile
-            .iter()
-            .flatten()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
-                (lo.min(v), hi.max(v))
-            });
-        if lo > hi {
-            continue;
-        }
-        let span = (hi - lo).max(1e-12);
-        // Runs of samples inside the box become polylines.
-        let mut run: Vec<Pos2> = Vec::new();
-        for (d, v) in m.profile_distance_um.iter().zip(&c.profile) {
-            if let Some(v) = v {
-                let x = rect.left() + (d / length) as f32 * rect.width();
-                let y = rect.bottom() - 4.0 - ((v - lo) / span) as f32 * (rect.height() - 8.0);
-                run.push(Pos2::new(x, y));
-            } else if !run.is_empty() {
-                painter.line(std::mem::take(&mut run), Stroke::new(1.5, color));
-            }
-        }
-        if !run.is_empty() {
-            painter.line(run, Stroke::new(1.5, color));
-        }
-    }
-    ui.horizontal(|ui| {
-        ui.weak("a");
-        ui.add_space((width - 90.0).max(0.0));
-        ui.weak(format!("b, {:.1} {}", length, unit(doc)));
-    });
-    ui.weak("Profiles from a to b, each scaled to its own range");
-}
-
-/// The image: shows the texture, follows the panel size and turns drags into view edits.
-fn image_ui(app: &mut SfpApp, ui: &mut egui::Ui) {
-    let available = ui.available_size();
-    let (rect, response) = ui.allocate_exact_size(available, Sense::click_and_drag());
-    ui.painter().rect_filled(rect, 0.0, Color32::BLACK);
-    let Some(doc) = &app.doc else {
-        ui.put(
-            rect,
-            egui::Label::new(if app.loader.is_some() {
-                "Loading…"
-            } else {
-                "Open a TIFF file or folder, or drop one here"
-            }),
-        );
-        return;
-    };
-    // The render follows the panel, in physical pixels.
-    let ppp = ui.ctx().pixels_per_point();
-    let (w, h) = render_size_px([rect.width() * ppp, rect.height() * ppp]);
-    let camera = doc.state.scene.camera;
-    if (w, h) != (camera.width, camera.height) {
-        app.edits.push(Edit::Resize {
-            width_px: w,
-            height_px: h,
-        });
-    }
-    // Fit the texture into the panel, centred, keeping its aspect.
-    let image_rect = match app.texture.handle() {
-        Some(texture) => {
-            let [tw, th] = texture.size().map(|s| s.max(1) as f32);
-            let scale = (rect.width() / tw).min(rect.height() / th);
-            let image_rect = Rect::from_center_size(rect.center(), Vec2::new(tw, th) * scale);
-            let uv = Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0));
-            ui.painter()
-                .image(texture.id(), image_rect, uv, Color32::WHITE);
-            image_rect
-        }
-        None => rect,
-    };
-    // Render pixels per point of the shown image.
-    let px_per_point = f64::from(camera.width) / f64::from(image_rect.width().max(1.0));
-    probe_overlay(doc, image_rect, px_per_point, ui);
-    let delta = response.drag_delta();
-    let ctrl = ui.input(|i| i.modifiers.ctrl || i.modifiers.command);
-    if response.dragged_by(PointerButton::Primary) && delta != Vec2::ZERO {
-        if ctrl {
-            app.edits.push(Edit::MoveProbeEnd {
-                dx_px: f64::from(delta.x) * px_per_point,
-                dy_px: f64::from(delta.y) * px_per_point,
-            });
-        } else {
-            app.edits.push(Edit::Rotate {
-                dyaw_deg: f64::from(delta.x) * DEG_PER_POINT,
-                dpitch_deg: -f64::from(delta.y) * DEG_PER_POINT,
-            });
-        }
-    }
-    if (response.dragged_by(PointerButton::Secondary) || response.dragged_by(PointerButton::Middle))
-        && delta != Vec2::ZERO
-    {
-        // Whole pixels only (the translate acceleration); the rest waits for the next drag.
-        let r = &mut app.pan_remainder_px;
-        r[0] += delta.x * px_per_point as f32;
-        r[1] += delta.y * px_per_point as f32;
-        let whole = r.map(f32::trunc);
-        *r = [r[0] - whole[0], r[1] - whole[1]];
-        if whole != [0.0, 0.0] {
-            app.edits.push(Edit::Pan {
-                dx_px: whole[0] as i64,
-                dy_px: whole[1] as i64,
-            });
-        }
-    }
-    if response.hovered() {
-        let scroll = ui.input(|i| i.smooth_scroll_delta.y);
-        if scroll != 0.0 {
-            app.edits.push(Edit::Zoom {
-                factor: (f64::from(scroll) * ZOOM_PER_POINT).exp(),
-            });
-        }
-    }
-    if response.double_clicked() {
-        app.edits.push(Edit::ResetView);
-    }
-    // How to use the mouse, small, in the corner.
-    ui.painter().text(
-        rect.left_bottom() + Vec2::new(6.0, -4.0),
-        egui::Align2::LEFT_BOTTOM,
-        "Drag to rotate · right-drag to pan · scroll to zoom · ctrl-drag moves probe end b · double-click resets",
-        egui::FontId::proportional(11.0),
-        ui.visuals().weak_text_color(),
-    );
-}
-
-/// Marks the probe's ends on the image (a hollow, b filled), where they project.
-fn probe_overlay(doc: &Document, image_rect: Rect, px_per_point: f64, ui: &egui::Ui) {
-    let Some(probe) = &doc.state.scene.probe else {
-        return;
-    };
-    let geometry = ViewGeometry::new(&doc.state.scene.camera, doc.volume.extent_um());
-    let centre_um = DVec3::from(doc.volume.extent_um()) * 0.5;
-    let to_screen = |p_um: DVec3| {
-        let (x_px, y_px) = geometry.project(p_um - centre_um);
-        image_rect.min + Vec2::new((x_px / px_per_point) as f32, (y_px / px_per_point) as f32)
-    };
-    let painter = ui.painter_at(image_rect);
-    let stroke = Stroke::new(1.5, Color32::from_rgb(255, 210, 0));
-    let a = to_screen(probe.a_um);
-    painter.circle_stroke(a, 5.0, stroke);
-    if let Some(b_um) = probe.b_um {
-        let b = to_screen(b_um);
-        painter.circle_filled(b, 4.0, stroke.color);
     }
 }

@@ -1,34 +1,55 @@
 //! The render thread: it owns the [`Session`], takes the newest request from the UI (stale
-//! ones are dropped at once), plans and commits it, and refines in small time budgets. After
-//! each step it leaves the changed rectangle's RGBA for the UI (merged with any the UI has not
-//! taken yet) and wakes the UI with `request_repaint`.
+//! ones are dropped at once), plans and commits it, and refines in small budgets. After each
+//! step it leaves the changed rectangle's RGBA for the UI (merged with any the UI has not
+//! taken yet), the renderer it shows (for picking) and, once the picture is exact, the exact
+//! image (for saving), and wakes the UI.
+//!
+//! A request that fails (a model that cannot be built) leaves the session as it was: the last
+//! good picture stays, and the status names the failed request and why.
 
 use super::edits::ViewState;
 use crate::refine::{Budget, Rect, RefinerOptions, Session};
-use crate::render::Model;
 use crate::render::counters::Counters;
-use crate::scene::Scene;
+use crate::render::{Image, Model, Renderer};
 use crate::volume::Volume;
 use std::sync::mpsc::{Receiver, Sender, TryRecvError};
-use std::sync::{Arc, Mutex, MutexGuard};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-/// Time budget of one refinement step: short, so a new edit is seen within a few ms.
+/// Time budget of one refinement step in the window: short, so a new edit is seen within a
+/// few ms.
 pub const STEP_BUDGET: Duration = Duration::from_millis(6);
+
+/// How the worker refines: the budget of one step and the refiner's options. The window uses
+/// a time budget; tests use a ray budget and a fixed schedule, so the work done does not
+/// depend on the machine's load (the clock is injected this way).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct WorkerOptions {
+    /// The budget of one step.
+    pub budget: Budget,
+    /// The refiner of each new session.
+    pub refiner: RefinerOptions,
+}
+
+impl Default for WorkerOptions {
+    fn default() -> Self {
+        Self {
+            budget: Budget::Micros(u64::try_from(STEP_BUDGET.as_micros()).unwrap_or(u64::MAX)),
+            refiner: RefinerOptions::default(),
+        }
+    }
+}
 
 /// What the UI asks the worker to show.
 #[derive(Clone, Debug)]
-pub enum Request {
-    /// A new volume (a new session) shown with `state`.
-    Open {
-        /// The volume.
-        volume: Arc<Volume>,
-        /// What to show.
-        state: Box<ViewState>,
-    },
-    /// The current volume shown with a new state.
-    Show(Box<ViewState>),
+pub struct Request {
+    /// Numbers the requests (increasing); the status reports the last applied and failed.
+    pub seq: u64,
+    /// A new volume (a new session), or `None` for the current one.
+    pub volume: Option<Arc<Volume>>,
+    /// What to show.
+    pub state: Box<ViewState>,
 }
 
 /// Pixels for the texture: the RGBA of `rect` of a `size` image.
@@ -42,13 +63,24 @@ pub struct FrameUpdate {
     pub rgba: Vec<u8>,
 }
 
+/// A request that failed: the session kept what it showed before.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Failure {
+    /// The request's number.
+    pub seq: u64,
+    /// Why, one line.
+    pub message: String,
+}
+
 /// What the worker reports about the picture it shows.
 #[derive(Clone, Debug, Default)]
 pub struct WorkerStatus {
     /// Requests planned and committed since the worker started.
     pub edits_applied: u64,
-    /// The scene of the model shown (camera included).
-    pub scene: Option<Arc<Scene>>,
+    /// The number of the last request applied (0: none yet).
+    pub applied_seq: u64,
+    /// The state shown (the last request applied), camera included.
+    pub shown: Option<Arc<ViewState>>,
     /// The refiner's pass (0 = the raster).
     pub pass: u32,
     /// Rays traced since the last edit.
@@ -61,8 +93,17 @@ pub struct WorkerStatus {
     pub first_response: Option<Duration>,
     /// From receiving the last request to the exact picture.
     pub converged: Option<Duration>,
-    /// The last request that failed, one line; cleared by the next that succeeds.
-    pub error: Option<String>,
+    /// The last request that failed; cleared by a later one that succeeds.
+    pub failed: Option<Failure>,
+}
+
+/// The exact image of a state (every pixel traced: equal to `sfpview render`'s).
+#[derive(Clone, Debug)]
+pub struct Exact {
+    /// What it shows.
+    pub state: Arc<ViewState>,
+    /// Linear `exposure · I`, the scene's width × height.
+    pub image: Image,
 }
 
 /// What the worker leaves for the UI.
@@ -72,6 +113,51 @@ pub struct Shared {
     pub frame: Option<FrameUpdate>,
     /// The status.
     pub status: WorkerStatus,
+    /// The renderer of the picture shown (a cheap handle on the model).
+    pub renderer: Option<Renderer>,
+    /// The exact image, once the picture shown is exact.
+    pub exact: Option<Arc<Exact>>,
+}
+
+/// Counts events of the background threads and lets a caller wait for the next one (tests
+/// wait on it instead of sleeping; the window only repaints).
+#[derive(Debug, Default)]
+pub struct Notifier {
+    count: Mutex<u64>,
+    changed: Condvar,
+}
+
+impl Notifier {
+    /// One more event.
+    pub fn notify(&self) {
+        let mut c = self
+            .count
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        *c += 1;
+        self.changed.notify_all();
+    }
+
+    /// Events so far.
+    pub fn count(&self) -> u64 {
+        *self
+            .count
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    /// Waits until more than `seen` events happened or `timeout` passed; returns the count.
+    pub fn wait_past(&self, seen: u64, timeout: Duration) -> u64 {
+        let guard = self
+            .count
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        let (guard, _) = self
+            .changed
+            .wait_timeout_while(guard, timeout, |c| *c <= seen)
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        *guard
+    }
 }
 
 /// The UI's handle on the render thread. Dropping it stops the thread.
@@ -82,15 +168,18 @@ pub struct Worker {
 }
 
 impl Worker {
-    /// Starts the render thread; `wake` is called whenever new pixels are ready (the UI
+    /// Starts the render thread; `wake` is called whenever something new is ready (the UI
     /// passes `egui::Context::request_repaint`).
-    pub fn spawn(wake: impl Fn() + Send + 'static) -> std::io::Result<Self> {
+    pub fn spawn(
+        options: WorkerOptions,
+        wake: impl Fn() + Send + 'static,
+    ) -> std::io::Result<Self> {
         let (tx, rx) = std::sync::mpsc::channel();
         let shared = Arc::new(Mutex::new(Shared::default()));
         let thread_shared = Arc::clone(&shared);
         let thread = std::thread::Builder::new()
             .name("sfpview-render".to_owned())
-            .spawn(move || run(&rx, &thread_shared, &wake))?;
+            .spawn(move || run(&rx, &thread_shared, &wake, options))?;
         Ok(Self {
             tx: Some(tx),
             shared,
@@ -115,6 +204,16 @@ impl Worker {
     pub fn status(&self) -> WorkerStatus {
         lock(&self.shared).status.clone()
     }
+
+    /// The renderer of the picture shown.
+    pub fn renderer(&self) -> Option<Renderer> {
+        lock(&self.shared).renderer.clone()
+    }
+
+    /// The exact image of the picture shown, once it is exact.
+    pub fn exact(&self) -> Option<Arc<Exact>> {
+        lock(&self.shared).exact.clone()
+    }
 }
 
 impl Drop for Worker {
@@ -135,19 +234,23 @@ fn lock(shared: &Mutex<Shared>) -> MutexGuard<'_, Shared> {
         .unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
-/// Folds a newer request into the pending one: the newest state wins, a pending new volume
-/// is kept (with the newer state when it is a plain `Show`).
+/// Folds a newer request into the pending one: the newest state and number win, a pending
+/// new volume is kept unless the newer request brings its own.
 fn merge(pending: Option<Request>, newer: Request) -> Request {
-    match (pending, newer) {
-        (Some(Request::Open { volume, .. }), Request::Show(state)) => {
-            Request::Open { volume, state }
-        }
-        (_, newer) => newer,
+    match pending {
+        Some(Request {
+            volume: Some(volume),
+            ..
+        }) if newer.volume.is_none() => Request {
+            volume: Some(volume),
+            ..newer
+        },
+        _ => newer,
     }
 }
 
 /// The thread's loop.
-fn run(rx: &Receiver<Request>, shared: &Mutex<Shared>, wake: &dyn Fn()) {
+fn run(rx: &Receiver<Request>, shared: &Mutex<Shared>, wake: &dyn Fn(), options: WorkerOptions) {
     let mut session: Option<Session> = None;
     let mut edit_started = Instant::now();
     let mut first_response_pending = false;
@@ -173,22 +276,26 @@ fn run(rx: &Receiver<Request>, shared: &Mutex<Shared>, wake: &dyn Fn()) {
         }
         if let Some(request) = pending {
             edit_started = Instant::now();
-            let opens = matches!(request, Request::Open { .. });
-            match apply(&mut session, request) {
+            let opens = request.volume.is_some();
+            let seq = request.seq;
+            let shown = Arc::new((*request.state).clone());
+            match apply(&mut session, request, options.refiner) {
                 Ok(()) => {
                     first_response_pending = true;
                     send_whole_image |= opens;
                     let mut s = lock(shared);
                     s.status.edits_applied += 1;
-                    s.status.error = None;
+                    s.status.applied_seq = seq;
+                    s.status.failed = None;
                     s.status.first_response = None;
                     s.status.converged = None;
-                    s.status.scene = session
-                        .as_ref()
-                        .map(|x| Arc::new(x.model().scene().clone()));
+                    s.status.done = false;
+                    s.status.shown = Some(shown);
+                    s.renderer = session.as_ref().map(|x| x.renderer().clone());
+                    s.exact = None;
                 }
                 Err(message) => {
-                    lock(shared).status.error = Some(message);
+                    lock(shared).status.failed = Some(Failure { seq, message });
                     wake();
                 }
             }
@@ -199,9 +306,9 @@ fn run(rx: &Receiver<Request>, shared: &Mutex<Shared>, wake: &dyn Fn()) {
         if s.refiner().is_done() {
             continue;
         }
-        let budget_us = u64::try_from(STEP_BUDGET.as_micros()).unwrap_or(u64::MAX);
-        let progress = s.step(Budget::Micros(budget_us));
+        let progress = s.step(options.budget);
         let (w, h) = s.refiner().size();
+        let exact = progress.done.then(|| s.image());
         {
             let mut out = lock(shared);
             // Merge with pixels the UI has not taken yet.
@@ -219,6 +326,9 @@ fn run(rx: &Receiver<Request>, shared: &Mutex<Shared>, wake: &dyn Fn()) {
                     rect,
                     rgba: s.refiner().rgba8(rect),
                 });
+            }
+            if let (Some(image), Some(state)) = (exact, out.status.shown.clone()) {
+                out.exact = Some(Arc::new(Exact { state, image }));
             }
             let st = &mut out.status;
             st.pass = progress.pass;
@@ -241,42 +351,38 @@ fn run(rx: &Receiver<Request>, shared: &Mutex<Shared>, wake: &dyn Fn()) {
 
 /// Plans and commits `request` on the session (a new one for a new volume). Errors are one
 /// line for the UI; the old session stays.
-fn apply(session: &mut Option<Session>, request: Request) -> Result<(), String> {
-    match request {
-        Request::Open { volume, state } => {
-            let ViewState {
-                scene,
-                illum,
-                interp,
-            } = *state;
-            let camera = scene.camera;
-            let model = Model::new(volume, scene, illum, Arc::new(Counters::default()))
-                .map_err(|e| e.to_string())?;
-            let new = Session::new(Arc::new(model), &camera, interp, RefinerOptions::default())
-                .map_err(|e| e.to_string())?;
-            *session = Some(new);
-            Ok(())
-        }
-        Request::Show(state) => {
-            let Some(s) = session.as_mut() else {
-                return Err("no volume is open".to_owned());
-            };
-            let ViewState {
-                scene,
-                illum,
-                interp,
-            } = *state;
-            let plan = s.plan(scene, illum, interp).map_err(|e| e.to_string())?;
-            s.commit(plan);
-            Ok(())
-        }
+fn apply(
+    session: &mut Option<Session>,
+    request: Request,
+    refiner: RefinerOptions,
+) -> Result<(), String> {
+    let one_line = |e: crate::error::RenderError| e.to_string().replace('\n', " ");
+    let ViewState {
+        scene,
+        illum,
+        interp,
+    } = *request.state;
+    if let Some(volume) = request.volume {
+        let camera = scene.camera;
+        let model =
+            Model::new(volume, scene, illum, Arc::new(Counters::default())).map_err(one_line)?;
+        let new = Session::new(Arc::new(model), &camera, interp, refiner).map_err(one_line)?;
+        *session = Some(new);
+        return Ok(());
     }
+    let Some(s) = session.as_mut() else {
+        return Err("no volume is open".to_owned());
+    };
+    let plan = s.plan(scene, illum, interp).map_err(one_line)?;
+    s.commit(plan);
+    Ok(())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::illumination::IllumOptions;
+    use crate::refine::Schedule;
     use crate::viewing::Interp;
     use crate::volume::{Channel, ChannelData, ChannelKind, SourceInfo};
 
@@ -306,40 +412,95 @@ mod tests {
         })
     }
 
-    /// Waits (bounded) until the worker's picture is exact and shows `yaw_deg`.
-    fn wait_for(worker: &Worker, yaw_deg: f64) -> WorkerStatus {
-        for _ in 0..2000 {
+    /// A ray budget and a fixed schedule: the same work on every run, whatever the load.
+    fn options() -> WorkerOptions {
+        WorkerOptions {
+            budget: Budget::Rays(64),
+            refiner: RefinerOptions {
+                schedule: Schedule::Fixed { a0: 24, da: 8 },
+                ..RefinerOptions::default()
+            },
+        }
+    }
+
+    /// A worker whose wake-ups are counted, to wait on.
+    fn worker() -> (Worker, Arc<Notifier>) {
+        let notifier = Arc::new(Notifier::default());
+        let n = Arc::clone(&notifier);
+        let worker = Worker::spawn(options(), move || n.notify()).expect("thread");
+        (worker, notifier)
+    }
+
+    /// Waits on the worker's wake-ups until `done` holds (at most 60 s, then panics).
+    fn wait_until(
+        worker: &Worker,
+        notifier: &Notifier,
+        what: &str,
+        done: impl Fn(&WorkerStatus) -> bool,
+    ) -> WorkerStatus {
+        let deadline = Instant::now() + Duration::from_secs(60);
+        let mut seen = notifier.count();
+        loop {
             let st = worker.status();
-            if st.done
-                && st
-                    .scene
-                    .as_ref()
-                    .is_some_and(|s| s.camera.yaw_deg == yaw_deg)
-            {
+            if done(&st) {
                 return st;
             }
-            std::thread::sleep(Duration::from_millis(2));
+            let left = deadline.saturating_duration_since(Instant::now());
+            assert!(!left.is_zero(), "the worker never {what}: {st:?}");
+            seen = notifier.wait_past(seen, left);
         }
-        panic!(
-            "the worker never showed yaw {yaw_deg}: {:?}",
-            worker.status()
-        );
+    }
+
+    fn shows_exact(st: &WorkerStatus, yaw_deg: f64) -> bool {
+        st.done
+            && st
+                .shown
+                .as_ref()
+                .is_some_and(|s| s.scene.camera.yaw_deg == yaw_deg)
     }
 
     #[test]
     fn the_newest_request_wins_and_the_frames_cover_the_image() {
         let v = volume();
-        let worker = Worker::spawn(|| {}).expect("thread");
-        worker.send(Request::Open {
-            volume: Arc::clone(&v),
+        // The first wake-up blocks the worker until the test has queued twenty requests:
+        // they are all pending at once, and only the newest may be applied.
+        let (entered_tx, entered_rx) = std::sync::mpsc::channel::<()>();
+        let (release_tx, release_rx) = std::sync::mpsc::channel::<()>();
+        let release_rx = Mutex::new(Some(release_rx));
+        let notifier = Arc::new(Notifier::default());
+        let n = Arc::clone(&notifier);
+        let worker = Worker::spawn(options(), move || {
+            if let Some(rx) = release_rx.lock().expect("lock").take() {
+                let _ = entered_tx.send(());
+                let _ = rx.recv();
+            }
+            n.notify();
+        })
+        .expect("thread");
+        worker.send(Request {
+            seq: 1,
+            volume: Some(Arc::clone(&v)),
             state: state(&v, 0.0),
         });
+        entered_rx.recv().expect("the worker stepped once");
+        assert_eq!(worker.status().edits_applied, 1);
         for yaw in 1..=20 {
-            worker.send(Request::Show(state(&v, f64::from(yaw))));
+            worker.send(Request {
+                seq: 1 + yaw,
+                volume: None,
+                state: state(&v, f64::from(yaw as u32)),
+            });
         }
-        let st = wait_for(&worker, 20.0);
-        assert!(st.error.is_none());
-        assert!(st.edits_applied <= 21, "{} edits", st.edits_applied);
+        release_tx.send(()).expect("release");
+        let st = wait_until(&worker, &notifier, "showed yaw 20", |st| {
+            shows_exact(st, 20.0)
+        });
+        assert!(st.failed.is_none());
+        assert_eq!(
+            st.edits_applied, 2,
+            "the twenty queued requests are applied as one"
+        );
+        assert_eq!(st.applied_seq, 21);
         assert!(st.converged.is_some() && st.first_response.is_some());
         assert!((st.traced_fraction - 1.0).abs() < 1e-12);
         let frame = worker.take_frame().expect("pixels");
@@ -349,29 +510,72 @@ mod tests {
     }
 
     #[test]
+    fn the_exact_image_equals_the_plain_render() {
+        let v = volume();
+        let (worker, notifier) = worker();
+        let s = state(&v, 30.0);
+        worker.send(Request {
+            seq: 1,
+            volume: Some(Arc::clone(&v)),
+            state: s.clone(),
+        });
+        wait_until(&worker, &notifier, "became exact", |st| {
+            shows_exact(st, 30.0)
+        });
+        let exact = worker.exact().expect("an exact image");
+        assert_eq!(*exact.state, *s);
+        let model = Model::new(
+            Arc::clone(&v),
+            s.scene.clone(),
+            s.illum,
+            Arc::new(Counters::default()),
+        )
+        .expect("model");
+        let plain = Renderer::new(Arc::new(model), &s.scene.camera, s.interp)
+            .expect("renderer")
+            .render_image();
+        assert_eq!(exact.image, plain);
+        let renderer = worker.renderer().expect("renderer");
+        assert_eq!(renderer.size(), (24, 16));
+    }
+
+    #[test]
     fn a_failed_request_keeps_the_picture_and_reports_one_line() {
         let v = volume();
-        let worker = Worker::spawn(|| {}).expect("thread");
-        worker.send(Request::Open {
-            volume: Arc::clone(&v),
+        let (worker, notifier) = worker();
+        worker.send(Request {
+            seq: 1,
+            volume: Some(Arc::clone(&v)),
             state: state(&v, 5.0),
         });
-        wait_for(&worker, 5.0);
+        wait_until(&worker, &notifier, "showed yaw 5", |st| {
+            shows_exact(st, 5.0)
+        });
         // A new session's first frame covers the whole image.
         let frame = worker.take_frame().expect("pixels");
         assert_eq!(frame.rect, Rect::full(24, 16));
         let mut bad = state(&v, 9.0);
         bad.illum.rho = 0;
-        worker.send(Request::Show(bad));
-        for _ in 0..2000 {
-            if worker.status().error.is_some() {
-                break;
-            }
-            std::thread::sleep(Duration::from_millis(2));
-        }
-        let st = worker.status();
-        let error = st.error.expect("an error");
-        assert!(error.contains("rho") && !error.contains('\n'), "{error}");
-        assert_eq!(st.scene.map(|s| s.camera.yaw_deg), Some(5.0));
+        worker.send(Request {
+            seq: 2,
+            volume: None,
+            state: bad,
+        });
+        let st = wait_until(&worker, &notifier, "reported the failure", |st| {
+            st.failed.is_some()
+        });
+        let failure = st.failed.expect("a failure");
+        assert_eq!(failure.seq, 2);
+        assert!(
+            failure.message.contains("rho") && !failure.message.contains('\n'),
+            "{failure:?}"
+        );
+        assert_eq!(st.applied_seq, 1);
+        assert_eq!(st.shown.map(|s| s.scene.camera.yaw_deg), Some(5.0));
+        // The exact image of the good state is still there.
+        assert_eq!(
+            worker.exact().map(|e| e.state.scene.camera.yaw_deg),
+            Some(5.0)
+        );
     }
 }

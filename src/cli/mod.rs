@@ -23,6 +23,24 @@ pub struct Cli {
     /// Stack to open in the GUI (a TIFF file or a folder of single-plane TIFFs); the bundled
     /// sample when none is given.
     pub path: Option<PathBuf>,
+    #[command(flatten)]
+    pub window: WindowArgs,
+}
+
+/// Options of the window (`sfpview [PATH] …`).
+#[derive(Debug, Clone, Default, Args)]
+pub struct WindowArgs {
+    /// Show this scene file (SPEC §7) once the stack is open; the render size is the scene's
+    /// camera width × height.
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+    /// Write the view image here once it is exact: `.png` (8-bit, the pixels `sfpview render`
+    /// writes for the scene) or `.tif` (32-bit float).
+    #[arg(long)]
+    pub screenshot: Option<PathBuf>,
+    /// Close the window after writing the screenshot (exit 0; an error exits non-zero).
+    #[arg(long, requires = "screenshot")]
+    pub exit_when_exact: bool,
 }
 
 /// The subcommands.
@@ -68,30 +86,15 @@ impl VolumeSource {
     }
 }
 
-/// Run the parsed command line.
-pub fn run(cli: Cli) -> anyhow::Result<()> {
-    match cli.command {
-        Some(Command::Info(args)) => info::run(&args),
-        Some(Command::Render(args)) => render::run(&args),
-        Some(Command::Probe(args)) => probe::run(&args),
-        Some(Command::Bench(args)) => bench::run(&args),
-        None => run_gui(cli.path),
+/// Run a subcommand (`sfpview` without one opens the window: `app::run_from_args`, called by
+/// the binary).
+pub fn run(command: Command) -> anyhow::Result<()> {
+    match command {
+        Command::Info(args) => info::run(&args),
+        Command::Render(args) => render::run(&args),
+        Command::Probe(args) => probe::run(&args),
+        Command::Bench(args) => bench::run(&args),
     }
-}
-
-/// `sfpview [PATH]`: the window on PATH or the bundled sample.
-#[cfg(feature = "gui")]
-fn run_gui(path: Option<PathBuf>) -> anyhow::Result<()> {
-    crate::app::run(path)
-}
-
-/// `sfpview [PATH]` in a build without the `gui` feature: a clear error.
-#[cfg(not(feature = "gui"))]
-fn run_gui(path: Option<PathBuf>) -> anyhow::Result<()> {
-    let _ = path;
-    anyhow::bail!(
-        "this sfpview was built without the GUI (feature `gui`); rebuild with default features, or use `sfpview info`, `render`, `probe` or `bench`"
-    )
 }
 
 /// Write `bytes` to `path` atomically: a temp file in the same folder, renamed into place, so
