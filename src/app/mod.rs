@@ -435,7 +435,10 @@ impl eframe::App for SfpApp {
     }
 
     fn save(&mut self, storage: &mut dyn eframe::Storage) {
-        settings::store(self, storage);
+        // A command-line screenshot run leaves the user's settings alone.
+        if !self.startup.exit_when_exact {
+            settings::store(self, storage);
+        }
     }
 }
 
