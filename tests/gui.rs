@@ -880,3 +880,61 @@ fn the_windows_screenshot_is_the_image_sfpview_render_writes() {
     assert!(errors[0].contains("camera.width"), "{stderr}");
     assert!(!shot2.exists());
 }
+
+/// A 16 × 12 × 4 uint8 stack with no voxel size (plain TIFF, no centimetre resolution).
+fn stack_without_voxel_size(path: &Path) {
+    let file = std::fs::File::create(path).expect("create");
+    let mut tiff = tiff::encoder::TiffEncoder::new(file).expect("encoder");
+    for k in 0..4u32 {
+        let plane: Vec<u8> = (0..16 * 12u32)
+            .map(|i| ((i % 16) * 8 + (i / 16) * 4 + k * 20) as u8)
+            .collect();
+        tiff.write_image::<tiff::encoder::colortype::Gray8>(16, 12, &plane)
+            .expect("plane");
+    }
+}
+
+#[test]
+fn a_stack_without_voxel_size_asks_for_one_and_keeps_the_settings_when_set() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("no-size.tif");
+    stack_without_voxel_size(&path);
+    let mut h = harness(Some(path));
+    step_until(&mut h, "the stack shown", |app| {
+        exact(app) && app.volume().is_some()
+    });
+    assert_eq!(h.state().volume().expect("volume").voxel_size_um, None);
+    assert!(h.state().asking_voxel_size());
+    h.run_steps(1);
+    assert!(h.query_by_label_contains("states no voxel size").is_some());
+    h.get_by_label("Keep pixels").click();
+    h.run_steps(2);
+    assert!(!h.state().asking_voxel_size());
+    assert!(h.query_by_label("not stated: pixels").is_some());
+    // Set by hand later: the same samples, the settings kept, the probe on its voxels.
+    let volume = h.state().volume().expect("volume").clone();
+    let mut probe = default_probe(&volume);
+    probe.b_um = Some(DVec3::new(3.0, 2.0, 1.0));
+    h.state_mut().push_edit(Edit::Exposure(1.7));
+    h.state_mut().push_edit(Edit::Probe(Some(probe)));
+    h.run_steps(2);
+    let before = h.state().view_state().expect("state").clone();
+    h.state_mut().set_voxel_size([0.5, 0.5, 2.0]);
+    step_until(&mut h, "the stack at its new voxel size", |app| {
+        exact(app)
+            && app
+                .volume()
+                .is_some_and(|v| v.voxel_size_um == Some([0.5, 0.5, 2.0]))
+    });
+    let after = h.state().view_state().expect("state");
+    assert_eq!(after.scene.channels, before.scene.channels);
+    assert_eq!(after.scene.exposure, 1.7);
+    let b = after.scene.probe.as_ref().and_then(|p| p.b_um).expect("b");
+    assert!((b - DVec3::new(1.5, 1.0, 2.0)).length() < 1e-12, "{b:?}");
+    h.run_steps(1);
+    assert!(h.query_by_label("set by hand").is_some());
+    assert!(
+        h.query_by_label_contains("voxel 0.500 × 0.500 × 2.000 µm")
+            .is_some()
+    );
+}

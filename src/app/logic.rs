@@ -7,7 +7,7 @@
 //! that cannot be rendered (the worker keeps the last good model) puts the settings back to
 //! those of the picture shown.
 
-use super::edits::{self, Edit, MAX_RENDER_SIDE_PX};
+use super::edits::{self, Edit, MAX_RENDER_SIDE_PX, ViewState};
 use super::loader::{Loaded, Outcome, Source};
 use super::worker::Request;
 use super::{ClickTool, Document, MeasurementCache, Notice, Opening, SfpApp, files, help};
@@ -66,6 +66,7 @@ fn poll_loader(app: &mut SfpApp) {
         Outcome::Running(_) => {}
         Outcome::Failed(message) => {
             app.loader = None;
+            app.carry = None;
             fail_startup(app, &message);
             app.notice = Some(Notice::error(message));
         }
@@ -92,7 +93,18 @@ fn open_loaded(app: &mut SfpApp, loaded: Loaded) {
         &camera,
         start_interp(),
     );
-    if let Some(path) = app.startup.scene.take() {
+    let mut stated_voxel_size_um = loaded.volume.voxel_size_um;
+    if let Some(carried) = app.carry.take() {
+        // The open stack at another voxel size: its settings, at the current render size.
+        stated_voxel_size_um = app.doc.as_ref().and_then(|d| d.stated_voxel_size_um);
+        state = ViewState {
+            scene: crate::scene::Scene {
+                camera,
+                ..carried.scene
+            },
+            ..carried
+        };
+    } else if let Some(path) = app.startup.scene.take() {
         let parsed = std::fs::read_to_string(&path)
             .map_err(|e| format!("{}: cannot read the scene file: {e}", path.display()))
             .and_then(|text| {
@@ -133,6 +145,7 @@ fn open_loaded(app: &mut SfpApp, loaded: Loaded) {
         volume: loaded.volume,
         label_candidates: loaded.label_candidates,
         histograms: loaded.histograms,
+        stated_voxel_size_um,
         state,
     };
     app.seq += 1;
@@ -161,6 +174,13 @@ fn poll_worker(app: &mut SfpApp, ctx: &egui::Context) {
                 app.pan_remainder_px = [0.0; 2];
                 app.tool = ClickTool::Navigate;
                 app.dragging_end = None;
+                let (voxel, stated) = app.doc.as_ref().map_or((None, None), |d| {
+                    (d.volume.voxel_size_um, d.stated_voxel_size_um)
+                });
+                app.voxel_form.size_um = voxel.unwrap_or([1.0; 3]);
+                // A file without a voxel size asks for one (not in a screenshot run).
+                app.voxel_form.asking =
+                    voxel.is_none() && stated.is_none() && !app.startup.exit_when_exact;
                 if app.notice.as_ref().is_some_and(|n| n.error) {
                     app.notice = None;
                 }

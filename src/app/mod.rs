@@ -14,6 +14,7 @@
 //! * [`looks`]: defaults that look right: the colour-blind-safe palette, the table's albedo;
 //! * [`help`]: the keyboard shortcuts and the help window;
 //! * [`histogram`]: the histogram under each channel's window, its ends to drag;
+//! * [`voxel`]: the voxel size, asked for when the file has none and overridable;
 //! * [`worker`]: the render thread owning the [`crate::refine::Session`];
 //! * [`texture`]: the image texture, updated in place per refinement step;
 //! * [`edits`]: the [`Edit`] enum and the one function mapping an edit to a new scene;
@@ -32,6 +33,7 @@ pub mod settings;
 pub mod texture;
 pub mod ui;
 pub mod view;
+pub mod voxel;
 pub mod worker;
 
 pub use edits::{Edit, ProbeEnd, ViewState};
@@ -92,6 +94,8 @@ pub struct Document {
     pub label_candidates: Vec<usize>,
     /// Per-channel histograms (drawn under the windows).
     pub histograms: Vec<Option<histogram::DisplayHistogram>>,
+    /// The voxel size the file states (`None`: none); the volume's may be set by hand.
+    pub stated_voxel_size_um: Option<[f64; 3]>,
     /// What the worker is asked to show.
     pub state: ViewState,
 }
@@ -233,6 +237,10 @@ pub struct SfpApp {
     pub(crate) show_help: bool,
     /// Where the picture was drawn in the last frame.
     pub(crate) picture: Option<view::ImageMap>,
+    /// The state the next loaded volume is shown with (a new voxel size of the open stack).
+    pub(crate) carry: Option<ViewState>,
+    /// The voxel size form.
+    pub(crate) voxel_form: voxel::VoxelForm,
     /// Where the command line's run ends: an error to print, set before closing.
     pub(crate) exit_error: Arc<Mutex<Option<String>>>,
     /// The window title last sent.
@@ -290,6 +298,8 @@ impl SfpApp {
             settings,
             show_help: false,
             picture: None,
+            carry: None,
+            voxel_form: voxel::VoxelForm::default(),
             exit_error: Arc::new(Mutex::new(None)),
             title: String::new(),
             ctx: ctx.clone(),
@@ -396,6 +406,11 @@ impl SfpApp {
     /// Where the picture was drawn in the last frame (its rect and render pixels per point).
     pub fn picture(&self) -> Option<view::ImageMap> {
         self.picture
+    }
+
+    /// True while the "this file states no voxel size" window is open.
+    pub fn asking_voxel_size(&self) -> bool {
+        self.voxel_form.asking
     }
 
     /// True while the help window is open.

@@ -30,6 +30,7 @@ pub fn app_ui(app: &mut SfpApp, ui: &mut egui::Ui) {
     egui::CentralPanel::no_frame().show(ui, |ui| view::image_ui(app, ui));
     let ctx = ui.ctx().clone();
     help::help_window(app, &ctx);
+    super::voxel::ask_window(app, &ctx);
 }
 
 /// A menu entry with its shortcut, running `command` when clicked.
@@ -272,6 +273,9 @@ fn file_ui(app: &mut SfpApp, ui: &mut egui::Ui) {
     }
     if let Some(n) = &app.notice {
         notice_label(ui, n);
+    }
+    if app.doc.is_some() && app.opening.is_none() && app.loader.is_none() {
+        super::voxel::voxel_ui(app, ui);
     }
 }
 
