@@ -938,3 +938,87 @@ fn a_stack_without_voxel_size_asks_for_one_and_keeps_the_settings_when_set() {
             .is_some()
     );
 }
+
+/// A 16 × 12 × 4 uint16 label image: label 1 left, label 2 right (x < 8 / x ≥ 8) over
+/// y 2..10 and z 1..3, empty elsewhere.
+fn label_stack(path: &Path) -> (u64, u64) {
+    let file = std::fs::File::create(path).expect("create");
+    let mut tiff = tiff::encoder::TiffEncoder::new(file).expect("encoder");
+    let (mut n1, mut n2) = (0, 0);
+    for k in 0..4u32 {
+        let plane: Vec<u16> = (0..16 * 12u32)
+            .map(|i| {
+                let (x, y) = (i % 16, i / 16);
+                let inside = (2..10).contains(&y) && (1..3).contains(&k);
+                match (inside, x < 8) {
+                    (false, _) => 0,
+                    (true, true) => 1,
+                    (true, false) => 2,
+                }
+            })
+            .collect();
+        n1 += plane.iter().filter(|&&v| v == 1).count() as u64;
+        n2 += plane.iter().filter(|&&v| v == 2).count() as u64;
+        tiff.write_image::<tiff::encoder::colortype::Gray16>(16, 12, &plane)
+            .expect("plane");
+    }
+    (n1, n2)
+}
+
+#[test]
+fn the_label_table_counts_picks_and_shows_only_the_selected_label() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("labels.tif");
+    let (n1, n2) = label_stack(&path);
+    let mut h = harness(Some(path));
+    step_until(&mut h, "the label stack shown", |app| {
+        exact(app) && app.volume().is_some()
+    });
+    h.get_by_label("Keep pixels").click();
+    h.run_steps(1);
+    h.get_by_label("Show Channel 1 as labels").click();
+    step_until(&mut h, "the labels shown", |app| {
+        exact(app)
+            && app.view_state().is_some_and(|s| s.scene.labels.is_some())
+            && app.label_table().is_some()
+    });
+    assert_eq!(
+        h.state().label_table().expect("table").rows,
+        vec![(1, n1), (2, n2)]
+    );
+    h.run_steps(1);
+    assert!(h.query_by_label("Labels (2)").is_some());
+    // Both labels hold 8 × 8 × 2 voxels.
+    assert_eq!((n1, n2), (128, 128));
+    assert_eq!(h.query_all_by_label("128").count(), 2, "voxel counts shown");
+    // A click on the right half of the slab picks label 2.
+    let target = screen_of(h.state(), DVec3::new(12.0, 6.0, 2.0));
+    click_at(&mut h, target);
+    assert_eq!(h.state().selected_label(), Some(2));
+    press(&mut h, "Show only selected");
+    let labels = h
+        .state()
+        .view_state()
+        .and_then(|s| s.scene.labels.clone())
+        .expect("labels");
+    assert_eq!(labels.materials.get(&1).map(|m| m.visible), Some(false));
+    assert_eq!(labels.materials.get(&2).map(|m| m.visible), Some(true));
+    step_until(&mut h, "label 1 hidden in the picture", |app| {
+        exact(app)
+            && app.worker_status().shown.is_some_and(|s| {
+                s.scene
+                    .labels
+                    .as_ref()
+                    .and_then(|l| l.materials.get(&1))
+                    .is_some_and(|m| !m.visible)
+            })
+    });
+    // The probe's readout names the labels at its ends.
+    let volume = h.state().volume().expect("volume").clone();
+    let mut probe = default_probe(&volume);
+    probe.a_um = DVec3::new(4.0, 6.0, 2.0);
+    probe.b_um = Some(DVec3::new(12.0, 6.0, 2.0));
+    h.state_mut().push_edit(Edit::Probe(Some(probe)));
+    h.run_steps(3);
+    assert!(h.query_by_label("label 1").is_some() && h.query_by_label("label 2").is_some());
+}

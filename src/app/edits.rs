@@ -4,9 +4,13 @@
 //! state by [`crate::refine::Session::plan`]; widgets never touch render state directly.
 
 use crate::illumination::IllumOptions;
-use crate::scene::json::{default_grey_material, default_probe, grey_channel_indices};
+use crate::scene::json::{
+    default_grey_material, default_label_material, default_probe, grey_channel_indices,
+};
 use crate::scene::window::default_window;
-use crate::scene::{Camera, ChannelStyle, LabelStyle, Probe, Scene, Table, ViewGeometry};
+use crate::scene::{
+    Camera, ChannelStyle, LabelStyle, MaterialStyle, Probe, Scene, Table, ViewGeometry,
+};
 use crate::viewing::Interp;
 use crate::volume::Volume;
 use glam::DVec3;
@@ -115,6 +119,15 @@ pub enum Edit {
     },
     /// A whole new scene (an opened scene file), camera and render size included.
     Scene(Box<Scene>),
+    /// The material of label `value` (the label channel's table).
+    LabelMaterial {
+        /// The label.
+        value: i64,
+        /// Its new look.
+        style: MaterialStyle,
+    },
+    /// Show or hide labels: `(value, visible)` for each.
+    LabelsVisible(Vec<(i64, bool)>),
 }
 
 /// One end of the probe.
@@ -254,6 +267,28 @@ pub fn apply(state: &mut ViewState, edit: &Edit, volume: &Volume) -> bool {
             );
         }
         Edit::Scene(scene) => state.scene = (**scene).clone(),
+        Edit::LabelMaterial { value, style } => {
+            if let Some(labels) = state.scene.labels.as_mut()
+                && *value != 0
+            {
+                let mut s = style.clone();
+                s.color = s.color.map(unit);
+                s.scatter = finite_at_least(s.scatter, 0.0);
+                labels.materials.insert(*value, s);
+            }
+        }
+        Edit::LabelsVisible(values) => {
+            let extent = volume.extent_um();
+            if let Some(labels) = state.scene.labels.as_mut() {
+                for &(value, visible) in values.iter().filter(|(v, _)| *v != 0) {
+                    labels
+                        .materials
+                        .entry(value)
+                        .or_insert_with(|| default_label_material(value, extent))
+                        .visible = visible;
+                }
+            }
+        }
     }
     *state != before
 }

@@ -46,6 +46,7 @@ pub fn logic(app: &mut SfpApp, ctx: &egui::Context) {
     poll_loader(app);
     poll_worker(app, ctx);
     update_measurement(app);
+    super::labels_ui::update(app);
     let title = match &app.doc {
         Some(doc) => format!("{} — sfpview", doc.source.display_name()),
         None => "sfpview".to_owned(),

@@ -13,6 +13,7 @@
 //! * [`settings`]: what is kept between runs;
 //! * [`looks`]: defaults that look right: the colour-blind-safe palette, the table's albedo;
 //! * [`help`]: the keyboard shortcuts and the help window;
+//! * [`labels_ui`]: the label table, a label picked by a click, hide all / show only;
 //! * [`histogram`]: the histogram under each channel's window, its ends to drag;
 //! * [`voxel`]: the voxel size, asked for when the file has none and overridable;
 //! * [`worker`]: the render thread owning the [`crate::refine::Session`];
@@ -25,6 +26,7 @@ pub mod edits;
 pub mod files;
 pub mod help;
 pub mod histogram;
+pub mod labels_ui;
 pub mod loader;
 pub mod logic;
 pub mod looks;
@@ -241,6 +243,10 @@ pub struct SfpApp {
     pub(crate) carry: Option<ViewState>,
     /// The voxel size form.
     pub(crate) voxel_form: voxel::VoxelForm,
+    /// The labels of the label channel shown, counted.
+    pub(crate) labels: Option<labels_ui::LabelTable>,
+    /// The label selected in the table (or picked on the picture).
+    pub(crate) selected_label: Option<i64>,
     /// Where the command line's run ends: an error to print, set before closing.
     pub(crate) exit_error: Arc<Mutex<Option<String>>>,
     /// The window title last sent.
@@ -300,6 +306,8 @@ impl SfpApp {
             picture: None,
             carry: None,
             voxel_form: voxel::VoxelForm::default(),
+            labels: None,
+            selected_label: None,
             exit_error: Arc::new(Mutex::new(None)),
             title: String::new(),
             ctx: ctx.clone(),
@@ -406,6 +414,16 @@ impl SfpApp {
     /// Where the picture was drawn in the last frame (its rect and render pixels per point).
     pub fn picture(&self) -> Option<view::ImageMap> {
         self.picture
+    }
+
+    /// The label channel's labels and voxel counts, when labels are shown.
+    pub fn label_table(&self) -> Option<&labels_ui::LabelTable> {
+        self.labels.as_ref()
+    }
+
+    /// The label selected in the table or picked on the picture.
+    pub fn selected_label(&self) -> Option<i64> {
+        self.selected_label
     }
 
     /// True while the "this file states no voxel size" window is open.

@@ -188,6 +188,14 @@ fn controls_ui(app: &mut SfpApp, ui: &mut egui::Ui) {
         let mut edits = Vec::new();
         ui.separator();
         channels_ui(doc, ui, &mut edits);
+        app.edits.extend(std::mem::take(&mut edits));
+        if app.labels.is_some() {
+            ui.separator();
+            super::labels_ui::labels_ui(app, ui);
+        }
+        let Some(doc) = &app.doc else {
+            return;
+        };
         ui.separator();
         render_ui(doc, ui, &mut edits);
         ui.separator();

@@ -213,6 +213,11 @@ fn mouse(app: &mut SfpApp, ui: &egui::Ui, response: &egui::Response, map: &Image
         ClickTool::Navigate => {
             if response.double_clicked() {
                 app.edits.push(Edit::ResetView);
+            } else if app.labels.is_some()
+                && response.clicked_by(PointerButton::Primary)
+                && let Some(pos) = response.interact_pointer_pos()
+            {
+                pick_label(app, map, pos);
             }
         }
     }
@@ -220,20 +225,9 @@ fn mouse(app: &mut SfpApp, ui: &egui::Ui, response: &egui::Response, map: &Image
 
 /// Places probe end `end` at the depth the picture shows at screen point `pos`.
 fn place(app: &mut SfpApp, end: ProbeEnd, map: &ImageMap, pos: Pos2) {
-    let Some(renderer) = app.worker.renderer() else {
-        return;
-    };
-    // The texture drawn over `map.rect` is the renderer's picture: map onto its pixels.
-    let (w, h) = renderer.size();
-    let d = pos - map.rect.min;
-    let x = f64::from(d.x / map.rect.width().max(1e-6)) * f64::from(w);
-    let y = f64::from(d.y / map.rect.height().max(1e-6)) * f64::from(h);
-    match renderer.pick_depth(x, y) {
-        Some(pick) => {
-            app.edits.push(Edit::PlaceProbeEnd {
-                end,
-                pos_um: pick.pos_um,
-            });
+    match picked_point(app, map, pos) {
+        Some(pos_um) => {
+            app.edits.push(Edit::PlaceProbeEnd { end, pos_um });
             app.tool = match end {
                 ProbeEnd::A => ClickTool::PlaceProbe(ProbeEnd::B),
                 ProbeEnd::B => ClickTool::Navigate,
@@ -246,6 +240,35 @@ fn place(app: &mut SfpApp, end: ProbeEnd, map: &ImageMap, pos: Pos2) {
             ));
         }
     }
+}
+
+/// Selects the label the picture shows at screen point `pos` (the label at the picked depth).
+fn pick_label(app: &mut SfpApp, map: &ImageMap, pos: Pos2) {
+    let Some(pos_um) = picked_point(app, map, pos) else {
+        app.notice = Some(Notice::info("Nothing under the cursor: no label picked"));
+        return;
+    };
+    let label = app
+        .doc
+        .as_ref()
+        .and_then(|doc| super::labels_ui::label_at(doc, pos_um));
+    app.selected_label = label;
+    app.notice = Some(Notice::info(match label {
+        Some(v) => format!("Picked label {v}"),
+        None => "No label where the picture shows the click".to_owned(),
+    }));
+}
+
+/// The point the picture shows at screen point `pos` ([`crate::render::Renderer::pick_depth`]
+/// on the renderer of the picture shown).
+fn picked_point(app: &SfpApp, map: &ImageMap, pos: Pos2) -> Option<DVec3> {
+    let renderer = app.worker.renderer()?;
+    // The texture drawn over `map.rect` is the renderer's picture: map onto its pixels.
+    let (w, h) = renderer.size();
+    let d = pos - map.rect.min;
+    let x = f64::from(d.x / map.rect.width().max(1e-6)) * f64::from(w);
+    let y = f64::from(d.y / map.rect.height().max(1e-6)) * f64::from(h);
+    renderer.pick_depth(x, y).map(|p| p.pos_um)
 }
 
 /// How to use the mouse, small, in the corner; what a click does now.
