@@ -1022,3 +1022,53 @@ fn the_label_table_counts_picks_and_shows_only_the_selected_label() {
     h.run_steps(3);
     assert!(h.query_by_label("label 1").is_some() && h.query_by_label("label 2").is_some());
 }
+
+#[test]
+fn a_crop_is_rendered_as_the_volume_and_saved_as_a_scene_of_the_whole_stack() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let answers = Arc::new(Answers::default());
+    let mut h = sample_harness_with(&answers);
+    let full = h.state().volume().expect("volume").clone();
+    let mut probe = default_probe(&full);
+    probe.b_um = Some(probe.a_um + DVec3::new(3.0, 1.0, 0.0));
+    h.state_mut().push_edit(Edit::Probe(Some(probe.clone())));
+    h.run_steps(2);
+    let (lo, hi) = ([20, 30, 5], [120, 110, 30]);
+    h.state_mut().set_crop(lo, hi);
+    step_until(&mut h, "the crop shown", |app| {
+        exact(app) && app.volume().is_some_and(|v| v.dims == [100, 80, 25])
+    });
+    assert!(h.state().crop().is_some());
+    let s = full.spacing_um();
+    let corner = DVec3::new(20.0 * s[0], 30.0 * s[1], 5.0 * s[2]);
+    let cropped = probe_of(h.state()).expect("probe");
+    assert!(
+        (cropped.a_um - (probe.a_um - corner)).length() < 1e-9,
+        "the probe stays put"
+    );
+    // The probe's measurement is the same on the crop.
+    let m = h.state().measurement().expect("measurement");
+    let whole = sfpview::probe::measure::measure(&full, &probe, None);
+    assert_eq!(m.channels[0].value_at_a, whole.channels[0].value_at_a);
+    // Saved, the scene is of the whole stack, with the probe where it was.
+    let path = dir.path().join("crop.json");
+    answers.push(&path);
+    key(
+        &mut h,
+        egui::Key::S,
+        egui::Modifiers::COMMAND | egui::Modifiers::SHIFT,
+    );
+    step_until(&mut h, "the scene saved", |_| path.is_file());
+    let text = std::fs::read_to_string(&path).expect("scene");
+    let saved = sfpview::scene::json::parse(&text, &full).expect("a scene of the whole stack");
+    let p = saved.probe.expect("probe");
+    assert!((p.a_um - probe.a_um).length() < 1e-9);
+    assert!(h.state().notice().expect("notice").text.contains("no crop"));
+    // Removing the crop shows the whole stack with the same settings.
+    h.state_mut().set_crop([0; 3], full.dims);
+    step_until(&mut h, "the whole stack again", |app| {
+        exact(app) && app.volume().is_some_and(|v| v.dims == full.dims) && app.crop().is_none()
+    });
+    let back = probe_of(h.state()).expect("probe");
+    assert!((back.a_um - probe.a_um).length() < 1e-9);
+}

@@ -222,8 +222,25 @@ pub fn read_scene(app: &SfpApp, path: &Path) -> Result<crate::scene::Scene, Stri
         .ok_or_else(|| "open a stack before a scene".to_owned())?;
     let text = std::fs::read_to_string(path)
         .map_err(|e| format!("{}: cannot read the scene file: {e}", path.display()))?;
-    crate::scene::json::parse(&text, &doc.volume)
-        .map_err(|e| format!("{}: {e}", path.display()).replace('\n', " "))
+    // A scene file is of the whole stack; while a crop is shown it is moved into the crop.
+    let volume = app.crop.as_ref().map_or(&doc.volume, |c| &c.full);
+    let scene = crate::scene::json::parse(&text, volume)
+        .map_err(|e| format!("{}: {e}", path.display()).replace('\n', " "))?;
+    Ok(match &app.crop {
+        Some(crop) => {
+            let s = crop.full.spacing_um();
+            let corner = glam::DVec3::from(std::array::from_fn::<f64, 3, _>(|a| {
+                crop.lo[a] as f64 * s[a]
+            }));
+            super::crop::moved_scene(
+                &scene,
+                -corner,
+                crop.full.extent_um(),
+                doc.volume.extent_um(),
+            )
+        }
+        None => scene,
+    })
 }
 
 /// Writes the view as a scene file. The file is read back and the window shows the scene as
@@ -233,6 +250,10 @@ pub fn save_scene(app: &mut SfpApp, path: &Path) {
     let Some(doc) = &app.doc else {
         return;
     };
+    if let Some(crop) = app.crop.clone() {
+        save_cropped_scene(app, &crop, path);
+        return;
+    }
     let text = crate::scene::write::to_string(&doc.state.scene);
     if let Err(e) = crate::cli::write_atomic(path, text.as_bytes()) {
         app.notice = Some(Notice::error(format!("{e:#}")));
@@ -256,6 +277,33 @@ pub fn save_scene(app: &mut SfpApp, path: &Path) {
             )));
         }
     }
+}
+
+/// [`save_scene`] while a crop is shown: the scene file has no crop key, so the scene is
+/// written in the whole stack's frame (see [`super::crop`]) and the notice says so.
+fn save_cropped_scene(app: &mut SfpApp, crop: &super::crop::Crop, path: &Path) {
+    let Some(doc) = &app.doc else {
+        return;
+    };
+    let s = crop.full.spacing_um();
+    let corner = glam::DVec3::from(std::array::from_fn::<f64, 3, _>(|a| {
+        crop.lo[a] as f64 * s[a]
+    }));
+    let scene = super::crop::moved_scene(
+        &doc.state.scene,
+        corner,
+        doc.volume.extent_um(),
+        crop.full.extent_um(),
+    );
+    let text = crate::scene::write::to_string(&scene);
+    app.notice = Some(match crate::cli::write_atomic(path, text.as_bytes()) {
+        Ok(()) => Notice::info(format!(
+            "Saved {} for the whole stack: a scene file has no crop, so `{}` shows this view uncropped",
+            path.display(),
+            render_command(&doc.source, path, &doc.state.illum, doc.state.interp)
+        )),
+        Err(e) => Notice::error(format!("{e:#}")),
+    });
 }
 
 /// The `sfpview render` command that renders `scene` of `source` as the window shows it

@@ -68,6 +68,7 @@ fn poll_loader(app: &mut SfpApp) {
         Outcome::Failed(message) => {
             app.loader = None;
             app.carry = None;
+            app.pending_crop = None;
             fail_startup(app, &message);
             app.notice = Some(Notice::error(message));
         }
@@ -95,6 +96,7 @@ fn open_loaded(app: &mut SfpApp, loaded: Loaded) {
         start_interp(),
     );
     let mut stated_voxel_size_um = loaded.volume.voxel_size_um;
+    let carrying = app.carry.is_some();
     if let Some(carried) = app.carry.take() {
         // The open stack at another voxel size: its settings, at the current render size.
         stated_voxel_size_um = app.doc.as_ref().and_then(|d| d.stated_voxel_size_um);
@@ -155,7 +157,11 @@ fn open_loaded(app: &mut SfpApp, loaded: Loaded) {
         volume: Some(Arc::clone(&doc.volume)),
         state: Box::new(doc.state.clone()),
     });
-    app.opening = Some(Opening { doc, seq: app.seq });
+    app.opening = Some(Opening {
+        doc,
+        seq: app.seq,
+        carried: carrying,
+    });
 }
 
 /// The worker's pixels into the texture; its outcomes: an opened volume shown, a request
@@ -169,6 +175,15 @@ fn poll_worker(app: &mut SfpApp, ctx: &egui::Context) {
     if let Some(opening) = &app.opening {
         if st.applied_seq >= opening.seq {
             if let Some(opening) = app.opening.take() {
+                match app.pending_crop.take() {
+                    Some(super::crop::CropChange::To(crop)) => app.crop = Some(crop),
+                    Some(super::crop::CropChange::Whole) => app.crop = None,
+                    None if !opening.carried => {
+                        app.crop = None;
+                        app.crop_form = None;
+                    }
+                    None => {}
+                }
                 app.sent = Some(opening.doc.state.clone());
                 app.doc = Some(opening.doc);
                 app.measurement = None;
@@ -196,6 +211,7 @@ fn poll_worker(app: &mut SfpApp, ctx: &egui::Context) {
         } else if let Some(failure) = failed {
             let name = opening.doc.source.display_name();
             app.opening = None;
+            app.pending_crop = None;
             let message = format!(
                 "cannot show {name}: {}; {}",
                 failure.message,

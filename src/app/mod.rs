@@ -8,6 +8,7 @@
 //!   end in `_ui`);
 //! * [`view`]: the picture: mouse and wheel, the probe placed by a click, overlays;
 //! * [`measure_ui`]: the probe's section: ends, values, the profile plot, copy and export;
+//! * [`crop`]: the crop box the renderer treats as the volume, and how a scene of it is saved;
 //! * [`csv`]: the measurement and profile as CSV;
 //! * [`files`]: file dialogs, opening and saving stacks, scenes, images, recent files;
 //! * [`settings`]: what is kept between runs;
@@ -21,6 +22,7 @@
 //! * [`edits`]: the [`Edit`] enum and the one function mapping an edit to a new scene;
 //! * [`loader`]: loading on a background thread with progress and cancel.
 
+pub mod crop;
 pub mod csv;
 pub mod edits;
 pub mod files;
@@ -130,6 +132,8 @@ pub struct Opening {
     pub doc: Document,
     /// The request that shows it.
     pub seq: u64,
+    /// The open stack again (another voxel size or crop), not a new one.
+    pub carried: bool,
 }
 
 /// The probe's measurements for one probe (recomputed when the probe or labels change).
@@ -247,6 +251,12 @@ pub struct SfpApp {
     pub(crate) labels: Option<labels_ui::LabelTable>,
     /// The label selected in the table (or picked on the picture).
     pub(crate) selected_label: Option<i64>,
+    /// The crop shown, if any.
+    pub(crate) crop: Option<crop::Crop>,
+    /// The crop the volume being made will show.
+    pub(crate) pending_crop: Option<crop::CropChange>,
+    /// The crop box as typed.
+    pub(crate) crop_form: Option<([usize; 3], [usize; 3])>,
     /// Where the command line's run ends: an error to print, set before closing.
     pub(crate) exit_error: Arc<Mutex<Option<String>>>,
     /// The window title last sent.
@@ -308,6 +318,9 @@ impl SfpApp {
             voxel_form: voxel::VoxelForm::default(),
             labels: None,
             selected_label: None,
+            crop: None,
+            pending_crop: None,
+            crop_form: None,
             exit_error: Arc::new(Mutex::new(None)),
             title: String::new(),
             ctx: ctx.clone(),

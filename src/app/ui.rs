@@ -207,6 +207,8 @@ fn controls_ui(app: &mut SfpApp, ui: &mut egui::Ui) {
         }
         app.edits.extend(edits);
         ui.separator();
+        super::crop::crop_ui(app, ui);
+        ui.separator();
         measure_ui::probe_ui(app, ui);
     });
 }

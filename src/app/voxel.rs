@@ -40,6 +40,12 @@ impl SfpApp {
         let Some(doc) = &self.doc else {
             return;
         };
+        if self.crop.is_some() {
+            self.notice = Some(Notice::error(
+                "remove the crop before changing the voxel size",
+            ));
+            return;
+        }
         if !valid(size_um) {
             self.notice = Some(Notice::error(
                 "the voxel size needs three positive numbers (µm)",
