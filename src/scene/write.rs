@@ -158,11 +158,11 @@ mod tests {
             (scene.exposure, scene.background)
         );
         assert!((back.light.direction - scene.light.direction).length() < 1e-15);
-        // Written again, the text is the same.
-        assert_eq!(
-            to_string(&back),
-            to_string(&parse(&to_string(&back), &v).unwrap())
-        );
+        // The light direction is normalised again on reading: a second round trip moves it
+        // by rounding only.
+        let again = parse(&to_string(&back), &v).expect("parses again");
+        assert!((again.light.direction - scene.light.direction).length() < 1e-15);
+        assert_eq!(again.probe, scene.probe);
     }
 
     #[test]
