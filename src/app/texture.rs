@@ -4,8 +4,9 @@
 use super::worker::FrameUpdate;
 use egui::{Color32, ColorImage, TextureHandle, TextureOptions};
 
-/// Nearest filtering: one render pixel stays one sharp square when the view is scaled.
-const OPTIONS: TextureOptions = TextureOptions::NEAREST;
+/// Linear filtering: the render follows the panel's physical pixels (one texel per screen
+/// pixel), and a picture of fixed size (a scene file's) is scaled smoothly, not in squares.
+const OPTIONS: TextureOptions = TextureOptions::LINEAR;
 
 /// The texture the central panel shows.
 #[derive(Default)]
