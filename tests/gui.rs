@@ -1034,11 +1034,22 @@ fn a_crop_is_rendered_as_the_volume_and_saved_as_a_scene_of_the_whole_stack() {
     h.state_mut().push_edit(Edit::Probe(Some(probe.clone())));
     h.run_steps(2);
     let (lo, hi) = ([20, 30, 5], [120, 110, 30]);
+    let pixel_um = |app: &SfpApp| {
+        let state = app.view_state().expect("state");
+        ViewGeometry::new(
+            &state.scene.camera,
+            app.volume().expect("volume").extent_um(),
+        )
+        .pixel_um
+    };
+    let pixel_before = pixel_um(h.state());
     h.state_mut().set_crop(lo, hi);
     step_until(&mut h, "the crop shown", |app| {
         exact(app) && app.volume().is_some_and(|v| v.dims == [100, 80, 25])
     });
     assert!(h.state().crop().is_some());
+    // The view keeps its scale: the crop is not magnified.
+    assert!((pixel_um(h.state()) - pixel_before).abs() < 1e-12);
     let s = full.spacing_um();
     let corner = DVec3::new(20.0 * s[0], 30.0 * s[1], 5.0 * s[2]);
     let cropped = probe_of(h.state()).expect("probe");

@@ -8,9 +8,9 @@
 //! render` of the stack then shows the same view of the same place, uncropped. Open scene
 //! while cropped converts the other way.
 
+use super::SfpApp;
 use super::edits::ViewState;
 use super::loader::Loader;
-use super::{Notice, SfpApp};
 use crate::scene::{Scene, ViewGeometry};
 use crate::volume::{Channel, ChannelData, Volume};
 use glam::DVec3;
@@ -219,7 +219,6 @@ pub fn crop_ui(app: &mut SfpApp, ui: &mut egui::Ui) {
     if let Some((lo, hi)) = apply {
         app.crop_form = Some((lo, hi));
         app.set_crop(lo, hi);
-        app.notice = Some(Notice::info("Cropping…"));
     }
 }
 

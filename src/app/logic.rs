@@ -7,7 +7,7 @@
 //! that cannot be rendered (the worker keeps the last good model) puts the settings back to
 //! those of the picture shown.
 
-use super::edits::{self, Edit, MAX_RENDER_SIDE_PX, ViewState};
+use super::edits::{self, Edit, MAX_RENDER_SIDE_PX};
 use super::loader::{Loaded, Outcome, Source};
 use super::worker::Request;
 use super::{ClickTool, Document, MeasurementCache, Notice, Opening, SfpApp, files, help};
@@ -100,13 +100,9 @@ fn open_loaded(app: &mut SfpApp, loaded: Loaded) {
     if let Some(carried) = app.carry.take() {
         // The open stack at another voxel size: its settings, at the current render size.
         stated_voxel_size_um = app.doc.as_ref().and_then(|d| d.stated_voxel_size_um);
-        state = ViewState {
-            scene: crate::scene::Scene {
-                camera,
-                ..carried.scene
-            },
-            ..carried
-        };
+        state = carried;
+        state.scene.camera.width = camera.width;
+        state.scene.camera.height = camera.height;
     } else if let Some(path) = app.startup.scene.take() {
         let parsed = std::fs::read_to_string(&path)
             .map_err(|e| format!("{}: cannot read the scene file: {e}", path.display()))
