@@ -79,8 +79,8 @@ fn dragged(scene: &Scene, extent: DVec3, i: usize) -> Scene {
 fn bench(c: &mut Criterion) {
     let volume = Arc::new(volume());
     let extent = DVec3::from(volume.extent_um());
-    let mut scene = sfpview::scene::json::default_scene(&volume);
-    scene.probe = Some(sfpview::scene::json::default_probe(&volume));
+    let mut scene = sfpview::scene::defaults::default_scene(&volume);
+    scene.probe = Some(sfpview::scene::defaults::default_probe(&volume));
     let scene = dragged(&scene, extent, 0);
     let illum = IllumOptions::default();
 

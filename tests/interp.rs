@@ -230,7 +230,7 @@ fn shared_stack(name: &str) -> Option<Volume> {
 }
 
 fn default_scene(volume: &Volume) -> Scene {
-    sfpview::scene::json::default_scene(volume)
+    sfpview::scene::defaults::default_scene(volume)
 }
 
 #[test]

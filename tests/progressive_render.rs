@@ -781,7 +781,7 @@ fn bench_refine_writes_csv_and_chart_and_every_run_converges_exactly() {
 /// part of the view only, the translation only the uncovered third.
 fn interactions_are_exact_on(vol: Volume, what: &str, method: IllumMethod, interp: Interp) {
     use sfpview::cli::bench_refine::{Settings, bench};
-    let sc = sfpview::scene::json::default_scene(&vol);
+    let sc = sfpview::scene::defaults::default_scene(&vol);
     let settings = Settings {
         width: 56,
         height: 48,

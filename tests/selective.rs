@@ -14,14 +14,14 @@ fn probe_at(a_um: [f64; 3], b_um: [f64; 3]) -> Probe {
         a_um: DVec3::from(a_um),
         b_um: Some(DVec3::from(b_um)),
         radius_um: 0.6,
-        material: sfpview::scene::json::default_probe_material(),
+        material: sfpview::scene::defaults::default_probe_material(),
     }
 }
 
 #[test]
 fn probe_move_relights_selectively_and_exactly() {
     let volume = Arc::new(sfpview::sample::bundled());
-    let mut scene = sfpview::scene::json::default_scene(&volume);
+    let mut scene = sfpview::scene::defaults::default_scene(&volume);
     scene.light.direction = DVec3::new(0.4, 0.3, 1.0).normalize_or_zero();
     scene.probe = Some(probe_at([6.0, 6.0, 2.0], [12.0, 9.0, 4.0]));
     for (rho, light_reduce) in [(1, 1), (2, 1), (1, 2)] {
@@ -83,7 +83,7 @@ fn probe_move_relights_selectively_and_exactly() {
 #[test]
 fn a_chain_of_probe_moves_stays_exact() {
     let volume = Arc::new(sfpview::sample::bundled());
-    let mut one_field = sfpview::scene::json::default_scene(&volume);
+    let mut one_field = sfpview::scene::defaults::default_scene(&volume);
     one_field.light.direction = DVec3::new(-0.5, 0.3, 1.0).normalize_or_zero();
     one_field.probe = Some(probe_at([6.0, 6.0, 2.0], [12.0, 9.0, 4.0]));
     let mut two_fields = one_field.clone();
@@ -130,7 +130,7 @@ fn a_chain_of_probe_moves_stays_exact() {
 #[test]
 fn a_light_edit_after_probe_moves_equals_a_rebuild() {
     let volume = Arc::new(sfpview::sample::bundled());
-    let mut scene = sfpview::scene::json::default_scene(&volume);
+    let mut scene = sfpview::scene::defaults::default_scene(&volume);
     scene.probe = Some(probe_at([6.0, 6.0, 2.0], [12.0, 9.0, 4.0]));
     let illum = IllumOptions {
         method: IllumMethod::Template,
@@ -201,7 +201,7 @@ fn a_light_edit_after_probe_moves_equals_a_rebuild() {
 #[test]
 fn template_and_layer_light_are_close_to_back_sampling_on_the_sample() {
     let volume = Arc::new(sfpview::sample::bundled());
-    let scene = sfpview::scene::json::default_scene(&volume);
+    let scene = sfpview::scene::defaults::default_scene(&volume);
     let field = |method| {
         let m = Model::new(
             Arc::clone(&volume),

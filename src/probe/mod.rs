@@ -172,7 +172,7 @@ pub fn scan_convert(probe: &Probe, dims: [usize; 3], spacing_um: [f64; 3]) -> Pr
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scene::json::default_probe_material;
+    use crate::scene::defaults::default_probe_material;
 
     fn probe(a: [f64; 3], b: Option<[f64; 3]>, r: f64) -> Probe {
         Probe {

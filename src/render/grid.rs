@@ -391,7 +391,7 @@ mod tests {
     #[test]
     fn sample_voxel_equals_trilinear_at_the_centre() {
         let volume = crate::sample::bundled();
-        let scene = crate::scene::json::default_scene(&volume);
+        let scene = crate::scene::defaults::default_scene(&volume);
         let materials = crate::scene::material::build(&scene, &volume, &[]).unwrap();
         let grid = DensityGrid::build(&volume, &scene, &materials, None).unwrap();
         let mut a = DensitySample::for_grid(&grid);
@@ -411,7 +411,7 @@ mod tests {
             a_um: DVec3::new(2.5, 2.5, 2.5),
             b_um: None,
             radius_um: 1.0,
-            material: crate::scene::json::default_probe_material(),
+            material: crate::scene::defaults::default_probe_material(),
         };
         let block = ProbeBlock::scan_convert(&probe, [6, 6, 6], [1.0; 3]);
         assert_eq!(block.get(2, 2, 2), 1.0);

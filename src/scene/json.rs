@@ -13,14 +13,6 @@ use crate::error::SceneError;
 use crate::volume::Volume;
 use serde_path_to_error::Segment;
 
-// Callers outside `scene` that name the defaults through `json` (the window, the renderer's
-// tests); new code names `scene::defaults`.
-pub use super::defaults::{
-    SCENE_DEFAULTS_HELP, default_grey_material, default_label_material, default_label_material_of,
-    default_probe,
-    default_probe_material, default_scene, default_table, grey_channel_indices,
-};
-
 /// Parse a scene file's text strictly against `volume` (unknown keys and out-of-range values
 /// are errors naming the key); absent keys take the defaults ([`super::defaults`]), and a
 /// channel's window is computed from its histogram only when the file does not give it. See

@@ -14,6 +14,7 @@ pub mod json;
 pub mod material;
 pub mod validate;
 pub mod window;
+pub mod write;
 
 pub use camera::{Camera, Ray, ViewGeometry};
 use glam::DVec3;
