@@ -5,11 +5,12 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use glam::DVec3;
-use sfpview::illumination::lattice::{IndexBox, SigmaGrid};
+use sfpview::illumination::lattice::SigmaGrid;
 use sfpview::illumination::layer::layer_illuminate;
 use sfpview::illumination::template::{
     EntryExit, LayerSampling, TemplateIlluminator, TemplatePath,
 };
+use sfpview::model::IndexBox;
 use sfpview::render::Counters;
 use std::hint::black_box;
 use std::time::Duration;

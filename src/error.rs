@@ -71,4 +71,8 @@ pub enum RenderError {
     InvalidOptions(String),
     #[error(transparent)]
     Scene(#[from] SceneError),
+    /// A caller's bug, not the user's: `Renderer::render_pixels` got output slots of another
+    /// number than the pixels.
+    #[error("render_pixels: {pixels} pixels but {slots} output slots")]
+    PixelSlots { pixels: usize, slots: usize },
 }

@@ -6,6 +6,8 @@
 //! ## Brief overview
 //! * [`volume`]: the multi-channel voxel grid and the TIFF reader.
 //! * [`scene`]: materials, light, camera, table and probe (the scene file).
+//! * [`model`]: the data the algorithms share: density grid, coefficients, counters, index
+//!   boxes, the volume box and its frames.
 //! * [`illumination`]: light fields (template rays, back sampling, layers).
 //! * [`viewing`]: view rays for any set of pixels (template, nearest, bilinear, trilinear,
 //!   reference).
@@ -21,6 +23,7 @@ pub mod error;
 pub mod hugepages;
 pub mod illumination;
 pub mod image_error;
+pub mod model;
 pub mod probe;
 pub mod refine;
 pub mod render;

@@ -6,11 +6,12 @@ mod reference;
 
 use glam::DVec3;
 use reference::back_sample_sigma;
-use sfpview::illumination::lattice::{IndexBox, LightLattice, SigmaGrid};
+use sfpview::illumination::lattice::{LightLattice, SigmaGrid};
 use sfpview::illumination::layer::layer_illuminate;
 use sfpview::illumination::template::{
     EntryExit, LayerSampling, TemplateIlluminator, TemplatePath,
 };
+use sfpview::model::IndexBox;
 use sfpview::render::Counters;
 
 use sfpview::sample::SplitMix64 as Rng;

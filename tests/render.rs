@@ -6,7 +6,8 @@ use clap::Parser as _;
 use glam::DVec3;
 use sfpview::illumination::{IllumMethod, IllumOptions};
 use sfpview::image_error::eq1_percent;
-use sfpview::render::{Counters, Model, Renderer, VoxelBox};
+use sfpview::model::IndexBox;
+use sfpview::render::{Counters, Model, Renderer};
 use sfpview::scene::{Absorb, Probe, Table};
 use sfpview::viewing::Interp;
 use sfpview::volume::Volume;
@@ -356,7 +357,7 @@ fn screen_mask_covers_every_pixel_a_changed_block_can_reach() {
     let r0 = renderer(&vol0, &sc, IllumMethod::None, Interp::Trilinear);
     let r1 = renderer(&vol1, &sc, IllumMethod::None, Interp::Trilinear);
     let (a, b) = (r0.render_image(), r1.render_image());
-    let block = VoxelBox {
+    let block = IndexBox {
         lo: voxel,
         hi: [voxel[0] + 1, voxel[1] + 1, voxel[2] + 1],
     };

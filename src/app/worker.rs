@@ -5,8 +5,8 @@
 
 use super::edits::ViewState;
 use crate::refine::{Budget, Rect, RefinerOptions, Session};
+use crate::render::Counters;
 use crate::render::Model;
-use crate::render::counters::Counters;
 use crate::scene::Scene;
 use crate::volume::Volume;
 use std::sync::mpsc::{Receiver, Sender, TryRecvError};

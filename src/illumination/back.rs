@@ -3,18 +3,13 @@
 //! µm. Exact up to the quadrature; O(n⁴). All fields are marched together (one density
 //! sample serves every field).
 
-use super::{LightField, LightLattice, optical_depth};
-use crate::render::coeffs::Coeffs;
-use crate::render::counters::Counters;
-use crate::render::grid::{DensityGrid, DensitySample};
+use super::{LightField, LightLattice};
+use crate::model::coeffs::optical_depth;
+use crate::model::grid::reference_step_um;
+use crate::model::{Coeffs, Counters, DensityGrid, DensitySample};
 use crate::volume::grid;
 use glam::DVec3;
 use rayon::prelude::*;
-
-/// The sample spacing of back sampling and of the reference: `0.1·min(sx, sy, sz)` µm.
-pub fn reference_step_um(spacing_um: [f64; 3]) -> f64 {
-    0.1 * spacing_um[0].min(spacing_um[1]).min(spacing_um[2])
-}
 
 /// SPEC §3.1 at every lattice point `x`: `L_f(x) = L0·exp(−∫_0^∞ σ^ex_f(x − s·ℓ) ds)`, with
 /// `ℓ` = `direction`, `L0` = `l0`, `σ^ex_f` from `coeffs`; one field per light group.
@@ -31,7 +26,7 @@ pub fn build(
         return Vec::new();
     }
     let [nx, ny, _] = lattice.dims;
-    let extent_um = [0, 1, 2].map(|a| grid.dims[a] as f64 * grid.spacing_um[a]);
+    let volume_box = grid.volume_box();
     let step_um = reference_step_um(grid.spacing_um);
     let towards_light = -direction;
     let mut interleaved = vec![0f32; lattice.len() * f_n];
@@ -53,7 +48,7 @@ pub fn build(
                         let q = lattice.voxel_coords(i, j, k);
                         let p = DVec3::from(grid::pos_from_index(q, grid.spacing_um));
                         tau.iter_mut().for_each(|t| *t = 0.0);
-                        if let Some((_, s_out)) = super::box_span(p, towards_light, extent_um) {
+                        if let Some((_, s_out)) = volume_box.span_from(p, towards_light) {
                             taken += optical_depth(
                                 grid,
                                 coeffs,

@@ -2,8 +2,8 @@
 //! from the previous one by bilinear interpolation. O(n³), but every layer blurs the light a
 //! little more, so shadows widen with depth (the paper's Fig. 2) — kept to show it.
 
-use crate::illumination::lattice::{IndexBox, LatticeSigma, LightFrame, LightLattice, SigmaGrid};
-use crate::render::Counters;
+use crate::illumination::lattice::{LatticeSigma, LightFrame, LightLattice, SigmaGrid};
+use crate::model::{Counters, IndexBox};
 use glam::DVec3;
 use rayon::prelude::*;
 

@@ -12,12 +12,10 @@ pub mod layer;
 pub mod template;
 
 use crate::error::RenderError;
-use crate::render::coeffs::Coeffs;
-use crate::render::counters::Counters;
-use crate::render::grid::{DensityGrid, DensitySample, VoxelBox};
+use crate::model::{Coeffs, Counters, DensityGrid, DensitySample, IndexBox};
 use crate::volume::grid;
 use glam::DVec3;
-use lattice::{IndexBox, SigmaGrid, SigmaPatch};
+use lattice::{SigmaGrid, SigmaPatch};
 use std::sync::Arc;
 use template::TemplateIlluminator;
 
@@ -333,10 +331,7 @@ impl LightFields {
                 template_state = Some(Arc::new(TemplateState {
                     illuminator: Arc::new(illuminator),
                     sigma,
-                    base_probe: grid
-                        .probe
-                        .as_ref()
-                        .map(|p| IndexBox::new(p.bounds.lo, p.bounds.hi)),
+                    base_probe: grid.probe.as_ref().map(|p| p.bounds),
                 }));
                 fields
             }
@@ -361,18 +356,14 @@ impl LightFields {
         &self,
         grid: &DensityGrid,
         coeffs: &Coeffs,
-        blocks: &[VoxelBox],
+        blocks: &[IndexBox],
         counters: &Counters,
     ) -> Option<Self> {
         let state = self.template.as_ref()?;
         if self.method != IllumMethod::Template || state.sigma.len() != self.fields.len() {
             return None;
         }
-        let boxes: Vec<IndexBox> = blocks
-            .iter()
-            .filter(|b| !b.is_empty())
-            .map(|b| IndexBox::new(b.lo, b.hi))
-            .collect();
+        let boxes: Vec<IndexBox> = blocks.iter().filter(|b| !b.is_empty()).copied().collect();
         // 1. σ^ex of `grid` where it may differ from the kept σ: the blocks of this move and
         // the probe's block at the first build (the grids of a chain of probe moves differ
         // from the first one only there).
@@ -435,11 +426,7 @@ impl LightFields {
 /// copied with the two blocks recomputed.
 fn sigma_patched(grid: &DensityGrid, coeffs: &Coeffs, state: &TemplateState) -> Arc<Vec<Vec<f32>>> {
     let mut dirty: Vec<IndexBox> = state.base_probe.into_iter().collect();
-    dirty.extend(
-        grid.probe
-            .as_ref()
-            .map(|p| IndexBox::new(p.bounds.lo, p.bounds.hi)),
-    );
+    dirty.extend(grid.probe.as_ref().map(|p| p.bounds));
     dirty.retain(|b| !b.is_empty());
     if dirty.is_empty() {
         return Arc::clone(&state.sigma);
@@ -545,54 +532,4 @@ fn sigma_patches(grid: &DensityGrid, coeffs: &Coeffs, boxes: &[IndexBox]) -> Vec
         }
     }
     out
-}
-
-/// Optical depth `τ_f = ∫ σ^ex_f` along `x(s) = start + s·dir` for `s ∈ [0, length]` (index
-/// coordinates are taken from µm volume positions), midpoint rule with `ceil(length/step)`
-/// equal segments, added into `tau`. Returns the number of samples taken.
-///
-/// SPEC §3.1: `∫_0^∞ σ^ex_j(x − s·ℓ) ds` with `dir = −ℓ`; outside the box `σ = 0`, so the
-/// integral ends at the box face (`length`).
-#[expect(clippy::too_many_arguments)] // The march's inputs, each needed.
-pub fn optical_depth(
-    grid: &DensityGrid,
-    coeffs: &Coeffs,
-    start_um: DVec3,
-    dir: DVec3,
-    length_um: f64,
-    step_um: f64,
-    sample: &mut crate::render::grid::DensitySample,
-    sigma: &mut [f64],
-    tau: &mut [f64],
-) -> u64 {
-    if length_um <= 0.0 || step_um <= 0.0 {
-        return 0;
-    }
-    let n = (length_um / step_um).ceil().max(1.0);
-    let delta = length_um / n;
-    let count = n as u64;
-    for i in 0..count {
-        let s = (i as f64 + 0.5) * delta;
-        let p = start_um + dir * s;
-        let q = grid::index_coords(p.to_array(), grid.spacing_um);
-        grid.sample_trilinear(q, sample);
-        coeffs.sigma_ex(grid, sample, sigma);
-        for (t, &sg) in tau.iter_mut().zip(sigma.iter()) {
-            *t += sg * delta;
-        }
-    }
-    count
-}
-
-/// The distance from `p_um` (volume frame, inside or outside the box) along `dir` to where the
-/// line leaves the box, and where it enters (`(s_in, s_out)`, `s_in ≥ 0`), or `None`.
-pub fn box_span(p_um: DVec3, dir: DVec3, extent_um: [f64; 3]) -> Option<(f64, f64)> {
-    let half = DVec3::from(extent_um) * 0.5;
-    let ray = crate::scene::Ray {
-        origin_in_world: p_um - half,
-        dir,
-    };
-    let (t_in, t_out) = crate::scene::camera::box_interval(&ray, half)?;
-    let t_in = t_in.max(0.0);
-    (t_out > t_in).then_some((t_in, t_out))
 }

@@ -37,10 +37,8 @@
 
 pub mod paths;
 
-use crate::illumination::lattice::{
-    IndexBox, LatticeSigma, LightFrame, LightLattice, SigmaGrid, SigmaPatch,
-};
-use crate::render::Counters;
+use crate::illumination::lattice::{LatticeSigma, LightFrame, LightLattice, SigmaGrid, SigmaPatch};
+use crate::model::{Counters, IndexBox};
 use glam::DVec3;
 pub use paths::{EntryExit, TemplatePath, hit_offsets};
 use rayon::prelude::*;

@@ -14,7 +14,7 @@
 //!
 //! A pan together with a model change translates first and then applies the model's edit.
 
-use super::{Budget, Edit, PixelMask, Refiner, RefinerOptions, StepProgress};
+use super::{Budget, Edit, PixelMask, Refiner, RefinerOptions, StepProgress, Tracer};
 use crate::error::RenderError;
 use crate::illumination::IllumOptions;
 use crate::render::{Image, Model, Rebuilt, Renderer};
@@ -22,6 +22,21 @@ use crate::scene::camera::split_pan_px;
 use crate::scene::{Camera, Scene};
 use crate::viewing::Interp;
 use std::sync::Arc;
+
+/// The renderer as the refiner's [`Tracer`]: the refiner asks for any set of pixels and gets
+/// exactly what [`Renderer::render_pixels`] gives for them, so a converged progressive image
+/// is bit-identical to [`Renderer::render_image`].
+impl Tracer for Renderer {
+    fn size(&self) -> (u32, u32) {
+        Renderer::size(self)
+    }
+
+    fn trace(&self, pixels: &[[u32; 2]], out: &mut [[f32; 3]]) {
+        // The refiner hands as many output slots as pixels (the trait's contract).
+        let traced = self.render_pixels(pixels, out);
+        debug_assert!(traced.is_ok(), "{traced:?}");
+    }
+}
 
 /// One refiner edit of a [`Plan`] (the owned form of [`Edit`]).
 #[derive(Clone, Debug, PartialEq, Eq)]

@@ -9,22 +9,18 @@
 //!   renders any list of pixels, [`Renderer::render_image`] all of them; a pixel's value
 //!   depends only on the pixel and the model, never on the batch it was rendered in.
 
-pub mod coeffs;
-pub mod counters;
-pub mod grid;
-pub mod tracer;
+pub mod screen;
 
-pub use counters::{CounterSnapshot, Counters};
-pub use grid::{DensityGrid, ProbeBlock, VoxelBox};
+pub use crate::model::{CounterSnapshot, Counters};
 
 use crate::error::RenderError;
 use crate::illumination::{IllumOptions, LightFields, TemplateState};
+use crate::model::{Coeffs, DensityGrid, IndexBox, ProbeBlock, VolumeBox};
 use crate::scene::material::{self, MaterialList};
 use crate::scene::{Camera, Scene, ViewGeometry};
 use crate::viewing::integrator::Scratch;
 use crate::viewing::{Interp, TerminationBounds, ViewContext, termination_bounds};
 use crate::volume::Volume;
-use coeffs::Coeffs;
 use glam::DVec3;
 use rayon::prelude::*;
 use std::sync::Arc;
@@ -71,7 +67,7 @@ pub struct Rebuilt {
     pub look: bool,
     /// Voxel boxes whose densities changed locally (the probe's old and new blocks); empty
     /// when the change was not local.
-    pub changed_blocks: Vec<VoxelBox>,
+    pub changed_blocks: Vec<IndexBox>,
 }
 
 /// The part of the scene the light fields depend on (besides the densities): the excitation
@@ -399,9 +395,14 @@ impl Model {
         &self.counters
     }
 
+    /// The volume's box and its two frames (world and volume).
+    pub fn volume_box(&self) -> VolumeBox {
+        self.grid.volume_box()
+    }
+
     /// Half the box extent, µm.
     pub fn half_extent_um(&self) -> DVec3 {
-        DVec3::from(self.volume.extent_um()) * 0.5
+        self.volume_box().half_extent_um
     }
 }
 
@@ -504,7 +505,7 @@ impl Renderer {
             grid: &m.grid,
             coeffs: &m.coeffs,
             light: &m.light,
-            half_extent_um: m.half_extent_um(),
+            volume_box: m.volume_box(),
             table: m.scene.table.as_ref(),
             background: m.scene.background,
             exposure: m.scene.exposure,
@@ -523,11 +524,10 @@ impl Renderer {
         out: &mut [[f32; 3]],
     ) -> Result<(), RenderError> {
         if pixels.len() != out.len() {
-            return Err(RenderError::InvalidOptions(format!(
-                "render_pixels: {} pixels but {} output slots",
-                pixels.len(),
-                out.len()
-            )));
+            return Err(RenderError::PixelSlots {
+                pixels: pixels.len(),
+                slots: out.len(),
+            });
         }
         self.render_pixels_into(pixels, out);
         Ok(())
@@ -574,72 +574,6 @@ impl Renderer {
             height: h,
             rgb,
         }
-    }
-
-    /// A conservative screen mask (row-major, `width · height`) of the pixels whose rays can
-    /// meet a voxel of `blocks` — directly or in the mirror's reflection. Each box is widened
-    /// by one voxel (trilinear support), its corners projected (SPEC §4), and the bounding
-    /// rectangle widened by one pixel.
-    pub fn pixels_meeting(&self, blocks: &[VoxelBox]) -> Vec<bool> {
-        let (w, h) = self.size();
-        let mut mask = vec![false; w as usize * h as usize];
-        let m = &*self.model;
-        let s = m.volume.spacing_um();
-        let dims = m.volume.dims;
-        let half = m.half_extent_um();
-        let mirror_z = m
-            .scene
-            .table
-            .as_ref()
-            .filter(|t| t.mirror > 0.0)
-            .map(|t| half.z + t.gap_um);
-        for b in blocks.iter().filter(|b| !b.is_empty()) {
-            // The box in world µm, widened by one voxel and clipped to the volume box.
-            let lo = DVec3::from(std::array::from_fn::<f64, 3, _>(|a| {
-                (b.lo[a].saturating_sub(1) as f64 * s[a]).max(0.0)
-            })) - half;
-            let hi = DVec3::from(std::array::from_fn::<f64, 3, _>(|a| {
-                ((b.hi[a] + 1).min(dims[a]) as f64 * s[a]).max(0.0)
-            })) - half;
-            let mut images = vec![(lo, hi)];
-            if let Some(zp) = mirror_z {
-                // The reflection of the box about the table plane.
-                images.push((
-                    DVec3::new(lo.x, lo.y, 2.0 * zp - hi.z),
-                    DVec3::new(hi.x, hi.y, 2.0 * zp - lo.z),
-                ));
-            }
-            for (lo, hi) in images {
-                let (mut x0, mut y0) = (f64::INFINITY, f64::INFINITY);
-                let (mut x1, mut y1) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
-                for c in 0..8 {
-                    let p = DVec3::new(
-                        if c & 1 == 0 { lo.x } else { hi.x },
-                        if c & 2 == 0 { lo.y } else { hi.y },
-                        if c & 4 == 0 { lo.z } else { hi.z },
-                    );
-                    let (x, y) = self.view.geometry.project(p);
-                    x0 = x0.min(x);
-                    x1 = x1.max(x);
-                    y0 = y0.min(y);
-                    y1 = y1.max(y);
-                }
-                // Pixel centres at +½: pixel px covers [px, px + 1); widen by one pixel.
-                let px0 = (x0.floor() - 1.0).max(0.0);
-                let py0 = (y0.floor() - 1.0).max(0.0);
-                let px1 = (x1.ceil() + 1.0).min(f64::from(w));
-                let py1 = (y1.ceil() + 1.0).min(f64::from(h));
-                if px1 <= px0 || py1 <= py0 {
-                    continue;
-                }
-                for py in py0 as usize..py1 as usize {
-                    for px in px0 as usize..px1 as usize {
-                        mask[py * w as usize + px] = true;
-                    }
-                }
-            }
-        }
-        mask
     }
 }
 

@@ -19,9 +19,8 @@
 //! self-absorption never allows termination. `reference` never terminates early.
 
 use super::ViewContext;
-use crate::render::grid::DensitySample;
+use crate::model::DensitySample;
 use crate::scene::Ray;
-use crate::volume::grid;
 
 /// What a ray may still add, in display units (`exposure · I`), when it stops early:
 /// 1/1024, a quarter of an 8-bit step (1/255).
@@ -174,8 +173,9 @@ pub fn march_uniform(
     let delta = length / n as f64;
     for i in 0..n {
         let t = t_in + (i as f64 + 0.5) * delta;
-        let p = ray.origin_in_world + ray.dir * t + ctx.half_extent_um;
-        let q = grid::index_coords(p.to_array(), ctx.grid.spacing_um);
+        let q = ctx
+            .volume_box
+            .index_coords_of_world(ray.origin_in_world + ray.dir * t);
         ctx.grid.sample_trilinear(q, &mut scratch.sample);
         add_segment(ctx, scratch, q, delta);
         if terminate && scratch.state.can_stop(ctx) {

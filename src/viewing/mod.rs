@@ -15,12 +15,10 @@ pub mod trilinear;
 
 use crate::error::RenderError;
 use crate::illumination::LightFields;
-use crate::illumination::back::reference_step_um;
-use crate::render::coeffs::Coeffs;
-use crate::render::grid::DensityGrid;
+use crate::model::grid::reference_step_um;
+use crate::model::{Coeffs, DensityGrid, VolumeBox};
 use crate::scene::camera::box_interval;
 use crate::scene::{Ray, Table};
-use glam::DVec3;
 use integrator::Scratch;
 
 /// Sampling along view rays (`--interp`).
@@ -90,8 +88,8 @@ pub struct ViewContext<'a> {
     pub coeffs: &'a Coeffs,
     /// The light fields.
     pub light: &'a LightFields,
-    /// Half the box extent, µm (world = volume − half).
-    pub half_extent_um: DVec3,
+    /// The volume's box: world and volume frames.
+    pub volume_box: VolumeBox,
     /// The table, if any.
     pub table: Option<&'a Table>,
     /// Background colour.
@@ -142,7 +140,7 @@ impl ViewContext<'_> {
         scratch.state.reset();
         let mut result = RayResult::default();
         // 1. Through the volume.
-        if let Some(span) = box_interval(ray, self.half_extent_um) {
+        if let Some(span) = box_interval(ray, self.volume_box.half_extent_um) {
             result.met = true;
             result.samples += self.march(ray, span, scratch);
         }
@@ -152,7 +150,7 @@ impl ViewContext<'_> {
         // 2. The table, or the background.
         match self
             .table
-            .and_then(|t| table::hit(t, ray, self.half_extent_um).map(|h| (t, h)))
+            .and_then(|t| table::hit(t, ray, self.volume_box.half_extent_um).map(|h| (t, h)))
         {
             Some((tbl, (_, p))) => {
                 result.met = true;
@@ -165,7 +163,7 @@ impl ViewContext<'_> {
                     // The second view: the reflected ray, with the accumulated transmissions,
                     // through the volume again and on to the background.
                     let reflected = table::reflect(ray, p);
-                    if let Some((a, b)) = box_interval(&reflected, self.half_extent_um) {
+                    if let Some((a, b)) = box_interval(&reflected, self.volume_box.half_extent_um) {
                         let span = (a.max(0.0), b);
                         if span.1 > span.0 {
                             result.samples += self.march(&reflected, span, scratch);

@@ -16,7 +16,7 @@
 
 use super::ViewContext;
 use super::integrator::{Scratch, add_segment_lit};
-use crate::render::grid::{DensityGrid, DensitySample};
+use crate::model::{DensityGrid, DensitySample, VolumeBox};
 use crate::scene::Ray;
 use crate::volume::grid;
 
@@ -58,26 +58,18 @@ pub fn principal_axis(dir: [f64; 3], spacing_um: [f64; 3]) -> usize {
 }
 
 impl PlaneWalk {
-    /// The walk of `ray` (world frame) over `span = (t_in, t_out)` on a grid of `dims` voxels
-    /// of `spacing_um`, whose box has half extent `half_extent_um`; `None` when the span is
-    /// empty or the direction does not move.
-    pub fn new(
-        dims: [usize; 3],
-        spacing_um: [f64; 3],
-        half_extent_um: [f64; 3],
-        ray: &Ray,
-        (t_in, t_out): (f64, f64),
-    ) -> Option<Self> {
+    /// The walk of `ray` (world frame) over `span = (t_in, t_out)` through the voxels of
+    /// `volume_box`; `None` when the span is empty or the direction does not move.
+    pub fn new(volume_box: &VolumeBox, ray: &Ray, (t_in, t_out): (f64, f64)) -> Option<Self> {
         if t_out <= t_in || !(t_in.is_finite() && t_out.is_finite()) {
             return None;
         }
         // q(t) = q₀ + t·q̇ in index coordinates.
-        let o = ray.origin_in_world.to_array();
+        let VolumeBox {
+            dims, spacing_um, ..
+        } = *volume_box;
         let d = ray.dir.to_array();
-        let q0 = grid::index_coords(
-            std::array::from_fn(|a| o[a] + half_extent_um[a]),
-            spacing_um,
-        );
+        let q0 = volume_box.index_coords_of_world(ray.origin_in_world);
         let qdot: [f64; 3] = std::array::from_fn(|a| d[a] / spacing_um[a]);
         let p = principal_axis(d, spacing_um);
         if qdot[p] == 0.0 || !qdot[p].is_finite() {
@@ -349,13 +341,7 @@ pub fn march(
         return 0;
     }
     let g = ctx.grid;
-    let Some(walk) = PlaneWalk::new(
-        g.dims,
-        g.spacing_um,
-        ctx.half_extent_um.to_array(),
-        ray,
-        span,
-    ) else {
+    let Some(walk) = PlaneWalk::new(&ctx.volume_box, ray, span) else {
         return 0;
     };
     let frame = PlaneFrame::new(g.dims, walk.axis, walk.in_plane);
@@ -487,7 +473,7 @@ mod tests {
             let Some(span) = crate::scene::camera::box_interval(&ray, DVec3::from(half)) else {
                 continue;
             };
-            let walk = PlaneWalk::new(dims, s, half, &ray, span).unwrap();
+            let walk = PlaneWalk::new(&VolumeBox::new(dims, s), &ray, span).unwrap();
             let total: f64 = (0..walk.count).map(|m| walk.segment_um(m).max(0.0)).sum();
             assert!(
                 (total - (span.1 - span.0)).abs() < 1e-9,
@@ -506,7 +492,7 @@ mod tests {
         let ray = ray_at([0.25, 0.0, 10.0], [0.0, 0.0, -1.0]);
         let half = [2.0, 2.0, 3.0];
         let span = crate::scene::camera::box_interval(&ray, DVec3::from(half)).unwrap();
-        let walk = PlaneWalk::new([4, 4, 6], [1.0; 3], half, &ray, span).unwrap();
+        let walk = PlaneWalk::new(&VolumeBox::new([4, 4, 6], [1.0; 3]), &ray, span).unwrap();
         assert_eq!(
             (walk.axis, walk.k_first, walk.k_step, walk.count),
             (2, 5, -1, 6)

@@ -3,7 +3,7 @@
 
 use super::ViewContext;
 use super::integrator::{Scratch, march_uniform};
-use crate::illumination::back::reference_step_um;
+use crate::model::grid::reference_step_um;
 use crate::scene::Ray;
 
 /// March `ray` over `[t_in, t_out]` at the reference spacing. Returns the samples taken.

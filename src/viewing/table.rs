@@ -4,7 +4,7 @@
 
 use super::ViewContext;
 use super::integrator::Scratch;
-use crate::illumination::{box_span, optical_depth};
+use crate::model::coeffs::optical_depth;
 use crate::scene::{Ray, Table};
 use glam::DVec3;
 
@@ -39,12 +39,11 @@ pub fn mean_light(
     if light.fields.is_empty() || ctx.coeffs.visible_fields.is_empty() {
         return (light.l0, 0);
     }
-    let p_um = p_world + ctx.half_extent_um;
+    let p_um = ctx.volume_box.volume_from_world(p_world);
     let towards = -light.direction;
     scratch.tau.iter_mut().for_each(|t| *t = 0.0);
     let mut samples = 0;
-    let extent_um = (ctx.half_extent_um * 2.0).to_array();
-    if let Some((s_in, s_out)) = box_span(p_um, towards, extent_um) {
+    if let Some((s_in, s_out)) = ctx.volume_box.span_from(p_um, towards) {
         samples = optical_depth(
             ctx.grid,
             ctx.coeffs,

@@ -1,26 +1,31 @@
-//! The renderer as the refiner's [`Tracer`]: the refiner asks for any set of pixels and gets
-//! exactly what [`Renderer::render_pixels`] gives for them, so a converged progressive image
-//! is bit-identical to [`Renderer::render_image`].
+//! Which pixels see what changed: the voxel boxes and light regions of a probe move
+//! projected to the screen, with one projection and one pixel rounding rule
+//! ([`Renderer::mark_world_box`]).
 
-use super::Renderer;
-use crate::refine::Tracer;
-
-impl Tracer for Renderer {
-    fn size(&self) -> (u32, u32) {
-        Renderer::size(self)
-    }
-
-    fn trace(&self, pixels: &[[u32; 2]], out: &mut [[f32; 3]]) {
-        self.render_pixels_into(pixels, out);
-    }
-}
-
-use super::{DensityGrid, Model, VoxelBox};
+use super::{Model, Renderer};
 use crate::illumination::LightFields;
+use crate::model::{DensityGrid, IndexBox};
 use glam::DVec3;
 use rayon::prelude::*;
 
 impl Renderer {
+    /// A conservative screen mask (row-major, `width · height`) of the pixels whose rays can
+    /// meet a voxel of `blocks` — directly or in the mirror's reflection: each box widened by
+    /// one voxel (trilinear support, [`VolumeBox::world_box_seeing`]) and marked with
+    /// [`Self::mark_world_box`].
+    ///
+    /// [`VolumeBox::world_box_seeing`]: crate::model::VolumeBox::world_box_seeing
+    pub fn pixels_meeting(&self, blocks: &[IndexBox]) -> Vec<bool> {
+        let (w, h) = self.size();
+        let mut mask = vec![false; w as usize * h as usize];
+        let volume_box = self.model.volume_box();
+        for b in blocks.iter().filter(|b| !b.is_empty()) {
+            let (lo, hi) = volume_box.world_box_seeing(b);
+            self.mark_world_box(lo, hi, &mut mask);
+        }
+        mask
+    }
+
     /// The pixels (row-major, `width · height`) whose value can differ between `old` seen
     /// through this view and this renderer's model, when the densities changed only inside
     /// `changed_blocks` (the probe's old and new blocks from [`super::Rebuilt`] after a probe
@@ -36,40 +41,33 @@ impl Renderer {
     ///
     /// When the light fields cannot be compared (another lattice or number of fields) every
     /// pixel is returned.
-    pub fn pixels_changed_since(&self, old: &Model, changed_blocks: &[VoxelBox]) -> Vec<bool> {
+    pub fn pixels_changed_since(&self, old: &Model, changed_blocks: &[IndexBox]) -> Vec<bool> {
         let (w, h) = self.size();
         let new = &*self.model;
-        let dims = new.volume.dims;
         let Some(light_regions) = changed_light_regions(&old.light, &new.light) else {
             return vec![true; w as usize * h as usize];
         };
         let changed_rows = changed_probe_rows(&old.grid, &new.grid, changed_blocks);
         let changed_blocks = changed_rows.as_slice();
         let mut mask = self.pixels_meeting(changed_blocks);
-        let s = new.volume.spacing_um();
-        let half = new.half_extent_um();
+        let volume_box = new.volume_box();
         for (q_lo, q_hi) in light_regions {
-            // Voxel index coordinates → world µm (centres at (i + ½)·s), clipped to the box
-            // (outside it every density is 0 and the light is never sampled).
-            let lo = DVec3::from(std::array::from_fn::<f64, 3, _>(|a| {
-                ((q_lo[a] + 0.5) * s[a]).max(0.0)
-            })) - half;
-            let hi = DVec3::from(std::array::from_fn::<f64, 3, _>(|a| {
-                ((q_hi[a] + 0.5) * s[a]).min(dims[a] as f64 * s[a])
-            })) - half;
-            self.mark_box(lo, hi, &mut mask);
+            // Clipped to the box: outside it every density is 0 and the light is never
+            // sampled.
+            let (lo, hi) = volume_box.world_box_of_index_coords(q_lo, q_hi);
+            self.mark_world_box(lo, hi, &mut mask);
         }
         self.add_table_shadows(changed_blocks, &mut mask);
         mask
     }
 
-    /// Marks the pixels whose rays meet the world box `[lo, hi]`, directly or (with a
-    /// mirror) reflected about the table plane: the projected corners' bounding rectangle.
-    fn mark_box(&self, lo: DVec3, hi: DVec3, mask: &mut [bool]) {
+    /// Marks the pixels whose rays can meet the world box `[lo, hi]`, directly or (with a
+    /// mirror) reflected about the table plane: those whose centres lie in the bounding
+    /// rectangle of the projected corners ([`Self::mark_projected`]).
+    fn mark_world_box(&self, lo: DVec3, hi: DVec3, mask: &mut [bool]) {
         if (0..3).any(|a| hi[a] < lo[a]) {
             return;
         }
-        let (w, h) = self.size();
         let m = &*self.model;
         let mut images = vec![(lo, hi)];
         if let Some(t) = m.scene.table.as_ref().filter(|t| t.mirror > 0.0) {
@@ -80,19 +78,14 @@ impl Renderer {
             ));
         }
         for (lo, hi) in images {
-            let corners = (0..8).map(|c| {
-                DVec3::new(
-                    if c & 1 == 0 { lo.x } else { hi.x },
-                    if c & 2 == 0 { lo.y } else { hi.y },
-                    if c & 4 == 0 { lo.z } else { hi.z },
-                )
-            });
-            fill_rect(mask, w, h, self.bounds_on_screen(corners));
+            self.mark_projected(corners(lo, hi), mask);
         }
     }
 
-    /// The bounding rectangle `(x0, y0, x1, y1)` of the projections of `points`.
-    fn bounds_on_screen(&self, points: impl Iterator<Item = DVec3>) -> (f64, f64, f64, f64) {
+    /// Marks the pixels whose centres lie in the bounding rectangle of the projections
+    /// (SPEC §4) of `points`, with one pixel to spare on every side against rounding
+    /// ([`fill_rect`]). Every projection to the screen goes through here.
+    fn mark_projected(&self, points: impl Iterator<Item = DVec3>, mask: &mut [bool]) {
         let (mut x0, mut y0) = (f64::INFINITY, f64::INFINITY);
         let (mut x1, mut y1) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
         for p in points {
@@ -102,12 +95,13 @@ impl Renderer {
             y0 = y0.min(y);
             y1 = y1.max(y);
         }
-        (x0, y0, x1, y1)
+        let (w, h) = self.size();
+        fill_rect(mask, w, h, (x0, y0, x1, y1));
     }
 
     /// Marks the pixels that see a table point whose light crosses one of `blocks` (each
     /// widened by one voxel for trilinear support): the blocks' shadows along `ℓ` on the table.
-    fn add_table_shadows(&self, blocks: &[VoxelBox], mask: &mut [bool]) {
+    fn add_table_shadows(&self, blocks: &[IndexBox], mask: &mut [bool]) {
         let m = &*self.model;
         let Some(table) = m.scene.table.as_ref() else {
             return;
@@ -119,47 +113,39 @@ impl Renderer {
         if ell.z <= 0.0 || self.view.geometry.d.z <= 1e-12 || m.light.fields.is_empty() {
             return;
         }
-        let (w, h) = self.size();
-        let half = m.half_extent_um();
-        let table_z = half.z + table.gap_um;
+        let volume_box = m.volume_box();
+        let table_z = volume_box.half_extent_um.z + table.gap_um;
         for b in blocks.iter().filter(|b| !b.is_empty()) {
-            let (lo, hi) = widened_world_box(b, m);
-            let shadow = (0..8).map(|c| {
-                let corner = DVec3::new(
-                    if c & 1 == 0 { lo.x } else { hi.x },
-                    if c & 2 == 0 { lo.y } else { hi.y },
-                    if c & 4 == 0 { lo.z } else { hi.z },
-                );
+            let (lo, hi) = volume_box.world_box_seeing(b);
+            let shadow = corners(lo, hi).map(|corner| {
                 // Along ℓ from the corner to the table plane (the volume lies in front of it).
                 let t = ((table_z - corner.z) / ell.z).max(0.0);
                 corner + ell * t
             });
-            let (x0, y0, x1, y1) = self.bounds_on_screen(shadow);
-            fill_rect(mask, w, h, (x0, y0, x1, y1));
+            self.mark_projected(shadow, mask);
         }
     }
 }
 
-/// Block `b` in world µm, widened by one voxel and clipped to the volume box (the region
-/// whose trilinear samples can see a voxel of `b`).
-fn widened_world_box(b: &VoxelBox, m: &Model) -> (DVec3, DVec3) {
-    let s = m.volume.spacing_um();
-    let dims = m.volume.dims;
-    let half = m.half_extent_um();
-    let lo = DVec3::from(std::array::from_fn::<f64, 3, _>(|a| {
-        (b.lo[a].saturating_sub(1) as f64 * s[a]).max(0.0)
-    })) - half;
-    let hi = DVec3::from(std::array::from_fn::<f64, 3, _>(|a| {
-        ((b.hi[a] + 1).min(dims[a]) as f64 * s[a]).max(0.0)
-    })) - half;
-    (lo, hi)
+/// The eight corners of the box `[lo, hi]`.
+fn corners(lo: DVec3, hi: DVec3) -> impl Iterator<Item = DVec3> {
+    (0..8).map(move |c| {
+        DVec3::new(
+            if c & 1 == 0 { lo.x } else { hi.x },
+            if c & 2 == 0 { lo.y } else { hi.y },
+            if c & 4 == 0 { lo.z } else { hi.z },
+        )
+    })
 }
 
-/// Marks the pixels whose centres (at `+½`) lie in the continuous rectangle
+/// Marks the pixels whose centres (at `+½`, SPEC §4) lie in the continuous rectangle
 /// `(x0, y0, x1, y1)`, with one pixel to spare on every side against rounding, clipped to
-/// the `w × h` image.
+/// the `w × h` image. A pixel's value depends only on the ray through its centre, so these
+/// are all the pixels whose rays can meet what projects into the rectangle. An infinite
+/// bound reaches the image's edge; a NaN one (no projection to trust) marks every pixel.
 fn fill_rect(mask: &mut [bool], w: u32, h: u32, (x0, y0, x1, y1): (f64, f64, f64, f64)) {
-    if !(x0.is_finite() && y0.is_finite() && x1.is_finite() && y1.is_finite()) {
+    if [x0, y0, x1, y1].iter().any(|x| x.is_nan()) {
+        mask.fill(true);
         return;
     }
     // Pixel px is in when x0 ≤ px + ½ ≤ x1.
@@ -259,7 +245,7 @@ fn changed_light_regions(
 /// one box per row `(j, k)` spanning its changed voxels. Only the probe's density is
 /// compared when both grids store the same materials (a probe move changes nothing else);
 /// otherwise the blocks are returned whole.
-fn changed_probe_rows(old: &DensityGrid, new: &DensityGrid, blocks: &[VoxelBox]) -> Vec<VoxelBox> {
+fn changed_probe_rows(old: &DensityGrid, new: &DensityGrid, blocks: &[IndexBox]) -> Vec<IndexBox> {
     let same_rest = old.dims == new.dims
         && old.grey_materials == new.grey_materials
         && old.grey_sources() == new.grey_sources()
@@ -278,10 +264,7 @@ fn changed_probe_rows(old: &DensityGrid, new: &DensityGrid, blocks: &[VoxelBox])
                 let first = (b.lo[0]..b.hi[0]).find(changed);
                 let last = (b.lo[0]..b.hi[0]).rev().find(changed);
                 if let (Some(i0), Some(i1)) = (first, last) {
-                    rows.push(VoxelBox {
-                        lo: [i0, j, k],
-                        hi: [i1 + 1, j + 1, k + 1],
-                    });
+                    rows.push(IndexBox::new([i0, j, k], [i1 + 1, j + 1, k + 1]));
                 }
             }
         }

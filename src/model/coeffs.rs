@@ -4,6 +4,8 @@
 
 use super::grid::{DensityGrid, DensitySample};
 use crate::scene::material::MaterialList;
+use crate::volume::grid::index_coords;
+use glam::DVec3;
 
 /// What an emitting material `j` adds per unit length: `color_j · η_j · ρ_j · L_f · T_g`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -114,4 +116,41 @@ impl Coeffs {
             }
         });
     }
+}
+
+/// Optical depth `τ_f = ∫ σ^ex_f` along `x(s) = start + s·dir` for `s ∈ [0, length]` (index
+/// coordinates are taken from µm volume positions), midpoint rule with `ceil(length/step)`
+/// equal segments, added into `tau`. Returns the number of samples taken.
+///
+/// SPEC §3.1: `∫_0^∞ σ^ex_j(x − s·ℓ) ds` with `dir = −ℓ`; outside the box `σ = 0`, so the
+/// integral ends at the box face (`length`).
+#[expect(clippy::too_many_arguments)] // The march's inputs, each needed.
+pub fn optical_depth(
+    grid: &DensityGrid,
+    coeffs: &Coeffs,
+    start_um: DVec3,
+    dir: DVec3,
+    length_um: f64,
+    step_um: f64,
+    sample: &mut DensitySample,
+    sigma: &mut [f64],
+    tau: &mut [f64],
+) -> u64 {
+    if length_um <= 0.0 || step_um <= 0.0 {
+        return 0;
+    }
+    let n = (length_um / step_um).ceil().max(1.0);
+    let delta = length_um / n;
+    let count = n as u64;
+    for i in 0..count {
+        let s = (i as f64 + 0.5) * delta;
+        let p = start_um + dir * s;
+        let q = index_coords(p.to_array(), grid.spacing_um);
+        grid.sample_trilinear(q, sample);
+        coeffs.sigma_ex(grid, sample, sigma);
+        for (t, &sg) in tau.iter_mut().zip(sigma.iter()) {
+            *t += sg * delta;
+        }
+    }
+    count
 }

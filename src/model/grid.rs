@@ -10,25 +10,17 @@
 //!
 //! Invisible materials are not stored at all: they cost nothing.
 
+use super::{IndexBox, VolumeBox};
+use crate::error::RenderError;
 use crate::scene::material::{MaterialList, MaterialSource, label_of};
 use crate::scene::{Probe, Scene};
 use crate::volume::{Volume, grid};
 use std::sync::Arc;
 
-/// A box of voxel indices `lo ≤ (i, j, k) < hi`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct VoxelBox {
-    /// First voxel index per axis.
-    pub lo: [usize; 3],
-    /// One past the last voxel index per axis.
-    pub hi: [usize; 3],
-}
-
-impl VoxelBox {
-    /// True when the box holds no voxel.
-    pub fn is_empty(&self) -> bool {
-        (0..3).any(|a| self.hi[a] <= self.lo[a])
-    }
+/// The sample spacing of back sampling and of the reference (SPEC §5): `0.1·min(sx, sy, sz)`
+/// µm.
+pub fn reference_step_um(spacing_um: [f64; 3]) -> f64 {
+    0.1 * spacing_um[0].min(spacing_um[1]).min(spacing_um[2])
 }
 
 /// The probe's geometry channel as a sparse block (SPEC §3.6): `density` holds the voxels of
@@ -36,7 +28,7 @@ impl VoxelBox {
 #[derive(Clone, Debug, PartialEq)]
 pub struct ProbeBlock {
     /// The voxels the block covers.
-    pub bounds: VoxelBox,
+    pub bounds: IndexBox,
     /// One density in `[0, 1]` per voxel of `bounds`, x fastest, then y, then z.
     pub density: Vec<f32>,
 }
@@ -47,10 +39,7 @@ impl ProbeBlock {
     pub fn scan_convert(probe: &Probe, dims: [usize; 3], spacing_um: [f64; 3]) -> Self {
         let block = crate::probe::scan_convert(probe, dims, spacing_um);
         Self {
-            bounds: VoxelBox {
-                lo: block.lo,
-                hi: block.hi,
-            },
+            bounds: IndexBox::new(block.lo, block.hi),
             density: block.density,
         }
     }
@@ -58,7 +47,7 @@ impl ProbeBlock {
     /// The density of voxel `(i, j, k)`: the block's value, or 0 outside it.
     #[inline]
     pub fn get(&self, i: usize, j: usize, k: usize) -> f32 {
-        let VoxelBox { lo, hi } = self.bounds;
+        let IndexBox { lo, hi } = self.bounds;
         if i < lo[0] || j < lo[1] || k < lo[2] || i >= hi[0] || j >= hi[1] || k >= hi[2] {
             return 0.0;
         }
@@ -144,7 +133,7 @@ impl DensityGrid {
         scene: &Scene,
         materials: &MaterialList,
         probe: Option<ProbeBlock>,
-    ) -> Result<Self, crate::error::RenderError> {
+    ) -> Result<Self, RenderError> {
         let dims = volume.dims;
         let spacing_um = volume.spacing_um();
         let mut grey_materials = Vec::new();
@@ -178,7 +167,7 @@ impl DensityGrid {
             }
         }
         if materials.materials.len() > MAX_LABEL_MATERIALS {
-            return Err(crate::error::RenderError::InvalidOptions(format!(
+            return Err(RenderError::InvalidOptions(format!(
                 "too many materials ({}); at most {MAX_LABEL_MATERIALS} are supported",
                 materials.materials.len()
             )));
@@ -263,6 +252,11 @@ impl DensityGrid {
         self.grey_sources[slot].1 = window;
         self.write_slot(volume, slot);
         true
+    }
+
+    /// The volume's box (the grid's shape and voxel size) and its two frames.
+    pub fn volume_box(&self) -> VolumeBox {
+        VolumeBox::new(self.dims, self.spacing_um)
     }
 
     /// The file channel and window of each stored grey slot.
@@ -421,7 +415,7 @@ mod tests {
         assert_eq!(block.get(5, 5, 5), 0.0);
         assert_eq!(
             block.bounds,
-            VoxelBox {
+            IndexBox {
                 lo: [0; 3],
                 hi: [5; 3]
             }
