@@ -6,6 +6,7 @@
 //! * `bench refine` — the four interactions of the progressive refiner, from scratch and
 //!   accelerated: `refine.csv` and `refine.png` (see [`super::bench_refine`]).
 
+use super::chart::{self, FONT};
 use crate::illumination::{IllumMethod, IllumOptions};
 use crate::render::{Counters, Model, Renderer};
 use crate::scene::{Camera, Scene};
@@ -71,13 +72,6 @@ fn load_volume(path: Option<&Path>) -> anyhow::Result<Volume> {
             crate::volume::load(path, &options).with_context(|| path.display().to_string())
         }
     }
-}
-
-/// Register the bundled DejaVu Sans as plotters' `sans-serif` (charts need a font).
-pub fn register_chart_font() -> anyhow::Result<()> {
-    static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
-    plotters::style::register_font("sans-serif", plotters::style::FontStyle::Normal, FONT)
-        .map_err(|_| anyhow::anyhow!("the bundled chart font is invalid"))
 }
 
 /// Time `f` (best of `runs`, stopping early once the runs so far took 5 s), with its last result.
@@ -282,7 +276,7 @@ type Panel<'a> = (
 /// Returns the PNG file's bytes.
 pub fn methods_chart(rows: &[MethodRow], title: &str) -> anyhow::Result<Vec<u8>> {
     use plotters::prelude::*;
-    register_chart_font()?;
+    chart::register_font()?;
     let mut panels: Vec<Panel<'_>> = Vec::new();
     for zoom in [1.0, 4.0] {
         let at_zoom = || rows.iter().filter(move |r| r.zoom == zoom);
@@ -322,7 +316,7 @@ pub fn methods_chart(rows: &[MethodRow], title: &str) -> anyhow::Result<Vec<u8>>
     {
         let root = BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area();
         root.fill(&WHITE)?;
-        let root = root.titled(title, ("sans-serif", 24))?;
+        let root = root.titled(title, (FONT, 24))?;
         for (area, (caption, x_desc, pts)) in root.split_evenly((2, 2)).iter().zip(&panels) {
             let t_min = pts.iter().map(|p| p.0).fold(f64::INFINITY, f64::min);
             let t_max = pts.iter().map(|p| p.0).fold(0.0, f64::max);
@@ -332,7 +326,7 @@ pub fn methods_chart(rows: &[MethodRow], title: &str) -> anyhow::Result<Vec<u8>>
             }
             let (x0, x1) = (t_min / 2.0, t_max * 4.0);
             let mut chart = ChartBuilder::on(area)
-                .caption(caption, ("sans-serif", 19))
+                .caption(caption, (FONT, 19))
                 .margin(14)
                 .x_label_area_size(44)
                 .y_label_area_size(56)
@@ -341,8 +335,8 @@ pub fn methods_chart(rows: &[MethodRow], title: &str) -> anyhow::Result<Vec<u8>>
                 .configure_mesh()
                 .x_desc(*x_desc)
                 .y_desc("error vs reference + back, Eq. 1 %")
-                .label_style(("sans-serif", 14))
-                .axis_desc_style(("sans-serif", 15))
+                .label_style((FONT, 14))
+                .axis_desc_style((FONT, 15))
                 .draw()?;
             // The "unnoticeable" bound of SPEC §5.
             chart.draw_series(LineSeries::new(
@@ -352,13 +346,13 @@ pub fn methods_chart(rows: &[MethodRow], title: &str) -> anyhow::Result<Vec<u8>>
             chart.draw_series(std::iter::once(Text::new(
                 "1.5 % (unnoticeable)",
                 (x0 * 1.05, 1.5 + 0.03 * e_max),
-                ("sans-serif", 13).into_font().color(&RGBColor(200, 60, 60)),
+                (FONT, 13).into_font().color(&RGBColor(200, 60, 60)),
             )))?;
             let texts: Vec<String> = pts
                 .iter()
                 .map(|(_, y, label, _)| format!("{label} ({y:.2} %)"))
                 .collect();
-            let font = ("sans-serif", 15).into_font();
+            let font = (FONT, 15).into_font();
             let at: Vec<(i32, i32)> = pts
                 .iter()
                 .map(|p| chart.backend_coord(&(p.0, p.1)))

@@ -2,6 +2,7 @@
 //! accelerated (issue 4; the paper's Fig. 11a/b), as `refine.csv` and `refine.png`.
 
 use super::VolumeSource;
+use super::chart::{self, FONT};
 use super::render::{IllumArg, InterpArg};
 use crate::illumination::{IllumMethod, IllumOptions};
 use crate::refine::measure::{self, CSV_HEADER, Mode, Run};
@@ -402,9 +403,6 @@ pub fn write_outputs(report: &Report, dir: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The font family the charts use (registered by [`super::bench::register_chart_font`]).
-const FONT: &str = "sans-serif";
-
 /// The bottom of the chart's log error axis: an exact image (0 %) is drawn here.
 const ERROR_FLOOR_PCT: f64 = 1e-3;
 
@@ -415,7 +413,7 @@ const CHART_PX: (u32, u32) = (1200, 900);
 /// (ms), from scratch and accelerated.
 pub fn chart_png(report: &Report) -> anyhow::Result<Vec<u8>> {
     use plotters::prelude::*;
-    super::bench::register_chart_font()?;
+    chart::register_font()?;
     let (w, h) = CHART_PX;
     let mut rgb = vec![255u8; w as usize * h as usize * 3];
     {

@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod bench_refine;
+pub mod chart;
 pub mod info;
 pub mod probe;
 pub mod render;

@@ -19,6 +19,7 @@
 //! self-absorption never allows termination. `reference` never terminates early.
 
 use super::ViewContext;
+use super::template_cache::TemplateCache;
 use crate::model::DensitySample;
 use crate::scene::Ray;
 
@@ -42,7 +43,7 @@ pub struct Scratch {
     /// The ray's running state.
     pub state: RayState,
     /// The view's template of `template` viewing (per thread, per direction).
-    pub template: super::planes::TemplateCache,
+    pub template: TemplateCache,
 }
 
 impl Scratch {
@@ -59,7 +60,7 @@ impl Scratch {
                 radiance: [0.0; 3],
                 spent: false,
             },
-            template: super::planes::TemplateCache::default(),
+            template: TemplateCache::default(),
         }
     }
 }

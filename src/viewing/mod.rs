@@ -11,6 +11,7 @@ pub mod planes;
 pub mod reference;
 pub mod table;
 pub mod template;
+pub mod template_cache;
 pub mod trilinear;
 
 use crate::error::RenderError;
