@@ -6,11 +6,12 @@ mod reference;
 
 use glam::DVec3;
 use reference::back_sample_sigma;
-use sfpview::illumination::lattice::{LightLattice, SigmaGrid};
+use sfpview::illumination::lattice::SigmaGrid;
 use sfpview::illumination::layer::layer_illuminate;
 use sfpview::illumination::template::{
     EntryExit, LayerSampling, TemplateIlluminator, TemplatePath,
 };
+use sfpview::illumination::{LightField, LightLattice};
 use sfpview::model::IndexBox;
 use sfpview::render::Counters;
 
@@ -83,17 +84,17 @@ fn coords(idx: usize, dims: [usize; 3]) -> [usize; 3] {
 
 /// Mean and max of |a − b| / l0 over lattice points where `keep` holds.
 fn errors(
-    a: &LightLattice,
-    b: &LightLattice,
+    a: &LightField,
+    b: &LightField,
     l0: f32,
     keep: impl Fn([usize; 3]) -> bool,
 ) -> (f64, f64) {
-    assert_eq!(a.dims, b.dims);
+    assert_eq!(a.lattice.dims, b.lattice.dims);
     let mut sum = 0.0;
     let mut max = 0.0f64;
     let mut count = 0usize;
     for (idx, (x, y)) in a.values.iter().zip(&b.values).enumerate() {
-        if !keep(coords(idx, a.dims)) {
+        if !keep(coords(idx, a.lattice.dims)) {
             continue;
         }
         let e = f64::from((x - y).abs() / l0);
@@ -186,7 +187,9 @@ fn uniform_slab_follows_beer_lambert() {
             let ill = TemplateIlluminator::new(dims, spacing, dir, 2, reduce).unwrap();
             let field = ill.illuminate(&g, l0, &counters);
             for (idx, &l) in field.values.iter().enumerate() {
-                let q = field.index_coords_of(coords(idx, field.dims));
+                let q = field
+                    .lattice
+                    .index_coords_of(coords(idx, field.lattice.dims));
                 if (0..3).any(|a| q[a] > dims[a] as f64 - 0.5) {
                     continue;
                 }
@@ -249,9 +252,11 @@ fn light_reduce_error_is_small_on_smooth_data() {
         for (reduce, mean_max, max_max) in [(2, 0.0075, 0.05), (3, 0.015, 0.08)] {
             let ill = TemplateIlluminator::new(dims, spacing, dir, 2, reduce).unwrap();
             let field = ill.illuminate(&g, 1.0, &counters);
-            assert_eq!(field.dims, LightLattice::lattice_dims(dims, reduce));
+            assert_eq!(field.lattice.dims, LightLattice::new(dims, reduce).dims);
             let first = f64::from(reduce - 1) / 2.0;
-            let last = field.index_coords_of(field.dims.map(|n| n - 1));
+            let last = field
+                .lattice
+                .index_coords_of(field.lattice.dims.map(|n| n - 1));
             let mut sum = 0.0;
             let mut max = 0.0f64;
             let mut count = 0usize;
@@ -358,7 +363,7 @@ fn with_block(base: &[f32], dims: [usize; 3], block: IndexBox, sigma_block: f32)
         .collect()
 }
 
-fn bits(field: &LightLattice) -> Vec<u32> {
+fn bits(field: &LightField) -> Vec<u32> {
     field.values.iter().map(|v| v.to_bits()).collect()
 }
 
@@ -424,9 +429,9 @@ fn selective_reillumination_equals_full_bit_for_bit() {
                     continue;
                 }
                 actually += 1;
-                let p = coords(idx, full.dims);
+                let p = coords(idx, full.lattice.dims);
                 assert!(changed.contains(p), "{what}: change at {p:?} not reported");
-                let q = full.index_coords_of(p);
+                let q = full.lattice.index_coords_of(p);
                 let v = q.map(|x| x.round().max(0.0) as usize);
                 let v = [0, 1, 2].map(|a| v[a].min(dims[a] - 1));
                 assert!(vb.contains(v), "{what}: {v:?} outside {vb:?}");
@@ -458,9 +463,11 @@ fn reillumination_edge_cases() {
     assert_eq!(c.snapshot().light_rays, 0);
     assert_eq!(field, full);
     // A field of another shape is recomputed in full.
-    let mut wrong = LightLattice {
-        dims: [1, 1, 1],
-        reduce: 1,
+    let mut wrong = LightField {
+        lattice: LightLattice {
+            dims: [1, 1, 1],
+            reduce: 1,
+        },
         values: vec![0.0],
     };
     let changed = ill.reilluminate(&g, 1.0, &[IndexBox::new([0; 3], [1; 3])], &mut wrong, &c);
@@ -598,7 +605,7 @@ fn layer_interpolation_blurs_a_shadow_edge_more_than_template_rays() {
     let profile = |f: &dyn Fn(usize) -> f32| -> Vec<(f64, f32)> {
         (20..56).map(|x| (x as f64, f(x))).collect()
     };
-    let at = |field: &LightLattice, x: usize| field.values[x + dims[0] * (y + dims[1] * z)];
+    let at = |field: &LightField, x: usize| field.values[x + dims[0] * (y + dims[1] * z)];
     let w_template = edge_width(&profile(&|x| at(&template, x)));
     let w_layer = edge_width(&profile(&|x| at(&layer, x)));
     let w_exact = edge_width(&profile(&|x| {

@@ -45,7 +45,7 @@ pub fn build(
                 let mut taken = 0;
                 for j in 0..ny {
                     for i in 0..nx {
-                        let q = lattice.voxel_coords(i, j, k);
+                        let q = lattice.index_coords_of([i, j, k]);
                         let p = DVec3::from(grid::pos_from_index(q, grid.spacing_um));
                         tau.iter_mut().for_each(|t| *t = 0.0);
                         if let Some((_, s_out)) = volume_box.span_from(p, towards_light) {
@@ -76,6 +76,7 @@ pub fn build(
     Counters::add(&counters.light_fields_built, f_n as u64);
     (0..f_n)
         .map(|f| LightField {
+            lattice: *lattice,
             values: interleaved.iter().skip(f).step_by(f_n).copied().collect(),
         })
         .collect()

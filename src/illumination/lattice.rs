@@ -1,15 +1,15 @@
-//! Light-field lattices and the shared geometry of the illumination methods: the σ^ex grid
-//! they read, the lattice of light-field points they write, index boxes of changed voxels, and
-//! the *light frame* (principal axis, flips, slopes) in which template rays and layer
-//! interpolation both march.
+//! The shared geometry of the illumination methods on the [`LightLattice`]: the σ^ex grid
+//! they read (and its patches), σ averaged over the lattice's voxel blocks, and the *light
+//! frame* (principal axis, flips, slopes) in which template rays and layer interpolation both
+//! march.
 //!
 //! Index coordinates follow SPEC §1 (`crate::volume::grid`): voxel centres sit on integers,
 //! the box spans `[−½, n − ½]` per axis. A lattice of reduction `R` has its point `I` (per
 //! axis) at index coordinate `q = R·I + (R−1)/2`, the centre of the voxel block
 //! `[R·I, R·I + R)`; `R = 1` puts the points on the voxel centres.
 
+use super::LightLattice;
 use crate::model::IndexBox;
-use crate::volume::grid;
 use glam::DVec3;
 
 /// σ^ex (1/µm) at each voxel centre, x fastest then y then z (the volume's order).
@@ -121,69 +121,6 @@ fn patched_at(sigma: &SigmaGrid<'_>, patches: &[&SigmaPatch], p: [usize; 3]) -> 
         .unwrap_or_else(|| sigma.at(p[0], p[1], p[2]))
 }
 
-/// A light field on a lattice of light-field points. reduce = R ≥ 1: point I along axis a
-/// sits at voxel index coordinate q = R·I + (R−1)/2 (voxel centres are integers, SPEC §1;
-/// R = 1: the voxel centres); ceil(n_a / R) points per axis. `values` = L (absolute, L0
-/// included), x fastest.
-#[derive(Clone, Debug, PartialEq)]
-pub struct LightLattice {
-    /// Lattice points per axis, `ceil(n_a / R)`.
-    pub dims: [usize; 3],
-    /// The reduction factor `R ≥ 1`.
-    pub reduce: u32,
-    /// `L` at each lattice point, x fastest then y then z.
-    pub values: Vec<f32>,
-}
-
-impl LightLattice {
-    /// Lattice points per axis for a volume of `volume_dims` voxels and reduction `reduce`:
-    /// `ceil(n_a / R)` (a reduction of 0 counts as 1).
-    pub fn lattice_dims(volume_dims: [usize; 3], reduce: u32) -> [usize; 3] {
-        let r = reduce.max(1) as usize;
-        volume_dims.map(|n| n.div_ceil(r))
-    }
-
-    /// Lattice coordinates (point `I` on integers) of voxel index coordinates `q`:
-    /// `c = (q − (R−1)/2) / R`.
-    #[inline]
-    pub fn lattice_coords(&self, q: [f64; 3]) -> [f64; 3] {
-        let r = f64::from(self.reduce.max(1));
-        let half = (r - 1.0) / 2.0;
-        q.map(|qa| (qa - half) / r)
-    }
-
-    /// Voxel index coordinates of lattice point `p`: `q = R·I + (R−1)/2`.
-    #[inline]
-    pub fn index_coords_of(&self, p: [usize; 3]) -> [f64; 3] {
-        let r = f64::from(self.reduce.max(1));
-        let half = (r - 1.0) / 2.0;
-        p.map(|i| r * i as f64 + half)
-    }
-
-    /// `L` at lattice point `p`; 0 outside the lattice.
-    #[inline]
-    pub fn value(&self, p: [usize; 3]) -> f32 {
-        if (0..3).any(|a| p[a] >= self.dims[a]) {
-            return 0.0;
-        }
-        let idx = p[0] + self.dims[0] * (p[1] + self.dims[1] * p[2]);
-        self.values.get(idx).copied().unwrap_or(0.0)
-    }
-
-    /// Trilinear interpolation at voxel index coordinates `q`, clamped to the lattice (clamp
-    /// to edge). An empty lattice gives 0; a NaN coordinate is treated like the lattice's
-    /// first point.
-    pub fn sample(&self, q: [f64; 3]) -> f32 {
-        if self.dims.contains(&0) {
-            return 0.0;
-        }
-        let c = self
-            .lattice_coords(q)
-            .map(|x| if x.is_nan() { 0.0 } else { x });
-        grid::trilinear(c, self.dims, |x, y, z| f64::from(self.value([x, y, z]))) as f32
-    }
-}
-
 /// `nx·ny·nz`, or an error when an axis is empty or the product overflows.
 pub(crate) fn voxel_count(dims: [usize; 3]) -> Result<usize, String> {
     if dims.contains(&0) {
@@ -256,7 +193,7 @@ impl LightFrame {
             .filter(|d| d.is_finite())
             .ok_or_else(|| format!("light direction {light_dir} must be finite and non-zero"))?;
         let r = reduce as usize;
-        let dims = LightLattice::lattice_dims(volume_dims, reduce);
+        let dims = LightLattice::new(volume_dims, reduce).dims;
         let lattice_spacing = spacing_um.map(|s| s * reduce as f64);
         let ell_a = [ell.x, ell.y, ell.z];
         let d = [0, 1, 2].map(|a| ell_a[a] / lattice_spacing[a]);
@@ -435,7 +372,7 @@ impl<'a> LatticeSigma<'a> {
         reduce: u32,
         window: IndexBox,
     ) -> Self {
-        let lattice = LightLattice::lattice_dims(sigma.dims, reduce);
+        let lattice = LightLattice::new(sigma.dims, reduce).dims;
         let window = window.clamped(lattice);
         let dims = [0, 1, 2].map(|a| window.hi[a].saturating_sub(window.lo[a]));
         let patches: Vec<&SigmaPatch> = patches
@@ -612,21 +549,6 @@ mod tests {
         }
         let b = IndexBox::new([1, 0, 2], [3, 2, 4]);
         assert_eq!(f.real_box(&f.canonical_box(&b)), b);
-    }
-
-    #[test]
-    fn lattice_sample_interpolates_and_clamps() {
-        let lat = LightLattice {
-            dims: [2, 1, 1],
-            reduce: 2,
-            values: vec![1.0, 3.0],
-        };
-        // Points at q = 0.5 and 2.5.
-        assert_eq!(lat.sample([0.5, 0.0, 0.0]), 1.0);
-        assert_eq!(lat.sample([1.5, 0.0, 0.0]), 2.0);
-        assert_eq!(lat.sample([-3.0, 0.0, 0.0]), 1.0);
-        assert_eq!(lat.sample([9.0, 0.0, 0.0]), 3.0);
-        assert_eq!(lat.index_coords_of([1, 0, 0]), [2.5, 0.5, 0.5]);
     }
 
     #[test]

@@ -2,7 +2,8 @@
 //! from the previous one by bilinear interpolation. O(n³), but every layer blurs the light a
 //! little more, so shadows widen with depth (the paper's Fig. 2) — kept to show it.
 
-use crate::illumination::lattice::{LatticeSigma, LightFrame, LightLattice, SigmaGrid};
+use crate::illumination::lattice::{LatticeSigma, LightFrame, SigmaGrid};
+use crate::illumination::{LightField, LightLattice};
 use crate::model::{Counters, IndexBox};
 use glam::DVec3;
 use rayon::prelude::*;
@@ -26,13 +27,15 @@ pub fn layer_illuminate(
     light_dir: DVec3,
     l0: f32,
     counters: &Counters,
-) -> LightLattice {
+) -> LightField {
     let frame = match LightFrame::new(sigma.dims, sigma.spacing_um, light_dir, 1) {
         Ok(f) => f,
         Err(_) => {
-            return LightLattice {
-                dims: sigma.dims,
-                reduce: 1,
+            return LightField {
+                lattice: LightLattice {
+                    dims: sigma.dims,
+                    reduce: 1,
+                },
                 values: vec![l0; sigma.dims.iter().product()],
             };
         }
@@ -98,9 +101,11 @@ pub fn layer_illuminate(
     }
     Counters::add(&counters.light_fields_built, 1);
     Counters::add(&counters.samples, frame.len() as u64);
-    LightLattice {
-        dims: frame.dims,
-        reduce: 1,
+    LightField {
+        lattice: LightLattice {
+            dims: frame.dims,
+            reduce: 1,
+        },
         values,
     }
 }

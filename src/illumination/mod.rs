@@ -81,22 +81,25 @@ impl IllumOptions {
     }
 }
 
-/// The points a light field is stored at: lattice point `i` (per axis) sits at voxel index
-/// coordinate `i·R + (R − 1)/2`, so `R = 1` gives the voxel centres.
+/// The points a light field is stored at. With light-buffer reduction `R ≥ 1`, lattice point
+/// `I` (per axis) sits at voxel index coordinate `q = R·I + (R − 1)/2`, the centre of the
+/// voxel block `[R·I, R·I + R)` (voxel centres are integers, SPEC §1; `R = 1`: the voxel
+/// centres); `ceil(n_a / R)` points per axis.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct LightLattice {
-    /// Points per axis, `ceil(n / R)`.
+    /// Points per axis, `ceil(n_a / R)`.
     pub dims: [usize; 3],
-    /// The reduction factor `R` ≥ 1.
-    pub reduce: usize,
+    /// The reduction factor `R ≥ 1`.
+    pub reduce: u32,
 }
 
 impl LightLattice {
-    /// The lattice of reduction `reduce` on a volume of `volume_dims` voxels.
-    pub fn new(volume_dims: [usize; 3], reduce: usize) -> Self {
+    /// The lattice of reduction `reduce` on a volume of `volume_dims` voxels (a reduction of
+    /// 0 counts as 1).
+    pub fn new(volume_dims: [usize; 3], reduce: u32) -> Self {
         let r = reduce.max(1);
         Self {
-            dims: volume_dims.map(|n| n.div_ceil(r).max(1)),
+            dims: volume_dims.map(|n| n.div_ceil(r as usize)),
             reduce: r,
         }
     }
@@ -106,33 +109,65 @@ impl LightLattice {
         self.dims.iter().product()
     }
 
-    /// True when the lattice has no point (never: every axis has at least one).
+    /// True when the lattice has no point (only on an empty volume).
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
 
-    /// Voxel index coordinates of lattice point `(i, j, k)`.
+    /// Voxel index coordinates of lattice point `p`: `q = R·I + (R−1)/2`.
     #[inline]
-    pub fn voxel_coords(&self, i: usize, j: usize, k: usize) -> [f64; 3] {
-        let r = self.reduce as f64;
-        let off = (r - 1.0) / 2.0;
-        [i as f64 * r + off, j as f64 * r + off, k as f64 * r + off]
+    pub fn index_coords_of(&self, p: [usize; 3]) -> [f64; 3] {
+        let r = f64::from(self.reduce.max(1));
+        let half = (r - 1.0) / 2.0;
+        p.map(|i| r * i as f64 + half)
     }
 
-    /// Lattice coordinates of voxel index coordinates `q`.
+    /// Lattice coordinates (point `I` on integers) of voxel index coordinates `q`:
+    /// `c = (q − (R−1)/2) / R`.
     #[inline]
     pub fn lattice_coords(&self, q: [f64; 3]) -> [f64; 3] {
-        let r = self.reduce as f64;
-        let off = (r - 1.0) / 2.0;
-        q.map(|x| (x - off) / r)
+        let r = f64::from(self.reduce.max(1));
+        let half = (r - 1.0) / 2.0;
+        q.map(|qa| (qa - half) / r)
     }
 }
 
-/// One light field `L_f` on a lattice, x fastest.
+/// One light field `L_f`: its value (absolute, `L0` included) at each point of its lattice,
+/// x fastest then y then z.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LightField {
+    /// Where the values sit.
+    pub lattice: LightLattice,
     /// `L_f` at each lattice point.
     pub values: Vec<f32>,
+}
+
+impl LightField {
+    /// `L` at lattice point `p`; 0 outside the lattice.
+    #[inline]
+    pub fn value(&self, p: [usize; 3]) -> f32 {
+        let dims = self.lattice.dims;
+        if (0..3).any(|a| p[a] >= dims[a]) {
+            return 0.0;
+        }
+        let idx = p[0] + dims[0] * (p[1] + dims[1] * p[2]);
+        self.values.get(idx).copied().unwrap_or(0.0)
+    }
+
+    /// Trilinear interpolation at voxel index coordinates `q`, clamped to the lattice (clamp
+    /// to edge). An empty lattice gives 0; a NaN coordinate is treated like the lattice's
+    /// first point.
+    pub fn sample(&self, q: [f64; 3]) -> f32 {
+        let dims = self.lattice.dims;
+        if dims.contains(&0) {
+            return 0.0;
+        }
+        let c = self
+            .lattice
+            .lattice_coords(q)
+            .map(|x| if x.is_nan() { 0.0 } else { x });
+        grid::trilinear(c, dims, |x, y, z| f64::from(self.value([x, y, z]))) as f32
+    }
 }
 
 impl Drop for LightField {
@@ -288,7 +323,7 @@ impl LightFields {
         sigma_of: Option<&TemplateState>,
     ) -> Result<Self, RenderError> {
         options.validate()?;
-        let lattice = LightLattice::new(grid.dims, options.light_reduce as usize);
+        let lattice = LightLattice::new(grid.dims, options.light_reduce);
         let mut template_state = None;
         let fields = match options.method {
             IllumMethod::None => Vec::new(),
@@ -298,10 +333,7 @@ impl LightFields {
                 .map(|sigma| {
                     let sg = SigmaGrid::new(grid.dims, grid.spacing_um, sigma)
                         .map_err(RenderError::InvalidOptions)?;
-                    let field = layer::layer_illuminate(&sg, direction, l0 as f32, counters);
-                    Ok(LightField {
-                        values: field.values,
-                    })
+                    Ok(layer::layer_illuminate(&sg, direction, l0 as f32, counters))
                 })
                 .collect::<Result<Vec<_>, RenderError>>()?,
             IllumMethod::Template => {
@@ -322,10 +354,7 @@ impl LightFields {
                     .map(|s| {
                         let sg = SigmaGrid::new(grid.dims, grid.spacing_um, s)
                             .map_err(RenderError::InvalidOptions)?;
-                        let field = illuminator.illuminate(&sg, l0 as f32, counters);
-                        Ok(LightField {
-                            values: field.values,
-                        })
+                        Ok(illuminator.illuminate(&sg, l0 as f32, counters))
                     })
                     .collect::<Result<Vec<_>, RenderError>>()?;
                 template_state = Some(Arc::new(TemplateState {
@@ -374,9 +403,8 @@ impl LightFields {
         let mut fields = Vec::with_capacity(self.fields.len());
         for ((old, s), patches) in self.fields.iter().zip(state.sigma.iter()).zip(&patches) {
             let sg = SigmaGrid::new(grid.dims, grid.spacing_um, s).ok()?;
-            let mut lattice = lattice::LightLattice {
-                dims: self.lattice.dims,
-                reduce: self.lattice.reduce as u32,
+            let mut field = LightField {
+                lattice: self.lattice,
                 values: spare::copy_of(&old.values),
             };
             state.illuminator.reilluminate_patched(
@@ -384,12 +412,10 @@ impl LightFields {
                 patches,
                 self.l0 as f32,
                 &boxes,
-                &mut lattice,
+                &mut field,
                 counters,
             );
-            fields.push(LightField {
-                values: lattice.values,
-            });
+            fields.push(field);
         }
         Counters::add(&counters.light_fields_built, fields.len() as u64);
         Some(Self {
@@ -532,4 +558,26 @@ fn sigma_patches(grid: &DensityGrid, coeffs: &Coeffs, boxes: &[IndexBox]) -> Vec
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lattice_sample_interpolates_and_clamps() {
+        let lat = LightField {
+            lattice: LightLattice {
+                dims: [2, 1, 1],
+                reduce: 2,
+            },
+            values: vec![1.0, 3.0],
+        };
+        // Points at q = 0.5 and 2.5.
+        assert_eq!(lat.sample([0.5, 0.0, 0.0]), 1.0);
+        assert_eq!(lat.sample([1.5, 0.0, 0.0]), 2.0);
+        assert_eq!(lat.sample([-3.0, 0.0, 0.0]), 1.0);
+        assert_eq!(lat.sample([9.0, 0.0, 0.0]), 3.0);
+        assert_eq!(lat.lattice.index_coords_of([1, 0, 0]), [2.5, 0.5, 0.5]);
+    }
 }

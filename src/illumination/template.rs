@@ -37,7 +37,8 @@
 
 pub mod paths;
 
-use crate::illumination::lattice::{LatticeSigma, LightFrame, LightLattice, SigmaGrid, SigmaPatch};
+use crate::illumination::lattice::{LatticeSigma, LightFrame, SigmaGrid, SigmaPatch};
+use crate::illumination::{LightField, LightLattice};
 use crate::model::{Counters, IndexBox};
 use glam::DVec3;
 pub use paths::{EntryExit, TemplatePath, hit_offsets};
@@ -95,18 +96,13 @@ pub struct RefreshRegion {
     pub hi: [i64; 2],
 }
 
-/// The light-field points whose value may have changed (a conservative description the renderer can
-/// project to the screen: e.g. a list of IndexBoxes in voxel space covering every retraced ray's path,
-/// or a bitmask over the lattice plus its bounding box). Also the region of the base plane retraced.
-///
-/// Here: a bitmask over the lattice (every point on a ray that meets a changed block, from the
-/// layer where it first meets one onwards) and its bounding box.
+/// The light-field points a re-illumination may have changed: a bitmask over the lattice
+/// (every point on a ray that meets a changed block, from the layer where it first meets one
+/// onwards) and its bounding box, and the base-plane region each template retraced.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ChangedLight {
-    /// Lattice points per axis (as in [`LightLattice::dims`]).
-    pub dims: [usize; 3],
-    /// The lattice's reduction factor.
-    pub reduce: u32,
+    /// The lattice of the field.
+    pub lattice: LightLattice,
     /// Bounding box of the marked lattice points (lattice indices); `None` when none.
     pub bounds: Option<IndexBox>,
     /// Marked lattice points.
@@ -120,10 +116,9 @@ pub struct ChangedLight {
 
 impl ChangedLight {
     /// Nothing changed.
-    fn none(dims: [usize; 3], reduce: u32, templates: usize) -> Self {
+    fn none(lattice: LightLattice, templates: usize) -> Self {
         Self {
-            dims,
-            reduce,
+            lattice,
             bounds: None,
             points: 0,
             rays_retraced: 0,
@@ -133,14 +128,13 @@ impl ChangedLight {
     }
 
     /// Every point may have changed (a full illumination).
-    fn all(dims: [usize; 3], reduce: u32, rays: u64, templates: usize) -> Self {
-        let n: usize = dims.iter().product();
+    fn all(lattice: LightLattice, rays: u64, templates: usize) -> Self {
+        let n = lattice.len();
         let mut mask = BitMask::new(n);
         mask.fill();
         Self {
-            dims,
-            reduce,
-            bounds: (n > 0).then_some(IndexBox::new([0; 3], dims)),
+            lattice,
+            bounds: (n > 0).then_some(IndexBox::new([0; 3], lattice.dims)),
             points: n,
             rays_retraced: rays,
             refresh: vec![RefreshRegion::default(); templates],
@@ -155,27 +149,27 @@ impl ChangedLight {
 
     /// May lattice point `p` have changed?
     pub fn contains(&self, p: [usize; 3]) -> bool {
-        if (0..3).any(|a| p[a] >= self.dims[a]) {
+        let dims = self.lattice.dims;
+        if (0..3).any(|a| p[a] >= dims[a]) {
             return false;
         }
-        self.mask
-            .get(p[0] + self.dims[0] * (p[1] + self.dims[1] * p[2]))
+        self.mask.get(p[0] + dims[0] * (p[1] + dims[1] * p[2]))
     }
 
     /// The marked lattice points, x fastest.
     pub fn points_iter(&self) -> impl Iterator<Item = [usize; 3]> + '_ {
-        let [nx, ny, _] = self.dims;
+        let [nx, ny, _] = self.lattice.dims;
         self.mask
             .ones()
             .map(move |idx| [idx % nx, (idx / nx) % ny, idx / (nx * ny)])
     }
 
     /// The voxel box (of a volume of `volume_dims` voxels) outside which
-    /// [`LightLattice::sample`] returns the same value as before: the marked points' bounds
+    /// [`LightField::sample`] returns the same value as before: the marked points' bounds
     /// widened by one lattice spacing (trilinear interpolation reaches that far).
     pub fn voxel_bounds(&self, volume_dims: [usize; 3]) -> Option<IndexBox> {
         let b = self.bounds?;
-        let r = self.reduce.max(1) as usize;
+        let r = self.lattice.reduce.max(1) as usize;
         Some(IndexBox {
             lo: b.lo.map(|l| l.saturating_sub(1) * r),
             hi: [0, 1, 2].map(|a| ((b.hi[a] + 1) * r).min(volume_dims[a])),
@@ -240,19 +234,17 @@ impl TemplateIlluminator {
         &self.templates
     }
 
-    /// Lattice points per axis of the fields this illuminator writes.
-    pub fn lattice_dims(&self) -> [usize; 3] {
-        self.frame.dims
+    /// The lattice of the fields this illuminator writes.
+    pub fn lattice(&self) -> LightLattice {
+        LightLattice {
+            dims: self.frame.dims,
+            reduce: self.reduce,
+        }
     }
 
     /// Hit density ρ.
     pub fn rho(&self) -> u32 {
         self.rho
-    }
-
-    /// Light-buffer reduction R.
-    pub fn reduce(&self) -> u32 {
-        self.reduce
     }
 
     /// The volume shape and voxel size it was built for.
@@ -279,7 +271,7 @@ impl TemplateIlluminator {
     /// `L0·exp(−τ)` with τ the trapezoid sum of σ along the ray from its entry point, and the
     /// field is the mean over templates. Counts one light field, the rays traced and the σ
     /// samples taken.
-    pub fn illuminate(&self, sigma: &SigmaGrid<'_>, l0: f32, counters: &Counters) -> LightLattice {
+    pub fn illuminate(&self, sigma: &SigmaGrid<'_>, l0: f32, counters: &Counters) -> LightField {
         let dims = self.frame.dims;
         let n = self.frame.len();
         let window = IndexBox::new([0; 3], dims);
@@ -322,9 +314,8 @@ impl TemplateIlluminator {
         Counters::add(&counters.light_fields_built, 1);
         Counters::add(&counters.light_rays, rays);
         Counters::add(&counters.samples, samples);
-        LightLattice {
-            dims,
-            reduce: self.reduce,
+        LightField {
+            lattice: self.lattice(),
             values,
         }
     }
@@ -341,7 +332,7 @@ impl TemplateIlluminator {
         sigma: &SigmaGrid<'_>,
         l0: f32,
         blocks: &[IndexBox],
-        field: &mut LightLattice,
+        field: &mut LightField,
         counters: &Counters,
     ) -> ChangedLight {
         self.reilluminate_patched(sigma, &[], l0, blocks, field, counters)
@@ -356,56 +347,111 @@ impl TemplateIlluminator {
         patches: &[SigmaPatch],
         l0: f32,
         blocks: &[IndexBox],
-        field: &mut LightLattice,
+        field: &mut LightField,
         counters: &Counters,
     ) -> ChangedLight {
-        let dims = self.frame.dims;
-        let n = self.frame.len();
         let tcount = self.templates.len();
-        if field.dims != dims || field.reduce != self.reduce || field.values.len() != n {
-            let whole = SigmaPatch::patched_copy(sigma.sigma_per_um, sigma.dims, patches);
-            let whole = SigmaGrid {
-                sigma_per_um: &whole,
-                ..*sigma
-            };
-            *field = self.illuminate(&whole, l0, counters);
-            let rays = self
-                .templates
-                .iter()
-                .map(|t| {
-                    (0..t.path.ray_count())
-                        .filter(|&r| t.indices.hits(r))
-                        .count() as u64
-                })
-                .sum();
-            return ChangedLight::all(dims, self.reduce, rays, tcount);
+        if field.lattice != self.lattice() || field.values.len() != self.frame.len() {
+            return self.illuminate_whole(sigma, patches, l0, field, counters);
         }
-        // The changed blocks on the lattice, in canonical coordinates; bilinear sampling reads
-        // one point further in u and v.
+        // 1. The changed blocks on the lattice, and the points of the rays that meet them.
+        let boxes = self.canonical_blocks(blocks);
+        if boxes.is_empty() {
+            return ChangedLight::none(self.lattice(), tcount);
+        }
+        let (mask, refresh) = self.mark_changed_points(&boxes);
+        // 2. Every template's rays through a marked point (what a marked point's mean is made
+        // of), and σ on the lattice where those rays read it.
+        let (traced, canon_bounds) = self.rays_through(&mask);
+        let sig = LatticeSigma::patched(
+            sigma,
+            patches,
+            self.reduce,
+            self.frame.real_box(&canon_bounds),
+        );
+        // 3. The marked points recomputed exactly as `illuminate` computes them.
+        let (rays_total, samples) = self.retrace_marked(&traced, &sig, l0, &mask, field);
+        if rays_total > 0 {
+            Counters::add(&counters.light_fields_built, 1);
+        }
+        Counters::add(&counters.light_rays, rays_total);
+        Counters::add(&counters.samples, samples);
+        ChangedLight {
+            lattice: self.lattice(),
+            bounds: mask.bounds(&self.frame),
+            points: mask.count(),
+            rays_retraced: rays_total,
+            refresh,
+            mask,
+        }
+    }
+
+    /// A field of another shape than this illuminator's: `field` recomputed in full on `sigma`
+    /// with `patches` written over it, every point reported changed.
+    fn illuminate_whole(
+        &self,
+        sigma: &SigmaGrid<'_>,
+        patches: &[SigmaPatch],
+        l0: f32,
+        field: &mut LightField,
+        counters: &Counters,
+    ) -> ChangedLight {
+        let whole = SigmaPatch::patched_copy(sigma.sigma_per_um, sigma.dims, patches);
+        let whole = SigmaGrid {
+            sigma_per_um: &whole,
+            ..*sigma
+        };
+        *field = self.illuminate(&whole, l0, counters);
+        let rays = self
+            .templates
+            .iter()
+            .map(|t| {
+                (0..t.path.ray_count())
+                    .filter(|&r| t.indices.hits(r))
+                    .count() as u64
+            })
+            .sum();
+        ChangedLight::all(self.lattice(), rays, self.templates.len())
+    }
+
+    /// How many points bilinear σ sampling reads beyond a ray's own in `u` and `v`.
+    fn sampling_reach(&self) -> usize {
+        usize::from(self.sampling == LayerSampling::Bilinear)
+    }
+
+    /// `b` grown by [`Self::sampling_reach`] in `u` and `v`, within the lattice.
+    fn grown_in_plane(&self, mut b: IndexBox) -> IndexBox {
+        let grow = self.sampling_reach();
+        for role in 0..2 {
+            b.lo[role] = b.lo[role].saturating_sub(grow);
+            b.hi[role] = (b.hi[role] + grow).min(self.frame.dims_c[role]);
+        }
+        b
+    }
+
+    /// The voxel boxes `blocks` (clamped to the volume) as canonical lattice boxes, grown by
+    /// what the layer sampling reads; empty ones dropped.
+    fn canonical_blocks(&self, blocks: &[IndexBox]) -> Vec<IndexBox> {
         let r = self.reduce.max(1) as usize;
-        let grow = usize::from(self.sampling == LayerSampling::Bilinear);
-        let boxes: Vec<IndexBox> = blocks
+        blocks
             .iter()
             .map(|b| b.clamped(self.volume_dims))
             .filter(|b| !b.is_empty())
             .map(|b| {
                 let lat = IndexBox::new(b.lo.map(|l| l / r), b.hi.map(|h| h.div_ceil(r)));
-                let mut c = self.frame.canonical_box(&lat);
-                for role in 0..2 {
-                    c.lo[role] = c.lo[role].saturating_sub(grow);
-                    c.hi[role] = (c.hi[role] + grow).min(self.frame.dims_c[role]);
-                }
-                c
+                self.grown_in_plane(self.frame.canonical_box(&lat))
             })
-            .collect();
-        if boxes.is_empty() {
-            return ChangedLight::none(dims, self.reduce, tcount);
-        }
-        // Refresh surface: per template, the first layer at which each ray meets a block.
-        let mut mask = BitMask::new(n);
-        let mut refresh = Vec::with_capacity(tcount);
+            .collect()
+    }
+
+    /// The points that may change when σ changes inside the canonical `boxes`: per template,
+    /// every point of a ray from the first layer at which it meets a box (the refresh
+    /// surface, [`Self::refresh_surface`]) on; with each template's region of such rays.
+    fn mark_changed_points(&self, boxes: &[IndexBox]) -> (BitMask, Vec<RefreshRegion>) {
+        let mut mask = BitMask::new(self.frame.len());
+        let mut refresh = Vec::with_capacity(self.templates.len());
         for tm in &self.templates {
-            let start = self.refresh_surface(tm, &boxes);
+            let start = self.refresh_surface(tm, boxes);
             let mut region = RefreshRegion::default();
             for (ray, &t0) in start.iter().enumerate() {
                 if t0 == u32::MAX {
@@ -430,9 +476,13 @@ impl TemplateIlluminator {
             }
             refresh.push(region);
         }
-        // Every template's rays through a marked point: they are what a marked point's mean is
-        // made of.
-        let mut traced: Vec<Vec<usize>> = Vec::with_capacity(tcount);
+        (mask, refresh)
+    }
+
+    /// Per template, the rays (that meet the volume) through a point of `mask`, and the
+    /// canonical bounding box of their points grown by what the layer sampling reads.
+    fn rays_through(&self, mask: &BitMask) -> (Vec<Vec<usize>>, IndexBox) {
+        let mut traced: Vec<Vec<usize>> = Vec::with_capacity(self.templates.len());
         let mut canon_bounds = IndexBox::new([usize::MAX; 3], [0; 3]);
         for tm in &self.templates {
             let mut need = vec![false; tm.path.ray_count()];
@@ -457,19 +507,20 @@ impl TemplateIlluminator {
             }
             traced.push(rays);
         }
-        // σ on the lattice where those rays read it.
-        for role in 0..2 {
-            canon_bounds.lo[role] = canon_bounds.lo[role].saturating_sub(grow);
-            canon_bounds.hi[role] = (canon_bounds.hi[role] + grow).min(self.frame.dims_c[role]);
-        }
-        let sig = LatticeSigma::patched(
-            sigma,
-            patches,
-            self.reduce,
-            self.frame.real_box(&canon_bounds),
-        );
-        // Recompute the marked points exactly as `illuminate` does: 0, then each template's
-        // contribution in template order, then the mean.
+        (traced, self.grown_in_plane(canon_bounds))
+    }
+
+    /// Recompute the points of `mask` in `field` exactly as [`Self::illuminate`] does: 0,
+    /// then each template's contribution (its rays `traced`) in template order, then the mean.
+    /// Returns the rays traced and the σ samples taken.
+    fn retrace_marked(
+        &self,
+        traced: &[Vec<usize>],
+        sig: &LatticeSigma<'_>,
+        l0: f32,
+        mask: &BitMask,
+        field: &mut LightField,
+    ) -> (u64, u64) {
         for idx in mask.ones() {
             if let Some(x) = field.values.get_mut(idx) {
                 *x = 0.0;
@@ -477,12 +528,12 @@ impl TemplateIlluminator {
         }
         let mut rays_total = 0u64;
         let mut samples = 0u64;
-        for (tm, rays) in self.templates.iter().zip(&traced) {
+        for (tm, rays) in self.templates.iter().zip(traced) {
             let parts: Vec<(u64, Vec<(usize, f32)>)> = rays
                 .par_iter()
                 .map(|&ray| {
                     let mut out = Vec::new();
-                    let s = self.trace(tm, ray, &sig, l0, |idx, l| {
+                    let s = self.trace(tm, ray, sig, l0, |idx, l| {
                         if mask.get(idx) {
                             out.push((idx, l));
                         }
@@ -500,28 +551,13 @@ impl TemplateIlluminator {
                 }
             }
         }
-        let templates = tcount as f32;
+        let templates = self.templates.len() as f32;
         for idx in mask.ones() {
             if let Some(x) = field.values.get_mut(idx) {
                 *x /= templates;
             }
         }
-        if rays_total > 0 {
-            Counters::add(&counters.light_fields_built, 1);
-        }
-        Counters::add(&counters.light_rays, rays_total);
-        Counters::add(&counters.samples, samples);
-        let points = mask.count();
-        let bounds = mask.bounds(&self.frame);
-        ChangedLight {
-            dims,
-            reduce: self.reduce,
-            bounds,
-            points,
-            rays_retraced: rays_total,
-            refresh,
-            mask,
-        }
+        (rays_total, samples)
     }
 
     /// Per base-plane ray of `tm`, the first layer at which it meets one of `boxes` (canonical

@@ -3,7 +3,8 @@
 
 use glam::DVec3;
 use rayon::prelude::*;
-use sfpview::illumination::lattice::{LightLattice, SigmaGrid};
+use sfpview::illumination::lattice::SigmaGrid;
+use sfpview::illumination::{LightField, LightLattice};
 use sfpview::volume::grid;
 
 /// Back sampling (SPEC §3.1, §5) at every point of a lattice of reduction `reduce`.
@@ -12,13 +13,9 @@ pub fn back_sample_sigma(
     light_dir: DVec3,
     l0: f32,
     reduce: u32,
-) -> LightLattice {
-    let dims = LightLattice::lattice_dims(sigma.dims, reduce);
-    let lattice = LightLattice {
-        dims,
-        reduce,
-        values: Vec::new(),
-    };
+) -> LightField {
+    let lattice = LightLattice::new(sigma.dims, reduce);
+    let dims = lattice.dims;
     let n: usize = dims.iter().product();
     let values = (0..n)
         .into_par_iter()
@@ -31,11 +28,7 @@ pub fn back_sample_sigma(
             back_sample_at(sigma, light_dir, l0, lattice.index_coords_of(p))
         })
         .collect();
-    LightLattice {
-        dims,
-        reduce,
-        values,
-    }
+    LightField { lattice, values }
 }
 
 /// Back sampling at one voxel centre `p`.
