@@ -61,6 +61,49 @@ impl From<std::io::Error> for LoadError {
 }
 
 // ---------------------------------------------------------------------------------------
+// Illumination (owned by `illumination`).
+
+/// Why light fields could not be computed: an illumination option that means nothing, or a
+/// grid or light the illuminators cannot work on.
+#[derive(Clone, Debug, Error, PartialEq)]
+#[non_exhaustive]
+pub enum IllumError {
+    #[error("--rho must be at least 1")]
+    RhoZero,
+    #[error("hit density rho = {rho} is beyond {max}")]
+    RhoTooLarge { rho: u32, max: u32 },
+    #[error("--rho applies to --illum template only")]
+    RhoWithoutTemplate,
+    #[error("--light-reduce must be at least 1")]
+    ReduceZero,
+    #[error("--illum layer works on the full lattice; --light-reduce must be 1")]
+    LayerReduced,
+    #[error("empty volume {}×{}×{}", dims[0], dims[1], dims[2])]
+    EmptyVolume { dims: [usize; 3] },
+    #[error("volume {}×{}×{} is too large", dims[0], dims[1], dims[2])]
+    VolumeTooLarge { dims: [usize; 3] },
+    #[error("voxel size {spacing_um:?} µm must be finite and positive")]
+    Spacing { spacing_um: [f64; 3] },
+    #[error("light direction {direction} must be finite and non-zero")]
+    Direction { direction: glam::DVec3 },
+    #[error("volume too deep along the light")]
+    TooDeep,
+    /// A σ grid whose slice does not hold one value per voxel.
+    #[error("σ grid has {len} values, {}×{}×{} voxels need {need}", dims[0], dims[1], dims[2])]
+    SigmaLength {
+        len: usize,
+        dims: [usize; 3],
+        need: usize,
+    },
+    /// A σ grid of another shape than the illuminator was built for.
+    #[error("σ grid is {sigma:?}, the illuminator was built for {built:?}")]
+    SigmaShape {
+        sigma: [usize; 3],
+        built: [usize; 3],
+    },
+}
+
+// ---------------------------------------------------------------------------------------
 // Rendering (owned by `render`).
 
 /// Why a render could not be made.
@@ -71,6 +114,8 @@ pub enum RenderError {
     InvalidOptions(String),
     #[error(transparent)]
     Scene(#[from] SceneError),
+    #[error(transparent)]
+    Illum(#[from] IllumError),
     /// A caller's bug, not the user's: `Renderer::render_pixels` got output slots of another
     /// number than the pixels.
     #[error("render_pixels: {pixels} pixels but {slots} output slots")]

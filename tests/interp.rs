@@ -526,15 +526,13 @@ fn modes_on_planes_take_one_sample_per_plane_like_trilinear() {
 
 #[test]
 fn bench_methods_tables_every_mode_and_method_and_charts_them() {
-    use sfpview::cli::bench::{
-        available_illum_methods, measure_methods, methods_chart, methods_csv,
-    };
+    use sfpview::cli::bench::{measure_methods, methods_chart, methods_csv};
     let volume = blobs_and_labels();
     let mut scene = rich_scene();
     scene.table = None;
     scene.probe = None;
     let rows = measure_methods(volume, &scene, 24, 1).unwrap();
-    let methods = available_illum_methods();
+    let methods = IllumMethod::ALL;
     assert!(methods.contains(&IllumMethod::Back) && methods.contains(&IllumMethod::None));
     assert_eq!(rows.len(), Interp::ALL.len() * methods.len() * 2);
     for r in &rows {

@@ -8,25 +8,6 @@ use super::{Document, MeasurementCache, SfpApp};
 use crate::scene::Camera;
 use crate::viewing::Interp;
 
-/// The viewing modes in the order the UI offers them.
-pub const INTERPS: [Interp; 5] = [
-    Interp::Template,
-    Interp::Nearest,
-    Interp::Bilinear,
-    Interp::Trilinear,
-    Interp::Reference,
-];
-
-/// The interpolation a new volume starts with: the default (bilinear) when built, else the
-/// first built one in [`INTERPS`] order from trilinear (the UI shows which are unavailable).
-pub fn start_interp() -> Interp {
-    [Interp::default(), Interp::Trilinear, Interp::Reference]
-        .into_iter()
-        .chain(INTERPS)
-        .find(|i| i.validate().is_ok())
-        .unwrap_or_default()
-}
-
 /// Runs once per frame before the UI.
 pub fn logic(app: &mut SfpApp, ctx: &egui::Context) {
     // Files dropped on the window open like the path field.
@@ -77,7 +58,7 @@ fn poll_loader(app: &mut SfpApp) {
             let state = edits::initial_state(
                 crate::scene::json::default_scene(&loaded.volume),
                 &camera,
-                start_interp(),
+                Interp::default(),
             );
             let doc = Document {
                 stats: loaded.stats,
@@ -156,10 +137,5 @@ mod tests {
         assert_eq!(render_size_px([800.0, 600.0]), (800, 600));
         assert_eq!(render_size_px([2048.0, 1024.0]), (1024, 512));
         assert_eq!(render_size_px([0.0, f32::NAN]), (1, 1));
-    }
-
-    #[test]
-    fn start_interp_is_built() {
-        assert!(start_interp().validate().is_ok());
     }
 }

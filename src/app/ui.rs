@@ -3,12 +3,13 @@
 
 use super::edits::{Edit, light_angles_deg};
 use super::loader::Source;
-use super::logic::{INTERPS, render_size_px};
+use super::logic::render_size_px;
 use super::{Document, SfpApp};
 use crate::illumination::{IllumMethod, IllumOptions};
 use crate::probe::measure::ProbeMeasurement;
 use crate::scene::json::{default_probe, default_table};
 use crate::scene::{Absorb, ChannelStyle, ViewGeometry};
+use crate::viewing::Interp;
 use egui::{Color32, PointerButton, Pos2, Rect, Sense, Stroke, Vec2};
 use glam::DVec3;
 
@@ -320,16 +321,11 @@ fn render_ui(doc: &Document, ui: &mut egui::Ui, edits: &mut Vec<Edit>) {
             egui::ComboBox::from_id_salt("interp")
                 .selected_text(state.interp.name())
                 .show_ui(ui, |ui| {
-                    for interp in INTERPS {
-                        let built = interp.validate();
-                        let response = ui
-                            .add_enabled(
-                                built.is_ok(),
-                                egui::Button::selectable(state.interp == interp, interp.name()),
-                            )
-                            .on_disabled_hover_text(
-                                built.err().map(|e| e.to_string()).unwrap_or_default(),
-                            );
+                    for interp in Interp::ALL {
+                        let response = ui.add(egui::Button::selectable(
+                            state.interp == interp,
+                            interp.name(),
+                        ));
                         if response.clicked() {
                             edits.push(Edit::Interp(interp));
                         }
@@ -338,35 +334,16 @@ fn render_ui(doc: &Document, ui: &mut egui::Ui, edits: &mut Vec<Edit>) {
             ui.end_row();
             let illum = state.illum;
             ui.label("Illumination");
-            let names = [
-                (IllumMethod::Template, "template"),
-                (IllumMethod::Layer, "layer"),
-                (IllumMethod::Back, "back"),
-                (IllumMethod::None, "none"),
-            ];
-            let current = names
-                .iter()
-                .find(|(m, _)| *m == illum.method)
-                .map_or("", |(_, n)| n);
             egui::ComboBox::from_id_salt("illum")
-                .selected_text(current)
+                .selected_text(illum.method.name())
                 .show_ui(ui, |ui| {
-                    for (method, name) in names {
-                        if ui.selectable_label(illum.method == method, name).clicked() {
+                    for method in IllumMethod::ALL {
+                        if ui
+                            .selectable_label(illum.method == method, method.name())
+                            .clicked()
+                        {
                             // Keep the options valid for the method.
-                            edits.push(Edit::Illum(IllumOptions {
-                                method,
-                                rho: if method == IllumMethod::Template {
-                                    illum.rho
-                                } else {
-                                    1
-                                },
-                                light_reduce: if method == IllumMethod::Layer {
-                                    1
-                                } else {
-                                    illum.light_reduce
-                                },
-                            }));
+                            edits.push(Edit::Illum(illum.with_method(method)));
                         }
                     }
                 });
@@ -375,7 +352,7 @@ fn render_ui(doc: &Document, ui: &mut egui::Ui, edits: &mut Vec<Edit>) {
             let mut rho = illum.rho;
             if ui
                 .add_enabled(
-                    illum.method == IllumMethod::Template,
+                    illum.method.takes_rho(),
                     egui::DragValue::new(&mut rho).range(1..=8),
                 )
                 .on_hover_text("Template rays per voxel side (rho)")
@@ -388,7 +365,7 @@ fn render_ui(doc: &Document, ui: &mut egui::Ui, edits: &mut Vec<Edit>) {
             let mut reduce = illum.light_reduce;
             if ui
                 .add_enabled(
-                    matches!(illum.method, IllumMethod::Template | IllumMethod::Back),
+                    illum.method.takes_light_reduce(),
                     egui::DragValue::new(&mut reduce).range(1..=8),
                 )
                 .on_hover_text("Light buffer this many times coarser per axis")

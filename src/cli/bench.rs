@@ -125,36 +125,6 @@ impl MethodRow {
     }
 }
 
-/// The CLI name of an illumination method.
-pub fn illum_name(method: IllumMethod) -> &'static str {
-    match method {
-        IllumMethod::Template => "template",
-        IllumMethod::Layer => "layer",
-        IllumMethod::Back => "back",
-        IllumMethod::None => "none",
-    }
-}
-
-/// The illumination methods built so far, in the order `--illum` lists them.
-pub fn available_illum_methods() -> Vec<IllumMethod> {
-    [
-        IllumMethod::Template,
-        IllumMethod::Layer,
-        IllumMethod::Back,
-        IllumMethod::None,
-    ]
-    .into_iter()
-    .filter(|&method| {
-        IllumOptions {
-            method,
-            ..IllumOptions::default()
-        }
-        .validate()
-        .is_ok()
-    })
-    .collect()
-}
-
 fn model(volume: &Arc<Volume>, scene: &Scene, method: IllumMethod) -> anyhow::Result<Model> {
     let options = IllumOptions {
         method,
@@ -166,7 +136,7 @@ fn model(volume: &Arc<Volume>, scene: &Scene, method: IllumMethod) -> anyhow::Re
         options,
         Arc::new(Counters::default()),
     )
-    .with_context(|| format!("cannot prepare --illum {}", illum_name(method)))
+    .with_context(|| format!("cannot prepare --illum {}", method.name()))
 }
 
 /// Measure every viewing mode × illumination method on `volume` with `scene` at zoom 1 and
@@ -178,10 +148,9 @@ pub fn measure_methods(
     runs: u32,
 ) -> anyhow::Result<Vec<MethodRow>> {
     let volume = Arc::new(volume);
-    let methods = available_illum_methods();
     // The illumination of each method, timed once for both zooms.
     let mut lit = Vec::new();
-    for &method in &methods {
+    for method in IllumMethod::ALL {
         let (took, m) = best_of(runs, || model(&volume, scene, method))?;
         lit.push((method, took, Arc::new(m)));
     }
@@ -240,7 +209,7 @@ pub fn methods_csv(rows: &[MethodRow]) -> String {
         out.push_str(&format!(
             "{},{},{},{:.3},{:.4},{},{}\n",
             r.view.name(),
-            illum_name(r.illum),
+            r.illum.name(),
             r.zoom,
             r.ms(),
             r.error_pct,
@@ -304,7 +273,7 @@ pub fn methods_chart(rows: &[MethodRow], title: &str) -> anyhow::Result<Vec<u8>>
                     (
                         r.ms(),
                         r.error_pct,
-                        illum_name(r.illum).to_owned(),
+                        r.illum.name().to_owned(),
                         illum_colour(r.illum),
                     )
                 })
@@ -507,7 +476,7 @@ pub fn methods_table(rows: &[MethodRow]) -> String {
         out.push_str(&format!(
             "| {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.3} | {} |\n",
             r.view.name(),
-            illum_name(r.illum),
+            r.illum.name(),
             r.zoom,
             r.illum_ms,
             r.view_ms,

@@ -35,10 +35,10 @@ pub struct RefineBenchArgs {
     /// Image height in pixels.
     #[arg(long, default_value_t = 512)]
     pub height: u32,
-    /// Sampling along view rays (default: bilinear when built, else trilinear).
+    /// Sampling along view rays (default: bilinear).
     #[arg(long, value_enum)]
     pub interp: Option<InterpArg>,
-    /// How light fields are computed (default: template when built, else back).
+    /// How light fields are computed (default: template).
     #[arg(long, value_enum)]
     pub illum: Option<IllumArg>,
     /// Time budget of one refinement step (one GUI frame), ms.
@@ -79,9 +79,9 @@ pub fn run(args: &RefineBenchArgs) -> anyhow::Result<()> {
     let settings = Settings {
         width: args.width,
         height: args.height,
-        interp: args.interp.map_or_else(default_interp, Into::into),
+        interp: args.interp.map_or_else(Interp::default, Into::into),
         illum: IllumOptions {
-            method: args.illum.map_or_else(default_illum, Into::into),
+            method: args.illum.map_or_else(IllumMethod::default, Into::into),
             ..IllumOptions::default()
         },
         step: Budget::Micros(args.step_ms.max(1).saturating_mul(1000)),
@@ -108,28 +108,6 @@ pub fn run(args: &RefineBenchArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
-}
-
-/// The bilinear mode once it is built, else trilinear.
-fn default_interp() -> Interp {
-    if Interp::Bilinear.validate().is_ok() {
-        Interp::Bilinear
-    } else {
-        Interp::Trilinear
-    }
-}
-
-/// Template rays once they are built, else back sampling.
-fn default_illum() -> IllumMethod {
-    let template = IllumOptions {
-        method: IllumMethod::Template,
-        ..IllumOptions::default()
-    };
-    if template.validate().is_ok() {
-        IllumMethod::Template
-    } else {
-        IllumMethod::Back
-    }
 }
 
 /// How the bench runs.

@@ -9,6 +9,7 @@
 //! `[R·I, R·I + R)`; `R = 1` puts the points on the voxel centres.
 
 use super::LightLattice;
+use crate::error::IllumError;
 use crate::model::IndexBox;
 use glam::DVec3;
 
@@ -30,16 +31,14 @@ impl<'a> SigmaGrid<'a> {
         dims: [usize; 3],
         spacing_um: [f64; 3],
         sigma_per_um: &'a [f32],
-    ) -> Result<Self, String> {
+    ) -> Result<Self, IllumError> {
         let n = voxel_count(dims)?;
         if sigma_per_um.len() != n {
-            return Err(format!(
-                "σ grid has {} values, {}×{}×{} voxels need {n}",
-                sigma_per_um.len(),
-                dims[0],
-                dims[1],
-                dims[2]
-            ));
+            return Err(IllumError::SigmaLength {
+                len: sigma_per_um.len(),
+                dims,
+                need: n,
+            });
         }
         check_spacing(spacing_um)?;
         Ok(Self {
@@ -122,23 +121,21 @@ fn patched_at(sigma: &SigmaGrid<'_>, patches: &[&SigmaPatch], p: [usize; 3]) -> 
 }
 
 /// `nx·ny·nz`, or an error when an axis is empty or the product overflows.
-pub(crate) fn voxel_count(dims: [usize; 3]) -> Result<usize, String> {
+fn voxel_count(dims: [usize; 3]) -> Result<usize, IllumError> {
     if dims.contains(&0) {
-        return Err(format!("empty volume {}×{}×{}", dims[0], dims[1], dims[2]));
+        return Err(IllumError::EmptyVolume { dims });
     }
     dims.iter()
         .try_fold(1usize, |acc, &n| acc.checked_mul(n))
-        .ok_or_else(|| format!("volume {}×{}×{} is too large", dims[0], dims[1], dims[2]))
+        .ok_or(IllumError::VolumeTooLarge { dims })
 }
 
 /// Every voxel size finite and positive.
-pub(crate) fn check_spacing(spacing_um: [f64; 3]) -> Result<(), String> {
+fn check_spacing(spacing_um: [f64; 3]) -> Result<(), IllumError> {
     if spacing_um.iter().all(|s| s.is_finite() && *s > 0.0) {
         Ok(())
     } else {
-        Err(format!(
-            "voxel size {spacing_um:?} µm must be finite and positive"
-        ))
+        Err(IllumError::Spacing { spacing_um })
     }
 }
 
@@ -182,16 +179,19 @@ impl LightFrame {
         spacing_um: [f64; 3],
         light_dir: DVec3,
         reduce: u32,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, IllumError> {
         voxel_count(volume_dims)?;
         check_spacing(spacing_um)?;
         if reduce == 0 {
-            return Err("light-buffer reduction must be at least 1".into());
+            return Err(IllumError::ReduceZero);
         }
-        let ell = light_dir
-            .try_normalize()
-            .filter(|d| d.is_finite())
-            .ok_or_else(|| format!("light direction {light_dir} must be finite and non-zero"))?;
+        let ell =
+            light_dir
+                .try_normalize()
+                .filter(|d| d.is_finite())
+                .ok_or(IllumError::Direction {
+                    direction: light_dir,
+                })?;
         let r = reduce as usize;
         let dims = LightLattice::new(volume_dims, reduce).dims;
         let lattice_spacing = spacing_um.map(|s| s * reduce as f64);

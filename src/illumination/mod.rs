@@ -11,7 +11,7 @@ pub mod lattice;
 pub mod layer;
 pub mod template;
 
-use crate::error::RenderError;
+use crate::error::IllumError;
 use crate::model::{Coeffs, Counters, DensityGrid, DensitySample, IndexBox};
 use crate::volume::grid;
 use glam::DVec3;
@@ -31,6 +31,38 @@ pub enum IllumMethod {
     Back,
     /// `L ≡ L0`.
     None,
+}
+
+impl IllumMethod {
+    /// Every method, in the order `--illum` lists them.
+    pub const ALL: [Self; 4] = [Self::Template, Self::Layer, Self::Back, Self::None];
+
+    /// The CLI name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Template => "template",
+            Self::Layer => "layer",
+            Self::Back => "back",
+            Self::None => "none",
+        }
+    }
+
+    /// Does hit density ρ apply? Template rays only.
+    pub fn takes_rho(self) -> bool {
+        self == Self::Template
+    }
+
+    /// Does light-buffer reduction `R` change the light? For the methods that store a lattice
+    /// of any reduction: template rays and back sampling (layer needs the full lattice, none
+    /// stores nothing).
+    pub fn takes_light_reduce(self) -> bool {
+        matches!(self, Self::Template | Self::Back)
+    }
+
+    /// Must the lattice be the voxel grid (`R = 1`)? Layer interpolation.
+    pub fn needs_full_lattice(self) -> bool {
+        self == Self::Layer
+    }
 }
 
 /// The illumination settings of a render (`--illum`, `--rho`, `--light-reduce`).
@@ -55,27 +87,43 @@ impl Default for IllumOptions {
 }
 
 impl IllumOptions {
-    /// Check the options; methods not built yet are a clear error, never a fallback.
-    pub fn validate(&self) -> Result<(), RenderError> {
+    /// The largest hit density ρ.
+    pub const MAX_RHO: u32 = 4096;
+
+    /// These options with `method`, the others kept where `method` allows them: `ρ = 1`
+    /// unless it takes ρ, `R = 1` when it needs the full lattice (what the window does when
+    /// the method changes). Valid options stay valid.
+    pub fn with_method(self, method: IllumMethod) -> Self {
+        Self {
+            method,
+            rho: if method.takes_rho() { self.rho } else { 1 },
+            light_reduce: if method.needs_full_lattice() {
+                1
+            } else {
+                self.light_reduce
+            },
+        }
+    }
+
+    /// Check the options: a combination that means nothing is an error naming the option.
+    pub fn validate(&self) -> Result<(), IllumError> {
         if self.rho == 0 {
-            return Err(RenderError::InvalidOptions(
-                "--rho must be at least 1".into(),
-            ));
+            return Err(IllumError::RhoZero);
         }
         if self.light_reduce == 0 {
-            return Err(RenderError::InvalidOptions(
-                "--light-reduce must be at least 1".into(),
-            ));
+            return Err(IllumError::ReduceZero);
         }
-        if self.method == IllumMethod::Layer && self.light_reduce != 1 {
-            return Err(RenderError::InvalidOptions(
-                "--illum layer works on the full lattice; --light-reduce must be 1".into(),
-            ));
+        if self.method.needs_full_lattice() && self.light_reduce != 1 {
+            return Err(IllumError::LayerReduced);
         }
-        if self.method != IllumMethod::Template && self.rho != 1 {
-            return Err(RenderError::InvalidOptions(
-                "--rho applies to --illum template only".into(),
-            ));
+        if !self.method.takes_rho() && self.rho != 1 {
+            return Err(IllumError::RhoWithoutTemplate);
+        }
+        if self.rho > Self::MAX_RHO {
+            return Err(IllumError::RhoTooLarge {
+                rho: self.rho,
+                max: Self::MAX_RHO,
+            });
         }
         Ok(())
     }
@@ -303,7 +351,7 @@ impl LightFields {
         l0: f64,
         options: &IllumOptions,
         counters: &Counters,
-    ) -> Result<Self, RenderError> {
+    ) -> Result<Self, IllumError> {
         Self::build_reusing(grid, coeffs, direction, l0, options, counters, None)
     }
 
@@ -321,7 +369,7 @@ impl LightFields {
         options: &IllumOptions,
         counters: &Counters,
         sigma_of: Option<&TemplateState>,
-    ) -> Result<Self, RenderError> {
+    ) -> Result<Self, IllumError> {
         options.validate()?;
         let lattice = LightLattice::new(grid.dims, options.light_reduce);
         let mut template_state = None;
@@ -331,11 +379,10 @@ impl LightFields {
             IllumMethod::Layer => sigma_grids(grid, coeffs)
                 .iter()
                 .map(|sigma| {
-                    let sg = SigmaGrid::new(grid.dims, grid.spacing_um, sigma)
-                        .map_err(RenderError::InvalidOptions)?;
+                    let sg = sigma_grid(grid, sigma)?;
                     Ok(layer::layer_illuminate(&sg, direction, l0 as f32, counters))
                 })
-                .collect::<Result<Vec<_>, RenderError>>()?,
+                .collect::<Result<Vec<_>, IllumError>>()?,
             IllumMethod::Template => {
                 let illuminator = TemplateIlluminator::new(
                     grid.dims,
@@ -343,8 +390,7 @@ impl LightFields {
                     direction,
                     options.rho,
                     options.light_reduce,
-                )
-                .map_err(RenderError::InvalidOptions)?;
+                )?;
                 let sigma = match sigma_of.filter(|s| s.sigma.len() == coeffs.fields) {
                     Some(state) => sigma_patched(grid, coeffs, state),
                     None => Arc::new(sigma_grids(grid, coeffs)),
@@ -352,11 +398,10 @@ impl LightFields {
                 let fields = sigma
                     .iter()
                     .map(|s| {
-                        let sg = SigmaGrid::new(grid.dims, grid.spacing_um, s)
-                            .map_err(RenderError::InvalidOptions)?;
+                        let sg = sigma_grid(grid, s)?;
                         Ok(illuminator.illuminate(&sg, l0 as f32, counters))
                     })
-                    .collect::<Result<Vec<_>, RenderError>>()?;
+                    .collect::<Result<Vec<_>, IllumError>>()?;
                 template_state = Some(Arc::new(TemplateState {
                     illuminator: Arc::new(illuminator),
                     sigma,
@@ -402,7 +447,7 @@ impl LightFields {
         // 2. Retrace the rays through the blocks, field by field, reading the kept σ patched.
         let mut fields = Vec::with_capacity(self.fields.len());
         for ((old, s), patches) in self.fields.iter().zip(state.sigma.iter()).zip(&patches) {
-            let sg = SigmaGrid::new(grid.dims, grid.spacing_um, s).ok()?;
+            let sg = sigma_grid(grid, s).ok()?;
             let mut field = LightField {
                 lattice: self.lattice,
                 values: spare::copy_of(&old.values),
@@ -445,6 +490,14 @@ impl LightFields {
             });
         }
     }
+}
+
+/// `sigma`, one σ^ex value per voxel of `grid` (from [`sigma_grids`] or [`sigma_patched`]),
+/// as the illuminators read it. Its length is ours to keep (an invariant, not an error); the
+/// voxel size is the volume's, and one the illuminators cannot use is refused.
+fn sigma_grid<'a>(grid: &DensityGrid, sigma: &'a [f32]) -> Result<SigmaGrid<'a>, IllumError> {
+    debug_assert_eq!(sigma.len(), grid.dims.iter().product::<usize>());
+    SigmaGrid::new(grid.dims, grid.spacing_um, sigma)
 }
 
 /// The σ^ex grids of `grid` from those kept in `state` (computed on a grid that differs from

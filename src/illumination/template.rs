@@ -37,8 +37,9 @@
 
 pub mod paths;
 
+use crate::error::IllumError;
 use crate::illumination::lattice::{LatticeSigma, LightFrame, SigmaGrid, SigmaPatch};
-use crate::illumination::{LightField, LightLattice};
+use crate::illumination::{IllumOptions, LightField, LightLattice};
 use crate::model::{Counters, IndexBox};
 use glam::DVec3;
 pub use paths::{EntryExit, TemplatePath, hit_offsets};
@@ -188,16 +189,19 @@ impl TemplateIlluminator {
         light_dir: DVec3,
         rho: u32,
         reduce: u32,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, IllumError> {
         if rho == 0 {
-            return Err("hit density rho must be at least 1".into());
+            return Err(IllumError::RhoZero);
         }
-        if rho > 4096 {
-            return Err(format!("hit density rho = {rho} is beyond 4096"));
+        if rho > IllumOptions::MAX_RHO {
+            return Err(IllumError::RhoTooLarge {
+                rho,
+                max: IllumOptions::MAX_RHO,
+            });
         }
         let frame = LightFrame::new(dims, spacing_um, light_dir, reduce)?;
         if frame.dims_c[2] > u32::MAX as usize {
-            return Err("volume too deep along the light".into());
+            return Err(IllumError::TooDeep);
         }
         let templates = hit_offsets(rho)
             .into_iter()
@@ -254,12 +258,12 @@ impl TemplateIlluminator {
 
     /// Check that `sigma` has the shape this illuminator was built for (a grid of another
     /// shape is read as 0 where it has no value).
-    pub fn check(&self, sigma: &SigmaGrid<'_>) -> Result<(), String> {
+    pub fn check(&self, sigma: &SigmaGrid<'_>) -> Result<(), IllumError> {
         if sigma.dims != self.volume_dims {
-            return Err(format!(
-                "σ grid is {:?}, the illuminator was built for {:?}",
-                sigma.dims, self.volume_dims
-            ));
+            return Err(IllumError::SigmaShape {
+                sigma: sigma.dims,
+                built: self.volume_dims,
+            });
         }
         SigmaGrid::new(sigma.dims, sigma.spacing_um, sigma.sigma_per_um).map(|_| ())
     }

@@ -451,7 +451,6 @@ const CHUNK_PX: usize = 64;
 impl Renderer {
     /// A renderer of `model` through `camera` with `interp`.
     pub fn new(model: Arc<Model>, camera: &Camera, interp: Interp) -> Result<Self, RenderError> {
-        interp.validate()?;
         if camera.width == 0 || camera.height == 0 {
             return Err(RenderError::InvalidOptions(
                 "the image must be at least 1×1 pixels".into(),

@@ -14,7 +14,6 @@ pub mod template;
 pub mod template_cache;
 pub mod trilinear;
 
-use crate::error::RenderError;
 use crate::illumination::LightFields;
 use crate::model::grid::reference_step_um;
 use crate::model::{Coeffs, DensityGrid, VolumeBox};
@@ -39,16 +38,8 @@ pub enum Interp {
 }
 
 impl Interp {
-    /// Check the mode (every mode is built; kept so a future mode can refuse clearly).
-    pub fn validate(self) -> Result<(), RenderError> {
-        match self {
-            Self::Template | Self::Nearest | Self::Bilinear | Self::Trilinear | Self::Reference => {
-                Ok(())
-            }
-        }
-    }
-
-    /// Every mode, cheapest first.
+    /// Every mode, cheapest first, in the order `--interp` lists them and the window offers
+    /// them.
     pub const ALL: [Self; 5] = [
         Self::Template,
         Self::Nearest,
