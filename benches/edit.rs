@@ -129,7 +129,7 @@ fn bench(c: &mut Criterion) {
             let mut s = model.scene().clone();
             let t = (step % 8) as f64 * 0.05;
             s.light.direction = DVec3::new(0.3 + t, 0.5 - t, 1.0).normalize_or_zero();
-            model = Arc::new(model.edit(s, illum).expect("light edit").0);
+            model = Arc::new(model.update(s, illum).expect("light edit").0);
         })
     });
     group.bench_function("window_edit/512x512x64x2", |b| {
@@ -138,7 +138,7 @@ fn bench(c: &mut Criterion) {
             let mut s = model.scene().clone();
             s.channels[0].window[1] =
                 scene.channels[0].window[1] * (1.0 + 0.02 * (step % 8) as f64);
-            model = Arc::new(model.edit(s, illum).expect("window edit").0);
+            model = Arc::new(model.update(s, illum).expect("window edit").0);
         })
     });
     group.finish();

@@ -732,7 +732,7 @@ fn random_edit_sequences_converge_to_the_last_tracers_image() {
 
 #[test]
 fn measured_interactions_converge_exactly_and_the_accelerated_ones_trace_less() {
-    use sfpview::refine::Edit;
+    use sfpview::refine::Redraw;
     use sfpview::refine::measure::{CSV_HEADER, Mode, run_interaction};
     let (w, h) = (60, 45);
     let before = Synth::new(w, h, Pattern::default());
@@ -762,26 +762,26 @@ fn measured_interactions_converge_exactly_and_the_accelerated_ones_trace_less() 
             height: 4,
         }],
     );
-    let cases: [(&str, &Synth, Edit<'_>, u64); 2] = [
+    let cases: [(&str, &Synth, Redraw, u64); 2] = [
         (
             "translation",
             &moved,
-            Edit::Translate {
+            Redraw::Translate {
                 dx_px: 20,
                 dy_px: 0,
             },
             uncovered(w, h, 20, 0),
         ),
-        ("probe", &probe, Edit::Invalidate(&mask), 16),
+        ("probe", &probe, Redraw::Invalidate(mask), 16),
     ];
-    for (name, after, edit, accelerated_rays) in cases {
+    for (name, after, redraw, accelerated_rays) in cases {
         let mut csv = String::from(CSV_HEADER);
         csv.push('\n');
         for mode in [Mode::Scratch, Mode::Accelerated] {
             let run = run_interaction(
                 &before,
                 after,
-                &edit,
+                &redraw,
                 mode,
                 fixed(8, true),
                 Budget::Rays(50),

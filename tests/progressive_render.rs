@@ -6,7 +6,7 @@ use crate::analytic::{material, scene, volume};
 use clap::Parser as _;
 use glam::DVec3;
 use sfpview::illumination::{IllumMethod, IllumOptions};
-use sfpview::refine::{Budget, PlannedEdit, RefinerOptions, Schedule, Session};
+use sfpview::refine::{Budget, Redraw, RefinerOptions, Schedule, Session};
 use sfpview::render::{CounterSnapshot, Counters, Image, Model, Renderer};
 use sfpview::scene::camera::box_interval;
 use sfpview::scene::{Probe, Scene, Table};
@@ -224,15 +224,15 @@ fn every_interaction_converges_to_the_full_render_for_several_budgets() {
         ] {
             let mut s = before.clone();
             let edits = s
-                .apply(after.clone(), illum(IllumMethod::Back), Interp::Trilinear)
+                .show(after.clone(), illum(IllumMethod::Back), Interp::Trilinear)
                 .expect("edit");
             let kinds: Vec<&str> = edits
                 .iter()
                 .map(|e| match e {
-                    PlannedEdit::Restart => "restart",
-                    PlannedEdit::Recolour => "recolour",
-                    PlannedEdit::Invalidate(_) => "invalidate",
-                    PlannedEdit::Translate { .. } => "translate",
+                    Redraw::Restart => "restart",
+                    Redraw::Recolour => "recolour",
+                    Redraw::Invalidate(_) => "invalidate",
+                    Redraw::Translate { .. } => "translate",
                 })
                 .collect();
             assert_eq!(kinds.join("+"), expected, "{name}: edits");
@@ -260,7 +260,7 @@ fn a_sequence_of_edits_during_refinement_converges_to_the_last_scene() {
     ];
     for change in steps {
         change(&mut sc);
-        s.apply(sc.clone(), illum(IllumMethod::Back), Interp::Trilinear)
+        s.show(sc.clone(), illum(IllumMethod::Back), Interp::Trilinear)
             .expect("edit");
         // A little work, then the next edit cancels the rest.
         s.step(Budget::Rays(150));
@@ -321,10 +321,10 @@ fn probe_move_with_a_table_refines_only_the_shadowed_pixels_and_equals_the_full_
         let plan = before
             .plan(after_scene.clone(), illum(method), interp)
             .expect("plan");
-        let Some(PlannedEdit::Invalidate(mask)) = plan.edits.first().cloned() else {
+        let Some(Redraw::Invalidate(mask)) = plan.redraws.first().cloned() else {
             panic!(
                 "{what}: a probe move is a local update, got {:?}",
-                plan.edits
+                plan.redraws
             );
         };
         let want = full_render(&vol, &after_scene, method, interp);
@@ -427,7 +427,7 @@ fn a_colour_change_traces_zero_light_rays() {
     after.channels[0].material.color = [0.3, 0.8, 0.2];
     after.exposure = 0.9;
     after.background = [0.1, 0.0, 0.0];
-    s.apply(after.clone(), illum(IllumMethod::Back), Interp::Trilinear)
+    s.show(after.clone(), illum(IllumMethod::Back), Interp::Trilinear)
         .expect("edit");
     converge(&mut s, Budget::Rays(200));
     let d = counters(&s) - c0;
@@ -454,7 +454,7 @@ fn hiding_a_material_relights_only_when_it_absorbs_excitation_light() {
         let c0 = counters(&s);
         let mut after = sc.clone();
         after.channels[hide].material.visible = false;
-        s.apply(after.clone(), illum(IllumMethod::Back), Interp::Trilinear)
+        s.show(after.clone(), illum(IllumMethod::Back), Interp::Trilinear)
             .expect("edit");
         converge(&mut s, Budget::Rays(300));
         let d = counters(&s) - c0;
@@ -491,11 +491,11 @@ fn a_translation_traces_view_rays_only_for_the_uncovered_pixels() {
         sc.camera.pan_x_px += dx as f64;
         sc.camera.pan_y_px += dy as f64;
         let edits = s
-            .apply(sc.clone(), illum(IllumMethod::Back), Interp::Trilinear)
+            .show(sc.clone(), illum(IllumMethod::Back), Interp::Trilinear)
             .expect("edit");
         assert_eq!(
             edits,
-            vec![PlannedEdit::Translate {
+            vec![Redraw::Translate {
                 dx_px: dx,
                 dy_px: dy
             }],
@@ -516,9 +516,9 @@ fn a_translation_traces_view_rays_only_for_the_uncovered_pixels() {
     // A fractional pan change cannot be a translation: the view restarts.
     sc.camera.pan_x_px += 0.5;
     let edits = s
-        .apply(sc.clone(), illum(IllumMethod::Back), Interp::Trilinear)
+        .show(sc.clone(), illum(IllumMethod::Back), Interp::Trilinear)
         .expect("edit");
-    assert_eq!(edits, vec![PlannedEdit::Restart], "half-pixel pan");
+    assert_eq!(edits, vec![Redraw::Restart], "half-pixel pan");
     converge(&mut s, Budget::Rays(400));
     let want = full_render(&vol, &sc, IllumMethod::Back, Interp::Trilinear);
     assert_bits_equal(&s.image(), &want, "half-pixel pan");
@@ -569,7 +569,7 @@ fn blur_prevention_changes_the_order_of_work_never_the_final_image() {
     let mut first = Vec::new();
     for blur in [true, false] {
         let mut s = session(&vol, &sc, IllumMethod::Back, fixed(8, blur));
-        s.apply(after.clone(), illum(IllumMethod::Back), Interp::Trilinear)
+        s.show(after.clone(), illum(IllumMethod::Back), Interp::Trilinear)
             .expect("edit");
         // The first response: iteration 0 done.
         while s.step(Budget::Rays(16)).iteration == 0 {}

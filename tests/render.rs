@@ -270,7 +270,7 @@ fn edits_rebuild_only_what_depends_on_them() {
     look.channels[0].material.color = [0.2, 0.9, 0.3];
     look.channels[1].material.absorb_em = Absorb::Scalar(0.4);
     look.exposure = 1.7;
-    let (m, rebuilt) = base.edit(look.clone(), options).unwrap();
+    let (m, rebuilt) = base.update(look.clone(), options).unwrap();
     assert!(
         !rebuilt.light && !rebuilt.grid && rebuilt.look,
         "colour edit: {rebuilt:?}"
@@ -286,7 +286,7 @@ fn edits_rebuild_only_what_depends_on_them() {
     // A window: that channel's grid values and the light fields.
     let mut window = sc.clone();
     window.channels[1].window = [0.1, 0.8];
-    let (m, rebuilt) = base.edit(window.clone(), options).unwrap();
+    let (m, rebuilt) = base.update(window.clone(), options).unwrap();
     assert!(
         rebuilt.grid && rebuilt.light && rebuilt.changed_blocks.is_empty(),
         "{rebuilt:?}"
@@ -297,7 +297,7 @@ fn edits_rebuild_only_what_depends_on_them() {
     let mut ex = sc.clone();
     ex.channels[0].material.absorb_ex = Absorb::Scalar(0.6);
     ex.light.direction = DVec3::new(-0.3, 0.2, 1.0).try_normalize().unwrap();
-    let (m, rebuilt) = base.edit(ex.clone(), options).unwrap();
+    let (m, rebuilt) = base.update(ex.clone(), options).unwrap();
     assert!(rebuilt.light && !rebuilt.grid, "{rebuilt:?}");
     assert!(Arc::ptr_eq(m.grid(), base.grid()));
     check_equal(&m, &ex, "excitation and light");
@@ -308,7 +308,7 @@ fn edits_rebuild_only_what_depends_on_them() {
         p.a_um = DVec3::new(8.0, 8.0, 3.0);
         p.b_um = None;
     }
-    let (m, rebuilt) = base.edit(moved.clone(), options).unwrap();
+    let (m, rebuilt) = base.update(moved.clone(), options).unwrap();
     assert!(rebuilt.grid && rebuilt.light, "{rebuilt:?}");
     assert_eq!(rebuilt.changed_blocks.len(), 2, "old and new probe blocks");
     check_equal(&m, &moved, "probe move");

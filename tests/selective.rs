@@ -43,7 +43,7 @@ fn probe_move_relights_selectively_and_exactly() {
         let mut moved = scene.clone();
         moved.probe = Some(probe_at([14.0, 12.0, 3.0], [18.0, 16.0, 5.0]));
         let before = counters.snapshot();
-        let (edited, rebuilt) = base.edit(moved.clone(), illum).expect("edit");
+        let (edited, rebuilt) = base.update(moved.clone(), illum).expect("edit");
         let selective_rays = (counters.snapshot() - before).light_rays;
         assert!(rebuilt.light && !rebuilt.changed_blocks.is_empty());
         assert!(
@@ -108,7 +108,7 @@ fn a_chain_of_probe_moves_stays_exact() {
             for (step, (a_um, b_um)) in path.into_iter().enumerate() {
                 let mut moved = model.scene().clone();
                 moved.probe = Some(probe_at(a_um, b_um));
-                let (edited, rebuilt) = model.edit(moved.clone(), illum).expect("edit");
+                let (edited, rebuilt) = model.update(moved.clone(), illum).expect("edit");
                 assert!(rebuilt.light && !rebuilt.changed_blocks.is_empty());
                 let fresh = Model::new(Arc::clone(&volume), moved, illum, Arc::default())
                     .expect("fresh model");
@@ -155,10 +155,10 @@ fn a_light_edit_after_probe_moves_equals_a_rebuild() {
         let mut moved = model.scene().clone();
         let d = 2.0 * (step + 1) as f64;
         moved.probe = Some(probe_at([6.0 + d, 6.0, 2.0], [12.0 + d, 9.0, 4.0]));
-        model = model.edit(moved, illum).expect("probe edit").0;
+        model = model.update(moved, illum).expect("probe edit").0;
         let mut lit = model.scene().clone();
         lit.light.direction = DVec3::new(0.2 * step as f64 - 0.3, 0.4, 1.0).normalize_or_zero();
-        let (edited, rebuilt) = model.edit(lit, illum).expect("light edit");
+        let (edited, rebuilt) = model.update(lit, illum).expect("light edit");
         assert!(rebuilt.light && !rebuilt.grid);
         check(&edited, &format!("step {step}, light moved"));
         // Another lattice (R = 2) and hit density from the same σ.
@@ -168,7 +168,7 @@ fn a_light_edit_after_probe_moves_equals_a_rebuild() {
             ..illum
         };
         let (other, _) = edited
-            .edit(edited.scene().clone(), coarser)
+            .update(edited.scene().clone(), coarser)
             .expect("options edit");
         check(&other, &format!("step {step}, rho 2 R 2"));
         model = edited;
@@ -177,7 +177,7 @@ fn a_light_edit_after_probe_moves_equals_a_rebuild() {
     // holds the shared one), chunk by chunk in parallel: the same grid as a fresh build.
     let mut windowed = model.scene().clone();
     windowed.channels[1].window[1] *= 0.8;
-    let (edited, rebuilt) = model.edit(windowed, illum).expect("window edit");
+    let (edited, rebuilt) = model.update(windowed, illum).expect("window edit");
     assert!(rebuilt.grid && rebuilt.light);
     let fresh = Model::new(
         Arc::clone(&volume),
@@ -195,7 +195,7 @@ fn a_light_edit_after_probe_moves_equals_a_rebuild() {
     let model = Model::new(Arc::clone(&volume), bare, illum, Arc::default()).expect("model");
     let mut lit = model.scene().clone();
     lit.light.direction = DVec3::new(-0.6, 0.1, 1.0).normalize_or_zero();
-    check(&model.edit(lit, illum).expect("light edit").0, "no probe");
+    check(&model.update(lit, illum).expect("light edit").0, "no probe");
 }
 
 #[test]

@@ -6,7 +6,7 @@ use super::chart::{self, FONT};
 use super::render::{IllumArg, InterpArg};
 use crate::illumination::{IllumMethod, IllumOptions};
 use crate::refine::measure::{self, CSV_HEADER, Mode, Run};
-use crate::refine::{Budget, Plan, RefinerOptions, Session};
+use crate::refine::{Budget, Plan, Redraw, RefinerOptions, Session};
 use crate::render::{Counters, Model};
 use crate::scene::{Scene, json};
 use crate::viewing::Interp;
@@ -138,7 +138,7 @@ pub struct InteractionResult {
     pub title: &'static str,
     /// Time to prepare the new model and renderer (common to both modes), ms.
     pub prepare_ms: f64,
-    /// Pixels the accelerated edit marks (the changed-pixel mask, or the uncovered part).
+    /// Pixels the accelerated redraw marks (the changed-pixel mask, or the uncovered part).
     pub marked_px: Option<usize>,
     /// From scratch.
     pub scratch: Run,
@@ -314,9 +314,9 @@ pub fn bench(volume: Volume, scene: Scene, settings: &Settings) -> anyhow::Resul
             .plan(after, settings.illum, settings.interp)
             .with_context(|| format!("{interaction}: cannot prepare the new view"))?;
         let prepare_ms = t0.elapsed().as_secs_f64() * 1e3;
-        let marked_px = plan.edits.iter().find_map(|e| match e {
-            crate::refine::PlannedEdit::Invalidate(mask) => Some(mask.count()),
-            crate::refine::PlannedEdit::Translate { dx_px, dy_px } => {
+        let marked_px = plan.redraws.iter().find_map(|r| match r {
+            Redraw::Invalidate(mask) => Some(mask.count()),
+            Redraw::Translate { dx_px, dy_px } => {
                 let (w, h) = (i64::from(settings.width), i64::from(settings.height));
                 let kept = (w - dx_px.abs()).max(0) * (h - dy_px.abs()).max(0);
                 usize::try_from(w * h - kept).ok()

@@ -2,7 +2,7 @@
 //! behind `sfpview bench refine` (issue 4) and the paper's Fig. 11. Generic over the tracer, so
 //! the command runs it on the renderer and the tests on synthetic pictures.
 
-use super::{Budget, Edit, Plan, Refiner, RefinerOptions, Session, Tracer};
+use super::{Budget, Plan, Redraw, Refiner, RefinerOptions, Session, Tracer};
 use crate::image_error::eq1_percent;
 use crate::render::display_u8;
 use std::time::{Duration, Instant};
@@ -15,7 +15,7 @@ pub const CSV_HEADER: &str = "interaction,mode,step,elapsed_ms,rays,error_pct";
 pub enum Mode {
     /// Restart the refinement: every pixel is new.
     Scratch,
-    /// Apply the interaction's [`Edit`] (blur prevention, local update, view movement).
+    /// Apply the interaction's [`Redraw`] (blur prevention, local update, view movement).
     Accelerated,
 }
 
@@ -100,13 +100,13 @@ pub fn trace_all<T: Tracer + ?Sized>(tracer: &T) -> Vec<[f32; 3]> {
     out
 }
 
-/// Converges on `before`, then answers the change to `after` in `mode` — `edit` says what the
-/// two views share — stepping with `budget` until converged, and records the error of each
+/// Converges on `before`, then answers the change to `after` in `mode` — `redraw` says what
+/// the two views share — stepping with `budget` until converged, and records the error of each
 /// step against `after`'s full render.
 pub fn run_interaction<B: Tracer + ?Sized, A: Tracer + ?Sized>(
     before: &B,
     after: &A,
-    edit: &Edit<'_>,
+    redraw: &Redraw,
     mode: Mode,
     options: RefinerOptions,
     budget: Budget,
@@ -127,7 +127,7 @@ pub fn run_interaction<B: Tracer + ?Sized, A: Tracer + ?Sized>(
     let t0 = Instant::now();
     match mode {
         Mode::Scratch => refiner.restart(after),
-        Mode::Accelerated => refiner.apply(edit, after),
+        Mode::Accelerated => refiner.redraw(redraw, after),
     }
     let mut active = t0.elapsed();
     let mut rows = vec![Row {
@@ -165,10 +165,10 @@ fn ms(d: Duration) -> f64 {
 }
 
 /// Answers `plan` on a copy of the converged session `before` in `mode` — [`Mode::Accelerated`]
-/// commits the plan's edits, [`Mode::Scratch`] starts a fresh refiner on a blank image — stepping with `budget` until
-/// converged, and records the error of each step against the plan's full render
-/// ([`crate::render::Renderer::render_image`]). The model rebuild is in the plan already and
-/// not timed here (both modes need it).
+/// commits the plan's redraws, [`Mode::Scratch`] starts a fresh refiner on a blank image —
+/// stepping with `budget` until converged, and records the error of each step against the
+/// plan's full render ([`crate::render::Renderer::render_image`]). The model update is in the
+/// plan already and not timed here (both modes need it).
 pub fn run_plan(before: &Session, plan: &Plan, mode: Mode, budget: Budget) -> Run {
     let final_image = plan.renderer.render_image();
     let final_display = final_image.to_rgb8();

@@ -35,11 +35,13 @@
 //! [`Refiner::display`] and applies edits between steps: [`Refiner::restart`] (the whole view
 //! changed), [`Refiner::recolour`] (every pixel changed a little: blur prevention),
 //! [`Refiner::invalidate`] (a localised change) and [`Refiner::translate`] (a pan by whole
-//! pixels). An edit changes the state at once, so no stale work survives it.
+//! pixels), or any of them as a [`Redraw`] ([`Refiner::redraw`]). A redraw changes the state
+//! at once, so no stale work survives it.
 //!
 //! On the real renderer, [`Session`] holds the model, the renderer and the refiner and maps a
-//! new scene (camera included) to the model rebuild and these edits ([`Session::plan`],
-//! [`Session::commit`]); see [`session`] for the table.
+//! new scene (camera included) to the model update and these redraws ([`Session::plan`],
+//! [`Session::commit`]), reading the scene's [`Change`](crate::scene::Change) (the table is
+//! ARCHITECTURE.md's "What invalidates what").
 
 pub mod control;
 pub mod measure;
@@ -52,7 +54,7 @@ pub use control::Schedule;
 pub use passes::PassGeometry;
 pub use refiner::{Refiner, RefinerOptions};
 pub use refresh_surface::{Refresh, RefreshSurface};
-pub use session::{Plan, PlannedEdit, Session};
+pub use session::{Plan, Session};
 
 /// Something that can trace any set of pixels of a `width × height` view. Each pixel's value
 /// depends only on the pixel (deterministic, independent of batching). Values are linear RGB
@@ -258,19 +260,25 @@ impl PixelMask {
     }
 }
 
-/// The four kinds of edit, applied between steps with [`Refiner::apply`]; each names what the
-/// new tracer has in common with the old one.
-#[derive(Clone, Copy, Debug)]
-pub enum Edit<'a> {
+/// What the refiner redraws when its tracer changes, applied between steps with
+/// [`Refiner::redraw`]: the four interactions. Each names what the new tracer has in common
+/// with the old one.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Redraw {
     /// Nothing: the whole view changed (angle, zoom, interpolation, size).
     Restart,
     /// The geometry: every pixel may have changed a little (a colour, a visibility, a viewing
     /// absorption, the exposure).
     Recolour,
     /// Every pixel outside the mask.
-    Invalidate(&'a PixelMask),
+    Invalidate(PixelMask),
     /// Every pixel, moved by whole pixels (a positive `dx_px` moves the picture right).
-    Translate { dx_px: i64, dy_px: i64 },
+    Translate {
+        /// Pixels right.
+        dx_px: i64,
+        /// Pixels down.
+        dy_px: i64,
+    },
 }
 
 /// What one [`Refiner::step`] did.

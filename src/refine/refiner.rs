@@ -3,7 +3,7 @@
 use super::control::{Control, Schedule};
 use super::passes::PassGeometry;
 use super::refresh_surface::{Refresh, RefreshSurface, VARIATION_MAX};
-use super::{Budget, Edit, PixelMask, Rect, StepProgress, Tracer, differs_noticeably};
+use super::{Budget, PixelMask, Rect, Redraw, StepProgress, Tracer, differs_noticeably};
 use std::time::{Duration, Instant};
 
 /// The largest batch handed to [`Tracer::trace`] at once.
@@ -108,7 +108,7 @@ impl Refiner {
             batch: Vec::new(),
             traced: Vec::new(),
         };
-        refiner.begin_edit();
+        refiner.begin_redraw();
         refiner
     }
 
@@ -194,7 +194,7 @@ impl Refiner {
             self.dirty = Rect::full(width, height);
         }
         self.geometry = PassGeometry::new(self.options.spacing_px, 0, 0);
-        self.begin_edit();
+        self.begin_redraw();
     }
 
     /// An unknown part of the picture changed (a colour, a visibility, a viewing absorption,
@@ -210,7 +210,7 @@ impl Refiner {
                 *r = Refresh::Interpolated(v);
             }
         }
-        self.begin_edit();
+        self.begin_redraw();
     }
 
     /// A localised part changed: the pixels in `mask` (those whose rays can meet a changed
@@ -232,7 +232,7 @@ impl Refiner {
                 }
             }
         }
-        self.begin_edit();
+        self.begin_redraw();
     }
 
     /// The view moved by `(dx, dy)` whole pixels (a positive `dx` moves the picture right):
@@ -267,22 +267,22 @@ impl Refiner {
             }
         }
         self.dirty = Rect::full(w, h);
-        self.begin_edit();
+        self.begin_redraw();
     }
 
-    /// Applies one [`Edit`] (the GUI worker's entry point for all four).
-    pub fn apply<T: Tracer + ?Sized>(&mut self, edit: &Edit<'_>, tracer: &T) {
-        match *edit {
-            Edit::Restart => self.restart(tracer),
-            Edit::Recolour => self.recolour(tracer),
-            Edit::Invalidate(mask) => self.invalidate(tracer, mask),
-            Edit::Translate { dx_px, dy_px } => self.translate(dx_px, dy_px, tracer),
+    /// Redraws for `tracer` as `redraw` says (the entry point for all four interactions).
+    pub fn redraw<T: Tracer + ?Sized>(&mut self, redraw: &Redraw, tracer: &T) {
+        match *redraw {
+            Redraw::Restart => self.restart(tracer),
+            Redraw::Recolour => self.recolour(tracer),
+            Redraw::Invalidate(ref mask) => self.invalidate(tracer, mask),
+            Redraw::Translate { dx_px, dy_px } => self.translate(dx_px, dy_px, tracer),
         }
     }
 
-    /// After an edit: count the untraced pixels, bound them, and start the passes again with
+    /// After a redraw: count the untraced pixels, bound them, and start the passes again with
     /// `a = a₀`. This drops any work in progress.
-    fn begin_edit(&mut self) {
+    fn begin_redraw(&mut self) {
         let (w, h) = self.size();
         self.untraced = self
             .surface

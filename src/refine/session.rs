@@ -1,25 +1,16 @@
 //! A progressive view of a model on the real renderer: the model, the renderer and the
-//! refiner together, and the one function that maps a user edit to what must be recomputed
-//! (issue 4's four interactions). The GUI worker and `sfpview bench refine` both drive it.
-//!
-//! | edit | model ([`Model::edit`]) | refiner |
-//! |---|---|---|
-//! | yaw, pitch, zoom, image size, interpolation | – | [`Refiner::restart`] |
-//! | pan by whole pixels (same fraction) | – | [`Refiner::translate`]: only the uncovered part is traced |
-//! | pan by a fraction of a pixel | – | restart |
-//! | colour, viewing absorption, exposure, background, table | kept grid and light | [`Refiner::recolour`] (blur prevention): no light ray |
-//! | visibility | grid rebuilt; light kept unless the material absorbs excitation light | recolour |
-//! | window, excitation absorption, light, illumination | rebuilt | recolour |
-//! | probe geometry only | probe block, light | [`Refiner::invalidate`] of the pixels whose rays meet a changed voxel or light value ([`Renderer::pixels_changed_since`]) |
-//!
-//! A pan together with a model change translates first and then applies the model's edit.
+//! refiner together, and the one function that maps a new scene to what must be recomputed
+//! (issue 4's four interactions): [`Session::plan`] reads the scene's [`Change`] (the
+//! invalidation table is ARCHITECTURE.md's "What invalidates what"), updates the model
+//! ([`Model::update`]) and picks the refiner's [`Redraw`]s. The GUI worker and
+//! `sfpview bench refine` both drive it.
 
-use super::{Budget, Edit, PixelMask, Refiner, RefinerOptions, StepProgress, Tracer};
+use super::{Budget, PixelMask, Redraw, Refiner, RefinerOptions, StepProgress, Tracer};
 use crate::error::RenderError;
 use crate::illumination::IllumOptions;
 use crate::render::{Image, Model, Rebuilt, Renderer};
 use crate::scene::camera::split_pan_px;
-use crate::scene::{Camera, Scene};
+use crate::scene::{Camera, Change, Scene};
 use crate::viewing::Interp;
 use std::sync::Arc;
 
@@ -38,41 +29,8 @@ impl Tracer for Renderer {
     }
 }
 
-/// One refiner edit of a [`Plan`] (the owned form of [`Edit`]).
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub enum PlannedEdit {
-    /// The whole view changed.
-    Restart,
-    /// Every pixel may have changed a little.
-    Recolour,
-    /// Only the pixels in the mask may have changed.
-    Invalidate(PixelMask),
-    /// The picture moved by whole pixels.
-    Translate {
-        /// Pixels right.
-        dx_px: i64,
-        /// Pixels down.
-        dy_px: i64,
-    },
-}
-
-impl PlannedEdit {
-    /// The refiner's [`Edit`].
-    pub fn as_edit(&self) -> Edit<'_> {
-        match self {
-            Self::Restart => Edit::Restart,
-            Self::Recolour => Edit::Recolour,
-            Self::Invalidate(mask) => Edit::Invalidate(mask),
-            Self::Translate { dx_px, dy_px } => Edit::Translate {
-                dx_px: *dx_px,
-                dy_px: *dy_px,
-            },
-        }
-    }
-}
-
-/// A prepared edit: the new model and renderer (the expensive part, done without touching
-/// the session) and the refiner edits that answer it, in order.
+/// A prepared change of scene: the new model and renderer (the expensive part, done without
+/// touching the session) and the refiner's redraws that answer it, in order.
 #[derive(Clone, Debug)]
 pub struct Plan {
     /// The new model.
@@ -81,8 +39,8 @@ pub struct Plan {
     pub renderer: Renderer,
     /// What the model rebuilt.
     pub rebuilt: Rebuilt,
-    /// The refiner edits, applied in this order (none: nothing changed).
-    pub edits: Vec<PlannedEdit>,
+    /// The refiner's redraws, in this order (none: nothing changed).
+    pub redraws: Vec<Redraw>,
 }
 
 /// The model, the renderer and the refiner of one progressive view.
@@ -145,77 +103,63 @@ impl Session {
         }
     }
 
-    /// Prepares showing `scene` (camera included) with `illum` and `interp`: edits the model
-    /// (rebuilding only what changed), makes the new renderer and decides the refiner edits.
-    /// The session is not touched; [`Self::commit`] applies the plan.
+    /// Prepares showing `scene` (camera included) with `illum` and `interp`: updates the
+    /// model (rebuilding only what the scene's [`Change`] touches), makes the new renderer
+    /// and decides the refiner's redraws. The session is not touched; [`Self::commit`]
+    /// applies the plan.
     pub fn plan(
         &self,
         scene: Scene,
         illum: IllumOptions,
         interp: Interp,
     ) -> Result<Plan, RenderError> {
-        let old_scene = self.model.scene();
         let camera = scene.camera;
-        // The scene apart from the camera: what the model depends on.
-        let mut model_scene = scene.clone();
-        model_scene.camera = old_scene.camera;
-        let model_changed = model_scene != *old_scene || illum != self.model.illum();
-        let (model, rebuilt) = if scene == *old_scene && illum == self.model.illum() {
+        let change = Change::between(self.model.scene(), &scene);
+        let same_illum = illum == self.model.illum();
+        let (model, rebuilt) = if change.is_none() && same_illum {
             (Arc::clone(&self.model), Rebuilt::default())
         } else {
-            let (m, r) = self.model.edit(scene.clone(), illum)?;
+            let (m, r) = self.model.update(scene, illum)?;
             (Arc::new(m), r)
         };
         let renderer = Renderer::new(Arc::clone(&model), &camera, interp)?;
+        let mut redraws = Vec::new();
+        // The view: against the camera and interpolation on screen.
         let old_view = self.renderer.view();
         let old_camera = old_view.geometry.camera;
-        let same_view = old_view.interp == interp
-            && old_camera.yaw_deg == camera.yaw_deg
-            && old_camera.pitch_deg == camera.pitch_deg
-            && old_camera.zoom == camera.zoom
-            && old_camera.width == camera.width
-            && old_camera.height == camera.height;
-        let mut edits = Vec::new();
-        if !same_view {
-            edits.push(PlannedEdit::Restart);
+        if old_view.interp != interp || Change::of_camera(&old_camera, &camera).view {
+            redraws.push(Redraw::Restart);
         } else {
             match whole_pixel_shift(&old_camera, &camera) {
                 Some((0, 0)) => {}
-                Some((dx_px, dy_px)) => edits.push(PlannedEdit::Translate { dx_px, dy_px }),
-                None => edits.push(PlannedEdit::Restart),
+                Some((dx_px, dy_px)) => redraws.push(Redraw::Translate { dx_px, dy_px }),
+                None => redraws.push(Redraw::Restart),
             }
         }
-        if model_changed && edits.first() != Some(&PlannedEdit::Restart) {
-            // Only the probe's geometry changed: a localised change.
-            let mut rest = model_scene.clone();
-            if let (Some(new), Some(old)) = (rest.probe.as_mut(), old_scene.probe.as_ref()) {
-                new.a_um = old.a_um;
-                new.b_um = old.b_um;
-                new.radius_um = old.radius_um;
-            }
-            let probe_only = rest == *old_scene && illum == self.model.illum();
-            if probe_only {
+        // The model: what the densities, the light and the look changed.
+        let model_change = change.without_camera();
+        if (!model_change.is_none() || !same_illum) && redraws.first() != Some(&Redraw::Restart) {
+            if model_change.is_probe_move() && same_illum {
+                // A localised change: only the pixels whose rays meet what changed.
                 let changed = renderer.pixels_changed_since(&self.model, &rebuilt.changed_blocks);
                 let (w, h) = renderer.size();
-                edits.push(PlannedEdit::Invalidate(PixelMask::from_bools(
-                    w, h, &changed,
-                )));
+                redraws.push(Redraw::Invalidate(PixelMask::from_bools(w, h, &changed)));
             } else {
-                edits.push(PlannedEdit::Recolour);
+                redraws.push(Redraw::Recolour);
             }
         }
         Ok(Plan {
             model,
             renderer,
             rebuilt,
-            edits,
+            redraws,
         })
     }
 
-    /// Shows `plan`'s model and view, answering with its refiner edits.
+    /// Shows `plan`'s model and view, answering with its redraws.
     pub fn commit(&mut self, plan: Plan) {
-        for edit in &plan.edits {
-            self.refiner.apply(&edit.as_edit(), &plan.renderer);
+        for redraw in &plan.redraws {
+            self.refiner.redraw(redraw, &plan.renderer);
         }
         self.model = plan.model;
         self.renderer = plan.renderer;
@@ -229,17 +173,17 @@ impl Session {
         self.renderer = plan.renderer;
     }
 
-    /// [`Self::plan`] then [`Self::commit`]; returns the refiner edits applied.
-    pub fn apply(
+    /// [`Self::plan`] then [`Self::commit`]; returns the redraws committed.
+    pub fn show(
         &mut self,
         scene: Scene,
         illum: IllumOptions,
         interp: Interp,
-    ) -> Result<Vec<PlannedEdit>, RenderError> {
+    ) -> Result<Vec<Redraw>, RenderError> {
         let plan = self.plan(scene, illum, interp)?;
-        let edits = plan.edits.clone();
+        let redraws = plan.redraws.clone();
         self.commit(plan);
-        Ok(edits)
+        Ok(redraws)
     }
 }
 

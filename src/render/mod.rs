@@ -3,13 +3,14 @@
 //!
 //! * [`Model`] is everything that does not depend on the camera: the volume, the scene, the
 //!   material list, the density grid and the light fields, each behind an `Arc` so a GUI
-//!   worker can hold a snapshot while the UI edits. [`Model::edit`] applies a new scene and
-//!   rebuilds only what depends on what changed (see [`Rebuilt`]).
+//!   worker can hold a snapshot while the UI edits. [`Model::update`] shows a new scene,
+//!   rebuilding only what the [`Change`](crate::scene::Change) touches (see [`Rebuilt`]).
 //! * [`Renderer`] is a model plus a view (camera and interpolation): [`Renderer::render_pixels`]
 //!   renders any list of pixels, [`Renderer::render_image`] all of them; a pixel's value
 //!   depends only on the pixel and the model, never on the batch it was rendered in.
 
 pub mod screen;
+pub mod update;
 
 pub use crate::model::{CounterSnapshot, Counters};
 
@@ -55,7 +56,7 @@ impl Image {
     }
 }
 
-/// What [`Model::edit`] rebuilt, so callers (the refiner, the GUI) know what to redraw.
+/// What [`Model::update`] rebuilt, so callers (the refiner, the GUI) know what to redraw.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct Rebuilt {
     /// The density grid changed (a window, a visibility, the probe).
@@ -81,6 +82,22 @@ struct LightKey {
     light_columns: Vec<Vec<f64>>,
 }
 
+impl LightKey {
+    /// The key of `scene` with `materials` and `illum`; a zero light direction is an error.
+    fn new(
+        scene: &Scene,
+        materials: &MaterialList,
+        illum: IllumOptions,
+    ) -> Result<Self, RenderError> {
+        Ok(Self {
+            options: illum,
+            direction: light_direction(scene)?,
+            l0: scene.light.intensity,
+            light_columns: materials.light.columns.clone(),
+        })
+    }
+}
+
 /// A freshly built grid, or the previous model's, shared.
 enum GridSource {
     New(Box<DensityGrid>),
@@ -101,21 +118,6 @@ pub struct Model {
     light_key: Arc<LightKey>,
     termination: Arc<TerminationBounds>,
     counters: Arc<Counters>,
-}
-
-/// Do `a` and `b` differ in nothing but the probe's geometry (so only its blocks of the
-/// grid changed)?
-fn probe_only_change(a: &Scene, b: &Scene) -> bool {
-    let strip = |s: &Scene| Scene {
-        probe: s.probe.as_ref().map(|p| crate::scene::Probe {
-            a_um: DVec3::ZERO,
-            b_um: None,
-            radius_um: 0.0,
-            ..p.clone()
-        }),
-        ..s.clone()
-    };
-    strip(a) == strip(b)
 }
 
 /// The light direction of `scene`, normalised; a zero or non-finite vector is an error.
@@ -142,10 +144,7 @@ impl Model {
                 "the volume has no voxels".into(),
             ));
         }
-        let label_ch = material::label_channel(&scene, &volume);
-        let data_labels = Arc::new(
-            label_ch.map_or_else(Vec::new, |c| material::label_values_in_data(&volume, c)),
-        );
+        let data_labels = data_labels(&scene, &volume);
         let materials = material::build(&scene, &volume, &data_labels)?;
         let probe = probe_block(&scene, &volume);
         let grid = DensityGrid::build(&volume, &scene, &materials, probe)?;
@@ -176,7 +175,6 @@ impl Model {
         sigma_of: Option<Arc<TemplateState>>,
         counters: Arc<Counters>,
     ) -> Result<Self, RenderError> {
-        let direction = light_direction(&scene)?;
         let coeffs = Coeffs::new(&materials);
         let termination = termination_bounds(
             &coeffs,
@@ -192,16 +190,11 @@ impl Model {
         let (light, light_key) = match light {
             Some(l) => l,
             None => {
-                let key = LightKey {
-                    options: illum,
-                    direction,
-                    l0: scene.light.intensity,
-                    light_columns: materials.light.columns.clone(),
-                };
+                let key = LightKey::new(&scene, &materials, illum)?;
                 let fields = LightFields::build_reusing(
                     &grid,
                     &coeffs,
-                    direction,
+                    key.direction,
                     scene.light.intensity,
                     &illum,
                     &counters,
@@ -223,141 +216,6 @@ impl Model {
             termination: Arc::new(termination),
             counters,
         })
-    }
-
-    /// Apply a new scene and illumination, rebuilding only what depends on what changed:
-    /// a camera change touches nothing here (it belongs to the [`View`]); a colour, viewing
-    /// absorption, exposure, background or table change keeps the grid and the light fields;
-    /// a window rewrites that channel's grid values and relights; an excitation absorption,
-    /// the light or the illumination options relight; a visibility rebuilds the grid and
-    /// relights only when the material absorbs excitation light (else the excitation columns,
-    /// and so the light fields, are unchanged: SPEC §3 removes an invisible material); a probe move
-    /// replaces the probe block and relights, reporting the old and new blocks.
-    pub fn edit(&self, scene: Scene, illum: IllumOptions) -> Result<(Self, Rebuilt), RenderError> {
-        illum.validate()?;
-        let volume = Arc::clone(&self.volume);
-        let old = &*self.scene;
-        let mut rebuilt = Rebuilt::default();
-        // Label values in the data depend only on the label channel.
-        let data_labels =
-            if material::label_channel(&scene, &volume) == material::label_channel(old, &volume) {
-                Arc::clone(&self.data_labels)
-            } else {
-                let c = material::label_channel(&scene, &volume);
-                Arc::new(c.map_or_else(Vec::new, |c| material::label_values_in_data(&volume, c)))
-            };
-        let materials = material::build(&scene, &volume, &data_labels)?;
-
-        // The grid: reuse, rewindow channels, swap the probe block, or rebuild.
-        let same_layout = materials.label_channel == self.materials.label_channel
-            && materials.materials.len() == self.materials.materials.len()
-            && materials
-                .materials
-                .iter()
-                .zip(&self.materials.materials)
-                .all(|(a, b)| a.source == b.source && a.visible == b.visible);
-        let probe_changed = scene.probe.as_ref().map(|p| (p.a_um, p.b_um, p.radius_um))
-            != old.probe.as_ref().map(|p| (p.a_um, p.b_um, p.radius_um));
-        let mut new_grid: Option<DensityGrid> = None;
-        if same_layout {
-            for (channel, window) in grey_windows(&scene, &materials) {
-                let current = self
-                    .grid
-                    .grey_sources()
-                    .iter()
-                    .find(|s| s.0 == channel)
-                    .map(|s| s.1);
-                if current.is_some_and(|w| w != window) {
-                    new_grid
-                        .get_or_insert_with(|| (*self.grid).clone())
-                        .rewindow(&volume, channel, window);
-                }
-            }
-            if probe_changed {
-                let grid = new_grid.get_or_insert_with(|| (*self.grid).clone());
-                let new_block = grid.probe_material.and(probe_block(&scene, &volume));
-                rebuilt
-                    .changed_blocks
-                    .extend(grid.probe.as_ref().map(|b| b.bounds));
-                rebuilt
-                    .changed_blocks
-                    .extend(new_block.as_ref().map(|b| b.bounds));
-                rebuilt.changed_blocks.retain(|b| !b.is_empty());
-                grid.probe = new_block;
-            }
-        } else {
-            new_grid = Some(DensityGrid::build(
-                &volume,
-                &scene,
-                &materials,
-                probe_block(&scene, &volume),
-            )?);
-        }
-        rebuilt.grid = new_grid.is_some();
-
-        // The light fields: kept unless the densities or what they depend on changed.
-        let direction = light_direction(&scene)?;
-        let key = LightKey {
-            options: illum,
-            direction,
-            l0: scene.light.intensity,
-            light_columns: materials.light.columns.clone(),
-        };
-        // Only visibilities changed: every material still shown has the densities it had.
-        let visibility_only = !same_layout
-            && materials.label_channel == self.materials.label_channel
-            && materials.materials.len() == self.materials.materials.len()
-            && materials
-                .materials
-                .iter()
-                .zip(&self.materials.materials)
-                .all(|(a, b)| a.source == b.source)
-            && scene
-                .channels
-                .iter()
-                .map(|c| c.window)
-                .eq(old.channels.iter().map(|c| c.window))
-            && !probe_changed;
-        let keep_light = (!rebuilt.grid || visibility_only) && key == *self.light_key;
-        rebuilt.light = !keep_light;
-        rebuilt.look = *old != scene || rebuilt.grid;
-        let mut light = keep_light.then(|| (Arc::clone(&self.light), Arc::clone(&self.light_key)));
-        // Selective re-illumination: only the probe's blocks changed, and nothing else the
-        // light depends on — retrace just the light rays through them (exact).
-        let only_probe_moved = rebuilt.grid
-            && key == *self.light_key
-            && !rebuilt.changed_blocks.is_empty()
-            && probe_only_change(old, &scene);
-        if only_probe_moved && let Some(grid) = new_grid.as_ref() {
-            let coeffs = Coeffs::new(&materials);
-            if let Some(fields) =
-                self.light
-                    .reilluminate(grid, &coeffs, &rebuilt.changed_blocks, &self.counters)
-            {
-                light = Some((Arc::new(fields), Arc::clone(&self.light_key)));
-            }
-        }
-        // A light edit on the same grid and excitation columns: the kept σ^ex serves again
-        // (the fields' template state was made on this grid, up to the probe's blocks).
-        let sigma_of =
-            (light.is_none() && !rebuilt.grid && key.light_columns == self.light_key.light_columns)
-                .then(|| self.light.template.clone())
-                .flatten();
-        let model = Self::assemble(
-            volume,
-            scene,
-            illum,
-            data_labels,
-            materials,
-            new_grid.map_or_else(
-                || GridSource::Shared(Arc::clone(&self.grid)),
-                |g| GridSource::New(Box::new(g)),
-            ),
-            light,
-            sigma_of,
-            Arc::clone(&self.counters),
-        )?;
-        Ok((model, rebuilt))
     }
 
     /// The volume.
@@ -390,7 +248,7 @@ impl Model {
         &self.light
     }
 
-    /// The work counters (shared by every model derived by `edit`).
+    /// The work counters (shared by every model derived by [`Self::update`]).
     pub fn counters(&self) -> &Arc<Counters> {
         &self.counters
     }
@@ -406,19 +264,10 @@ impl Model {
     }
 }
 
-/// The window of every grey material of `materials` that is stored (visible).
-fn grey_windows(scene: &Scene, materials: &MaterialList) -> Vec<(usize, [f64; 2])> {
-    let mut out = Vec::new();
-    let mut ordinal = 0;
-    for m in &materials.materials {
-        if let material::MaterialSource::Grey { channel } = m.source {
-            if let Some(style) = scene.channels.get(ordinal) {
-                out.push((channel, style.window));
-            }
-            ordinal += 1;
-        }
-    }
-    out
+/// The label values in the data of `scene`'s label channel (none without one).
+fn data_labels(scene: &Scene, volume: &Volume) -> Arc<Vec<i64>> {
+    let channel = material::label_channel(scene, volume);
+    Arc::new(channel.map_or_else(Vec::new, |c| material::label_values_in_data(volume, c)))
 }
 
 /// The scene's probe scan-converted on the volume grid, if there is a probe.
@@ -474,7 +323,7 @@ impl Renderer {
         Self::new(Arc::clone(&self.model), camera, interp)
     }
 
-    /// The same view on another model (after [`Model::edit`]).
+    /// The same view on another model (after [`Model::update`]).
     pub fn with_model(&self, model: Arc<Model>) -> Self {
         Self {
             model,

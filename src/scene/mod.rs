@@ -5,11 +5,13 @@
 //! `material` turns a scene and a volume into the numbered material list of SPEC §3.
 
 pub mod camera;
+pub mod change;
 pub mod json;
 pub mod material;
 pub mod window;
 
 pub use camera::{Camera, Ray, ViewGeometry};
+pub use change::Change;
 use glam::DVec3;
 use std::collections::BTreeMap;
 
