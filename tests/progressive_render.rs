@@ -2,7 +2,7 @@
 //! full render bit for bit, the work each one causes is counted, `render --progressive` and
 //! `bench refine`. See: issue 4.
 
-use crate::analytic::{material, scene, volume};
+use crate::util::synthetic::{material, scene, volume};
 use clap::Parser as _;
 use glam::DVec3;
 use sfpview::illumination::{IllumMethod, IllumOptions};

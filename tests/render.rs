@@ -1,7 +1,7 @@
 //! The renderer's framework: light fields counted, trilinear against reference, any set of
 //! pixels, edits that rebuild only what they must, the screen mask, `sfpview render`.
 
-use crate::analytic::{material, renderer, scene, volume};
+use crate::util::synthetic::{material, renderer, scene, volume};
 use clap::Parser as _;
 use glam::DVec3;
 use sfpview::illumination::{IllumMethod, IllumOptions};

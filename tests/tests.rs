@@ -1,6 +1,6 @@
 //! All integration tests, one binary (STYLE habit 10).
 
-// Shared helpers: tiny volumes, temp dirs, the path to ../shared.
+// Shared helpers: synthetic volumes, scenes and renderers; the path to ../shared.
 mod util;
 
 // Closed forms of the SFP model on synthetic volumes (slabs, chords, table, mirror).
