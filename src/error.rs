@@ -110,8 +110,14 @@ pub enum IllumError {
 #[derive(Debug, Error)]
 #[non_exhaustive]
 pub enum RenderError {
-    #[error("{0}")]
-    InvalidOptions(String),
+    #[error("the volume has no voxels")]
+    EmptyVolume,
+    #[error("the image must be at least 1×1 pixels")]
+    EmptyImage,
+    #[error("zoom must be a positive number, found {zoom}")]
+    Zoom { zoom: f64 },
+    #[error("too many materials ({count}); at most {max} are supported")]
+    TooManyMaterials { count: usize, max: usize },
     #[error(transparent)]
     Scene(#[from] SceneError),
     #[error(transparent)]

@@ -167,10 +167,10 @@ impl DensityGrid {
             }
         }
         if materials.materials.len() > MAX_LABEL_MATERIALS {
-            return Err(RenderError::InvalidOptions(format!(
-                "too many materials ({}); at most {MAX_LABEL_MATERIALS} are supported",
-                materials.materials.len()
-            )));
+            return Err(RenderError::TooManyMaterials {
+                count: materials.materials.len(),
+                max: MAX_LABEL_MATERIALS,
+            });
         }
         let mut grid = Self {
             dims,

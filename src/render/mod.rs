@@ -140,9 +140,7 @@ impl Model {
     ) -> Result<Self, RenderError> {
         illum.validate()?;
         if volume.voxel_count() == 0 {
-            return Err(RenderError::InvalidOptions(
-                "the volume has no voxels".into(),
-            ));
+            return Err(RenderError::EmptyVolume);
         }
         let data_labels = data_labels(&scene, &volume);
         let materials = material::build(&scene, &volume, &data_labels)?;
@@ -301,15 +299,10 @@ impl Renderer {
     /// A renderer of `model` through `camera` with `interp`.
     pub fn new(model: Arc<Model>, camera: &Camera, interp: Interp) -> Result<Self, RenderError> {
         if camera.width == 0 || camera.height == 0 {
-            return Err(RenderError::InvalidOptions(
-                "the image must be at least 1×1 pixels".into(),
-            ));
+            return Err(RenderError::EmptyImage);
         }
         if !(camera.zoom.is_finite() && camera.zoom > 0.0) {
-            return Err(RenderError::InvalidOptions(format!(
-                "zoom must be a positive number, found {}",
-                camera.zoom
-            )));
+            return Err(RenderError::Zoom { zoom: camera.zoom });
         }
         let geometry = ViewGeometry::new(camera, model.volume.extent_um());
         Ok(Self {
