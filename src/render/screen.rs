@@ -1,6 +1,7 @@
 //! Which pixels see what changed: the voxel boxes and light regions of a probe move
-//! projected to the screen, with one projection and one pixel rounding rule
-//! ([`Renderer::mark_world_box`]).
+//! projected to the screen, with one projection and one pixel rounding rule (a pixel is marked
+//! when its centre lies in the bounding rectangle of the projected points, with one pixel to
+//! spare on every side).
 
 use super::{Model, Renderer};
 use crate::illumination::LightFields;
@@ -11,8 +12,9 @@ use rayon::prelude::*;
 impl Renderer {
     /// A conservative screen mask (row-major, `width · height`) of the pixels whose rays can
     /// meet a voxel of `blocks` — directly or in the mirror's reflection: each box widened by
-    /// one voxel (trilinear support, [`VolumeBox::world_box_seeing`]) and marked with
-    /// [`Self::mark_world_box`].
+    /// one voxel (trilinear support, [`VolumeBox::world_box_seeing`]), its corners projected
+    /// (SPEC §4), and the pixels whose centres lie in their bounding rectangle marked, with one
+    /// pixel to spare on every side.
     ///
     /// [`VolumeBox::world_box_seeing`]: crate::model::VolumeBox::world_box_seeing
     pub fn pixels_meeting(&self, blocks: &[IndexBox]) -> Vec<bool> {

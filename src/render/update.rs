@@ -24,8 +24,10 @@ enum Light {
 impl Model {
     /// The model of `scene` with `illum` on the same volume, and what was rebuilt: each part
     /// is rebuilt only when what it depends on changed (ARCHITECTURE.md, "What invalidates
-    /// what"): the density grid ([`Self::grid_for`]), then the light fields
-    /// ([`Self::light_for`]); everything else is shared with this model.
+    /// what"): the density grid (a window rewrites its channel, a probe move swaps the
+    /// probe's block, another material change rebuilds it), then the light fields (kept,
+    /// retraced through the probe's blocks, or built reusing the kept σ^ex); everything else
+    /// is shared with this model.
     pub fn update(
         &self,
         scene: Scene,

@@ -12,7 +12,8 @@
 //!
 //! The modes differ only in how they read a plane: [`PlaneFrame::bilinear`] (4 voxels),
 //! [`PlaneFrame::voxel`] (one voxel; `nearest` rounds the ray's own in-plane position, `template`
-//! follows the view's shared [`Template`] of integer offsets from the ray's first voxel).
+//! follows the view's shared template of integer offsets
+//! ([`TemplateCache`](super::template_cache::TemplateCache)) from the ray's first voxel).
 
 use super::ViewContext;
 use super::integrator::{Scratch, add_segment_lit};
