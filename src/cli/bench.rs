@@ -220,16 +220,25 @@ pub fn methods_csv(rows: &[MethodRow]) -> String {
     out
 }
 
-/// The colour of a viewing mode in the chart.
-fn view_colour(view: Interp) -> plotters::style::RGBColor {
+/// The chart's colours (Okabe–Ito, colour-blind safe), handed out in list order.
+const PALETTE: [plotters::style::RGBColor; 7] = {
     use plotters::style::RGBColor;
-    match view {
-        Interp::Template => RGBColor(230, 159, 0),
-        Interp::Nearest => RGBColor(86, 180, 233),
-        Interp::Bilinear => RGBColor(0, 158, 115),
-        Interp::Trilinear => RGBColor(0, 114, 178),
-        Interp::Reference => RGBColor(204, 121, 167),
-    }
+    [
+        RGBColor(230, 159, 0),
+        RGBColor(86, 180, 233),
+        RGBColor(0, 158, 115),
+        RGBColor(0, 114, 178),
+        RGBColor(204, 121, 167),
+        RGBColor(213, 94, 0),
+        RGBColor(240, 228, 66),
+    ]
+};
+
+/// The colour of a viewing mode in the chart: by its place in [`Interp::ALL`], so a new mode
+/// gets one without a change here.
+fn view_colour(view: Interp) -> plotters::style::RGBColor {
+    let i = Interp::ALL.iter().position(|&v| v == view).unwrap_or(0);
+    PALETTE[i % PALETTE.len()]
 }
 
 /// One panel of the chart: labelled points `(ms, error %, label, colour)`.
