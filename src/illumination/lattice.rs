@@ -294,14 +294,16 @@ impl LightFrame {
     /// Canonical coordinates of real lattice point `p`.
     #[inline]
     pub fn canonical(&self, p: [usize; 3]) -> [usize; 3] {
-        [0, 1, 2].map(|role| {
+        let mut out = [0; 3];
+        for (role, c) in out.iter_mut().enumerate() {
             let a = self.axes[role];
-            if self.flip[role] {
+            *c = if self.flip[role] {
                 self.dims[a] - 1 - p[a]
             } else {
                 p[a]
-            }
-        })
+            };
+        }
+        out
     }
 
     /// Real lattice coordinates of linear index `idx`.

@@ -17,11 +17,13 @@ impl IndexBox {
     }
 
     /// Does the box hold no index?
+    #[inline]
     pub fn is_empty(&self) -> bool {
         (0..3).any(|a| self.lo[a] >= self.hi[a])
     }
 
     /// Is index `p` inside?
+    #[inline]
     pub fn contains(&self, p: [usize; 3]) -> bool {
         (0..3).all(|a| self.lo[a] <= p[a] && p[a] < self.hi[a])
     }
@@ -35,6 +37,7 @@ impl IndexBox {
     }
 
     /// The smallest box holding both (an empty box is ignored).
+    #[inline]
     pub fn union(&self, other: &Self) -> Self {
         if self.is_empty() {
             return *other;
@@ -42,17 +45,22 @@ impl IndexBox {
         if other.is_empty() {
             return *self;
         }
-        Self {
-            lo: [0, 1, 2].map(|a| self.lo[a].min(other.lo[a])),
-            hi: [0, 1, 2].map(|a| self.hi[a].max(other.hi[a])),
+        let mut out = *self;
+        for a in 0..3 {
+            out.lo[a] = out.lo[a].min(other.lo[a]);
+            out.hi[a] = out.hi[a].max(other.hi[a]);
         }
+        out
     }
 
     /// The part inside `dims` (the box `[0, dims)`).
+    #[inline]
     pub fn clamped(&self, dims: [usize; 3]) -> Self {
-        Self {
-            lo: [0, 1, 2].map(|a| self.lo[a].min(dims[a])),
-            hi: [0, 1, 2].map(|a| self.hi[a].min(dims[a])),
+        let mut out = *self;
+        for ((lo, hi), n) in out.lo.iter_mut().zip(&mut out.hi).zip(dims) {
+            *lo = (*lo).min(n);
+            *hi = (*hi).min(n);
         }
+        out
     }
 }

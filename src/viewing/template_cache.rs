@@ -13,6 +13,7 @@ type TemplateKey = [u64; 2];
 
 impl TemplateCache {
     /// The template of per-plane growth `duv`, at least `len` planes long.
+    #[inline]
     pub(super) fn get(&mut self, duv: [f64; 2], len: usize) -> &[[isize; 2]] {
         let key = duv.map(f64::to_bits);
         let pos = match self.entries.iter().position(|(k, _)| *k == key) {
