@@ -124,7 +124,11 @@ impl Coeffs {
 ///
 /// SPEC §3.1: `∫_0^∞ σ^ex_j(x − s·ℓ) ds` with `dir = −ℓ`; outside the box `σ = 0`, so the
 /// integral ends at the box face (`length`).
-#[expect(clippy::too_many_arguments)] // The march's inputs, each needed.
+#[expect(clippy::too_many_arguments)]
+// The march's inputs, each needed.
+// Not inlined, as before it moved here: inlined into back sampling's per-point closure the
+// march took 9 % more instructions (callgrind, RAYON_NUM_THREADS=1, back light on 20³).
+#[inline(never)]
 pub fn optical_depth(
     grid: &DensityGrid,
     coeffs: &Coeffs,
