@@ -16,19 +16,6 @@ use crate::scene::Camera;
 use crate::viewing::Interp;
 use std::sync::Arc;
 
-/// The viewing modes in the order the UI offers them.
-pub const INTERPS: [Interp; 5] = Interp::ALL;
-
-/// The interpolation a new volume starts with: the default (bilinear) when built, else the
-/// first built one in [`INTERPS`] order from trilinear (the UI shows which are unavailable).
-pub fn start_interp() -> Interp {
-    [Interp::default(), Interp::Trilinear, Interp::Reference]
-        .into_iter()
-        .chain(INTERPS)
-        .find(|i| i.validate().is_ok())
-        .unwrap_or_default()
-}
-
 /// Runs once per frame before the UI.
 pub fn logic(app: &mut SfpApp, ctx: &egui::Context) {
     help::handle_keys(app, ctx);
@@ -93,7 +80,7 @@ fn open_loaded(app: &mut SfpApp, loaded: Loaded) {
     let mut state = edits::initial_state(
         crate::scene::defaults::default_scene(&loaded.volume),
         &camera,
-        start_interp(),
+        Interp::default(),
     );
     let mut stated_voxel_size_um = loaded.volume.voxel_size_um;
     let carrying = app.carry.is_some();
@@ -366,11 +353,6 @@ mod tests {
         assert_eq!(render_size_px([2560.0, 1600.0]), (2560, 1600));
         assert_eq!(render_size_px([40000.0, 20000.0]), (16384, 8192));
         assert_eq!(render_size_px([0.0, f32::NAN]), (1, 1));
-    }
-
-    #[test]
-    fn start_interp_is_built() {
-        assert!(start_interp().validate().is_ok());
     }
 
     #[test]

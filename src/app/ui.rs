@@ -5,12 +5,12 @@ use super::edits::{Edit, light_angles_deg};
 use super::files::{self, FileAction};
 use super::help::{self, Command};
 use super::loader::Source;
-use super::logic::INTERPS;
 use super::looks::{default_table_for, palette};
 use super::{Document, SfpApp, measure_ui, view};
 use crate::illumination::{IllumMethod, IllumOptions};
 use crate::scene::window::default_window;
 use crate::scene::{Absorb, ChannelStyle, Table};
+use crate::viewing::Interp;
 use egui::Color32;
 
 /// Default width of the side panel, points.
@@ -435,16 +435,6 @@ fn absorb_of(a: &Absorb) -> f64 {
     }
 }
 
-/// The CLI name of an illumination method.
-fn illum_name(method: IllumMethod) -> &'static str {
-    match method {
-        IllumMethod::Template => "template",
-        IllumMethod::Layer => "layer",
-        IllumMethod::Back => "back",
-        IllumMethod::None => "none",
-    }
-}
-
 /// Exposure, background, interpolation, illumination.
 fn render_ui(doc: &Document, ui: &mut egui::Ui, edits: &mut Vec<Edit>) {
     ui.heading("Rendering");
@@ -480,16 +470,11 @@ fn render_ui(doc: &Document, ui: &mut egui::Ui, edits: &mut Vec<Edit>) {
             egui::ComboBox::from_id_salt("interp")
                 .selected_text(state.interp.name())
                 .show_ui(ui, |ui| {
-                    for interp in INTERPS {
-                        let built = interp.validate();
-                        let response = ui
-                            .add_enabled(
-                                built.is_ok(),
-                                egui::Button::selectable(state.interp == interp, interp.name()),
-                            )
-                            .on_disabled_hover_text(
-                                built.err().map(|e| e.to_string()).unwrap_or_default(),
-                            );
+                    for interp in Interp::ALL {
+                        let response = ui.add(egui::Button::selectable(
+                            state.interp == interp,
+                            interp.name(),
+                        ));
                         if response.clicked() {
                             edits.push(Edit::Interp(interp));
                         }
@@ -501,32 +486,15 @@ fn render_ui(doc: &Document, ui: &mut egui::Ui, edits: &mut Vec<Edit>) {
             let illum = state.illum;
             ui.label("Illumination");
             egui::ComboBox::from_id_salt("illum")
-                .selected_text(illum_name(illum.method))
+                .selected_text(illum.method.name())
                 .show_ui(ui, |ui| {
-                    for method in [
-                        IllumMethod::Template,
-                        IllumMethod::Layer,
-                        IllumMethod::Back,
-                        IllumMethod::None,
-                    ] {
+                    for method in IllumMethod::ALL {
                         if ui
-                            .selectable_label(illum.method == method, illum_name(method))
+                            .selectable_label(illum.method == method, method.name())
                             .clicked()
                         {
                             // Keep the options valid for the method.
-                            edits.push(Edit::Illum(IllumOptions {
-                                method,
-                                rho: if method == IllumMethod::Template {
-                                    illum.rho
-                                } else {
-                                    1
-                                },
-                                light_reduce: if method == IllumMethod::Layer {
-                                    1
-                                } else {
-                                    illum.light_reduce
-                                },
-                            }));
+                            edits.push(Edit::Illum(illum.with_method(method)));
                         }
                     }
                 })
@@ -537,7 +505,7 @@ fn render_ui(doc: &Document, ui: &mut egui::Ui, edits: &mut Vec<Edit>) {
             let mut rho = illum.rho;
             if ui
                 .add_enabled(
-                    illum.method == IllumMethod::Template,
+                    illum.method.takes_rho(),
                     egui::DragValue::new(&mut rho).range(1..=8),
                 )
                 .on_hover_text("Template rays per voxel side (rho)")
@@ -550,7 +518,7 @@ fn render_ui(doc: &Document, ui: &mut egui::Ui, edits: &mut Vec<Edit>) {
             let mut reduce = illum.light_reduce;
             if ui
                 .add_enabled(
-                    matches!(illum.method, IllumMethod::Template | IllumMethod::Back),
+                    illum.method.takes_light_reduce(),
                     egui::DragValue::new(&mut reduce).range(1..=8),
                 )
                 .on_hover_text("Light buffer this many times coarser per axis")

@@ -9,8 +9,7 @@
 
 use super::edits::ViewState;
 use crate::refine::{Budget, Rect, RefinerOptions, Session};
-use crate::render::counters::Counters;
-use crate::render::{Image, Model, Renderer};
+use crate::render::{Counters, Image, Model, Renderer};
 use crate::volume::Volume;
 use std::sync::mpsc::{Receiver, Sender, TryRecvError};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};

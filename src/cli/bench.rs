@@ -6,6 +6,7 @@
 //! * `bench refine` — the four interactions of the progressive refiner, from scratch and
 //!   accelerated: `refine.csv` and `refine.png` (see [`super::bench_refine`]).
 
+use super::chart::{self, FONT};
 use crate::illumination::{IllumMethod, IllumOptions};
 use crate::render::{Counters, Model, Renderer};
 use crate::scene::file::CameraFile;
@@ -74,13 +75,6 @@ fn load_volume(path: Option<&Path>) -> anyhow::Result<Volume> {
     }
 }
 
-/// Register the bundled DejaVu Sans as plotters' `sans-serif` (charts need a font).
-pub fn register_chart_font() -> anyhow::Result<()> {
-    static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
-    plotters::style::register_font("sans-serif", plotters::style::FontStyle::Normal, FONT)
-        .map_err(|_| anyhow::anyhow!("the bundled chart font is invalid"))
-}
-
 /// Time `f` (best of `runs`, stopping early once the runs so far took 5 s), with its last result.
 fn best_of<T>(
     runs: u32,
@@ -132,36 +126,6 @@ impl MethodRow {
     }
 }
 
-/// The CLI name of an illumination method.
-pub fn illum_name(method: IllumMethod) -> &'static str {
-    match method {
-        IllumMethod::Template => "template",
-        IllumMethod::Layer => "layer",
-        IllumMethod::Back => "back",
-        IllumMethod::None => "none",
-    }
-}
-
-/// The illumination methods built so far, in the order `--illum` lists them.
-pub fn available_illum_methods() -> Vec<IllumMethod> {
-    [
-        IllumMethod::Template,
-        IllumMethod::Layer,
-        IllumMethod::Back,
-        IllumMethod::None,
-    ]
-    .into_iter()
-    .filter(|&method| {
-        IllumOptions {
-            method,
-            ..IllumOptions::default()
-        }
-        .validate()
-        .is_ok()
-    })
-    .collect()
-}
-
 fn model(volume: &Arc<Volume>, scene: &Scene, method: IllumMethod) -> anyhow::Result<Model> {
     let options = IllumOptions {
         method,
@@ -173,7 +137,7 @@ fn model(volume: &Arc<Volume>, scene: &Scene, method: IllumMethod) -> anyhow::Re
         options,
         Arc::new(Counters::default()),
     )
-    .with_context(|| format!("cannot prepare --illum {}", illum_name(method)))
+    .with_context(|| format!("cannot prepare --illum {}", method.name()))
 }
 
 /// Measure every viewing mode × illumination method on `volume` with `scene` at zoom 1 and
@@ -185,10 +149,9 @@ pub fn measure_methods(
     runs: u32,
 ) -> anyhow::Result<Vec<MethodRow>> {
     let volume = Arc::new(volume);
-    let methods = available_illum_methods();
     // The illumination of each method, timed once for both zooms.
     let mut lit = Vec::new();
-    for &method in &methods {
+    for method in IllumMethod::ALL {
         let (took, m) = best_of(runs, || model(&volume, scene, method))?;
         lit.push((method, took, Arc::new(m)));
     }
@@ -247,7 +210,7 @@ pub fn methods_csv(rows: &[MethodRow]) -> String {
         out.push_str(&format!(
             "{},{},{},{:.3},{:.4},{},{}\n",
             r.view.name(),
-            illum_name(r.illum),
+            r.illum.name(),
             r.zoom,
             r.ms(),
             r.error_pct,
@@ -258,16 +221,25 @@ pub fn methods_csv(rows: &[MethodRow]) -> String {
     out
 }
 
-/// The colour of a viewing mode in the chart.
-fn view_colour(view: Interp) -> plotters::style::RGBColor {
+/// The chart's colours (Okabe–Ito, colour-blind safe), handed out in list order.
+const PALETTE: [plotters::style::RGBColor; 7] = {
     use plotters::style::RGBColor;
-    match view {
-        Interp::Template => RGBColor(230, 159, 0),
-        Interp::Nearest => RGBColor(86, 180, 233),
-        Interp::Bilinear => RGBColor(0, 158, 115),
-        Interp::Trilinear => RGBColor(0, 114, 178),
-        Interp::Reference => RGBColor(204, 121, 167),
-    }
+    [
+        RGBColor(230, 159, 0),
+        RGBColor(86, 180, 233),
+        RGBColor(0, 158, 115),
+        RGBColor(0, 114, 178),
+        RGBColor(204, 121, 167),
+        RGBColor(213, 94, 0),
+        RGBColor(240, 228, 66),
+    ]
+};
+
+/// The colour of a viewing mode in the chart: by its place in [`Interp::ALL`], so a new mode
+/// gets one without a change here.
+fn view_colour(view: Interp) -> plotters::style::RGBColor {
+    let i = Interp::ALL.iter().position(|&v| v == view).unwrap_or(0);
+    PALETTE[i % PALETTE.len()]
 }
 
 /// One panel of the chart: labelled points `(ms, error %, label, colour)`.
@@ -283,7 +255,7 @@ type Panel<'a> = (
 /// Returns the PNG file's bytes.
 pub fn methods_chart(rows: &[MethodRow], title: &str) -> anyhow::Result<Vec<u8>> {
     use plotters::prelude::*;
-    register_chart_font()?;
+    chart::register_font()?;
     let mut panels: Vec<Panel<'_>> = Vec::new();
     for zoom in [1.0, 4.0] {
         let at_zoom = || rows.iter().filter(move |r| r.zoom == zoom);
@@ -311,7 +283,7 @@ pub fn methods_chart(rows: &[MethodRow], title: &str) -> anyhow::Result<Vec<u8>>
                     (
                         r.ms(),
                         r.error_pct,
-                        illum_name(r.illum).to_owned(),
+                        r.illum.name().to_owned(),
                         illum_colour(r.illum),
                     )
                 })
@@ -323,7 +295,7 @@ pub fn methods_chart(rows: &[MethodRow], title: &str) -> anyhow::Result<Vec<u8>>
     {
         let root = BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area();
         root.fill(&WHITE)?;
-        let root = root.titled(title, ("sans-serif", 24))?;
+        let root = root.titled(title, (FONT, 24))?;
         for (area, (caption, x_desc, pts)) in root.split_evenly((2, 2)).iter().zip(&panels) {
             let t_min = pts.iter().map(|p| p.0).fold(f64::INFINITY, f64::min);
             let t_max = pts.iter().map(|p| p.0).fold(0.0, f64::max);
@@ -333,7 +305,7 @@ pub fn methods_chart(rows: &[MethodRow], title: &str) -> anyhow::Result<Vec<u8>>
             }
             let (x0, x1) = (t_min / 2.0, t_max * 4.0);
             let mut chart = ChartBuilder::on(area)
-                .caption(caption, ("sans-serif", 19))
+                .caption(caption, (FONT, 19))
                 .margin(14)
                 .x_label_area_size(44)
                 .y_label_area_size(56)
@@ -342,8 +314,8 @@ pub fn methods_chart(rows: &[MethodRow], title: &str) -> anyhow::Result<Vec<u8>>
                 .configure_mesh()
                 .x_desc(*x_desc)
                 .y_desc("error vs reference + back, Eq. 1 %")
-                .label_style(("sans-serif", 14))
-                .axis_desc_style(("sans-serif", 15))
+                .label_style((FONT, 14))
+                .axis_desc_style((FONT, 15))
                 .draw()?;
             // The "unnoticeable" bound of SPEC §5.
             chart.draw_series(LineSeries::new(
@@ -353,13 +325,13 @@ pub fn methods_chart(rows: &[MethodRow], title: &str) -> anyhow::Result<Vec<u8>>
             chart.draw_series(std::iter::once(Text::new(
                 "1.5 % (unnoticeable)",
                 (x0 * 1.05, 1.5 + 0.03 * e_max),
-                ("sans-serif", 13).into_font().color(&RGBColor(200, 60, 60)),
+                (FONT, 13).into_font().color(&RGBColor(200, 60, 60)),
             )))?;
             let texts: Vec<String> = pts
                 .iter()
                 .map(|(_, y, label, _)| format!("{label} ({y:.2} %)"))
                 .collect();
-            let font = ("sans-serif", 15).into_font();
+            let font = (FONT, 15).into_font();
             let at: Vec<(i32, i32)> = pts
                 .iter()
                 .map(|p| chart.backend_coord(&(p.0, p.1)))
@@ -524,7 +496,7 @@ pub fn methods_table(rows: &[MethodRow]) -> String {
         out.push_str(&format!(
             "| {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.3} | {} |\n",
             r.view.name(),
-            illum_name(r.illum),
+            r.illum.name(),
             r.zoom,
             r.illum_ms,
             r.view_ms,

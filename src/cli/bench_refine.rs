@@ -2,10 +2,11 @@
 //! accelerated (issue 4; the paper's Fig. 11a/b), as `refine.csv` and `refine.png`.
 
 use super::VolumeSource;
+use super::chart::{self, FONT};
 use super::render::{IllumArg, InterpArg};
 use crate::illumination::IllumOptions;
 use crate::refine::measure::{self, CSV_HEADER, Mode, Run};
-use crate::refine::{Budget, Plan, RefinerOptions, Session};
+use crate::refine::{Budget, Plan, Redraw, RefinerOptions, Session};
 use crate::render::{Counters, Model};
 use crate::scene::file::CameraFile;
 use crate::scene::{Camera, Scene, defaults, json};
@@ -147,7 +148,7 @@ pub struct InteractionResult {
     pub title: &'static str,
     /// Time to prepare the new model and renderer (common to both modes), ms.
     pub prepare_ms: f64,
-    /// Pixels the accelerated edit marks (the changed-pixel mask, or the uncovered part).
+    /// Pixels the accelerated redraw marks (the changed-pixel mask, or the uncovered part).
     pub marked_px: Option<usize>,
     /// From scratch.
     pub scratch: Run,
@@ -323,9 +324,9 @@ pub fn bench(volume: Volume, scene: Scene, settings: &Settings) -> anyhow::Resul
             .plan(after, settings.illum, settings.interp)
             .with_context(|| format!("{interaction}: cannot prepare the new view"))?;
         let prepare_ms = t0.elapsed().as_secs_f64() * 1e3;
-        let marked_px = plan.edits.iter().find_map(|e| match e {
-            crate::refine::PlannedEdit::Invalidate(mask) => Some(mask.count()),
-            crate::refine::PlannedEdit::Translate { dx_px, dy_px } => {
+        let marked_px = plan.redraws.iter().find_map(|r| match r {
+            Redraw::Invalidate(mask) => Some(mask.count()),
+            Redraw::Translate { dx_px, dy_px } => {
                 let (w, h) = (i64::from(settings.width), i64::from(settings.height));
                 let kept = (w - dx_px.abs()).max(0) * (h - dy_px.abs()).max(0);
                 usize::try_from(w * h - kept).ok()
@@ -390,9 +391,6 @@ pub fn write_outputs(report: &Report, dir: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The font family the charts use (registered by [`super::bench::register_chart_font`]).
-const FONT: &str = "sans-serif";
-
 /// The bottom of the chart's log error axis: an exact image (0 %) is drawn here.
 const ERROR_FLOOR_PCT: f64 = 1e-3;
 
@@ -403,7 +401,7 @@ const CHART_PX: (u32, u32) = (1200, 900);
 /// (ms), from scratch and accelerated.
 pub fn chart_png(report: &Report) -> anyhow::Result<Vec<u8>> {
     use plotters::prelude::*;
-    super::bench::register_chart_font()?;
+    chart::register_font()?;
     let (w, h) = CHART_PX;
     let mut rgb = vec![255u8; w as usize * h as usize * 3];
     {

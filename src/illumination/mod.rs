@@ -11,13 +11,11 @@ pub mod lattice;
 pub mod layer;
 pub mod template;
 
-use crate::error::RenderError;
-use crate::render::coeffs::Coeffs;
-use crate::render::counters::Counters;
-use crate::render::grid::{DensityGrid, DensitySample, VoxelBox};
+use crate::error::IllumError;
+use crate::model::{Coeffs, Counters, DensityGrid, DensitySample, IndexBox};
 use crate::volume::grid;
 use glam::DVec3;
-use lattice::{IndexBox, SigmaGrid, SigmaPatch};
+use lattice::{SigmaGrid, SigmaPatch};
 use std::sync::Arc;
 use template::TemplateIlluminator;
 
@@ -33,6 +31,38 @@ pub enum IllumMethod {
     Back,
     /// `L ≡ L0`.
     None,
+}
+
+impl IllumMethod {
+    /// Every method, in the order `--illum` lists them.
+    pub const ALL: [Self; 4] = [Self::Template, Self::Layer, Self::Back, Self::None];
+
+    /// The CLI name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Template => "template",
+            Self::Layer => "layer",
+            Self::Back => "back",
+            Self::None => "none",
+        }
+    }
+
+    /// Does hit density ρ apply? Template rays only.
+    pub fn takes_rho(self) -> bool {
+        self == Self::Template
+    }
+
+    /// Does light-buffer reduction `R` change the light? For the methods that store a lattice
+    /// of any reduction: template rays and back sampling (layer needs the full lattice, none
+    /// stores nothing).
+    pub fn takes_light_reduce(self) -> bool {
+        matches!(self, Self::Template | Self::Back)
+    }
+
+    /// Must the lattice be the voxel grid (`R = 1`)? Layer interpolation.
+    pub fn needs_full_lattice(self) -> bool {
+        self == Self::Layer
+    }
 }
 
 /// The illumination settings of a render (`--illum`, `--rho`, `--light-reduce`).
@@ -57,48 +87,67 @@ impl Default for IllumOptions {
 }
 
 impl IllumOptions {
-    /// Check the options; methods not built yet are a clear error, never a fallback.
-    pub fn validate(&self) -> Result<(), RenderError> {
+    /// The largest hit density ρ.
+    pub const MAX_RHO: u32 = 4096;
+
+    /// These options with `method`, the others kept where `method` allows them: `ρ = 1`
+    /// unless it takes ρ, `R = 1` when it needs the full lattice (what the window does when
+    /// the method changes). Valid options stay valid.
+    pub fn with_method(self, method: IllumMethod) -> Self {
+        Self {
+            method,
+            rho: if method.takes_rho() { self.rho } else { 1 },
+            light_reduce: if method.needs_full_lattice() {
+                1
+            } else {
+                self.light_reduce
+            },
+        }
+    }
+
+    /// Check the options: a combination that means nothing is an error naming the option.
+    pub fn validate(&self) -> Result<(), IllumError> {
         if self.rho == 0 {
-            return Err(RenderError::InvalidOptions(
-                "--rho must be at least 1".into(),
-            ));
+            return Err(IllumError::RhoZero);
         }
         if self.light_reduce == 0 {
-            return Err(RenderError::InvalidOptions(
-                "--light-reduce must be at least 1".into(),
-            ));
+            return Err(IllumError::ReduceZero);
         }
-        if self.method == IllumMethod::Layer && self.light_reduce != 1 {
-            return Err(RenderError::InvalidOptions(
-                "--illum layer works on the full lattice; --light-reduce must be 1".into(),
-            ));
+        if self.method.needs_full_lattice() && self.light_reduce != 1 {
+            return Err(IllumError::LayerReduced);
         }
-        if self.method != IllumMethod::Template && self.rho != 1 {
-            return Err(RenderError::InvalidOptions(
-                "--rho applies to --illum template only".into(),
-            ));
+        if !self.method.takes_rho() && self.rho != 1 {
+            return Err(IllumError::RhoWithoutTemplate);
+        }
+        if self.rho > Self::MAX_RHO {
+            return Err(IllumError::RhoTooLarge {
+                rho: self.rho,
+                max: Self::MAX_RHO,
+            });
         }
         Ok(())
     }
 }
 
-/// The points a light field is stored at: lattice point `i` (per axis) sits at voxel index
-/// coordinate `i·R + (R − 1)/2`, so `R = 1` gives the voxel centres.
+/// The points a light field is stored at. With light-buffer reduction `R ≥ 1`, lattice point
+/// `I` (per axis) sits at voxel index coordinate `q = R·I + (R − 1)/2`, the centre of the
+/// voxel block `[R·I, R·I + R)` (voxel centres are integers, SPEC §1; `R = 1`: the voxel
+/// centres); `ceil(n_a / R)` points per axis.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct LightLattice {
-    /// Points per axis, `ceil(n / R)`.
+    /// Points per axis, `ceil(n_a / R)`.
     pub dims: [usize; 3],
-    /// The reduction factor `R` ≥ 1.
-    pub reduce: usize,
+    /// The reduction factor `R ≥ 1`.
+    pub reduce: u32,
 }
 
 impl LightLattice {
-    /// The lattice of reduction `reduce` on a volume of `volume_dims` voxels.
-    pub fn new(volume_dims: [usize; 3], reduce: usize) -> Self {
+    /// The lattice of reduction `reduce` on a volume of `volume_dims` voxels (a reduction of
+    /// 0 counts as 1).
+    pub fn new(volume_dims: [usize; 3], reduce: u32) -> Self {
         let r = reduce.max(1);
         Self {
-            dims: volume_dims.map(|n| n.div_ceil(r).max(1)),
+            dims: volume_dims.map(|n| n.div_ceil(r as usize)),
             reduce: r,
         }
     }
@@ -108,33 +157,65 @@ impl LightLattice {
         self.dims.iter().product()
     }
 
-    /// True when the lattice has no point (never: every axis has at least one).
+    /// True when the lattice has no point (only on an empty volume).
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
 
-    /// Voxel index coordinates of lattice point `(i, j, k)`.
+    /// Voxel index coordinates of lattice point `p`: `q = R·I + (R−1)/2`.
     #[inline]
-    pub fn voxel_coords(&self, i: usize, j: usize, k: usize) -> [f64; 3] {
-        let r = self.reduce as f64;
-        let off = (r - 1.0) / 2.0;
-        [i as f64 * r + off, j as f64 * r + off, k as f64 * r + off]
+    pub fn index_coords_of(&self, p: [usize; 3]) -> [f64; 3] {
+        let r = f64::from(self.reduce.max(1));
+        let half = (r - 1.0) / 2.0;
+        p.map(|i| r * i as f64 + half)
     }
 
-    /// Lattice coordinates of voxel index coordinates `q`.
+    /// Lattice coordinates (point `I` on integers) of voxel index coordinates `q`:
+    /// `c = (q − (R−1)/2) / R`.
     #[inline]
     pub fn lattice_coords(&self, q: [f64; 3]) -> [f64; 3] {
-        let r = self.reduce as f64;
-        let off = (r - 1.0) / 2.0;
-        q.map(|x| (x - off) / r)
+        let r = f64::from(self.reduce.max(1));
+        let half = (r - 1.0) / 2.0;
+        q.map(|qa| (qa - half) / r)
     }
 }
 
-/// One light field `L_f` on a lattice, x fastest.
+/// One light field `L_f`: its value (absolute, `L0` included) at each point of its lattice,
+/// x fastest then y then z.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LightField {
+    /// Where the values sit.
+    pub lattice: LightLattice,
     /// `L_f` at each lattice point.
     pub values: Vec<f32>,
+}
+
+impl LightField {
+    /// `L` at lattice point `p`; 0 outside the lattice.
+    #[inline]
+    pub fn value(&self, p: [usize; 3]) -> f32 {
+        let dims = self.lattice.dims;
+        if (0..3).any(|a| p[a] >= dims[a]) {
+            return 0.0;
+        }
+        let idx = p[0] + dims[0] * (p[1] + dims[1] * p[2]);
+        self.values.get(idx).copied().unwrap_or(0.0)
+    }
+
+    /// Trilinear interpolation at voxel index coordinates `q`, clamped to the lattice (clamp
+    /// to edge). An empty lattice gives 0; a NaN coordinate is treated like the lattice's
+    /// first point.
+    pub fn sample(&self, q: [f64; 3]) -> f32 {
+        let dims = self.lattice.dims;
+        if dims.contains(&0) {
+            return 0.0;
+        }
+        let c = self
+            .lattice
+            .lattice_coords(q)
+            .map(|x| if x.is_nan() { 0.0 } else { x });
+        grid::trilinear(c, dims, |x, y, z| f64::from(self.value([x, y, z]))) as f32
+    }
 }
 
 impl Drop for LightField {
@@ -270,7 +351,7 @@ impl LightFields {
         l0: f64,
         options: &IllumOptions,
         counters: &Counters,
-    ) -> Result<Self, RenderError> {
+    ) -> Result<Self, IllumError> {
         Self::build_reusing(grid, coeffs, direction, l0, options, counters, None)
     }
 
@@ -288,9 +369,9 @@ impl LightFields {
         options: &IllumOptions,
         counters: &Counters,
         sigma_of: Option<&TemplateState>,
-    ) -> Result<Self, RenderError> {
+    ) -> Result<Self, IllumError> {
         options.validate()?;
-        let lattice = LightLattice::new(grid.dims, options.light_reduce as usize);
+        let lattice = LightLattice::new(grid.dims, options.light_reduce);
         let mut template_state = None;
         let fields = match options.method {
             IllumMethod::None => Vec::new(),
@@ -298,14 +379,10 @@ impl LightFields {
             IllumMethod::Layer => sigma_grids(grid, coeffs)
                 .iter()
                 .map(|sigma| {
-                    let sg = SigmaGrid::new(grid.dims, grid.spacing_um, sigma)
-                        .map_err(RenderError::InvalidOptions)?;
-                    let field = layer::layer_illuminate(&sg, direction, l0 as f32, counters);
-                    Ok(LightField {
-                        values: field.values,
-                    })
+                    let sg = sigma_grid(grid, sigma)?;
+                    Ok(layer::layer_illuminate(&sg, direction, l0 as f32, counters))
                 })
-                .collect::<Result<Vec<_>, RenderError>>()?,
+                .collect::<Result<Vec<_>, IllumError>>()?,
             IllumMethod::Template => {
                 let illuminator = TemplateIlluminator::new(
                     grid.dims,
@@ -313,8 +390,7 @@ impl LightFields {
                     direction,
                     options.rho,
                     options.light_reduce,
-                )
-                .map_err(RenderError::InvalidOptions)?;
+                )?;
                 let sigma = match sigma_of.filter(|s| s.sigma.len() == coeffs.fields) {
                     Some(state) => sigma_patched(grid, coeffs, state),
                     None => Arc::new(sigma_grids(grid, coeffs)),
@@ -322,21 +398,14 @@ impl LightFields {
                 let fields = sigma
                     .iter()
                     .map(|s| {
-                        let sg = SigmaGrid::new(grid.dims, grid.spacing_um, s)
-                            .map_err(RenderError::InvalidOptions)?;
-                        let field = illuminator.illuminate(&sg, l0 as f32, counters);
-                        Ok(LightField {
-                            values: field.values,
-                        })
+                        let sg = sigma_grid(grid, s)?;
+                        Ok(illuminator.illuminate(&sg, l0 as f32, counters))
                     })
-                    .collect::<Result<Vec<_>, RenderError>>()?;
+                    .collect::<Result<Vec<_>, IllumError>>()?;
                 template_state = Some(Arc::new(TemplateState {
                     illuminator: Arc::new(illuminator),
                     sigma,
-                    base_probe: grid
-                        .probe
-                        .as_ref()
-                        .map(|p| IndexBox::new(p.bounds.lo, p.bounds.hi)),
+                    base_probe: grid.probe.as_ref().map(|p| p.bounds),
                 }));
                 fields
             }
@@ -361,18 +430,14 @@ impl LightFields {
         &self,
         grid: &DensityGrid,
         coeffs: &Coeffs,
-        blocks: &[VoxelBox],
+        blocks: &[IndexBox],
         counters: &Counters,
     ) -> Option<Self> {
         let state = self.template.as_ref()?;
         if self.method != IllumMethod::Template || state.sigma.len() != self.fields.len() {
             return None;
         }
-        let boxes: Vec<IndexBox> = blocks
-            .iter()
-            .filter(|b| !b.is_empty())
-            .map(|b| IndexBox::new(b.lo, b.hi))
-            .collect();
+        let boxes: Vec<IndexBox> = blocks.iter().filter(|b| !b.is_empty()).copied().collect();
         // 1. σ^ex of `grid` where it may differ from the kept σ: the blocks of this move and
         // the probe's block at the first build (the grids of a chain of probe moves differ
         // from the first one only there).
@@ -382,10 +447,9 @@ impl LightFields {
         // 2. Retrace the rays through the blocks, field by field, reading the kept σ patched.
         let mut fields = Vec::with_capacity(self.fields.len());
         for ((old, s), patches) in self.fields.iter().zip(state.sigma.iter()).zip(&patches) {
-            let sg = SigmaGrid::new(grid.dims, grid.spacing_um, s).ok()?;
-            let mut lattice = lattice::LightLattice {
-                dims: self.lattice.dims,
-                reduce: self.lattice.reduce as u32,
+            let sg = sigma_grid(grid, s).ok()?;
+            let mut field = LightField {
+                lattice: self.lattice,
                 values: spare::copy_of(&old.values),
             };
             state.illuminator.reilluminate_patched(
@@ -393,12 +457,10 @@ impl LightFields {
                 patches,
                 self.l0 as f32,
                 &boxes,
-                &mut lattice,
+                &mut field,
                 counters,
             );
-            fields.push(LightField {
-                values: lattice.values,
-            });
+            fields.push(field);
         }
         Counters::add(&counters.light_fields_built, fields.len() as u64);
         Some(Self {
@@ -430,16 +492,20 @@ impl LightFields {
     }
 }
 
+/// `sigma`, one σ^ex value per voxel of `grid` (from [`sigma_grids`] or [`sigma_patched`]),
+/// as the illuminators read it. Its length is ours to keep (an invariant, not an error); the
+/// voxel size is the volume's, and one the illuminators cannot use is refused.
+fn sigma_grid<'a>(grid: &DensityGrid, sigma: &'a [f32]) -> Result<SigmaGrid<'a>, IllumError> {
+    debug_assert_eq!(sigma.len(), grid.dims.iter().product::<usize>());
+    SigmaGrid::new(grid.dims, grid.spacing_um, sigma)
+}
+
 /// The σ^ex grids of `grid` from those kept in `state` (computed on a grid that differs from
 /// `grid` at most in the probe's blocks, then and now): shared when there is no probe, else
 /// copied with the two blocks recomputed.
 fn sigma_patched(grid: &DensityGrid, coeffs: &Coeffs, state: &TemplateState) -> Arc<Vec<Vec<f32>>> {
     let mut dirty: Vec<IndexBox> = state.base_probe.into_iter().collect();
-    dirty.extend(
-        grid.probe
-            .as_ref()
-            .map(|p| IndexBox::new(p.bounds.lo, p.bounds.hi)),
-    );
+    dirty.extend(grid.probe.as_ref().map(|p| p.bounds));
     dirty.retain(|b| !b.is_empty());
     if dirty.is_empty() {
         return Arc::clone(&state.sigma);
@@ -547,52 +613,24 @@ fn sigma_patches(grid: &DensityGrid, coeffs: &Coeffs, boxes: &[IndexBox]) -> Vec
     out
 }
 
-/// Optical depth `τ_f = ∫ σ^ex_f` along `x(s) = start + s·dir` for `s ∈ [0, length]` (index
-/// coordinates are taken from µm volume positions), midpoint rule with `ceil(length/step)`
-/// equal segments, added into `tau`. Returns the number of samples taken.
-///
-/// SPEC §3.1: `∫_0^∞ σ^ex_j(x − s·ℓ) ds` with `dir = −ℓ`; outside the box `σ = 0`, so the
-/// integral ends at the box face (`length`).
-#[expect(clippy::too_many_arguments)] // The march's inputs, each needed.
-pub fn optical_depth(
-    grid: &DensityGrid,
-    coeffs: &Coeffs,
-    start_um: DVec3,
-    dir: DVec3,
-    length_um: f64,
-    step_um: f64,
-    sample: &mut crate::render::grid::DensitySample,
-    sigma: &mut [f64],
-    tau: &mut [f64],
-) -> u64 {
-    if length_um <= 0.0 || step_um <= 0.0 {
-        return 0;
-    }
-    let n = (length_um / step_um).ceil().max(1.0);
-    let delta = length_um / n;
-    let count = n as u64;
-    for i in 0..count {
-        let s = (i as f64 + 0.5) * delta;
-        let p = start_um + dir * s;
-        let q = grid::index_coords(p.to_array(), grid.spacing_um);
-        grid.sample_trilinear(q, sample);
-        coeffs.sigma_ex(grid, sample, sigma);
-        for (t, &sg) in tau.iter_mut().zip(sigma.iter()) {
-            *t += sg * delta;
-        }
-    }
-    count
-}
+#[cfg(test)]
+mod tests {
+    use super::*;
 
-/// The distance from `p_um` (volume frame, inside or outside the box) along `dir` to where the
-/// line leaves the box, and where it enters (`(s_in, s_out)`, `s_in ≥ 0`), or `None`.
-pub fn box_span(p_um: DVec3, dir: DVec3, extent_um: [f64; 3]) -> Option<(f64, f64)> {
-    let half = DVec3::from(extent_um) * 0.5;
-    let ray = crate::scene::Ray {
-        origin_in_world: p_um - half,
-        dir,
-    };
-    let (t_in, t_out) = crate::scene::camera::box_interval(&ray, half)?;
-    let t_in = t_in.max(0.0);
-    (t_out > t_in).then_some((t_in, t_out))
+    #[test]
+    fn lattice_sample_interpolates_and_clamps() {
+        let lat = LightField {
+            lattice: LightLattice {
+                dims: [2, 1, 1],
+                reduce: 2,
+            },
+            values: vec![1.0, 3.0],
+        };
+        // Points at q = 0.5 and 2.5.
+        assert_eq!(lat.sample([0.5, 0.0, 0.0]), 1.0);
+        assert_eq!(lat.sample([1.5, 0.0, 0.0]), 2.0);
+        assert_eq!(lat.sample([-3.0, 0.0, 0.0]), 1.0);
+        assert_eq!(lat.sample([9.0, 0.0, 0.0]), 3.0);
+        assert_eq!(lat.lattice.index_coords_of([1, 0, 0]), [2.5, 0.5, 0.5]);
+    }
 }

@@ -17,11 +17,10 @@
 //! SPEC §5) with the model's light fields, and `A` is taken as linear within a step.
 
 use super::Renderer;
-use crate::illumination::back::reference_step_um;
+use crate::model::grid::reference_step_um;
 use crate::scene::Ray;
 use crate::scene::camera::box_interval;
 use crate::viewing::integrator::{Scratch, add_segment};
-use crate::volume::grid;
 use glam::DVec3;
 
 /// Most samples along one picking ray (a longer ray takes longer steps).
@@ -64,7 +63,7 @@ impl Renderer {
         }
         let ctx = self.context();
         let ray = self.ray_at(x_px, y_px);
-        let (t_in, t_out) = box_interval(&ray, ctx.half_extent_um)?;
+        let (t_in, t_out) = box_interval(&ray, ctx.volume_box.half_extent_um)?;
         let length = t_out - t_in;
         let step = reference_step_um(ctx.grid.spacing_um).max(length / MAX_PICK_SAMPLES);
         let n = (length / step).ceil().max(1.0) as usize;
@@ -75,8 +74,9 @@ impl Renderer {
         let mut accumulated = Vec::with_capacity(n);
         for i in 0..n {
             let t = t_in + (i as f64 + 0.5) * delta;
-            let p = ray.origin_in_world + ray.dir * t + ctx.half_extent_um;
-            let q = grid::index_coords(p.to_array(), ctx.grid.spacing_um);
+            let q = ctx
+                .volume_box
+                .index_coords_of_world(ray.origin_in_world + ray.dir * t);
             ctx.grid.sample_trilinear(q, &mut scratch.sample);
             // The probe is what is being placed: it does not count.
             scratch.sample.probe = 0.0;
@@ -103,7 +103,7 @@ impl Renderer {
         let depth_um = (k as f64 + within) * delta;
         let pos_in_world = ray.origin_in_world + ray.dir * (t_in + depth_um);
         Some(DepthPick {
-            pos_um: pos_in_world + ctx.half_extent_um,
+            pos_um: ctx.volume_box.volume_from_world(pos_in_world),
             depth_um,
             span_um: length,
             emission: ctx.exposure * total,

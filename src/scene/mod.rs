@@ -8,6 +8,7 @@
 //! list of SPEC §3; `window` computes a channel's default display window.
 
 pub mod camera;
+pub mod change;
 pub mod defaults;
 pub mod file;
 pub mod json;
@@ -17,6 +18,7 @@ pub mod window;
 pub mod write;
 
 pub use camera::{Camera, Ray, ViewGeometry};
+pub use change::Change;
 use glam::DVec3;
 use std::collections::BTreeMap;
 

@@ -12,11 +12,12 @@
 //!
 //! The modes differ only in how they read a plane: [`PlaneFrame::bilinear`] (4 voxels),
 //! [`PlaneFrame::voxel`] (one voxel; `nearest` rounds the ray's own in-plane position, `template`
-//! follows the view's shared [`Template`] of integer offsets from the ray's first voxel).
+//! follows the view's shared template of integer offsets
+//! ([`TemplateCache`](super::template_cache::TemplateCache)) from the ray's first voxel).
 
 use super::ViewContext;
 use super::integrator::{Scratch, add_segment_lit};
-use crate::render::grid::{DensityGrid, DensitySample};
+use crate::model::{DensityGrid, DensitySample, VolumeBox};
 use crate::scene::Ray;
 use crate::volume::grid;
 
@@ -58,26 +59,18 @@ pub fn principal_axis(dir: [f64; 3], spacing_um: [f64; 3]) -> usize {
 }
 
 impl PlaneWalk {
-    /// The walk of `ray` (world frame) over `span = (t_in, t_out)` on a grid of `dims` voxels
-    /// of `spacing_um`, whose box has half extent `half_extent_um`; `None` when the span is
-    /// empty or the direction does not move.
-    pub fn new(
-        dims: [usize; 3],
-        spacing_um: [f64; 3],
-        half_extent_um: [f64; 3],
-        ray: &Ray,
-        (t_in, t_out): (f64, f64),
-    ) -> Option<Self> {
+    /// The walk of `ray` (world frame) over `span = (t_in, t_out)` through the voxels of
+    /// `volume_box`; `None` when the span is empty or the direction does not move.
+    pub fn new(volume_box: &VolumeBox, ray: &Ray, (t_in, t_out): (f64, f64)) -> Option<Self> {
         if t_out <= t_in || !(t_in.is_finite() && t_out.is_finite()) {
             return None;
         }
         // q(t) = q₀ + t·q̇ in index coordinates.
-        let o = ray.origin_in_world.to_array();
+        let VolumeBox {
+            dims, spacing_um, ..
+        } = *volume_box;
         let d = ray.dir.to_array();
-        let q0 = grid::index_coords(
-            std::array::from_fn(|a| o[a] + half_extent_um[a]),
-            spacing_um,
-        );
+        let q0 = volume_box.index_coords_of_world(ray.origin_in_world);
         let qdot: [f64; 3] = std::array::from_fn(|a| d[a] / spacing_um[a]);
         let p = principal_axis(d, spacing_um);
         if qdot[p] == 0.0 || !qdot[p].is_finite() {
@@ -301,40 +294,6 @@ pub enum PlaneMode {
     Template,
 }
 
-/// The view's template (the paper's template-based viewing): the integer in-plane offsets
-/// `round(m·Δq_{a,b})` of plane `m` from a ray's first plane, shared by every ray of one
-/// direction. Cached per thread in [`Scratch`] (two entries: the direct and the mirrored view).
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct TemplateCache {
-    entries: Vec<(TemplateKey, Vec<[isize; 2]>)>,
-}
-
-/// What a template depends on: the per-plane in-plane growth (bit patterns), exactly.
-type TemplateKey = [u64; 2];
-
-impl TemplateCache {
-    /// The template of per-plane growth `duv`, at least `len` planes long.
-    fn get(&mut self, duv: [f64; 2], len: usize) -> &[[isize; 2]] {
-        let key = duv.map(f64::to_bits);
-        let pos = match self.entries.iter().position(|(k, _)| *k == key) {
-            Some(i) => i,
-            None => {
-                if self.entries.len() >= 2 {
-                    self.entries.remove(0);
-                }
-                self.entries.push((key, Vec::new()));
-                self.entries.len() - 1
-            }
-        };
-        let offsets = &mut self.entries[pos].1;
-        while offsets.len() < len {
-            let m = offsets.len() as f64;
-            offsets.push([(m * duv[0]).round() as isize, (m * duv[1]).round() as isize]);
-        }
-        offsets
-    }
-}
-
 /// March `ray` over `span` on the voxel-centre planes with `mode`, feeding the shared
 /// integrator; adaptive termination once [`RayState::can_stop`](super::integrator::RayState).
 /// Returns the samples taken.
@@ -349,13 +308,7 @@ pub fn march(
         return 0;
     }
     let g = ctx.grid;
-    let Some(walk) = PlaneWalk::new(
-        g.dims,
-        g.spacing_um,
-        ctx.half_extent_um.to_array(),
-        ray,
-        span,
-    ) else {
+    let Some(walk) = PlaneWalk::new(&ctx.volume_box, ray, span) else {
         return 0;
     };
     let frame = PlaneFrame::new(g.dims, walk.axis, walk.in_plane);
@@ -487,7 +440,7 @@ mod tests {
             let Some(span) = crate::scene::camera::box_interval(&ray, DVec3::from(half)) else {
                 continue;
             };
-            let walk = PlaneWalk::new(dims, s, half, &ray, span).unwrap();
+            let walk = PlaneWalk::new(&VolumeBox::new(dims, s), &ray, span).unwrap();
             let total: f64 = (0..walk.count).map(|m| walk.segment_um(m).max(0.0)).sum();
             assert!(
                 (total - (span.1 - span.0)).abs() < 1e-9,
@@ -506,7 +459,7 @@ mod tests {
         let ray = ray_at([0.25, 0.0, 10.0], [0.0, 0.0, -1.0]);
         let half = [2.0, 2.0, 3.0];
         let span = crate::scene::camera::box_interval(&ray, DVec3::from(half)).unwrap();
-        let walk = PlaneWalk::new([4, 4, 6], [1.0; 3], half, &ray, span).unwrap();
+        let walk = PlaneWalk::new(&VolumeBox::new([4, 4, 6], [1.0; 3]), &ray, span).unwrap();
         assert_eq!(
             (walk.axis, walk.k_first, walk.k_step, walk.count),
             (2, 5, -1, 6)
@@ -514,16 +467,5 @@ mod tests {
         assert!((walk.segment_um(0) - 1.0).abs() < 1e-12);
         assert_eq!(walk.duv, [0.0, 0.0]);
         assert!((walk.uv_first[0] - 1.75).abs() < 1e-12);
-    }
-
-    #[test]
-    fn template_offsets_are_the_rounded_growth() {
-        let mut cache = TemplateCache::default();
-        let t = cache.get([0.3, -0.6], 5).to_vec();
-        assert_eq!(t, vec![[0, 0], [0, -1], [1, -1], [1, -2], [1, -2]]);
-        // A second direction keeps the first cached.
-        let _ = cache.get([0.1, 0.1], 3);
-        assert_eq!(cache.get([0.3, -0.6], 5), t.as_slice());
-        assert_eq!(cache.entries.len(), 2);
     }
 }

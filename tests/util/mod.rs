@@ -3,6 +3,8 @@
 
 use std::path::PathBuf;
 
+pub mod synthetic;
+
 /// `../shared` beside the repository (or `$SFPVIEW_SHARED_DIR`, for a checkout elsewhere),
 /// when present.
 pub fn shared_dir() -> Option<PathBuf> {
