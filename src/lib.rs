@@ -11,6 +11,7 @@
 //!   reference).
 //! * [`render`]: the prepared model tying these together.
 //! * [`refine`]: successive adaptive refinement on a refresh surface.
+//! * [`synth`]: deterministic confocal-like test stacks of any size (benchmarks).
 //! * [`cli`]: the command line.
 //! * `app` (feature `gui`): the eframe window; the only module that names egui.
 
@@ -26,5 +27,6 @@ pub mod refine;
 pub mod render;
 pub mod sample;
 pub mod scene;
+pub mod synth;
 pub mod viewing;
 pub mod volume;

@@ -401,7 +401,7 @@ impl SplitMix64 {
 
 /// A Poisson variate of mean `lambda`: multiplication of uniforms (Knuth) below 10, else
 /// Hörmann's transformed rejection with squeeze (PTRS, 1993).
-fn poisson(rng: &mut SplitMix64, lambda: f64) -> f64 {
+pub fn poisson(rng: &mut SplitMix64, lambda: f64) -> f64 {
     if lambda <= 0.0 {
         return 0.0;
     }

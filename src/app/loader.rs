@@ -1,7 +1,7 @@
 //! Loading a volume on a background thread, with progress (planes done of total) and
 //! cancellation. The UI polls [`Loader::poll`] each frame.
 
-use crate::volume::stats::{ChannelStats, looks_like_labels, volume_stats};
+use crate::volume::stats::{ChannelStats, label_candidates, volume_stats};
 use crate::volume::{CancelToken, LoadOptions, Progress, Volume};
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, TryRecvError};
@@ -134,15 +134,7 @@ fn load(
         Source::Sample => crate::sample::bundled(),
         Source::Path(path) => load_path(path, progress, cancel)?,
     };
-    let label_candidates = volume
-        .channels
-        .iter()
-        .enumerate()
-        .filter(|(_, c)| {
-            c.data.sample_type().is_integer() && looks_like_labels(&c.data, volume.dims[0])
-        })
-        .map(|(i, _)| i)
-        .collect();
+    let label_candidates = label_candidates(&volume);
     Ok(Loaded {
         source: source.clone(),
         stats: volume_stats(&volume),

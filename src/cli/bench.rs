@@ -26,6 +26,9 @@ pub enum BenchArgs {
     /// Progressive refinement: error against time of the four interactions, from scratch and
     /// accelerated; writes refine.csv and refine.png.
     Refine(super::bench_refine::RefineBenchArgs),
+    /// How fast the program answers, stage by stage (load, model, render, the interactions,
+    /// memory) on generated scenes P1–P3 or a stack; writes perf.csv.
+    Perf(super::bench_perf::PerfArgs),
 }
 
 /// Arguments of `sfpview bench methods`.
@@ -59,6 +62,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     match args {
         BenchArgs::Methods(a) => run_methods(a),
         BenchArgs::Refine(a) => super::bench_refine::run(a),
+        BenchArgs::Perf(a) => super::bench_perf::run(a),
     }
 }
 

@@ -1,6 +1,7 @@
 //! The command line (SPEC §6): argument parsing and the subcommands.
 
 pub mod bench;
+pub mod bench_perf;
 pub mod bench_refine;
 pub mod info;
 pub mod probe;

@@ -159,6 +159,20 @@ pub fn volume_stats(volume: &Volume) -> Vec<ChannelStats> {
         .collect()
 }
 
+/// The integer channels of `volume` whose values look like labels ([`looks_like_labels`]):
+/// what the window offers as label channels.
+pub fn label_candidates(volume: &Volume) -> Vec<usize> {
+    volume
+        .channels
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| {
+            c.data.sample_type().is_integer() && looks_like_labels(&c.data, volume.dims[0])
+        })
+        .map(|(i, _)| i)
+        .collect()
+}
+
 /// More distinct values than this and an integer channel is not offered as labels.
 pub const MAX_LABELS: usize = 4096;
 
