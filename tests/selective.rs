@@ -173,8 +173,8 @@ fn a_light_edit_after_probe_moves_equals_a_rebuild() {
         check(&other, &format!("step {step}, rho 2 R 2"));
         model = edited;
     }
-    // A window edit rewrites one channel's values into a new buffer (the old model still
-    // holds the shared one), chunk by chunk in parallel: the same grid as a fresh build.
+    // A window edit changes that channel's window (the raw values are shared): the same grid
+    // as a fresh build.
     let mut windowed = model.scene().clone();
     windowed.channels[1].window[1] *= 0.8;
     let (edited, rebuilt) = model.edit(windowed, illum).expect("window edit");
@@ -186,8 +186,8 @@ fn a_light_edit_after_probe_moves_equals_a_rebuild() {
         Arc::default(),
     )
     .expect("fresh model");
-    assert!(edited.grid().grey_values() == fresh.grid().grey_values());
-    assert!(model.grid().grey_values() != fresh.grid().grey_values());
+    assert_eq!(edited.grid().grey_sources(), fresh.grid().grey_sources());
+    assert_ne!(model.grid().grey_sources(), fresh.grid().grey_sources());
     check(&edited, "window");
     // Without a probe the σ grids are shared as they are.
     let mut bare = scene.clone();

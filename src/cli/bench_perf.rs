@@ -80,6 +80,9 @@ pub struct PerfArgs {
     /// How light fields are computed.
     #[arg(long, value_enum, default_value_t = IllumArg::Template)]
     pub illum: IllumArg,
+    /// Only these stages, comma-separated (default: every stage).
+    #[arg(long, value_delimiter = ',')]
+    pub stages: Option<Vec<String>>,
     /// Folder for perf.csv and the generated stacks (created when missing).
     #[arg(long)]
     pub out_dir: PathBuf,
@@ -301,6 +304,12 @@ pub fn run(args: &PerfArgs) -> anyhow::Result<()> {
             .args(["--child-scene", name])
             .args(["--width", &w.to_string(), "--height", &h.to_string()])
             .args(["--runs", &runs.to_string()])
+            .args(
+                args.stages
+                    .as_ref()
+                    .map(|s| vec!["--stages".to_owned(), s.join(",")])
+                    .unwrap_or_default(),
+            )
             .args(["--interp", Interp::from(args.interp).name()])
             .args(["--illum", &arg_name(args.illum)])
             .arg("--out-dir")
@@ -488,6 +497,7 @@ fn refine_timed(
         let t = Instant::now();
         let progress = session.step(budget);
         spent += t.elapsed();
+
         if usable.is_none() {
             let shown: Vec<u8> = session
                 .refiner()
@@ -583,15 +593,23 @@ fn measure(
             unit,
         });
     };
-    // Load, as the window's loader does.
+    // Is any of `stages` asked for?
+    let want = |stages: &[&str]| {
+        args.stages
+            .as_ref()
+            .is_none_or(|w| stages.iter().any(|s| w.iter().any(|x| x == s)))
+    };
+    // Load, as the window's loader does (once at least: the other stages need the volume).
     let mut times = Vec::new();
     let mut volume = None;
-    for _ in 0..runs {
+    for _ in 0..if want(&["load"]) { runs } else { 1 } {
         let t = Instant::now();
         volume = Some(load_as_window(path)?);
         times.push(ms(t.elapsed()));
     }
-    push("load", median(times), "ms");
+    if want(&["load"]) {
+        push("load", median(times), "ms");
+    }
     let volume = Arc::new(volume.context("no run")?);
     let scene = base_scene(&volume, size);
 
@@ -606,19 +624,25 @@ fn measure(
     };
     let mut times = Vec::new();
     let mut model = None;
-    for _ in 0..runs {
+    for _ in 0..if want(&["model"]) { runs } else { 1 } {
         let t = Instant::now();
         let s = base_scene(&volume, size);
         model = Some(build(&s)?);
         times.push(ms(t.elapsed()));
     }
-    push("model", median(times), "ms");
+    if want(&["model"]) {
+        push("model", median(times), "ms");
+    }
     let model = Arc::new(model.context("no run")?);
-    let exact = exact_image(&model, &scene, ctx.interp)?;
+    let exact = if want(&["open_usable"]) {
+        exact_image(&model, &scene, ctx.interp)?
+    } else {
+        Vec::new()
+    };
 
     // Open: file to a usable first image, as the window opens it.
     let mut times = Vec::new();
-    for _ in 0..runs {
+    for _ in 0..if want(&["open_usable"]) { runs } else { 0 } {
         let t = Instant::now();
         let v = Arc::new(load_as_window(path)?);
         let s = base_scene(&v, size);
@@ -632,7 +656,9 @@ fn measure(
         let (usable, _) = refine_timed(&mut session, &exact, t.elapsed());
         times.push(ms(usable));
     }
-    push("open_usable", median(times), "ms");
+    if want(&["open_usable"]) {
+        push("open_usable", median(times), "ms");
+    }
 
     // A plain render of a new view (light cached), without and with the table.
     let mut rotated = scene.clone();
@@ -647,57 +673,69 @@ fn measure(
         }
         Ok(median(times))
     };
-    push("full_render", full(&model)?, "ms");
-    let mut with_table = scene.clone();
-    with_table.table = Some(json::default_table(volume.extent_um()));
-    let table_model = Arc::new(build(&with_table)?);
-    push("table_full_render", full(&table_model)?, "ms");
-    drop(table_model);
+    if want(&["full_render"]) {
+        push("full_render", full(&model)?, "ms");
+    }
+    if want(&["table_full_render"]) {
+        let mut with_table = scene.clone();
+        with_table.table = Some(json::default_table(volume.extent_um()));
+        let table_model = Arc::new(build(&with_table)?);
+        push("table_full_render", full(&table_model)?, "ms");
+    }
 
     // The interactions from a converged view.
-    let (u, c) = interaction(&model, &scene, &ctx, |s| {
-        let mut s = s.clone();
-        s.camera.yaw_deg += 10.0;
-        s
-    })?;
-    push("rotate_usable", u, "ms");
-    push("rotate_converged", c, "ms");
-    let (u, c) = interaction(&model, &scene, &ctx, |s| {
-        let mut s = s.clone();
-        s.light.direction = turned_light(&s, 10.0);
-        s
-    })?;
-    push("light_usable", u, "ms");
-    push("light_converged", c, "ms");
-    let (u, c) = interaction(&model, &scene, &ctx, |s| {
-        let mut s = s.clone();
-        if let Some(ch) = s.channels.first_mut() {
-            let [lo, hi] = ch.window;
-            ch.window = [lo, lo + 0.8 * (hi - lo)];
-        }
-        s
-    })?;
-    push("window_usable", u, "ms");
-    push("window_converged", c, "ms");
-    // A probe added, then moved by 5 voxels along x.
-    let mut with_probe = scene.clone();
-    with_probe.probe = Some(json::default_probe(&volume));
-    let probe_model = Arc::new(build(&with_probe)?);
-    let step_um = 5.0 * volume.spacing_um()[0];
-    let (_, c) = interaction(&probe_model, &with_probe, &ctx, |s| {
-        let mut s = s.clone();
-        if let Some(p) = s.probe.as_mut() {
-            p.a_um.x += step_um;
-            if let Some(b) = p.b_um.as_mut() {
-                b.x += step_um;
+    if want(&["rotate_usable", "rotate_converged"]) {
+        let (u, c) = interaction(&model, &scene, &ctx, |s| {
+            let mut s = s.clone();
+            s.camera.yaw_deg += 10.0;
+            s
+        })?;
+        push("rotate_usable", u, "ms");
+        push("rotate_converged", c, "ms");
+    }
+    if want(&["light_usable", "light_converged"]) {
+        let (u, c) = interaction(&model, &scene, &ctx, |s| {
+            let mut s = s.clone();
+            s.light.direction = turned_light(&s, 10.0);
+            s
+        })?;
+        push("light_usable", u, "ms");
+        push("light_converged", c, "ms");
+    }
+    if want(&["window_usable", "window_converged"]) {
+        let (u, c) = interaction(&model, &scene, &ctx, |s| {
+            let mut s = s.clone();
+            if let Some(ch) = s.channels.first_mut() {
+                let [lo, hi] = ch.window;
+                ch.window = [lo, lo + 0.8 * (hi - lo)];
             }
-        }
-        s
-    })?;
-    push("probe_converged", c, "ms");
-    drop(probe_model);
+            s
+        })?;
+        push("window_usable", u, "ms");
+        push("window_converged", c, "ms");
+    }
+    if want(&["probe_converged"]) {
+        // A probe added, then moved by 5 voxels along x.
+        let mut with_probe = scene.clone();
+        with_probe.probe = Some(json::default_probe(&volume));
+        let probe_model = Arc::new(build(&with_probe)?);
+        let step_um = 5.0 * volume.spacing_um()[0];
+        let (_, c) = interaction(&probe_model, &with_probe, &ctx, |s| {
+            let mut s = s.clone();
+            if let Some(p) = s.probe.as_mut() {
+                p.a_um.x += step_um;
+                if let Some(b) = p.b_um.as_mut() {
+                    b.x += step_um;
+                }
+            }
+            s
+        })?;
+        push("probe_converged", c, "ms");
+    }
     drop(model);
-    push("peak_rss_mb", window_peak_mb(path, size, &ctx)?, "MB");
+    if want(&["peak_rss_mb"]) {
+        push("peak_rss_mb", window_peak_mb(path, size, &ctx)?, "MB");
+    }
     let stack_bytes = volume
         .channels
         .iter()

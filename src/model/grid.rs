@@ -1,10 +1,10 @@
-//! The prepared density grid: every visible material's density, windowed once, sampled with
-//! the one convention of `volume::grid`.
+//! The density grid: every visible material's density, sampled with the one convention of
+//! `volume::grid`, read from the raw values as they are needed.
 //!
-//! * Grey channels: `(v − lo)/(hi − lo)` stored **unclamped** as `f32` (NaN → 0, i.e. `lo`),
-//!   interleaved per voxel so all grey materials at a voxel sit together. Interpolating these
-//!   and then clamping to `[0, 1]` equals SPEC §2's "interpolate raw, then window" exactly,
-//!   since the window is affine.
+//! * Grey channels: the volume's own raw values (no copy for `u8`, `u16` and `f32`; other
+//!   types are converted once, see [`RawKind`]), interpolated and then windowed, SPEC §2:
+//!   `ρ = clamp((v − lo)/(hi − lo), 0, 1)`, a NaN raw value counting as `lo`. A window edit
+//!   changes two numbers, not the grid.
 //! * The label channel: one compact material index per voxel (nearest neighbour).
 //! * The probe: a sparse block of geometry densities (SPEC §3.6), 0 outside it.
 //!
@@ -14,7 +14,7 @@ use super::{IndexBox, VolumeBox};
 use crate::error::RenderError;
 use crate::scene::material::{MaterialList, MaterialSource, label_of};
 use crate::scene::{Probe, Scene};
-use crate::volume::{Volume, grid};
+use crate::volume::{ChannelData, Volume, grid};
 use std::sync::Arc;
 
 /// The sample spacing of back sampling and of the reference (SPEC §5): `0.1·min(sx, sy, sz)`
@@ -99,22 +99,186 @@ impl DensitySample {
     }
 }
 
-/// The windowed densities of every visible material on the volume grid.
+/// The sample types the fast viewing kernels read grey values in: every stored type is
+/// read as one of these ([`DensityGrid`] converts the others once, exactly where it can).
+pub trait Raw: Copy + Send + Sync + 'static {
+    /// The value as `f32`; a NaN becomes `nan` (SPEC §2: a NaN raw value counts as `lo`;
+    /// integers are never NaN).
+    fn value(self, nan: f32) -> f32;
+
+    /// The samples of `data` when it holds this type.
+    fn of_channel(data: &ChannelData) -> Option<&[Self]>;
+
+    /// The samples of `values` when they hold this type.
+    fn of_owned(values: &OwnedValues) -> Option<&[Self]>;
+}
+
+impl Raw for u8 {
+    #[inline(always)]
+    fn value(self, _nan: f32) -> f32 {
+        f32::from(self)
+    }
+
+    fn of_channel(data: &ChannelData) -> Option<&[Self]> {
+        match data {
+            ChannelData::U8(v) => Some(v),
+            _ => None,
+        }
+    }
+
+    fn of_owned(values: &OwnedValues) -> Option<&[Self]> {
+        match values {
+            OwnedValues::U8(v) => Some(v),
+            _ => None,
+        }
+    }
+}
+
+impl Raw for u16 {
+    #[inline(always)]
+    fn value(self, _nan: f32) -> f32 {
+        f32::from(self)
+    }
+
+    fn of_channel(data: &ChannelData) -> Option<&[Self]> {
+        match data {
+            ChannelData::U16(v) => Some(v),
+            _ => None,
+        }
+    }
+
+    fn of_owned(values: &OwnedValues) -> Option<&[Self]> {
+        match values {
+            OwnedValues::U16(v) => Some(v),
+            _ => None,
+        }
+    }
+}
+
+impl Raw for f32 {
+    #[inline(always)]
+    fn value(self, nan: f32) -> f32 {
+        if self.is_nan() { nan } else { self }
+    }
+
+    fn of_channel(data: &ChannelData) -> Option<&[Self]> {
+        match data {
+            ChannelData::F32(v) => Some(v),
+            _ => None,
+        }
+    }
+
+    fn of_owned(values: &OwnedValues) -> Option<&[Self]> {
+        match values {
+            OwnedValues::F32(v) => Some(v),
+            _ => None,
+        }
+    }
+}
+
+/// The type a grid's grey values are read in (one for all slots).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RawKind {
+    /// `u8` (stored `u8`, or `i8` shifted by 128).
+    U8,
+    /// `u16` (stored `u16`, or `i16` shifted by 32768).
+    U16,
+    /// `f32` (stored `f32`; `u32`, `i32`, `f64` converted; or a mix of types).
+    F32,
+}
+
+/// Grey values converted once from a stored type the kernels do not read.
+#[derive(Clone, Debug, PartialEq)]
+pub enum OwnedValues {
+    /// `i8 + 128`.
+    U8(Vec<u8>),
+    /// `i16 + 32768`.
+    U16(Vec<u16>),
+    /// Any other type as `f32`.
+    F32(Vec<f32>),
+}
+
+/// Where a grey slot's raw values are.
+#[derive(Clone, Debug)]
+enum Values {
+    /// The volume's own channel (no copy).
+    Volume(usize),
+    /// A converted copy, shared between the grids of successive edits.
+    Owned(Arc<OwnedValues>),
+}
+
+/// One stored (visible) grey material: its channel, window and raw values.
+#[derive(Clone, Debug)]
+pub struct GreySlot {
+    /// The material index.
+    pub material: usize,
+    /// The file channel.
+    pub channel: usize,
+    /// The window `[lo, hi]`, raw units.
+    pub window: [f64; 2],
+    /// Added to the stored value to get the value read (the shift of `i8`/`i16` data).
+    shift: f64,
+    values: Values,
+}
+
+impl GreySlot {
+    /// SPEC §2 as the kernels apply it to a value read `x` (shifted, interpolated):
+    /// `ρ = clamp((x − lo′)·scale, 0, 1)` with `lo′ = lo + shift` and `scale = 1/(hi − lo)`
+    /// (0 for an empty window: density 0 everywhere). Returns `(lo′, scale)`.
+    pub fn window_f32(&self) -> (f32, f32) {
+        let [lo, hi] = self.window;
+        let width = hi - lo;
+        let scale = if width != 0.0 && width.is_finite() {
+            1.0 / width
+        } else {
+            0.0
+        };
+        ((lo + self.shift) as f32, scale as f32)
+    }
+}
+
+/// A grey slot as a kernel reads it: the values and the window.
+#[derive(Clone, Copy, Debug)]
+pub struct GreyView<'a, T> {
+    /// The raw values (shifted), x fastest.
+    pub values: &'a [T],
+    /// `lo′` (see [`GreySlot::window_f32`]); also what a NaN reads as.
+    pub lo: f32,
+    /// `1/(hi − lo)`.
+    pub scale: f32,
+}
+
+impl<T: Raw> GreyView<'_, T> {
+    /// SPEC §2: the density of the read value `x`.
+    #[inline(always)]
+    pub fn density(&self, x: f32) -> f32 {
+        ((x - self.lo) * self.scale).clamp(0.0, 1.0)
+    }
+
+    /// The value read at voxel `i` (a NaN reads as `lo`).
+    #[inline(always)]
+    pub fn at(&self, i: usize) -> f32 {
+        self.values[i].value(self.lo)
+    }
+}
+
+/// The densities of every visible material on the volume grid, read from the raw values.
 #[derive(Clone, Debug)]
 pub struct DensityGrid {
     /// `[nx, ny, nz]`.
     pub dims: [usize; 3],
     /// `(sx, sy, sz)` µm.
     pub spacing_um: [f64; 3],
-    /// The material index of each stored grey slot (visible grey materials only).
+    /// The volume the raw values come from.
+    volume: Arc<Volume>,
+    /// The stored grey materials (visible grey channels), in material order.
+    grey: Vec<GreySlot>,
+    /// The type every grey slot is read in.
+    kind: RawKind,
+    /// The material index of each grey slot (as `grey`, for the coefficient tables).
     pub grey_materials: Vec<usize>,
-    /// The file channel and window `[lo, hi]` of each grey slot.
-    grey_sources: Vec<(usize, [f64; 2])>,
-    /// Unclamped windowed values, `grey_materials.len()` per voxel, x fastest. Shared
-    /// between the grids of successive edits (a probe move or a colour change clones the
-    /// grid but not these values); a rewindow copies them first if they are shared.
-    grey: Arc<Vec<f32>>,
-    /// Per voxel: 0 = no (visible) label, else the label material index + 1. Shared, as `grey`.
+    /// Per voxel: 0 = no (visible) label, else the label material index + 1. Shared between
+    /// the grids of successive edits.
     labels: Option<Arc<Vec<u16>>>,
     /// The probe material's index when it is visible and there is a probe.
     pub probe_material: Option<usize>,
@@ -127,17 +291,21 @@ pub const MAX_LABEL_MATERIALS: usize = u16::MAX as usize - 1;
 
 impl DensityGrid {
     /// Build the grid of the visible materials of `materials` from `volume` with the windows
-    /// of `scene`, and the probe block `probe` (scan-converted by the caller).
+    /// of `scene`, and the probe block `probe` (scan-converted by the caller). Grey values
+    /// are read from the volume itself (no copy) when it stores `u8`, `u16` or `f32`.
     pub fn build(
-        volume: &Volume,
+        volume: &Arc<Volume>,
         scene: &Scene,
         materials: &MaterialList,
         probe: Option<ProbeBlock>,
     ) -> Result<Self, RenderError> {
-        let dims = volume.dims;
-        let spacing_um = volume.spacing_um();
-        let mut grey_materials = Vec::new();
-        let mut grey_sources = Vec::new();
+        if materials.materials.len() > MAX_LABEL_MATERIALS {
+            return Err(RenderError::InvalidOptions(format!(
+                "too many materials ({}); at most {MAX_LABEL_MATERIALS} are supported",
+                materials.materials.len()
+            )));
+        }
+        let mut grey = Vec::new();
         let mut label_index = std::collections::BTreeMap::new();
         let mut probe_material = None;
         let mut grey_ordinal = 0;
@@ -149,8 +317,13 @@ impl DensityGrid {
                             .channels
                             .get(grey_ordinal)
                             .map_or_else(|| data_range(volume, channel), |c| c.window);
-                        grey_materials.push(k);
-                        grey_sources.push((channel, window));
+                        grey.push(GreySlot {
+                            material: k,
+                            channel,
+                            window,
+                            shift: 0.0,
+                            values: Values::Volume(channel),
+                        });
                     }
                     grey_ordinal += 1;
                 }
@@ -166,33 +339,24 @@ impl DensityGrid {
                 }
             }
         }
-        if materials.materials.len() > MAX_LABEL_MATERIALS {
-            return Err(RenderError::InvalidOptions(format!(
-                "too many materials ({}); at most {MAX_LABEL_MATERIALS} are supported",
-                materials.materials.len()
-            )));
-        }
+        let kind = read_as(volume, &mut grey);
         let mut grid = Self {
-            dims,
-            spacing_um,
-            grey_materials,
-            grey_sources,
-            grey: Arc::new(Vec::new()),
+            dims: volume.dims,
+            spacing_um: volume.spacing_um(),
+            volume: Arc::clone(volume),
+            grey_materials: grey.iter().map(|g| g.material).collect(),
+            grey,
+            kind,
             labels: None,
             probe_material,
             probe: probe_material.and(probe),
         };
-        let voxels = volume.voxel_count();
-        grid.grey = Arc::new(vec![0.0; voxels * grid.grey_materials.len()]);
-        for slot in 0..grid.grey_materials.len() {
-            grid.write_slot(volume, slot);
-        }
         // Labels: nearest neighbour, so one material index per voxel suffices.
         if let Some(c) = materials.label_channel
             && !label_index.is_empty()
             && let Some(ch) = volume.channels.get(c)
         {
-            let mut labels = vec![0u16; voxels];
+            let mut labels = vec![0u16; volume.voxel_count()];
             ch.data.for_each_f64(|i, v| {
                 if let Some(&k) = label_index.get(&label_of(v)) {
                     labels[i] = (k + 1) as u16;
@@ -203,54 +367,14 @@ impl DensityGrid {
         Ok(grid)
     }
 
-    /// (Re)write grey slot `slot` from its channel and window, in parallel chunks of voxels.
-    /// When the values are shared with another grid (an earlier edit's), they are written
-    /// into a new buffer instead, the other slots copied chunk by chunk on the way.
-    fn write_slot(&mut self, volume: &Volume, slot: usize) {
-        use rayon::prelude::*;
-        /// Voxels per parallel chunk.
-        const CHUNK_VOXELS: usize = 1 << 15;
-        let ns = self.grey_materials.len();
-        let (channel, [lo, hi]) = self.grey_sources[slot];
-        let Some(ch) = volume.channels.get(channel) else {
-            return;
-        };
-        let width = hi - lo;
-        let scale = if width != 0.0 { 1.0 / width } else { 0.0 };
-        let write = |first: usize, out: &mut [f32]| {
-            ch.data
-                .for_each_f64_in(first..first + out.len() / ns, |i, v| {
-                    // SPEC §2: a NaN raw value counts as lo.
-                    let w = if v.is_nan() { 0.0 } else { (v - lo) * scale };
-                    out[(i - first) * ns + slot] = w as f32;
-                });
-        };
-        let chunk = CHUNK_VOXELS * ns;
-        if let Some(grey) = Arc::get_mut(&mut self.grey) {
-            grey.par_chunks_mut(chunk)
-                .enumerate()
-                .for_each(|(c, out)| write(c * CHUNK_VOXELS, out));
-        } else {
-            let mut grey = vec![0.0; self.grey.len()];
-            grey.par_chunks_mut(chunk)
-                .zip(self.grey.par_chunks(chunk))
-                .enumerate()
-                .for_each(|(c, (out, old))| {
-                    out.copy_from_slice(old);
-                    write(c * CHUNK_VOXELS, out);
-                });
-            self.grey = Arc::new(grey);
-        }
-    }
-
-    /// Change the window of file channel `channel` to `window`, rewriting only its values.
-    /// Returns false when the channel is not stored (invisible or not grey).
-    pub fn rewindow(&mut self, volume: &Volume, channel: usize, window: [f64; 2]) -> bool {
-        let Some(slot) = self.grey_sources.iter().position(|s| s.0 == channel) else {
+    /// Change the window of file channel `channel` to `window` (the raw values stay as they
+    /// are: windows are applied as the values are read). Returns false when the channel is
+    /// not stored (invisible or not grey).
+    pub fn rewindow(&mut self, channel: usize, window: [f64; 2]) -> bool {
+        let Some(slot) = self.grey.iter_mut().find(|s| s.channel == channel) else {
             return false;
         };
-        self.grey_sources[slot].1 = window;
-        self.write_slot(volume, slot);
+        slot.window = window;
         true
     }
 
@@ -260,15 +384,33 @@ impl DensityGrid {
     }
 
     /// The file channel and window of each stored grey slot.
-    pub fn grey_sources(&self) -> &[(usize, [f64; 2])] {
-        &self.grey_sources
+    pub fn grey_sources(&self) -> Vec<(usize, [f64; 2])> {
+        self.grey.iter().map(|g| (g.channel, g.window)).collect()
     }
 
-    /// The unclamped windowed grey values, `grey_materials.len()` per voxel, x fastest (for
-    /// samplers that read voxels directly, e.g. on voxel-centre planes).
-    #[inline]
-    pub fn grey_values(&self) -> &[f32] {
+    /// The stored grey slots.
+    pub fn grey_slots(&self) -> &[GreySlot] {
         &self.grey
+    }
+
+    /// The type the grey values are read in.
+    pub fn raw_kind(&self) -> RawKind {
+        self.kind
+    }
+
+    /// The grey slots as type `T` reads them; `None` unless `T` is [`Self::raw_kind`]'s type.
+    pub fn grey_views<T: Raw>(&self) -> Option<Vec<GreyView<'_, T>>> {
+        self.grey
+            .iter()
+            .map(|g| {
+                let values = match &g.values {
+                    Values::Volume(c) => T::of_channel(&self.volume.channels.get(*c)?.data)?,
+                    Values::Owned(o) => T::of_owned(o)?,
+                };
+                let (lo, scale) = g.window_f32();
+                Some(GreyView { values, lo, scale })
+            })
+            .collect()
     }
 
     /// Per voxel, x fastest: 0 = no visible label, else the label material index + 1; `None`
@@ -279,8 +421,9 @@ impl DensityGrid {
     }
 
     /// Sample every stored material at index coordinates `q` (SPEC §1–§2): grey channels and
-    /// the probe trilinearly with clamp-to-edge, labels nearest-neighbour; outside the box
-    /// every density is 0.
+    /// the probe trilinearly with clamp-to-edge (raw values interpolated, then windowed),
+    /// labels nearest-neighbour; outside the box every density is 0. The exact path (`f64`
+    /// weights) of the reference and of back sampling.
     #[inline]
     pub fn sample_trilinear(&self, q: [f64; 3], out: &mut DensitySample) {
         if !grid::inside_box(q, self.dims) {
@@ -289,30 +432,10 @@ impl DensityGrid {
             out.probe = 0.0;
             return;
         }
-        let [nx, ny, nz] = self.dims;
-        let (x0, x1, fx) = grid::lerp_axis(q[0], nx);
-        let (y0, y1, fy) = grid::lerp_axis(q[1], ny);
-        let (z0, z1, fz) = grid::lerp_axis(q[2], nz);
-        let ns = self.grey_materials.len();
-        if ns > 0 {
-            let idx = |i: usize, j: usize, k: usize| ((k * ny + j) * nx + i) * ns;
-            let corners = [
-                (idx(x0, y0, z0), (1.0 - fx) * (1.0 - fy) * (1.0 - fz)),
-                (idx(x1, y0, z0), fx * (1.0 - fy) * (1.0 - fz)),
-                (idx(x0, y1, z0), (1.0 - fx) * fy * (1.0 - fz)),
-                (idx(x1, y1, z0), fx * fy * (1.0 - fz)),
-                (idx(x0, y0, z1), (1.0 - fx) * (1.0 - fy) * fz),
-                (idx(x1, y0, z1), fx * (1.0 - fy) * fz),
-                (idx(x0, y1, z1), (1.0 - fx) * fy * fz),
-                (idx(x1, y1, z1), fx * fy * fz),
-            ];
-            for (s, g) in out.grey.iter_mut().enumerate() {
-                let mut v = 0.0;
-                for &(base, w) in &corners {
-                    v += w * f64::from(self.grey[base + s]);
-                }
-                *g = v.clamp(0.0, 1.0);
-            }
+        match self.kind {
+            RawKind::U8 => self.grey_trilinear::<u8>(q, out),
+            RawKind::U16 => self.grey_trilinear::<u16>(q, out),
+            RawKind::F32 => self.grey_trilinear::<f32>(q, out),
         }
         out.label = self.label_at(q);
         out.probe = match &self.probe {
@@ -322,6 +445,60 @@ impl DensityGrid {
             }
             None => 0.0,
         };
+    }
+
+    /// The grey densities of [`Self::sample_trilinear`], read as `T`.
+    #[inline]
+    fn grey_trilinear<T: Raw>(&self, q: [f64; 3], out: &mut DensitySample) {
+        let [nx, ny, nz] = self.dims;
+        let (x0, x1, fx) = grid::lerp_axis(q[0], nx);
+        let (y0, y1, fy) = grid::lerp_axis(q[1], ny);
+        let (z0, z1, fz) = grid::lerp_axis(q[2], nz);
+        let idx = |i: usize, j: usize, k: usize| (k * ny + j) * nx + i;
+        let corners = [
+            (idx(x0, y0, z0), (1.0 - fx) * (1.0 - fy) * (1.0 - fz)),
+            (idx(x1, y0, z0), fx * (1.0 - fy) * (1.0 - fz)),
+            (idx(x0, y1, z0), (1.0 - fx) * fy * (1.0 - fz)),
+            (idx(x1, y1, z0), fx * fy * (1.0 - fz)),
+            (idx(x0, y0, z1), (1.0 - fx) * (1.0 - fy) * fz),
+            (idx(x1, y0, z1), fx * (1.0 - fy) * fz),
+            (idx(x0, y1, z1), (1.0 - fx) * fy * fz),
+            (idx(x1, y1, z1), fx * fy * fz),
+        ];
+        for (s, g) in out.grey.iter_mut().enumerate() {
+            *g = self.slot_density::<T>(s, |values, lo| {
+                corners
+                    .iter()
+                    .map(|&(i, w)| w * f64::from(values[i].value(lo)))
+                    .sum()
+            });
+        }
+    }
+
+    /// Slot `s`'s density of the value `read(values, lo′)` makes of its raw values (f64).
+    #[inline]
+    fn slot_density<T: Raw>(&self, s: usize, read: impl FnOnce(&[T], f32) -> f64) -> f64 {
+        let slot = &self.grey[s];
+        let values = match &slot.values {
+            Values::Volume(c) => self
+                .volume
+                .channels
+                .get(*c)
+                .and_then(|ch| T::of_channel(&ch.data)),
+            Values::Owned(o) => T::of_owned(o),
+        };
+        let Some(values) = values else {
+            debug_assert!(false, "grey slot {s} is not stored as the grid's type");
+            return 0.0;
+        };
+        let [lo, hi] = slot.window;
+        let lo_read = lo + slot.shift;
+        let x = read(values, lo_read as f32);
+        let width = hi - lo;
+        if width == 0.0 || !width.is_finite() {
+            return 0.0;
+        }
+        ((x - lo_read) / width).clamp(0.0, 1.0)
     }
 
     /// The label material at index coordinates `q` (nearest voxel), if any.
@@ -342,9 +519,12 @@ impl DensityGrid {
     pub fn sample_voxel(&self, i: usize, j: usize, k: usize, out: &mut DensitySample) {
         let [nx, ny, _] = self.dims;
         let v = (k * ny + j) * nx + i;
-        let ns = self.grey_materials.len();
-        for (s, g) in out.grey.iter_mut().enumerate() {
-            *g = f64::from(self.grey[v * ns + s]).clamp(0.0, 1.0);
+        for s in 0..out.grey.len() {
+            out.grey[s] = match self.kind {
+                RawKind::U8 => self.slot_density::<u8>(s, |x, lo| f64::from(x[v].value(lo))),
+                RawKind::U16 => self.slot_density::<u16>(s, |x, lo| f64::from(x[v].value(lo))),
+                RawKind::F32 => self.slot_density::<f32>(s, |x, lo| f64::from(x[v].value(lo))),
+            };
         }
         out.label = self
             .labels
@@ -356,6 +536,55 @@ impl DensityGrid {
             .as_ref()
             .map_or(0.0, |b| f64::from(b.get(i, j, k)).clamp(0.0, 1.0));
     }
+}
+
+/// The type the slots of `grey` are read in, converting (into owned copies, with their
+/// shift) those the volume does not store in it: all `u8` or all `u16` or all `f32` are read
+/// as they are; `i8` and `i16` are shifted into `u8` and `u16` (exact); any other type, or a
+/// mix, is read as `f32`.
+fn read_as(volume: &Volume, grey: &mut [GreySlot]) -> RawKind {
+    use crate::volume::SampleType as S;
+    let types: Vec<S> = grey
+        .iter()
+        .filter_map(|g| volume.channels.get(g.channel))
+        .map(|c| c.data.sample_type())
+        .collect();
+    let kind_of = |t: S| match t {
+        S::U8 | S::I8 => RawKind::U8,
+        S::U16 | S::I16 => RawKind::U16,
+        S::U32 | S::I32 | S::F32 | S::F64 => RawKind::F32,
+    };
+    let kind = match types.first() {
+        Some(&t) if types.iter().all(|&u| kind_of(u) == kind_of(t)) => kind_of(t),
+        Some(_) => RawKind::F32,
+        None => RawKind::U16,
+    };
+    for slot in grey.iter_mut() {
+        let Some(ch) = volume.channels.get(slot.channel) else {
+            continue;
+        };
+        let (values, shift) = match (kind, &ch.data) {
+            (RawKind::U8, ChannelData::U8(_))
+            | (RawKind::U16, ChannelData::U16(_))
+            | (RawKind::F32, ChannelData::F32(_)) => continue,
+            (RawKind::U8, ChannelData::I8(v)) => (
+                OwnedValues::U8(v.iter().map(|&x| (i16::from(x) + 128) as u8).collect()),
+                128.0,
+            ),
+            (RawKind::U16, ChannelData::I16(v)) => (
+                OwnedValues::U16(v.iter().map(|&x| (i32::from(x) + 32768) as u16).collect()),
+                32768.0,
+            ),
+            (_, data) => {
+                let mut out = vec![0f32; data.len()];
+                data.for_each_f64(|i, x| out[i] = x as f32);
+                (OwnedValues::F32(out), 0.0)
+            }
+        };
+        slot.values = Values::Owned(Arc::new(values));
+        slot.shift = shift;
+    }
+    kind
 }
 
 /// The raw value range of a channel (the window of a grey channel the scene does not list).
@@ -387,6 +616,7 @@ mod tests {
         let volume = crate::sample::bundled();
         let scene = crate::scene::json::default_scene(&volume);
         let materials = crate::scene::material::build(&scene, &volume, &[]).unwrap();
+        let volume = Arc::new(volume);
         let grid = DensityGrid::build(&volume, &scene, &materials, None).unwrap();
         let mut a = DensitySample::for_grid(&grid);
         let mut b = DensitySample::for_grid(&grid);

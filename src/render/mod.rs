@@ -15,11 +15,13 @@ pub use crate::model::{CounterSnapshot, Counters};
 
 use crate::error::RenderError;
 use crate::illumination::{IllumOptions, LightFields, TemplateState};
+use crate::model::grid::RawKind;
 use crate::model::{Coeffs, DensityGrid, IndexBox, ProbeBlock, VolumeBox};
 use crate::scene::material::{self, MaterialList};
-use crate::scene::{Camera, Scene, ViewGeometry};
+use crate::scene::{Camera, Ray, Scene, ViewGeometry};
 use crate::viewing::integrator::Scratch;
-use crate::viewing::{Interp, TerminationBounds, ViewContext, termination_bounds};
+use crate::viewing::kernel::{FastState, Kernel};
+use crate::viewing::{Interp, RayResult, TerminationBounds, ViewContext, termination_bounds};
 use crate::volume::Volume;
 use glam::DVec3;
 use rayon::prelude::*;
@@ -270,7 +272,7 @@ impl Model {
                 if current.is_some_and(|w| w != window) {
                     new_grid
                         .get_or_insert_with(|| (*self.grid).clone())
-                        .rewindow(&volume, channel, window);
+                        .rewindow(channel, window);
                 }
             }
             if probe_changed {
@@ -445,6 +447,20 @@ pub struct Renderer {
     view: View,
 }
 
+/// The Morton (Z-order) key of a pixel: the bits of `x` and `y` interleaved.
+fn morton([x, y]: [u32; 2]) -> u64 {
+    /// Spreads the 32 bits of `v` to the even bits of a `u64`.
+    fn spread(v: u32) -> u64 {
+        let mut v = u64::from(v);
+        v = (v | (v << 16)) & 0x0000_FFFF_0000_FFFF;
+        v = (v | (v << 8)) & 0x00FF_00FF_00FF_00FF;
+        v = (v | (v << 4)) & 0x0F0F_0F0F_0F0F_0F0F;
+        v = (v | (v << 2)) & 0x3333_3333_3333_3333;
+        (v | (v << 1)) & 0x5555_5555_5555_5555
+    }
+    spread(x) | (spread(y) << 1)
+}
+
 /// Pixels per parallel work item: large enough to amortise the scratch buffers.
 const CHUNK_PX: usize = 64;
 
@@ -537,6 +553,59 @@ impl Renderer {
     /// for every `k` both slices have.
     fn render_pixels_into(&self, pixels: &[[u32; 2]], out: &mut [[f32; 3]]) {
         let ctx = self.context();
+        // The fast kernels for every mode but the reference, one per raw type.
+        macro_rules! fast {
+            ($t:ty) => {
+                match Kernel::<$t>::new(&ctx) {
+                    Some(kernel) => {
+                        return self.trace_all(&ctx, pixels, out, |ray, scratch, fast| {
+                            kernel.trace(ray, fast, scratch)
+                        });
+                    }
+                    None => debug_assert!(false, "the grid is not read as {}", stringify!($t)),
+                }
+            };
+        }
+        if ctx.interp != Interp::Reference {
+            match ctx.grid.raw_kind() {
+                RawKind::U8 => fast!(u8),
+                RawKind::U16 => fast!(u16),
+                RawKind::F32 => fast!(f32),
+            }
+        }
+        self.trace_all(&ctx, pixels, out, |ray, scratch, _| ctx.trace(ray, scratch));
+    }
+
+    /// Traces `pixels[k]` into `out[k]` with `trace`, in parallel chunks, counting rays and
+    /// samples. The pixels are traced in Morton (Z) order, whatever order they come in:
+    /// neighbouring rays read neighbouring voxels, so a chunk's rays share the cache lines
+    /// they load (tracing in that order took a third of the time of row order on a
+    /// 512×512×64 stack). Each value still depends only on its pixel.
+    fn trace_all(
+        &self,
+        ctx: &ViewContext<'_>,
+        pixels: &[[u32; 2]],
+        out: &mut [[f32; 3]],
+        trace: impl Fn(&Ray, &mut Scratch, &mut FastState) -> RayResult + Sync,
+    ) {
+        let mut order: Vec<u32> = (0..pixels.len() as u32).collect();
+        order.par_sort_unstable_by_key(|&i| morton(pixels[i as usize]));
+        let sorted: Vec<[u32; 2]> = order.iter().map(|&i| pixels[i as usize]).collect();
+        let mut traced = vec![[0f32; 3]; sorted.len()];
+        self.trace_in_order(ctx, &sorted, &mut traced, trace);
+        for (&i, rgb) in order.iter().zip(traced) {
+            out[i as usize] = rgb;
+        }
+    }
+
+    /// [`Self::trace_all`] in the order given.
+    fn trace_in_order(
+        &self,
+        ctx: &ViewContext<'_>,
+        pixels: &[[u32; 2]],
+        out: &mut [[f32; 3]],
+        trace: impl Fn(&Ray, &mut Scratch, &mut FastState) -> RayResult + Sync,
+    ) {
         let geometry = &self.view.geometry;
         let counters = &self.model.counters;
         // Small batches (the refiner's) still spread over every thread.
@@ -547,12 +616,12 @@ impl Renderer {
             .par_chunks(chunk)
             .zip(out.par_chunks_mut(chunk))
             .for_each_init(
-                || Scratch::new(&ctx),
-                |scratch, (px, dst)| {
+                || (Scratch::new(ctx), FastState::new(ctx)),
+                |(scratch, fast), (px, dst)| {
                     let (mut rays, mut samples) = (0u64, 0u64);
                     for (p, o) in px.iter().zip(dst.iter_mut()) {
                         let ray = geometry.ray(p[0], p[1]);
-                        let r = ctx.trace(&ray, scratch);
+                        let r = trace(&ray, scratch, fast);
                         rays += u64::from(r.met);
                         samples += r.samples;
                         *o = r.rgb.map(|x| x as f32);

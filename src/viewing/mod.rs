@@ -1,16 +1,27 @@
 //! The viewing phase (SPEC §3.3), driven from the screen: any set of pixels.
 //!
-//! Every mode cuts a view ray into segments and feeds them to the one integrator
-//! ([`integrator::add_segment`]); the modes differ only in where they sample. Labels are
-//! nearest-neighbour in every mode (the density grid samples them so).
+//! Every mode cuts a view ray into segments whose densities are taken as constant and
+//! integrates them exactly; the modes differ only in where they sample. `template`,
+//! `nearest`, `bilinear` and `trilinear` run in the `f32` [`kernel`] on the raw values;
+//! `reference` (SPEC §5) runs the `f64` [`integrator`]. Labels are nearest-neighbour in
+//! every mode.
+//!
+//! * `template` — "template samples, no interpolation": every ray of a view shares one
+//!   template of integer in-plane offsets (`round(m·Δq)` for plane `m`); a ray starts at the
+//!   voxel nearest to where it crosses its first voxel-centre plane and follows the template.
+//! * `nearest` — the voxel nearest to the ray's own position on each voxel-centre plane.
+//! * `bilinear` (the default, the paper's bilinear template viewing) — one sample per
+//!   voxel-centre plane perpendicular to the principal axis, bilinear in-plane from 4 voxels,
+//!   the light read on the same plane. See [`planes`] for the walk and its segments.
+//! * `trilinear` — DDA steps of one finest voxel, trilinear samples ([`trilinear`]).
+//! * `reference` — trilinear samples every `0.1·min(s)` µm, no early termination
+//!   ([`reference`]).
 
-pub mod bilinear;
 pub mod integrator;
-pub mod nearest;
+pub mod kernel;
 pub mod planes;
 pub mod reference;
 pub mod table;
-pub mod template;
 pub mod template_cache;
 pub mod trilinear;
 
@@ -115,28 +126,30 @@ pub struct RayResult {
 }
 
 impl ViewContext<'_> {
-    /// March `ray` over `span` with this context's mode.
+    /// March `ray` over `span` with the `f64` integrator: the reference's samples, or for
+    /// any other mode its trilinear DDA (the fast kernel is what renders those).
     fn march(&self, ray: &Ray, span: (f64, f64), scratch: &mut Scratch) -> u64 {
         match self.interp {
-            Interp::Template => template::march(self, ray, span, scratch),
-            Interp::Nearest => nearest::march(self, ray, span, scratch),
-            Interp::Bilinear => bilinear::march(self, ray, span, scratch),
-            Interp::Trilinear => trilinear::march(self, ray, span, scratch),
             Interp::Reference => reference::march(self, ray, span, scratch),
+            Interp::Template | Interp::Nearest | Interp::Bilinear | Interp::Trilinear => {
+                trilinear::march(self, ray, span, scratch)
+            }
         }
     }
 
     /// The step of light marches towards the table: the reference spacing for `reference`,
     /// else one voxel along `ℓ`.
-    fn table_light_step_um(&self) -> f64 {
+    pub(crate) fn table_light_step_um(&self) -> f64 {
         match self.interp {
             Interp::Reference => reference_step_um(self.grid.spacing_um),
             _ => trilinear::one_voxel_step_um(self.grid.spacing_um, self.light.direction),
         }
     }
 
-    /// SPEC §3.3 + §3.5 for one view ray: the volume, then the table (with its mirror's
-    /// second view) or the background attenuated by `T̄`; everything times `exposure`.
+    /// SPEC §3.3 + §3.5 for one view ray with the `f64` integrator (the reference's path;
+    /// the renderer traces every other mode with [`kernel::Kernel::trace`]): the volume, then
+    /// the table (with its mirror's second view) or the background attenuated by `T̄`;
+    /// everything times `exposure`.
     pub fn trace(&self, ray: &Ray, scratch: &mut Scratch) -> RayResult {
         scratch.state.reset();
         let mut result = RayResult::default();

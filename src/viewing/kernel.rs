@@ -1,0 +1,693 @@
+//! The fast path of `template`, `nearest`, `bilinear` and `trilinear` viewing: SPEC §3.3 in
+//! `f32`, reading the raw grey values of the volume directly ([`DensityGrid::grey_views`]),
+//! one monomorphised loop per raw type.
+//!
+//! It integrates exactly what [`super::integrator`] integrates — each segment's densities
+//! constant, `I += color_j·η_j·ρ_j·L_j·T_g·(1 − e^{−σ_g Δ})/σ_g`, `T_g ← T_g·e^{−σ_g Δ}` —
+//! with the same segments and samples as the modes' `f64` walks (the planes of
+//! [`super::planes::PlaneWalk`], the uniform DDA steps of [`super::trilinear`]), so it stays
+//! within `f32` rounding of them; `reference` keeps the `f64` path.
+//!
+//! **Shared coefficients.** When every material shares one light field and one emission
+//! group (a scalar `absorb_ex` and `absorb_em`, the common case: SPEC §3.4) the per-sample
+//! work is a handful of scalars; otherwise the same loop runs over the groups and fields.
+
+use super::planes::PlaneWalk;
+use super::template_cache::TemplateCache;
+use super::{Interp, RayResult, ViewContext, table};
+use crate::model::grid::{GreyView, Raw};
+use crate::model::{DensityGrid, ProbeBlock};
+use crate::scene::Ray;
+use crate::scene::camera::box_interval;
+use crate::volume::grid;
+
+/// What a ray may still add, in display units, when it stops early (see
+/// [`super::integrator::TERMINATION_LIMIT`]).
+const LIMIT: f32 = super::integrator::TERMINATION_LIMIT as f32;
+
+/// One emitting material as the kernel reads it.
+#[derive(Clone, Copy, Debug)]
+struct Emit {
+    /// `color·η`.
+    rgb: [f32; 3],
+    /// Its light field.
+    field: usize,
+    /// Its emission group.
+    group: usize,
+}
+
+/// The coefficients of one material, `f32`.
+#[derive(Clone, Debug, Default)]
+struct Coef {
+    /// `α^em[k][g]` per group `g`.
+    em: Vec<f32>,
+    /// What it emits, if anything.
+    emit: Option<Emit>,
+}
+
+/// The kernel of one view context, for raw type `T`.
+pub struct Kernel<'a, T: Raw> {
+    ctx: &'a ViewContext<'a>,
+    grid: &'a DensityGrid,
+    grey: Vec<GreyView<'a, T>>,
+    /// Per grey slot, its material's coefficients.
+    grey_coef: Vec<Coef>,
+    /// Per material, its coefficients (labels and the probe index it).
+    coef: Vec<Coef>,
+    labels: Option<&'a [u16]>,
+    probe: Option<(&'a ProbeBlock, usize)>,
+    /// The light fields' values (empty for `--illum none`).
+    light: Vec<&'a [f32]>,
+    /// The light lattice's reduction (1: on the voxels).
+    light_reduce: usize,
+    light_dims: [usize; 3],
+    l0: f32,
+    /// `(g, B_g)` of adaptive termination.
+    bounds: Vec<(usize, f32)>,
+    background_bound: f32,
+    mean_group: Option<usize>,
+    /// One light field and one emission group (with `T̄` none or the same): the scalar path.
+    shared: Option<Shared>,
+    /// Linear strides of x, y, z.
+    strides: [usize; 3],
+}
+
+/// The scalar path's constants: per grey slot `(α^em, color·η)`.
+#[derive(Clone, Debug)]
+struct Shared {
+    grey: Vec<(f32, [f32; 3])>,
+}
+
+/// A ray's running sums.
+#[derive(Clone, Debug)]
+pub struct FastState {
+    /// `T_g` per emission group.
+    t: Vec<f32>,
+    /// Radiance so far (no exposure).
+    rad: [f32; 3],
+    /// Stopped by adaptive termination.
+    spent: bool,
+    /// The grey densities at the current sample.
+    rho: Vec<f32>,
+    /// `σ^em_g` at the current sample.
+    sigma: Vec<f32>,
+    /// `L_f` at the current sample.
+    light: Vec<f32>,
+    template: TemplateCache,
+}
+
+impl FastState {
+    /// Buffers for `ctx`.
+    pub fn new(ctx: &ViewContext<'_>) -> Self {
+        Self {
+            t: vec![1.0; ctx.coeffs.groups],
+            rad: [0.0; 3],
+            spent: false,
+            rho: vec![0.0; ctx.grid.grey_materials.len()],
+            sigma: vec![0.0; ctx.coeffs.groups],
+            light: vec![0.0; ctx.coeffs.fields.max(1)],
+            template: TemplateCache::default(),
+        }
+    }
+
+    fn reset(&mut self) {
+        self.t.iter_mut().for_each(|t| *t = 1.0);
+        self.rad = [0.0; 3];
+        self.spent = false;
+    }
+}
+
+/// The corners of a sample: linear voxel indices and weights (4 in a plane, 8 in space).
+#[derive(Clone, Copy, Debug)]
+struct Corners<const N: usize> {
+    idx: [usize; N],
+    w: [f32; N],
+}
+
+/// One axis of a clamped linear interpolation in `f32` (as [`grid::lerp_axis`]): the lower
+/// index, the step to the upper one (0 at a one-voxel axis) and the upper weight.
+#[inline(always)]
+fn lerp_axis(q: f32, n: usize, stride: usize) -> (usize, usize, f32) {
+    if n < 2 {
+        return (0, 0, 0.0);
+    }
+    let qc = q.clamp(0.0, (n - 1) as f32);
+    let i0 = (qc as usize).min(n - 2);
+    (i0 * stride, stride, qc - i0 as f32)
+}
+
+/// The nearest index along one axis, clamped (as [`grid::nearest_axis`]).
+#[inline(always)]
+fn nearest(q: f32, n: usize) -> usize {
+    (q.round().max(0.0) as usize).min(n - 1)
+}
+
+/// `(1 − e^{−σΔ})/σ` given `e = e^{−σΔ}`: exact for small `σΔ` by its series, `Δ` at σ = 0.
+#[inline(always)]
+fn weight(sigma: f32, delta: f32, e: f32) -> f32 {
+    let x = sigma * delta;
+    if x < 1e-3 {
+        delta * (1.0 - x * (0.5 - x * (1.0 / 6.0)))
+    } else {
+        (1.0 - e) / sigma
+    }
+}
+
+impl<'a, T: Raw> Kernel<'a, T> {
+    /// The kernel of `ctx`; `None` when the grid is not read as `T`.
+    pub fn new(ctx: &'a ViewContext<'a>) -> Option<Self> {
+        let grid = ctx.grid;
+        let grey = grid.grey_views::<T>()?;
+        let c = ctx.coeffs;
+        let groups = c.groups;
+        let coef: Vec<Coef> = (0..c.emit.len())
+            .map(|k| Coef {
+                em: (0..groups).map(|g| c.em[k * groups + g] as f32).collect(),
+                emit: c.emit[k].map(|e| Emit {
+                    rgb: e.rgb.map(|x| x as f32),
+                    field: e.field,
+                    group: e.group,
+                }),
+            })
+            .collect();
+        let grey_coef: Vec<Coef> = grid
+            .grey_materials
+            .iter()
+            .map(|&k| coef[k].clone())
+            .collect();
+        let shared =
+            (c.fields <= 1 && groups == 1 && c.mean_group.is_none_or(|g| g == 0)).then(|| Shared {
+                grey: grey_coef
+                    .iter()
+                    .map(|k| (k.em[0], k.emit.map_or([0.0; 3], |e| e.rgb)))
+                    .collect(),
+            });
+        let [nx, ny, _] = grid.dims;
+        Some(Self {
+            ctx,
+            grid,
+            grey,
+            grey_coef,
+            coef,
+            labels: grid.label_values(),
+            probe: grid.probe.as_ref().zip(grid.probe_material),
+            light: ctx
+                .light
+                .fields
+                .iter()
+                .map(|f| f.values.as_slice())
+                .collect(),
+            light_reduce: ctx.light.lattice.reduce,
+            light_dims: ctx.light.lattice.dims,
+            l0: ctx.light.l0 as f32,
+            bounds: ctx
+                .termination
+                .emission_bounds
+                .iter()
+                .map(|&(g, b)| (g, b as f32))
+                .collect(),
+            background_bound: ctx.termination.background_bound as f32,
+            mean_group: c.mean_group,
+            shared,
+            strides: [1, nx, nx * ny],
+        })
+    }
+
+    /// `T̄` of `st` (1 when the scene does not need it).
+    #[inline(always)]
+    fn mean_t(&self, st: &FastState) -> f32 {
+        self.mean_group.map_or(1.0, |g| st.t[g])
+    }
+
+    /// Adaptive termination (see [`super::integrator`]): can what the ray may still add be
+    /// neglected?
+    #[inline(always)]
+    fn can_stop(&self, st: &FastState) -> bool {
+        let mut rest = self.mean_t(st) * self.background_bound;
+        for &(g, b) in &self.bounds {
+            rest += st.t[g] * b;
+        }
+        rest < LIMIT
+    }
+
+    /// The light of every field at the corners `c` (the light lattice is the voxel grid), or at
+    /// index coordinates `q` on a reduced lattice, into `out`.
+    #[inline(always)]
+    fn light_at<const N: usize>(&self, c: &Corners<N>, q: [f32; 3], out: &mut [f32]) {
+        if self.light.is_empty() {
+            out.iter_mut().for_each(|l| *l = self.l0);
+        } else if self.light_reduce == 1 {
+            for (l, field) in out.iter_mut().zip(&self.light) {
+                let mut x = 0.0;
+                for n in 0..N {
+                    x += c.w[n] * field[c.idx[n]];
+                }
+                *l = x;
+            }
+        } else {
+            let r = self.light_reduce as f32;
+            let off = (r - 1.0) * 0.5;
+            let [nx, ny, nz] = self.light_dims;
+            let lc = q.map(|x| (x - off) / r);
+            let (x0, dx, fx) = lerp_axis(lc[0], nx, 1);
+            let (y0, dy, fy) = lerp_axis(lc[1], ny, nx);
+            let (z0, dz, fz) = lerp_axis(lc[2], nz, nx * ny);
+            let base = x0 + y0 + z0;
+            for (l, field) in out.iter_mut().zip(&self.light) {
+                let at = |i: usize| field[i];
+                let c00 = at(base) + fx * (at(base + dx) - at(base));
+                let c10 = at(base + dy) + fx * (at(base + dy + dx) - at(base + dy));
+                let c01 = at(base + dz) + fx * (at(base + dz + dx) - at(base + dz));
+                let c11 = at(base + dz + dy) + fx * (at(base + dz + dy + dx) - at(base + dz + dy));
+                let lo = c00 + fy * (c10 - c00);
+                let hi = c01 + fy * (c11 - c01);
+                *l = lo + fz * (hi - lo);
+            }
+        }
+    }
+
+    /// The grey densities at corners `c` into `st.rho`; true when any is non-zero.
+    #[inline(always)]
+    fn grey_at<const N: usize>(&self, c: &Corners<N>, st: &mut FastState) -> bool {
+        let mut any = false;
+        for (rho, g) in st.rho.iter_mut().zip(&self.grey) {
+            let mut x = 0.0;
+            for n in 0..N {
+                x += c.w[n] * g.at(c.idx[n]);
+            }
+            *rho = g.density(x);
+            any |= *rho > 0.0;
+        }
+        any
+    }
+
+    /// One segment of length `delta` whose densities are `st.rho` (grey), `label` and
+    /// `probe`; `light` fills the light fields when something emits. Returns true when the
+    /// ray can stop.
+    #[inline(always)]
+    fn segment(
+        &self,
+        st: &mut FastState,
+        label: Option<usize>,
+        probe: f32,
+        delta: f32,
+        light: impl FnOnce(&mut [f32]),
+    ) -> bool {
+        if let Some(shared) = &self.shared {
+            let mut sigma = 0.0;
+            let mut em = [0.0f32; 3];
+            for (&rho, &(a, rgb)) in st.rho.iter().zip(&shared.grey) {
+                sigma += a * rho;
+                for (e, c) in em.iter_mut().zip(rgb) {
+                    *e += c * rho;
+                }
+            }
+            let mut extra = |k: usize, rho: f32| {
+                let c = &self.coef[k];
+                sigma += c.em[0] * rho;
+                if let Some(e) = c.emit {
+                    for (x, c) in em.iter_mut().zip(e.rgb) {
+                        *x += c * rho;
+                    }
+                }
+            };
+            if let Some(k) = label {
+                extra(k, 1.0);
+            }
+            if probe > 0.0
+                && let Some((_, k)) = self.probe
+            {
+                extra(k, probe);
+            }
+            let e = (-sigma * delta).exp();
+            if em != [0.0; 3] {
+                light(&mut st.light);
+                let a = st.light[0] * st.t[0] * weight(sigma, delta, e);
+                for (r, e) in st.rad.iter_mut().zip(em) {
+                    *r += e * a;
+                }
+            }
+            if sigma > 0.0 {
+                st.t[0] *= e;
+                return self.can_stop(st);
+            }
+            return false;
+        }
+        self.segment_general(st, label, probe, delta, light)
+    }
+
+    /// [`Self::segment`] for any number of light fields and emission groups.
+    fn segment_general(
+        &self,
+        st: &mut FastState,
+        label: Option<usize>,
+        probe: f32,
+        delta: f32,
+        light: impl FnOnce(&mut [f32]),
+    ) -> bool {
+        let FastState {
+            t,
+            rad,
+            rho,
+            sigma,
+            light: l,
+            ..
+        } = st;
+        sigma.iter_mut().for_each(|s| *s = 0.0);
+        let each = |f: &mut dyn FnMut(&Coef, f32)| {
+            for (&r, c) in rho.iter().zip(&self.grey_coef) {
+                if r > 0.0 {
+                    f(c, r);
+                }
+            }
+            if let Some(k) = label {
+                f(&self.coef[k], 1.0);
+            }
+            if probe > 0.0
+                && let Some((_, k)) = self.probe
+            {
+                f(&self.coef[k], probe);
+            }
+        };
+        let mut emits = false;
+        each(&mut |c, r| {
+            for (s, &a) in sigma.iter_mut().zip(&c.em) {
+                *s += a * r;
+            }
+            emits |= c.emit.is_some();
+        });
+        if emits {
+            light(l);
+            each(&mut |c, r| {
+                if let Some(e) = c.emit {
+                    let s = sigma[e.group];
+                    let w = weight(s, delta, (-s * delta).exp());
+                    let a = r * l[e.field] * t[e.group] * w;
+                    for (x, c) in rad.iter_mut().zip(e.rgb) {
+                        *x += c * a;
+                    }
+                }
+            });
+        }
+        let mut absorbed = false;
+        for (tg, &s) in t.iter_mut().zip(sigma.iter()) {
+            if s > 0.0 {
+                *tg *= (-s * delta).exp();
+                absorbed = true;
+            }
+        }
+        absorbed && self.can_stop(st)
+    }
+
+    /// The probe's density at the corners `ijk` with weights `w` (trilinear or bilinear).
+    #[inline]
+    fn probe_at<const N: usize>(&self, ijk: &[[usize; 3]; N], w: &[f32; N]) -> f32 {
+        let Some((block, _)) = self.probe else {
+            return 0.0;
+        };
+        let mut x = 0.0;
+        for n in 0..N {
+            let [i, j, k] = ijk[n];
+            x += w[n] * block.get(i, j, k);
+        }
+        x.clamp(0.0, 1.0)
+    }
+
+    /// The label material of voxel `idx`, if any.
+    #[inline(always)]
+    fn label_of(&self, idx: usize) -> Option<usize> {
+        let m = self.labels?[idx];
+        (m != 0).then(|| usize::from(m) - 1)
+    }
+
+    /// March `ray` over `span` on the voxel-centre planes (template, nearest, bilinear).
+    fn march_planes(&self, ray: &Ray, span: (f64, f64), st: &mut FastState) -> u64 {
+        let g = self.grid;
+        let Some(walk) = PlaneWalk::new(&self.ctx.volume_box, ray, span) else {
+            return 0;
+        };
+        let [a, b] = walk.in_plane;
+        let p = walk.axis;
+        let (na, nb) = (g.dims[a], g.dims[b]);
+        let (sa, sb, sp) = (self.strides[a], self.strides[b], self.strides[p]);
+        let [u0, v0] = walk.uv_first.map(|x| x as f32);
+        let [du, dv] = walk.duv.map(|x| x as f32);
+        let delta_full = walk.delta_um as f32;
+        let interp = self.ctx.interp;
+        let mut template = std::mem::take(&mut st.template);
+        let offsets: &[[isize; 2]] = if interp == Interp::Template {
+            template.get(walk.duv, walk.count)
+        } else {
+            &[]
+        };
+        let start = [
+            grid::nearest_axis(walk.uv_first[0], na) as isize,
+            grid::nearest_axis(walk.uv_first[1], nb) as isize,
+        ];
+        let mut samples = 0;
+        for m in 0..walk.count {
+            let delta = if m == 0 || m + 1 == walk.count {
+                walk.segment_um(m) as f32
+            } else {
+                delta_full
+            };
+            if delta <= 0.0 {
+                continue;
+            }
+            let k = (walk.k_first as isize + m as isize * walk.k_step) as usize;
+            let u = u0 + m as f32 * du;
+            let v = v0 + m as f32 * dv;
+            let q = {
+                let mut q = [0.0; 3];
+                q[p] = k as f32;
+                q[a] = u;
+                q[b] = v;
+                q
+            };
+            samples += 1;
+            let stop = if interp == Interp::Bilinear {
+                let (a0, da, fa) = lerp_axis(u, na, sa);
+                let (b0, db, fb) = lerp_axis(v, nb, sb);
+                let i00 = k * sp + a0 + b0;
+                let w11 = fa * fb;
+                let c = Corners {
+                    idx: [i00, i00 + da, i00 + db, i00 + da + db],
+                    w: [1.0 - fa - fb + w11, fa - w11, fb - w11, w11],
+                };
+                let any = self.grey_at(&c, st);
+                let label = self.labels.and_then(|_| {
+                    self.label_of(k * sp + nearest(u, na) * sa + nearest(v, nb) * sb)
+                });
+                let probe = if self.probe.is_some() {
+                    let ia = a0 / sa.max(1);
+                    let ib = b0 / sb.max(1);
+                    let ia1 = ia + usize::from(da > 0);
+                    let ib1 = ib + usize::from(db > 0);
+                    let ijk = |x: usize, y: usize| {
+                        let mut o = [0; 3];
+                        o[p] = k;
+                        o[a] = x;
+                        o[b] = y;
+                        o
+                    };
+                    self.probe_at(
+                        &[ijk(ia, ib), ijk(ia1, ib), ijk(ia, ib1), ijk(ia1, ib1)],
+                        &c.w,
+                    )
+                } else {
+                    0.0
+                };
+                if !any && label.is_none() && probe == 0.0 {
+                    continue;
+                }
+                self.segment(st, label, probe, delta, |out| self.light_at(&c, q, out))
+            } else {
+                let (ia, ib) = match offsets.get(m) {
+                    Some(off) => (
+                        (start[0] + off[0]).clamp(0, na as isize - 1) as usize,
+                        (start[1] + off[1]).clamp(0, nb as isize - 1) as usize,
+                    ),
+                    None => (nearest(u, na), nearest(v, nb)),
+                };
+                let idx = k * sp + ia * sa + ib * sb;
+                let c = Corners {
+                    idx: [idx],
+                    w: [1.0],
+                };
+                let any = self.grey_at(&c, st);
+                let label = self.labels.and_then(|_| self.label_of(idx));
+                let probe = if self.probe.is_some() {
+                    let mut o = [0; 3];
+                    o[p] = k;
+                    o[a] = ia;
+                    o[b] = ib;
+                    self.probe_at(&[o], &[1.0])
+                } else {
+                    0.0
+                };
+                if !any && label.is_none() && probe == 0.0 {
+                    continue;
+                }
+                let mut qv = q;
+                qv[a] = ia as f32;
+                qv[b] = ib as f32;
+                self.segment(st, label, probe, delta, |out| self.light_at(&c, qv, out))
+            };
+            if stop {
+                st.spent = true;
+                break;
+            }
+        }
+        st.template = template;
+        samples
+    }
+
+    /// March `ray` over `span` in equal DDA steps of one finest voxel, trilinear samples at
+    /// each segment's midpoint (as [`super::integrator::march_uniform`]).
+    fn march_dda(&self, ray: &Ray, (t_in, t_out): (f64, f64), st: &mut FastState) -> u64 {
+        let g = self.grid;
+        let step = super::trilinear::view_step_um(g.spacing_um, ray.dir);
+        let length = t_out - t_in;
+        if length <= 0.0 || step <= 0.0 {
+            return 0;
+        }
+        let n = (length / step).ceil().max(1.0) as u64;
+        let delta = length / n as f64;
+        let vb = &self.ctx.volume_box;
+        let q_at = |t: f64| vb.index_coords_of_world(ray.origin_in_world + ray.dir * t);
+        let q0 = q_at(t_in + 0.5 * delta);
+        let q1 = q_at(t_in + 1.5 * delta);
+        let dq: [f32; 3] = std::array::from_fn(|a| (q1[a] - q0[a]) as f32);
+        let q0 = q0.map(|x| x as f32);
+        let [nx, ny, nz] = g.dims;
+        let [_, sy, sz] = self.strides;
+        let delta = delta as f32;
+        for i in 0..n {
+            let q: [f32; 3] = std::array::from_fn(|a| q0[a] + i as f32 * dq[a]);
+            let (x0, dx, fx) = lerp_axis(q[0], nx, 1);
+            let (y0, dy, fy) = lerp_axis(q[1], ny, sy);
+            let (z0, dz, fz) = lerp_axis(q[2], nz, sz);
+            let i000 = x0 + y0 + z0;
+            let (gx, gy, gz) = (1.0 - fx, 1.0 - fy, 1.0 - fz);
+            let c = Corners {
+                idx: [
+                    i000,
+                    i000 + dx,
+                    i000 + dy,
+                    i000 + dy + dx,
+                    i000 + dz,
+                    i000 + dz + dx,
+                    i000 + dz + dy,
+                    i000 + dz + dy + dx,
+                ],
+                w: [
+                    gx * gy * gz,
+                    fx * gy * gz,
+                    gx * fy * gz,
+                    fx * fy * gz,
+                    gx * gy * fz,
+                    fx * gy * fz,
+                    gx * fy * fz,
+                    fx * fy * fz,
+                ],
+            };
+            let any = self.grey_at(&c, st);
+            let label = self.labels.and_then(|_| {
+                self.label_of(nearest(q[0], nx) + nearest(q[1], ny) * sy + nearest(q[2], nz) * sz)
+            });
+            let probe = if self.probe.is_some() {
+                let (i, j, k) = (x0, y0 / sy, z0 / sz);
+                let (i1, j1, k1) = (i + dx, j + usize::from(dy > 0), k + usize::from(dz > 0));
+                self.probe_at(
+                    &[
+                        [i, j, k],
+                        [i1, j, k],
+                        [i, j1, k],
+                        [i1, j1, k],
+                        [i, j, k1],
+                        [i1, j, k1],
+                        [i, j1, k1],
+                        [i1, j1, k1],
+                    ],
+                    &c.w,
+                )
+            } else {
+                0.0
+            };
+            if !any && label.is_none() && probe == 0.0 {
+                continue;
+            }
+            if self.segment(st, label, probe, delta, |out| self.light_at(&c, q, out)) {
+                st.spent = true;
+                return i + 1;
+            }
+        }
+        n
+    }
+
+    /// March `ray` over `span` with the context's mode.
+    fn march(&self, ray: &Ray, span: (f64, f64), st: &mut FastState) -> u64 {
+        if st.spent {
+            return 0;
+        }
+        match self.ctx.interp {
+            Interp::Trilinear => self.march_dda(ray, span, st),
+            _ => self.march_planes(ray, span, st),
+        }
+    }
+
+    /// SPEC §3.3 + §3.5 for one view ray (as [`ViewContext::trace`]): the volume, then the
+    /// table with its mirror's second view, or the background attenuated by `T̄`.
+    pub fn trace(
+        &self,
+        ray: &Ray,
+        st: &mut FastState,
+        scratch: &mut super::integrator::Scratch,
+    ) -> RayResult {
+        let ctx = self.ctx;
+        st.reset();
+        let mut result = RayResult::default();
+        let half = ctx.volume_box.half_extent_um;
+        if let Some(span) = box_interval(ray, half) {
+            result.met = true;
+            result.samples += self.march(ray, span, st);
+        }
+        let direct = st.rad.map(f64::from);
+        let t_bar = f64::from(self.mean_t(st));
+        let mut rgb = direct;
+        match ctx
+            .table
+            .and_then(|t| table::hit(t, ray, half).map(|h| (t, h)))
+        {
+            Some((tbl, (_, p))) => {
+                result.met = true;
+                let (l_bar, n) = table::mean_light(ctx, p, ctx.table_light_step_um(), scratch);
+                result.samples += n;
+                for (c, albedo) in rgb.iter_mut().zip(tbl.albedo) {
+                    *c += albedo * l_bar * t_bar;
+                }
+                if tbl.mirror > 0.0 {
+                    let reflected = table::reflect(ray, p);
+                    if let Some((a, b)) = box_interval(&reflected, half) {
+                        let span = (a.max(0.0), b);
+                        if span.1 > span.0 {
+                            result.samples += self.march(&reflected, span, st);
+                        }
+                    }
+                    let t_bar2 = f64::from(self.mean_t(st));
+                    let seen = st.rad.map(f64::from);
+                    for (c, out) in rgb.iter_mut().enumerate() {
+                        *out += tbl.mirror * (seen[c] - direct[c] + ctx.background[c] * t_bar2);
+                    }
+                }
+            }
+            None => {
+                for (c, bg) in rgb.iter_mut().zip(ctx.background) {
+                    *c += bg * t_bar;
+                }
+            }
+        }
+        result.rgb = rgb.map(|x| x * ctx.exposure);
+        result
+    }
+}
