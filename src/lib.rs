@@ -25,6 +25,7 @@ pub mod hugepages;
 pub mod illumination;
 pub mod image_error;
 pub mod model;
+pub mod prefetch;
 pub mod probe;
 pub mod refine;
 pub mod render;

@@ -17,6 +17,7 @@ use super::template_cache::TemplateCache;
 use super::{Interp, RayResult, ViewContext, table};
 use crate::model::grid::{GreyView, Raw};
 use crate::model::{DensityGrid, ProbeBlock};
+use crate::prefetch::prefetch;
 use crate::scene::Ray;
 use crate::scene::camera::box_interval;
 use crate::volume::grid;
@@ -24,6 +25,9 @@ use crate::volume::grid;
 /// What a ray may still add, in display units, when it stops early (see
 /// [`super::integrator::TERMINATION_LIMIT`]).
 const LIMIT: f32 = super::integrator::TERMINATION_LIMIT as f32;
+
+/// How many planes ahead the walk prefetches the voxels it will read.
+const PREFETCH_PLANES: usize = 4;
 
 /// One emitting material as the kernel reads it.
 #[derive(Clone, Copy, Debug)]
@@ -465,6 +469,26 @@ impl<'a, T: Raw> Kernel<'a, T> {
                 q
             };
             samples += 1;
+            if m + PREFETCH_PLANES < walk.count {
+                // The voxels this ray reads a few planes on.
+                let ahead = m + PREFETCH_PLANES;
+                let kk = (walk.k_first as isize + ahead as isize * walk.k_step) as usize;
+                let (a0, da, _) = lerp_axis(u0 + ahead as f32 * du, na, sa);
+                let (b0, db, _) = lerp_axis(v0 + ahead as f32 * dv, nb, sb);
+                let i00 = kk * sp + a0 + b0;
+                for g in &self.grey {
+                    for i in [i00, i00 + da, i00 + db, i00 + da + db] {
+                        prefetch(g.values, i);
+                    }
+                }
+                if self.light_reduce == 1 {
+                    for field in &self.light {
+                        for i in [i00, i00 + da, i00 + db, i00 + da + db] {
+                            prefetch(field, i);
+                        }
+                    }
+                }
+            }
             let stop = if interp == Interp::Bilinear {
                 let (a0, da, fa) = lerp_axis(u, na, sa);
                 let (b0, db, fb) = lerp_axis(v, nb, sb);
@@ -564,6 +588,29 @@ impl<'a, T: Raw> Kernel<'a, T> {
         let delta = delta as f32;
         for i in 0..n {
             let q: [f32; 3] = std::array::from_fn(|a| q0[a] + i as f32 * dq[a]);
+            if i + (PREFETCH_PLANES as u64) < n {
+                // The cell this ray reads a few steps on.
+                let ahead = (i + PREFETCH_PLANES as u64) as f32;
+                let (x0, dx, _) = lerp_axis(q0[0] + ahead * dq[0], nx, 1);
+                let (y0, dy, _) = lerp_axis(q0[1] + ahead * dq[1], ny, sy);
+                let (z0, dz, _) = lerp_axis(q0[2] + ahead * dq[2], nz, sz);
+                let i000 = x0 + y0 + z0;
+                let rows = [i000, i000 + dy, i000 + dz, i000 + dy + dz];
+                for g in &self.grey {
+                    for &r in &rows {
+                        prefetch(g.values, r);
+                        prefetch(g.values, r + dx);
+                    }
+                }
+                if self.light_reduce == 1 {
+                    for field in &self.light {
+                        for &r in &rows {
+                            prefetch(field, r);
+                            prefetch(field, r + dx);
+                        }
+                    }
+                }
+            }
             let (x0, dx, fx) = lerp_axis(q[0], nx, 1);
             let (y0, dy, fy) = lerp_axis(q[1], ny, sy);
             let (z0, dz, fz) = lerp_axis(q[2], nz, sz);
