@@ -708,7 +708,7 @@ impl<'a, T: Raw> Kernel<'a, T> {
         {
             Some((tbl, (_, p))) => {
                 result.met = true;
-                let (l_bar, n) = table::mean_light(ctx, p, ctx.table_light_step_um(), scratch);
+                let (l_bar, n) = table::mean_light_from_fields(ctx, p, scratch);
                 result.samples += n;
                 for (c, albedo) in rgb.iter_mut().zip(tbl.albedo) {
                     *c += albedo * l_bar * t_bar;
