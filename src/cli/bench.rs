@@ -129,36 +129,6 @@ impl MethodRow {
     }
 }
 
-/// The CLI name of an illumination method.
-pub fn illum_name(method: IllumMethod) -> &'static str {
-    match method {
-        IllumMethod::Template => "template",
-        IllumMethod::Layer => "layer",
-        IllumMethod::Back => "back",
-        IllumMethod::None => "none",
-    }
-}
-
-/// The illumination methods built so far, in the order `--illum` lists them.
-pub fn available_illum_methods() -> Vec<IllumMethod> {
-    [
-        IllumMethod::Template,
-        IllumMethod::Layer,
-        IllumMethod::Back,
-        IllumMethod::None,
-    ]
-    .into_iter()
-    .filter(|&method| {
-        IllumOptions {
-            method,
-            ..IllumOptions::default()
-        }
-        .validate()
-        .is_ok()
-    })
-    .collect()
-}
-
 fn model(volume: &Arc<Volume>, scene: &Scene, method: IllumMethod) -> anyhow::Result<Model> {
     let options = IllumOptions {
         method,
@@ -170,7 +140,7 @@ fn model(volume: &Arc<Volume>, scene: &Scene, method: IllumMethod) -> anyhow::Re
         options,
         Arc::new(Counters::default()),
     )
-    .with_context(|| format!("cannot prepare --illum {}", illum_name(method)))
+    .with_context(|| format!("cannot prepare --illum {}", method.name()))
 }
 
 /// Measure every viewing mode × illumination method on `volume` with `scene` at zoom 1 and
@@ -182,10 +152,9 @@ pub fn measure_methods(
     runs: u32,
 ) -> anyhow::Result<Vec<MethodRow>> {
     let volume = Arc::new(volume);
-    let methods = available_illum_methods();
     // The illumination of each method, timed once for both zooms.
     let mut lit = Vec::new();
-    for &method in &methods {
+    for method in IllumMethod::ALL {
         let (took, m) = best_of(runs, || model(&volume, scene, method))?;
         lit.push((method, took, Arc::new(m)));
     }
@@ -244,7 +213,7 @@ pub fn methods_csv(rows: &[MethodRow]) -> String {
         out.push_str(&format!(
             "{},{},{},{:.3},{:.4},{},{}\n",
             r.view.name(),
-            illum_name(r.illum),
+            r.illum.name(),
             r.zoom,
             r.ms(),
             r.error_pct,
@@ -255,16 +224,25 @@ pub fn methods_csv(rows: &[MethodRow]) -> String {
     out
 }
 
-/// The colour of a viewing mode in the chart.
-fn view_colour(view: Interp) -> plotters::style::RGBColor {
+/// The chart's colours (Okabe–Ito, colour-blind safe), handed out in list order.
+const PALETTE: [plotters::style::RGBColor; 7] = {
     use plotters::style::RGBColor;
-    match view {
-        Interp::Template => RGBColor(230, 159, 0),
-        Interp::Nearest => RGBColor(86, 180, 233),
-        Interp::Bilinear => RGBColor(0, 158, 115),
-        Interp::Trilinear => RGBColor(0, 114, 178),
-        Interp::Reference => RGBColor(204, 121, 167),
-    }
+    [
+        RGBColor(230, 159, 0),
+        RGBColor(86, 180, 233),
+        RGBColor(0, 158, 115),
+        RGBColor(0, 114, 178),
+        RGBColor(204, 121, 167),
+        RGBColor(213, 94, 0),
+        RGBColor(240, 228, 66),
+    ]
+};
+
+/// The colour of a viewing mode in the chart: by its place in [`Interp::ALL`], so a new mode
+/// gets one without a change here.
+fn view_colour(view: Interp) -> plotters::style::RGBColor {
+    let i = Interp::ALL.iter().position(|&v| v == view).unwrap_or(0);
+    PALETTE[i % PALETTE.len()]
 }
 
 /// One panel of the chart: labelled points `(ms, error %, label, colour)`.
@@ -308,7 +286,7 @@ pub fn methods_chart(rows: &[MethodRow], title: &str) -> anyhow::Result<Vec<u8>>
                     (
                         r.ms(),
                         r.error_pct,
-                        illum_name(r.illum).to_owned(),
+                        r.illum.name().to_owned(),
                         illum_colour(r.illum),
                     )
                 })
@@ -511,7 +489,7 @@ pub fn methods_table(rows: &[MethodRow]) -> String {
         out.push_str(&format!(
             "| {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.3} | {} |\n",
             r.view.name(),
-            illum_name(r.illum),
+            r.illum.name(),
             r.zoom,
             r.illum_ms,
             r.view_ms,

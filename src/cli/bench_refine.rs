@@ -6,7 +6,7 @@ use super::chart::{self, FONT};
 use super::render::{IllumArg, InterpArg};
 use crate::illumination::{IllumMethod, IllumOptions};
 use crate::refine::measure::{self, CSV_HEADER, Mode, Run};
-use crate::refine::{Budget, Plan, RefinerOptions, Session};
+use crate::refine::{Budget, Plan, Redraw, RefinerOptions, Session};
 use crate::render::{Counters, Model};
 use crate::scene::{Scene, json};
 use crate::viewing::Interp;
@@ -35,10 +35,10 @@ pub struct RefineBenchArgs {
     /// Image height in pixels.
     #[arg(long, default_value_t = 512)]
     pub height: u32,
-    /// Sampling along view rays (default: bilinear when built, else trilinear).
+    /// Sampling along view rays (default: bilinear).
     #[arg(long, value_enum)]
     pub interp: Option<InterpArg>,
-    /// How light fields are computed (default: template when built, else back).
+    /// How light fields are computed (default: template).
     #[arg(long, value_enum)]
     pub illum: Option<IllumArg>,
     /// Time budget of one refinement step (one GUI frame), ms.
@@ -79,9 +79,9 @@ pub fn run(args: &RefineBenchArgs) -> anyhow::Result<()> {
     let settings = Settings {
         width: args.width,
         height: args.height,
-        interp: args.interp.map_or_else(default_interp, Into::into),
+        interp: args.interp.map_or_else(Interp::default, Into::into),
         illum: IllumOptions {
-            method: args.illum.map_or_else(default_illum, Into::into),
+            method: args.illum.map_or_else(IllumMethod::default, Into::into),
             ..IllumOptions::default()
         },
         step: Budget::Micros(args.step_ms.max(1).saturating_mul(1000)),
@@ -108,28 +108,6 @@ pub fn run(args: &RefineBenchArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
-}
-
-/// The bilinear mode once it is built, else trilinear.
-fn default_interp() -> Interp {
-    if Interp::Bilinear.validate().is_ok() {
-        Interp::Bilinear
-    } else {
-        Interp::Trilinear
-    }
-}
-
-/// Template rays once they are built, else back sampling.
-fn default_illum() -> IllumMethod {
-    let template = IllumOptions {
-        method: IllumMethod::Template,
-        ..IllumOptions::default()
-    };
-    if template.validate().is_ok() {
-        IllumMethod::Template
-    } else {
-        IllumMethod::Back
-    }
 }
 
 /// How the bench runs.
@@ -160,7 +138,7 @@ pub struct InteractionResult {
     pub title: &'static str,
     /// Time to prepare the new model and renderer (common to both modes), ms.
     pub prepare_ms: f64,
-    /// Pixels the accelerated edit marks (the changed-pixel mask, or the uncovered part).
+    /// Pixels the accelerated redraw marks (the changed-pixel mask, or the uncovered part).
     pub marked_px: Option<usize>,
     /// From scratch.
     pub scratch: Run,
@@ -336,9 +314,9 @@ pub fn bench(volume: Volume, scene: Scene, settings: &Settings) -> anyhow::Resul
             .plan(after, settings.illum, settings.interp)
             .with_context(|| format!("{interaction}: cannot prepare the new view"))?;
         let prepare_ms = t0.elapsed().as_secs_f64() * 1e3;
-        let marked_px = plan.edits.iter().find_map(|e| match e {
-            crate::refine::PlannedEdit::Invalidate(mask) => Some(mask.count()),
-            crate::refine::PlannedEdit::Translate { dx_px, dy_px } => {
+        let marked_px = plan.redraws.iter().find_map(|r| match r {
+            Redraw::Invalidate(mask) => Some(mask.count()),
+            Redraw::Translate { dx_px, dy_px } => {
                 let (w, h) = (i64::from(settings.width), i64::from(settings.height));
                 let kept = (w - dx_px.abs()).max(0) * (h - dy_px.abs()).max(0);
                 usize::try_from(w * h - kept).ok()

@@ -300,10 +300,10 @@ impl DensityGrid {
         probe: Option<ProbeBlock>,
     ) -> Result<Self, RenderError> {
         if materials.materials.len() > MAX_LABEL_MATERIALS {
-            return Err(RenderError::InvalidOptions(format!(
-                "too many materials ({}); at most {MAX_LABEL_MATERIALS} are supported",
-                materials.materials.len()
-            )));
+            return Err(RenderError::TooManyMaterials {
+                count: materials.materials.len(),
+                max: MAX_LABEL_MATERIALS,
+            });
         }
         let mut grey = Vec::new();
         let mut label_index = std::collections::BTreeMap::new();

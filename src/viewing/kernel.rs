@@ -201,7 +201,7 @@ impl<'a, T: Raw> Kernel<'a, T> {
                 .iter()
                 .map(|f| f.values.as_slice())
                 .collect(),
-            light_reduce: ctx.light.lattice.reduce,
+            light_reduce: ctx.light.lattice.reduce as usize,
             light_dims: ctx.light.lattice.dims,
             l0: ctx.light.l0 as f32,
             bounds: ctx
