@@ -568,7 +568,32 @@ struct Ctx {
     illum: IllumOptions,
 }
 
-/// Every stage on one file, in this process.
+/// The stages asked for and the rows measured so far, for one scene.
+struct Stages<'a> {
+    scene: &'a str,
+    wanted: Option<&'a [String]>,
+    rows: Vec<Row>,
+}
+
+impl Stages<'_> {
+    /// Is any of `stages` asked for?
+    fn want(&self, stages: &[&str]) -> bool {
+        self.wanted
+            .is_none_or(|w| stages.iter().any(|s| w.iter().any(|x| x == s)))
+    }
+
+    /// Records `stage`.
+    fn push(&mut self, stage: &'static str, value: f64, unit: &'static str) {
+        self.rows.push(Row {
+            scene: self.scene.to_owned(),
+            stage,
+            value,
+            unit,
+        });
+    }
+}
+
+/// Every stage on one file, in this process: the rows and the stack's bytes.
 fn measure(
     name: &str,
     path: &Path,
@@ -584,69 +609,76 @@ fn measure(
             ..IllumOptions::default()
         },
     };
-    let mut rows = Vec::new();
-    let mut push = |stage: &'static str, value: f64, unit: &'static str| {
-        rows.push(Row {
-            scene: name.to_owned(),
-            stage,
-            value,
-            unit,
-        });
-    };
-    // Is any of `stages` asked for?
-    let want = |stages: &[&str]| {
-        args.stages
-            .as_ref()
-            .is_none_or(|w| stages.iter().any(|s| w.iter().any(|x| x == s)))
+    let mut st = Stages {
+        scene: name,
+        wanted: args.stages.as_deref(),
+        rows: Vec::new(),
     };
     // Load, as the window's loader does (once at least: the other stages need the volume).
-    let mut times = Vec::new();
-    let mut volume = None;
-    for _ in 0..if want(&["load"]) { runs } else { 1 } {
-        let t = Instant::now();
-        volume = Some(load_as_window(path)?);
-        times.push(ms(t.elapsed()));
+    let (load_ms, volume) = timed(if st.want(&["load"]) { runs } else { 1 }, || {
+        load_as_window(path)
+    })?;
+    if st.want(&["load"]) {
+        st.push("load", load_ms, "ms");
     }
-    if want(&["load"]) {
-        push("load", median(times), "ms");
-    }
-    let volume = Arc::new(volume.context("no run")?);
+    let volume = Arc::new(volume);
     let scene = base_scene(&volume, size);
+    // The model: windows from the histograms, densities, light.
+    let (model_ms, model) = timed(if st.want(&["model"]) { runs } else { 1 }, || {
+        build(&volume, &base_scene(&volume, size), &ctx)
+    })?;
+    if st.want(&["model"]) {
+        st.push("model", model_ms, "ms");
+    }
+    let model = Arc::new(model);
+    if st.want(&["open_usable"]) {
+        st.push("open_usable", open_usable(path, size, &model, &ctx)?, "ms");
+    }
+    renders(&mut st, &model, &scene, &ctx)?;
+    interactions(&mut st, &model, &scene, &ctx)?;
+    drop(model);
+    if st.want(&["peak_rss_mb"]) {
+        st.push("peak_rss_mb", window_peak_mb(path, size, &ctx)?, "MB");
+    }
+    let stack_bytes = volume
+        .channels
+        .iter()
+        .map(|c| c.data.sample_type().bytes() * volume.voxel_count())
+        .sum();
+    Ok((st.rows, stack_bytes))
+}
 
-    // The model: windows from the histograms, densities, σ, light.
-    let build = |scene: &Scene| {
-        Model::new(
-            Arc::clone(&volume),
-            scene.clone(),
-            ctx.illum,
-            Arc::new(Counters::default()),
-        )
-    };
+/// The median time of `runs` calls of `f` (at least one), ms, and the last result.
+fn timed<T>(runs: u32, mut f: impl FnMut() -> anyhow::Result<T>) -> anyhow::Result<(f64, T)> {
     let mut times = Vec::new();
-    let mut model = None;
-    for _ in 0..if want(&["model"]) { runs } else { 1 } {
+    let mut last = None;
+    for _ in 0..runs.max(1) {
         let t = Instant::now();
-        let s = base_scene(&volume, size);
-        model = Some(build(&s)?);
+        last = Some(f()?);
         times.push(ms(t.elapsed()));
     }
-    if want(&["model"]) {
-        push("model", median(times), "ms");
-    }
-    let model = Arc::new(model.context("no run")?);
-    let exact = if want(&["open_usable"]) {
-        exact_image(&model, &scene, ctx.interp)?
-    } else {
-        Vec::new()
-    };
+    Ok((median(times), last.context("no run")?))
+}
 
-    // Open: file to a usable first image, as the window opens it.
+/// The model of `scene` on `volume`, as the window's worker builds it.
+fn build(volume: &Arc<Volume>, scene: &Scene, ctx: &Ctx) -> anyhow::Result<Model> {
+    Ok(Model::new(
+        Arc::clone(volume),
+        scene.clone(),
+        ctx.illum,
+        Arc::new(Counters::default()),
+    )?)
+}
+
+/// From the file to a usable first image, as the window opens it: the median, ms.
+fn open_usable(path: &Path, size: (u32, u32), model: &Arc<Model>, ctx: &Ctx) -> anyhow::Result<f64> {
+    let exact = exact_image(model, model.scene(), ctx.interp)?;
     let mut times = Vec::new();
-    for _ in 0..if want(&["open_usable"]) { runs } else { 0 } {
+    for _ in 0..ctx.runs {
         let t = Instant::now();
         let v = Arc::new(load_as_window(path)?);
         let s = base_scene(&v, size);
-        let m = Model::new(v, s.clone(), ctx.illum, Arc::new(Counters::default()))?;
+        let m = build(&v, &s, ctx)?;
         let mut session = Session::new(
             Arc::new(m),
             &s.camera,
@@ -656,16 +688,16 @@ fn measure(
         let (usable, _) = refine_timed(&mut session, &exact, t.elapsed());
         times.push(ms(usable));
     }
-    if want(&["open_usable"]) {
-        push("open_usable", median(times), "ms");
-    }
+    Ok(median(times))
+}
 
-    // A plain render of a new view (light cached), without and with the table.
+/// The plain render of a new view (light cached), without and with the table.
+fn renders(st: &mut Stages<'_>, model: &Arc<Model>, scene: &Scene, ctx: &Ctx) -> anyhow::Result<()> {
     let mut rotated = scene.clone();
     rotated.camera.yaw_deg += 10.0;
     let full = |model: &Arc<Model>| -> anyhow::Result<f64> {
         let mut times = Vec::new();
-        for _ in 0..runs {
+        for _ in 0..ctx.runs {
             let renderer = Renderer::new(Arc::clone(model), &rotated.camera, ctx.interp)?;
             let t = Instant::now();
             std::hint::black_box(renderer.render_image());
@@ -673,37 +705,45 @@ fn measure(
         }
         Ok(median(times))
     };
-    if want(&["full_render"]) {
-        push("full_render", full(&model)?, "ms");
+    if st.want(&["full_render"]) {
+        st.push("full_render", full(model)?, "ms");
     }
-    if want(&["table_full_render"]) {
+    if st.want(&["table_full_render"]) {
         let mut with_table = scene.clone();
-        with_table.table = Some(json::default_table(volume.extent_um()));
-        let table_model = Arc::new(build(&with_table)?);
-        push("table_full_render", full(&table_model)?, "ms");
+        with_table.table = Some(json::default_table(model.volume().extent_um()));
+        let table_model = Arc::new(build(model.volume(), &with_table, ctx)?);
+        st.push("table_full_render", full(&table_model)?, "ms");
     }
+    Ok(())
+}
 
-    // The interactions from a converged view.
-    if want(&["rotate_usable", "rotate_converged"]) {
-        let (u, c) = interaction(&model, &scene, &ctx, |s| {
+/// The interactions from a converged view: rotation, light, window, probe move.
+fn interactions(
+    st: &mut Stages<'_>,
+    model: &Arc<Model>,
+    scene: &Scene,
+    ctx: &Ctx,
+) -> anyhow::Result<()> {
+    if st.want(&["rotate_usable", "rotate_converged"]) {
+        let (u, c) = interaction(model, scene, ctx, |s| {
             let mut s = s.clone();
             s.camera.yaw_deg += 10.0;
             s
         })?;
-        push("rotate_usable", u, "ms");
-        push("rotate_converged", c, "ms");
+        st.push("rotate_usable", u, "ms");
+        st.push("rotate_converged", c, "ms");
     }
-    if want(&["light_usable", "light_converged"]) {
-        let (u, c) = interaction(&model, &scene, &ctx, |s| {
+    if st.want(&["light_usable", "light_converged"]) {
+        let (u, c) = interaction(model, scene, ctx, |s| {
             let mut s = s.clone();
             s.light.direction = turned_light(&s, 10.0);
             s
         })?;
-        push("light_usable", u, "ms");
-        push("light_converged", c, "ms");
+        st.push("light_usable", u, "ms");
+        st.push("light_converged", c, "ms");
     }
-    if want(&["window_usable", "window_converged"]) {
-        let (u, c) = interaction(&model, &scene, &ctx, |s| {
+    if st.want(&["window_usable", "window_converged"]) {
+        let (u, c) = interaction(model, scene, ctx, |s| {
             let mut s = s.clone();
             if let Some(ch) = s.channels.first_mut() {
                 let [lo, hi] = ch.window;
@@ -711,16 +751,16 @@ fn measure(
             }
             s
         })?;
-        push("window_usable", u, "ms");
-        push("window_converged", c, "ms");
+        st.push("window_usable", u, "ms");
+        st.push("window_converged", c, "ms");
     }
-    if want(&["probe_converged"]) {
+    if st.want(&["probe_converged"]) {
         // A probe added, then moved by 5 voxels along x.
         let mut with_probe = scene.clone();
-        with_probe.probe = Some(json::default_probe(&volume));
-        let probe_model = Arc::new(build(&with_probe)?);
-        let step_um = 5.0 * volume.spacing_um()[0];
-        let (_, c) = interaction(&probe_model, &with_probe, &ctx, |s| {
+        with_probe.probe = Some(json::default_probe(model.volume()));
+        let probe_model = Arc::new(build(model.volume(), &with_probe, ctx)?);
+        let step_um = 5.0 * model.volume().spacing_um()[0];
+        let (_, c) = interaction(&probe_model, &with_probe, ctx, |s| {
             let mut s = s.clone();
             if let Some(p) = s.probe.as_mut() {
                 p.a_um.x += step_um;
@@ -730,18 +770,9 @@ fn measure(
             }
             s
         })?;
-        push("probe_converged", c, "ms");
+        st.push("probe_converged", c, "ms");
     }
-    drop(model);
-    if want(&["peak_rss_mb"]) {
-        push("peak_rss_mb", window_peak_mb(path, size, &ctx)?, "MB");
-    }
-    let stack_bytes = volume
-        .channels
-        .iter()
-        .map(|c| c.data.sample_type().bytes() * volume.voxel_count())
-        .sum();
-    Ok((rows, stack_bytes))
+    Ok(())
 }
 
 /// The peak memory of what the window holds for this stack: the high-water mark of the

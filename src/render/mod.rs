@@ -308,6 +308,9 @@ fn morton([x, y]: [u32; 2]) -> u64 {
     spread(x) | (spread(y) << 1)
 }
 
+/// Batches of fewer pixels are sorted into Morton order on the calling thread.
+const PARALLEL_SORT_PX: usize = 1 << 14;
+
 /// Pixels per parallel work item: large enough to amortise the scratch buffers.
 const CHUNK_PX: usize = 64;
 
@@ -430,7 +433,11 @@ impl Renderer {
         trace: impl Fn(&Ray, &mut Scratch, &mut FastState) -> RayResult + Sync,
     ) {
         let mut order: Vec<u32> = (0..pixels.len() as u32).collect();
-        order.par_sort_unstable_by_key(|&i| morton(pixels[i as usize]));
+        if pixels.len() < PARALLEL_SORT_PX {
+            order.sort_unstable_by_key(|&i| morton(pixels[i as usize]));
+        } else {
+            order.par_sort_unstable_by_key(|&i| morton(pixels[i as usize]));
+        }
         let sorted: Vec<[u32; 2]> = order.iter().map(|&i| pixels[i as usize]).collect();
         let mut traced = vec![[0f32; 3]; sorted.len()];
         self.trace_in_order(ctx, &sorted, &mut traced, trace);
