@@ -114,7 +114,7 @@ impl Model {
             if current.is_some_and(|w| w != window) {
                 new_grid
                     .get_or_insert_with(|| (*self.grid).clone())
-                    .rewindow(&self.volume, channel, window);
+                    .rewindow(channel, window);
             }
         }
         let mut changed_blocks = Vec::new();
