@@ -40,18 +40,10 @@ pub struct DepthPick {
 }
 
 impl Renderer {
-    /// The ray through the continuous image position `(x_px, y_px)` (pixel centres at
-    /// `+½`), SPEC §4: through `a·u + b·v` with `a = (x − width/2 − pan_x)·p`,
-    /// `b = (y − height/2 − pan_y)·p`, direction `d`.
+    /// The ray through the continuous image position `(x_px, y_px)`
+    /// ([`crate::scene::ViewGeometry::ray_at`]).
     pub fn ray_at(&self, x_px: f64, y_px: f64) -> Ray {
-        let g = &self.view.geometry;
-        let c = &g.camera;
-        let a = (x_px - f64::from(c.width) / 2.0 - c.pan_x_px) * g.pixel_um;
-        let b = (y_px - f64::from(c.height) / 2.0 - c.pan_y_px) * g.pixel_um;
-        Ray {
-            origin_in_world: g.u * a + g.v * b,
-            dir: g.d,
-        }
+        self.view.geometry.ray_at(x_px, y_px)
     }
 
     /// The depth the picture shows at image position `(x_px, y_px)`: the point where the

@@ -105,6 +105,20 @@ impl ViewGeometry {
         }
     }
 
+    /// The ray through the continuous image position `(x_px, y_px)` (pixel centres at `+½`;
+    /// the inverse of [`Self::project`]): through `a·u + b·v` with
+    /// `a = (x − width/2 − pan_x)·p`, `b = (y − height/2 − pan_y)·p`, direction `d`. At a
+    /// pixel centre it is [`Self::ray`] of that pixel up to rounding.
+    pub fn ray_at(&self, x_px: f64, y_px: f64) -> Ray {
+        let c = &self.camera;
+        let a = (x_px - f64::from(c.width) / 2.0 - c.pan_x_px) * self.pixel_um;
+        let b = (y_px - f64::from(c.height) / 2.0 - c.pan_y_px) * self.pixel_um;
+        Ray {
+            origin_in_world: self.u * a + self.v * b,
+            dir: self.d,
+        }
+    }
+
     /// The continuous pixel position `(x, y)` (pixel centres at `+½`) a world point projects to.
     pub fn project(&self, pos_in_world: DVec3) -> (f64, f64) {
         let c = &self.camera;
