@@ -93,7 +93,7 @@ fn errors(
     let mut sum = 0.0;
     let mut max = 0.0f64;
     let mut count = 0usize;
-    for (idx, (x, y)) in a.values.iter().zip(&b.values).enumerate() {
+    for (idx, (x, y)) in a.to_f32().iter().zip(&b.to_f32()).enumerate() {
         if !keep(coords(idx, a.lattice.dims)) {
             continue;
         }
@@ -162,7 +162,7 @@ fn uniform_slab_follows_beer_lambert() {
             let layer = layer_illuminate(&g, dir, l0, &counters);
             let p_axis = ill.frame().principal_axis();
             let mut checked = 0;
-            for (idx, (&l, &ll)) in field.values.iter().zip(&layer.values).enumerate() {
+            for (idx, (&l, &ll)) in field.to_f32().iter().zip(&layer.to_f32()).enumerate() {
                 assert!(l.is_finite() && (0.0..=l0).contains(&l), "{dir}: L = {l}");
                 let q = coords(idx, dims).map(|x| x as f64);
                 let (depth, from_face) = depth_um(q, dims, spacing, ell, p_axis, 5.0);
@@ -186,7 +186,7 @@ fn uniform_slab_follows_beer_lambert() {
         for reduce in [2, 3] {
             let ill = TemplateIlluminator::new(dims, spacing, dir, 2, reduce).unwrap();
             let field = ill.illuminate(&g, l0, &counters);
-            for (idx, &l) in field.values.iter().enumerate() {
+            for (idx, &l) in field.to_f32().iter().enumerate() {
                 let q = field
                     .lattice
                     .index_coords_of(coords(idx, field.lattice.dims));
@@ -260,7 +260,7 @@ fn light_reduce_error_is_small_on_smooth_data() {
             let mut sum = 0.0;
             let mut max = 0.0f64;
             let mut count = 0usize;
-            for (idx, &l) in exact.values.iter().enumerate() {
+            for (idx, &l) in exact.to_f32().iter().enumerate() {
                 let q = coords(idx, dims).map(|x| x as f64);
                 if (0..3).any(|a| q[a] < first || q[a] > last[a]) {
                     continue;
@@ -306,7 +306,7 @@ fn cube_ripple(rho: u32, sampling: LayerSampling) -> f64 {
     let plane = plane_exact(&g, dir, 25);
     let mut sum = 0.0;
     for &(idx, l) in &plane {
-        sum += f64::from((field.values[idx] - l).abs());
+        sum += f64::from((field.get(idx) - l).abs());
     }
     sum / plane.len() as f64
 }
@@ -363,8 +363,8 @@ fn with_block(base: &[f32], dims: [usize; 3], block: IndexBox, sigma_block: f32)
         .collect()
 }
 
-fn bits(field: &LightField) -> Vec<u32> {
-    field.values.iter().map(|v| v.to_bits()).collect()
+fn bits(field: &LightField) -> Vec<u16> {
+    field.values.clone()
 }
 
 #[test]
@@ -425,7 +425,7 @@ fn selective_reillumination_equals_full_bit_for_bit() {
             let vb = changed.voxel_bounds(dims).unwrap();
             let mut actually = 0;
             for (idx, (a, b)) in before.values.iter().zip(&full.values).enumerate() {
-                if a.to_bits() == b.to_bits() {
+                if a == b {
                     continue;
                 }
                 actually += 1;
@@ -463,20 +463,18 @@ fn reillumination_edge_cases() {
     assert_eq!(c.snapshot().light_rays, 0);
     assert_eq!(field, full);
     // A field of another shape is recomputed in full.
-    let mut wrong = LightField {
-        lattice: LightLattice {
-            dims: [1, 1, 1],
-            reduce: 1,
-        },
-        values: vec![0.0],
+    let lattice = LightLattice {
+        dims: [1, 1, 1],
+        reduce: 1,
     };
+    let mut wrong = LightField::quantised(lattice, 1.0, vec![0]);
     let changed = ill.reilluminate(&g, 1.0, &[IndexBox::new([0; 3], [1; 3])], &mut wrong, &c);
     assert_eq!(bits(&wrong), bits(&full));
     assert_eq!(changed.points, full.values.len());
     // A block covering the whole volume retraces every ray: still identical.
     let mut field = full.clone();
     for v in &mut field.values {
-        *v = 7.0;
+        *v = 7;
     }
     ill.reilluminate(&g, 1.0, &[IndexBox::new([0; 3], dims)], &mut field, &c);
     assert_eq!(bits(&field), bits(&full));
@@ -605,7 +603,7 @@ fn layer_interpolation_blurs_a_shadow_edge_more_than_template_rays() {
     let profile = |f: &dyn Fn(usize) -> f32| -> Vec<(f64, f32)> {
         (20..56).map(|x| (x as f64, f(x))).collect()
     };
-    let at = |field: &LightField, x: usize| field.values[x + dims[0] * (y + dims[1] * z)];
+    let at = |field: &LightField, x: usize| field.get(x + dims[0] * (y + dims[1] * z));
     let w_template = edge_width(&profile(&|x| at(&template, x)));
     let w_layer = edge_width(&profile(&|x| at(&layer, x)));
     let w_exact = edge_width(&profile(&|x| {
@@ -697,8 +695,7 @@ fn spent_light_and_bad_input_never_panic() {
     let c = Counters::default();
     let ill = TemplateIlluminator::new(dims, [1.0; 3], DVec3::new(0.1, 0.1, 1.0), 2, 1).unwrap();
     let field = ill.illuminate(&g, 1.0, &c);
-    assert!(field.values.iter().all(|v| v.is_finite() && *v >= 0.0));
-    assert_eq!(field.values[field.values.len() - 1], 0.0);
+    assert_eq!(field.values[field.values.len() - 1], 0);
     assert!(c.snapshot().samples < 2 * field.values.len() as u64);
     // A σ slice too short for its grid is read as 0 there, not a panic.
     let short = SigmaGrid {
@@ -708,12 +705,15 @@ fn spent_light_and_bad_input_never_panic() {
     };
     assert!(ill.check(&short).is_err());
     let f = ill.illuminate(&short, 1.0, &c);
-    assert!(f.values.iter().all(|v| v.is_finite()));
+    assert_eq!(f.values.len(), field.values.len());
     let f = layer_illuminate(&short, DVec3::new(0.1, 0.1, 1.0), 1.0, &c);
-    assert!(f.values.iter().all(|v| v.is_finite()));
+    assert_eq!(f.values.len(), field.values.len());
     // A zero direction: layer gives L ≡ L0, the illuminator refuses.
     let f = layer_illuminate(&g, DVec3::ZERO, 0.5, &c);
-    assert!(f.values.iter().all(|&v| v == 0.5));
+    assert!(f.l0 == 0.5 && f.values.iter().all(|&v| v == LightField::FULL));
+    // L0 = 0: every value 0.
+    let f = ill.illuminate(&g, 0.0, &c);
+    assert!(f.values.iter().all(|&v| v == 0));
     assert!(
         TemplateIlluminator::new(dims, [1.0; 3], DVec3::new(f64::INFINITY, 0.0, 1.0), 1, 1)
             .is_err()
@@ -734,6 +734,6 @@ fn spent_light_and_bad_input_never_panic() {
             0.0,
         );
         let exact = (-0.3 * depth).exp() as f32;
-        assert!((f.values[0] - exact).abs() < 1e-5, "{dir}: {}", f.values[0]);
+        assert!((f.get(0) - exact).abs() < 1e-5, "{dir}: {}", f.get(0));
     }
 }

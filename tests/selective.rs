@@ -213,7 +213,7 @@ fn template_and_layer_light_are_close_to_back_sampling_on_the_sample() {
             Arc::default(),
         )
         .expect("model");
-        m.light().fields[0].values.clone()
+        m.light().fields[0].to_f32()
     };
     let back = field(IllumMethod::Back);
     for (method, budget) in [(IllumMethod::Template, 0.01), (IllumMethod::Layer, 0.03)] {

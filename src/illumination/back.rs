@@ -12,7 +12,8 @@ use glam::DVec3;
 use rayon::prelude::*;
 
 /// SPEC §3.1 at every lattice point `x`: `L_f(x) = L0·exp(−∫_0^∞ σ^ex_f(x − s·ℓ) ds)`, with
-/// `ℓ` = `direction`, `L0` = `l0`, `σ^ex_f` from `coeffs`; one field per light group.
+/// `ℓ` = `direction`, `L0` = `l0`, `σ^ex_f` from `coeffs`; one field per light group, each
+/// keeping `L` in `f32` beside its 16-bit values (the reference's light is not quantised).
 pub fn build(
     grid: &DensityGrid,
     coeffs: &Coeffs,
@@ -75,9 +76,9 @@ pub fn build(
     Counters::add(&counters.light_rays, lattice.len() as u64);
     Counters::add(&counters.light_fields_built, f_n as u64);
     (0..f_n)
-        .map(|f| LightField {
-            lattice: *lattice,
-            values: interleaved.iter().skip(f).step_by(f_n).copied().collect(),
+        .map(|f| {
+            let light = interleaved.iter().skip(f).step_by(f_n).copied().collect();
+            LightField::exact(*lattice, l0 as f32, light)
         })
         .collect()
 }

@@ -1,7 +1,7 @@
-//! The shared geometry of the illumination methods on the [`LightLattice`]: the σ^ex grid
-//! they read (and its patches), σ averaged over the lattice's voxel blocks, and the *light
-//! frame* (principal axis, flips, slopes) in which template rays and layer interpolation both
-//! march.
+//! The shared geometry of the illumination methods on the [`LightLattice`]: a stored σ^ex
+//! grid, σ on the lattice as template rays read it (the voxels' own, or averaged over the
+//! lattice's voxel blocks), and the *light frame* (principal axis, flips, slopes) in which
+//! template rays and layer interpolation both march.
 //!
 //! Index coordinates follow SPEC §1 (`crate::volume::grid`): voxel centres sit on integers,
 //! the box spans `[−½, n − ½]` per axis. A lattice of reduction `R` has its point `I` (per
@@ -9,6 +9,7 @@
 //! `[R·I, R·I + R)`; `R = 1` puts the points on the voxel centres.
 
 use super::LightLattice;
+use super::sigma::SigmaSource;
 use crate::error::IllumError;
 use crate::model::IndexBox;
 use glam::DVec3;
@@ -55,69 +56,6 @@ impl<'a> SigmaGrid<'a> {
         let idx = x + self.dims[0] * (y + self.dims[1] * z);
         self.sigma_per_um.get(idx).copied().unwrap_or(0.0)
     }
-}
-
-/// σ^ex over a box of voxels, x fastest then y then z: the values that replace a
-/// [`SigmaGrid`]'s inside `bounds` (selective re-illumination reads the σ it kept from the
-/// first build, patched where the densities have changed since, instead of a whole new grid).
-#[derive(Clone, Debug)]
-pub struct SigmaPatch {
-    /// The voxel box, inside the grid.
-    pub bounds: IndexBox,
-    /// `bounds.count()` values.
-    pub values: Vec<f32>,
-}
-
-impl SigmaPatch {
-    /// Write the patch into `values`, a whole grid of `dims` voxels, x fastest.
-    pub fn write_into(&self, dims: [usize; 3], values: &mut [f32]) {
-        let b = self.bounds.clamped(dims);
-        if self.values.len() != self.bounds.count() || b.is_empty() {
-            return;
-        }
-        for z in b.lo[2]..b.hi[2] {
-            for y in b.lo[1]..b.hi[1] {
-                for x in b.lo[0]..b.hi[0] {
-                    if let (Some(v), Some(out)) = (
-                        self.at([x, y, z]),
-                        values.get_mut(x + dims[0] * (y + dims[1] * z)),
-                    ) {
-                        *out = v;
-                    }
-                }
-            }
-        }
-    }
-
-    /// A copy of the whole grid `values` (of `dims` voxels) with `patches` written over it.
-    pub fn patched_copy(values: &[f32], dims: [usize; 3], patches: &[Self]) -> Vec<f32> {
-        let mut out = values.to_vec();
-        for patch in patches {
-            patch.write_into(dims, &mut out);
-        }
-        out
-    }
-
-    /// The patched value at voxel `p`, when `p` is inside the patch.
-    #[inline]
-    fn at(&self, p: [usize; 3]) -> Option<f32> {
-        if !self.bounds.contains(p) {
-            return None;
-        }
-        let d = [0, 1, 2].map(|a| self.bounds.hi[a] - self.bounds.lo[a]);
-        let [x, y, z] = [0, 1, 2].map(|a| p[a] - self.bounds.lo[a]);
-        self.values.get(x + d[0] * (y + d[1] * z)).copied()
-    }
-}
-
-/// σ at voxel `p` of `sigma` with `patches` applied (the last patch holding `p` wins).
-#[inline]
-fn patched_at(sigma: &SigmaGrid<'_>, patches: &[&SigmaPatch], p: [usize; 3]) -> f32 {
-    patches
-        .iter()
-        .rev()
-        .find_map(|patch| patch.at(p))
-        .unwrap_or_else(|| sigma.at(p[0], p[1], p[2]))
 }
 
 /// `nx·ny·nz`, or an error when an axis is empty or the product overflows.
@@ -276,6 +214,13 @@ impl LightFrame {
             + c[2] as i64 * self.strides[2]) as usize
     }
 
+    /// The signed step of the linear index per unit of canonical role `role` (0 = `U`,
+    /// 1 = `V`, 2 = `t`).
+    #[inline]
+    pub fn linear_stride(&self, role: usize) -> isize {
+        self.strides[role] as isize
+    }
+
     /// Real lattice coordinates of canonical point `c`.
     #[inline]
     pub fn real(&self, c: [usize; 3]) -> [usize; 3] {
@@ -348,116 +293,165 @@ impl LightFrame {
     }
 }
 
-/// σ^ex on the light lattice, over a box of it: for `R = 1` the voxels' own values
-/// (borrowed), for `R > 1` the mean over each lattice point's voxel block `[R·I, R·I + R)`
-/// (the part inside the volume), computed only inside `window`.
-pub(crate) struct LatticeSigma<'a> {
-    lo: [usize; 3],
-    dims: [usize; 3],
-    values: std::borrow::Cow<'a, [f32]>,
+/// σ^ex of every light field on the light lattice, as template rays read it at a canonical
+/// point `(U, V, t)` of a frame.
+pub(crate) trait LatticeRead: Sync {
+    /// Number of light fields.
+    fn fields(&self) -> usize;
+
+    /// σ^ex of every field at canonical lattice point `c` of `frame`, into `out`; 0 where the
+    /// reader holds no value.
+    fn sigma_at(&self, frame: &LightFrame, c: [usize; 3], out: &mut [f64]);
+
+    /// σ^ex of every field at the canonical lattice row `(·, v, t)` of `frame`, field-major
+    /// into `out` (`out[f·n_u + u]`): what [`Self::sigma_at`] gives at each point.
+    fn sigma_row(&self, frame: &LightFrame, v: usize, t: usize, out: &mut [f64]) {
+        let n_u = frame.dims_c[0];
+        let mut s = vec![0.0; self.fields()];
+        for u in 0..n_u {
+            self.sigma_at(frame, [u, v, t], &mut s);
+            for (k, &x) in s.iter().enumerate() {
+                if let Some(o) = out.get_mut(k * n_u + u) {
+                    *o = x;
+                }
+            }
+        }
+    }
 }
 
-impl<'a> LatticeSigma<'a> {
-    /// The lattice σ over `window` (real lattice coordinates) of `sigma`, reduction `reduce`.
-    pub(crate) fn new(sigma: &SigmaGrid<'a>, reduce: u32, window: IndexBox) -> Self {
-        Self::patched(sigma, &[], reduce, window)
+/// The lattice of the voxels themselves (`R = 1`): σ read from the source at each visit.
+pub(crate) struct OnVoxels<'a, S>(pub(crate) &'a S);
+
+impl<S: SigmaSource> LatticeRead for OnVoxels<'_, S> {
+    fn fields(&self) -> usize {
+        self.0.fields()
     }
 
-    /// As [`LatticeSigma::new`] of the grid `sigma` with `patches` written over it, without
-    /// making that grid: the window is copied from `sigma` row by row, then the lattice points
-    /// whose voxels meet a patch are recomputed (bit for bit what the patched grid gives).
-    pub(crate) fn patched(
-        sigma: &SigmaGrid<'a>,
-        patches: &[SigmaPatch],
+    #[inline(always)]
+    fn sigma_at(&self, frame: &LightFrame, c: [usize; 3], out: &mut [f64]) {
+        self.0.sigma(frame.linear(c), || frame.real(c), out);
+    }
+
+    /// The row as one run of voxels along x when the frame's `u` axis is x.
+    fn sigma_row(&self, frame: &LightFrame, v: usize, t: usize, out: &mut [f64]) {
+        let n_u = frame.dims_c[0];
+        if frame.axes[0] != 0 {
+            for u in 0..n_u {
+                let c = [u, v, t];
+                let mut s = [0.0; 1];
+                if self.0.fields() == 1 {
+                    self.0.sigma(frame.linear(c), || frame.real(c), &mut s);
+                    if let Some(o) = out.get_mut(u) {
+                        *o = s[0];
+                    }
+                } else {
+                    let mut s = vec![0.0; self.0.fields()];
+                    self.0.sigma(frame.linear(c), || frame.real(c), &mut s);
+                    for (k, &x) in s.iter().enumerate() {
+                        if let Some(o) = out.get_mut(k * n_u + u) {
+                            *o = x;
+                        }
+                    }
+                }
+            }
+            return;
+        }
+        let [_, y, z] = frame.real([0, v, t]);
+        let start = frame.linear([0, v, t]).min(frame.linear([n_u - 1, v, t]));
+        self.0.sigma_run(start, n_u, [0, y, z], out);
+        if frame.flip[0] {
+            for k in 0..self.0.fields() {
+                if let Some(row) = out.get_mut(k * n_u..(k + 1) * n_u) {
+                    row.reverse();
+                }
+            }
+        }
+    }
+}
+
+/// σ^ex of every field on a reduced lattice (`R > 1`) over a box of it: the mean over each
+/// lattice point's voxel block `[R·I, R·I + R)` (the part inside the volume), all fields of a
+/// point together, computed only inside `window` (R³ fewer values than the voxels).
+pub(crate) struct LatticeSigma {
+    fields: usize,
+    values: Vec<f32>,
+    /// Signed strides and offset from canonical `(U, V, t)` of the frame it was made for to
+    /// the window's point index.
+    offset: i64,
+    strides: [i64; 3],
+}
+
+impl LatticeSigma {
+    /// The block means of `sigma` (reduction `reduce`) over `window` (real lattice
+    /// coordinates, clamped to the lattice), to be read in the canonical coordinates of
+    /// `frame`. Lattice z-layers in parallel; each point's block summed in z, y, x order, so
+    /// every window holding a point gives it the same bits.
+    pub(crate) fn new<S: SigmaSource>(
+        sigma: &S,
+        frame: &LightFrame,
         reduce: u32,
         window: IndexBox,
     ) -> Self {
-        let lattice = LightLattice::new(sigma.dims, reduce).dims;
+        use rayon::prelude::*;
+        let f_n = sigma.fields();
+        let vdims = sigma.dims();
+        let r = reduce.max(1) as usize;
+        let lattice = LightLattice::new(vdims, reduce).dims;
         let window = window.clamped(lattice);
         let dims = [0, 1, 2].map(|a| window.hi[a].saturating_sub(window.lo[a]));
-        let patches: Vec<&SigmaPatch> = patches
-            .iter()
-            .filter(|p| !p.bounds.is_empty() && p.values.len() == p.bounds.count())
-            .collect();
-        if reduce <= 1 && patches.is_empty() && window.lo == [0; 3] && dims == sigma.dims {
-            return Self {
-                lo: [0; 3],
-                dims,
-                values: std::borrow::Cow::Borrowed(sigma.sigma_per_um),
-            };
-        }
-        let r = reduce.max(1) as usize;
-        let mut values = Vec::with_capacity(dims.iter().product());
-        if r == 1 && sigma.sigma_per_um.len() == sigma.dims.iter().product::<usize>() {
-            let [nx, ny, _] = sigma.dims;
-            for z in window.lo[2]..window.hi[2] {
-                for y in window.lo[1]..window.hi[1] {
-                    let row = (z * ny + y) * nx;
-                    values.extend_from_slice(
-                        &sigma.sigma_per_um[row + window.lo[0]..row + window.hi[0]],
-                    );
-                }
-            }
-        } else {
-            for z in window.lo[2]..window.hi[2] {
-                for y in window.lo[1]..window.hi[1] {
-                    for x in window.lo[0]..window.hi[0] {
-                        values.push(block_mean(
-                            |q| sigma.at(q[0], q[1], q[2]),
-                            sigma.dims,
-                            [x, y, z],
-                            r,
-                        ));
+        let layer = dims[0] * dims[1] * f_n;
+        let mut values = vec![0f32; layer * dims[2]];
+        if layer > 0 {
+            values
+                .par_chunks_mut(layer)
+                .enumerate()
+                .for_each(|(kz, out)| {
+                    let mut sums = vec![0f64; dims[0] * f_n];
+                    let mut s = vec![0f64; f_n];
+                    let z_lattice = window.lo[2] + kz;
+                    let zs = z_lattice * r..((z_lattice + 1) * r).min(vdims[2]);
+                    let x0 = window.lo[0] * r;
+                    let x1 = (window.hi[0] * r).min(vdims[0]);
+                    for jy in 0..dims[1] {
+                        let y_lattice = window.lo[1] + jy;
+                        let ys = y_lattice * r..((y_lattice + 1) * r).min(vdims[1]);
+                        sums.iter_mut().for_each(|x| *x = 0.0);
+                        // Every voxel of the row of blocks, z then y then x: each block's
+                        // voxels are added in that order.
+                        for z in zs.clone() {
+                            for y in ys.clone() {
+                                let row = (z * vdims[1] + y) * vdims[0];
+                                for x in x0..x1 {
+                                    sigma.sigma(row + x, || [x, y, z], &mut s);
+                                    let base = (x / r - window.lo[0]) * f_n;
+                                    for (sum, &v) in sums[base..base + f_n].iter_mut().zip(&s) {
+                                        *sum += v;
+                                    }
+                                }
+                            }
+                        }
+                        let zn = zs.len();
+                        let yn = ys.len();
+                        for ix in 0..dims[0] {
+                            let x_lattice = window.lo[0] + ix;
+                            let xn = ((x_lattice + 1) * r).min(vdims[0]) - x_lattice * r;
+                            let count = (zn * yn * xn) as f64;
+                            let at = (jy * dims[0] + ix) * f_n;
+                            for f in 0..f_n {
+                                out[at + f] = (sums[ix * f_n + f] / count) as f32;
+                            }
+                        }
                     }
-                }
-            }
+                });
         }
-        // The lattice points whose voxel blocks meet a patch: recomputed from the patched σ.
-        for patch in &patches {
-            let lat = IndexBox::new(
-                patch.bounds.lo.map(|l| l / r),
-                patch.bounds.hi.map(|h| h.div_ceil(r)),
-            );
-            let lo = [0, 1, 2].map(|a| lat.lo[a].max(window.lo[a]));
-            let hi = [0, 1, 2].map(|a| lat.hi[a].min(window.hi[a]));
-            for z in lo[2]..hi[2] {
-                for y in lo[1]..hi[1] {
-                    for x in lo[0]..hi[0] {
-                        let v = block_mean(
-                            |q| patched_at(sigma, &patches, q),
-                            sigma.dims,
-                            [x, y, z],
-                            r,
-                        );
-                        let i = (x - window.lo[0])
-                            + dims[0] * ((y - window.lo[1]) + dims[1] * (z - window.lo[2]));
-                        values[i] = v;
-                    }
-                }
-            }
-        }
-        Self {
-            lo: window.lo,
-            dims,
-            values: std::borrow::Cow::Owned(values),
-        }
-    }
-
-    /// The signed strides and offset that take canonical coordinates `(U, V, t)` of `frame`
-    /// straight to this window's linear index (valid for points inside the window).
-    pub(crate) fn canonical_strides(&self, frame: &LightFrame) -> (i64, [i64; 3]) {
-        let window_stride = [
-            1i64,
-            self.dims[0] as i64,
-            (self.dims[0] * self.dims[1]) as i64,
-        ];
+        // Canonical (U, V, t) → window index: real = m − 1 − c on a flipped axis.
+        let window_stride = [1i64, dims[0] as i64, (dims[0] * dims[1]) as i64];
         let mut offset = 0i64;
         let mut strides = [0i64; 3];
         for (role, stride) in strides.iter_mut().enumerate() {
             let a = frame.axes[role];
-            let lo = self.lo[a] as i64;
+            let lo = window.lo[a] as i64;
             if frame.flip[role] {
-                // real = m − 1 − c  →  stride·(m − 1 − lo) − stride·c
                 offset += window_stride[a] * (frame.dims[a] as i64 - 1 - lo);
                 *stride = -window_stride[a];
             } else {
@@ -465,58 +459,36 @@ impl<'a> LatticeSigma<'a> {
                 *stride = window_stride[a];
             }
         }
-        (offset, strides)
-    }
-
-    /// σ at a window linear index from [`LatticeSigma::canonical_strides`]; 0 off the window.
-    #[inline]
-    pub(crate) fn at_linear(&self, idx: i64) -> f32 {
-        usize::try_from(idx)
-            .ok()
-            .and_then(|i| self.values.get(i))
-            .copied()
-            .unwrap_or(0.0)
-    }
-
-    /// σ at real lattice point `p`; 0 outside the window.
-    #[inline]
-    pub(crate) fn at(&self, p: [usize; 3]) -> f32 {
-        let x = p[0].wrapping_sub(self.lo[0]);
-        let y = p[1].wrapping_sub(self.lo[1]);
-        let z = p[2].wrapping_sub(self.lo[2]);
-        if x >= self.dims[0] || y >= self.dims[1] || z >= self.dims[2] {
-            return 0.0;
+        Self {
+            fields: f_n,
+            values,
+            offset,
+            strides,
         }
-        self.values
-            .get(x + self.dims[0] * (y + self.dims[1] * z))
-            .copied()
-            .unwrap_or(0.0)
     }
 }
 
-/// The mean σ (`at(voxel)`) over the voxel block `[R·I, R·I + R)` of lattice point `p`, the
-/// part of it inside a grid of `dims` voxels, summed in z, y, x order (so every caller gets the
-/// same bits).
-fn block_mean(at: impl Fn([usize; 3]) -> f32, dims: [usize; 3], p: [usize; 3], r: usize) -> f32 {
-    if r == 1 {
-        return at(p);
+impl LatticeRead for LatticeSigma {
+    fn fields(&self) -> usize {
+        self.fields
     }
-    let lo = p.map(|i| i * r);
-    let hi = [0, 1, 2].map(|a| (lo[a] + r).min(dims[a]));
-    let mut sum = 0.0f64;
-    let mut count = 0usize;
-    for z in lo[2]..hi[2] {
-        for y in lo[1]..hi[1] {
-            for x in lo[0]..hi[0] {
-                sum += f64::from(at([x, y, z]));
-                count += 1;
+
+    #[inline(always)]
+    fn sigma_at(&self, _frame: &LightFrame, c: [usize; 3], out: &mut [f64]) {
+        let idx = self.offset
+            + c[0] as i64 * self.strides[0]
+            + c[1] as i64 * self.strides[1]
+            + c[2] as i64 * self.strides[2];
+        let at = usize::try_from(idx).ok().map(|i| i * self.fields);
+        let values = at.and_then(|i| self.values.get(i..i + self.fields));
+        match values {
+            Some(v) => {
+                for (o, &x) in out.iter_mut().zip(v) {
+                    *o = f64::from(x);
+                }
             }
+            None => out.iter_mut().for_each(|o| *o = 0.0),
         }
-    }
-    if count == 0 {
-        0.0
-    } else {
-        (sum / count as f64) as f32
     }
 }
 
@@ -555,12 +527,23 @@ mod tests {
     fn block_means_cover_partial_blocks() {
         let sigma: Vec<f32> = (0..27).map(|i| i as f32).collect();
         let g = SigmaGrid::new([3, 3, 3], [1.0; 3], &sigma).unwrap();
-        let full = IndexBox::new([0; 3], [2; 3]);
-        let ls = LatticeSigma::new(&g, 2, full);
+        let frame = LightFrame::new([3, 3, 3], [1.0; 3], DVec3::new(0.2, -0.3, 1.0), 2).unwrap();
+        let at = |ls: &LatticeSigma, p: [usize; 3]| {
+            let mut out = [0.0];
+            ls.sigma_at(&frame, frame.canonical(p), &mut out);
+            out[0]
+        };
+        let full = LatticeSigma::new(&g, &frame, 2, IndexBox::new([0; 3], [2; 3]));
         // Block of lattice point (1,1,1) is the single voxel (2,2,2).
-        assert_eq!(ls.at([1, 1, 1]), 26.0);
+        assert_eq!(at(&full, [1, 1, 1]), 26.0);
         // Block (0,0,0): voxels x,y,z ∈ {0,1}: mean of 0,1,3,4,9,10,12,13.
-        assert_eq!(ls.at([0, 0, 0]), 6.5);
+        assert_eq!(at(&full, [0, 0, 0]), 6.5);
+        // A window gives its points the same values and reads 0 outside.
+        let part = LatticeSigma::new(&g, &frame, 2, IndexBox::new([1, 0, 1], [2, 2, 2]));
+        for p in [[1, 0, 1], [1, 1, 1]] {
+            assert_eq!(at(&part, p), at(&full, p));
+        }
+        assert_eq!(at(&part, [0, 0, 0]), 0.0);
         assert!(SigmaGrid::new([3, 3, 3], [1.0; 3], &sigma[..5]).is_err());
     }
 }

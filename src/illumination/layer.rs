@@ -2,9 +2,9 @@
 //! from the previous one by bilinear interpolation. O(n³), but every layer blurs the light a
 //! little more, so shadows widen with depth (the paper's Fig. 2) — kept to show it.
 
-use crate::illumination::lattice::{LatticeSigma, LightFrame, SigmaGrid};
-use crate::illumination::{LightField, LightLattice};
-use crate::model::{Counters, IndexBox};
+use crate::illumination::lattice::{LightFrame, SigmaGrid};
+use crate::illumination::{LightField, LightLattice, quantise};
+use crate::model::Counters;
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -31,37 +31,33 @@ pub fn layer_illuminate(
     let frame = match LightFrame::new(sigma.dims, sigma.spacing_um, light_dir, 1) {
         Ok(f) => f,
         Err(_) => {
-            return LightField {
-                lattice: LightLattice {
-                    dims: sigma.dims,
-                    reduce: 1,
-                },
-                values: vec![l0; sigma.dims.iter().product()],
+            let lattice = LightLattice {
+                dims: sigma.dims,
+                reduce: 1,
             };
+            return LightField::from_ratios(lattice, l0, (0..lattice.len()).map(|_| 1.0));
         }
     };
-    let sig = LatticeSigma::new(sigma, 1, IndexBox::new([0; 3], sigma.dims));
     let [n_u, n_v, n_p] = frame.dims_c;
     let [du, dv] = frame.slope;
     let ds = frame.step_um;
-    let l0 = f64::from(l0);
+    let unit = LightField::unit(l0);
     // σ of one canonical layer, U fastest.
     let layer_sigma = |t: usize| -> Vec<f64> {
         let mut out = Vec::with_capacity(n_u * n_v);
         for v in 0..n_v {
             for u in 0..n_u {
-                out.push(f64::from(sig.at(frame.real([u, v, t]))));
+                let [x, y, z] = frame.real([u, v, t]);
+                out.push(f64::from(sigma.at(x, y, z)));
             }
         }
         out
     };
-    let mut values = vec![0.0f32; frame.len()];
+    let mut values = vec![0u16; frame.len()];
     let mut prev_sigma = layer_sigma(0);
-    let mut prev_light: Vec<f64> = prev_sigma
-        .iter()
-        .map(|s| l0 * (-s * 0.5 * ds).exp())
-        .collect();
-    store_layer(&frame, &mut values, &prev_light, 0);
+    // The light as the ratio L/L0 (what the field stores).
+    let mut prev_light: Vec<f64> = prev_sigma.iter().map(|s| (-s * 0.5 * ds).exp()).collect();
+    store_layer(&frame, &mut values, &prev_light, 0, unit);
     for t in 1..n_p {
         let cur_sigma = layer_sigma(t);
         let mut cur_light = vec![0.0f64; n_u * n_v];
@@ -80,7 +76,7 @@ pub fn layer_illuminate(
                     frac = frac.min((v as f64 + 0.5) / dv);
                 }
                 *out = if frac < 1.0 {
-                    l0 * (-s * frac * ds).exp()
+                    (-s * frac * ds).exp()
                 } else {
                     let lp = bilinear(&prev_light, n_u, n_v, bu, bv);
                     let sp = bilinear(&prev_sigma, n_u, n_v, bu, bv);
@@ -95,28 +91,27 @@ pub fn layer_illuminate(
         } else {
             cur_light.chunks_mut(n_u).enumerate().for_each(fill_row);
         }
-        store_layer(&frame, &mut values, &cur_light, t);
+        store_layer(&frame, &mut values, &cur_light, t, unit);
         prev_sigma = cur_sigma;
         prev_light = cur_light;
     }
     Counters::add(&counters.light_fields_built, 1);
     Counters::add(&counters.samples, frame.len() as u64);
-    LightField {
-        lattice: LightLattice {
-            dims: frame.dims,
-            reduce: 1,
-        },
-        values,
-    }
+    let lattice = LightLattice {
+        dims: frame.dims,
+        reduce: 1,
+    };
+    LightField::quantised(lattice, l0, values)
 }
 
-/// Write canonical layer `t` into the field.
-fn store_layer(frame: &LightFrame, values: &mut [f32], layer: &[f64], t: usize) {
+/// Write canonical layer `t` (ratios `L/L0`) into the field, quantised with `unit`
+/// ([`LightField::unit`]).
+fn store_layer(frame: &LightFrame, values: &mut [u16], layer: &[f64], t: usize, unit: f64) {
     let n_u = frame.dims_c[0];
     for (k, &l) in layer.iter().enumerate() {
         let idx = frame.linear([k % n_u, k / n_u, t]);
         if let Some(x) = values.get_mut(idx) {
-            *x = l as f32;
+            *x = quantise(l, unit);
         }
     }
 }

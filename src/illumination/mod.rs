@@ -2,20 +2,23 @@
 //! interpolation or none.
 //!
 //! A [`LightField`] stores `L_f` at the points of a [`LightLattice`] (voxel centres, or with
-//! `--light-reduce R` every R-th voxel centre) and is sampled trilinearly with clamp to edge.
+//! `--light-reduce R` every R-th voxel centre), as `L/L0` in 16 bits, and is sampled
+//! trilinearly with clamp to edge.
 //! [`LightFields`] is the set of one field per distinct excitation column (SPEC §3.4). A
 //! method fills the fields; `--illum none` stores nothing and answers `L0` everywhere.
 
 pub mod back;
 pub mod lattice;
 pub mod layer;
+pub mod sigma;
 pub mod template;
 
 use crate::error::IllumError;
-use crate::model::{Coeffs, Counters, DensityGrid, DensitySample, IndexBox};
+use crate::model::{Coeffs, Counters, DensityGrid, IndexBox};
 use crate::volume::grid;
 use glam::DVec3;
-use lattice::{SigmaGrid, SigmaPatch};
+use lattice::SigmaGrid;
+use sigma::{GridSigmaFn, SigmaSource, with_grid_sigma};
 use std::sync::Arc;
 use template::TemplateIlluminator;
 
@@ -180,17 +183,160 @@ impl LightLattice {
     }
 }
 
-/// One light field `L_f`: its value (absolute, `L0` included) at each point of its lattice,
-/// x fastest then y then z.
+/// One light field `L_f` at each point of its lattice, x fastest then y then z, stored as
+/// `v = round(65535·L/L0)` in 16 bits: `L = L0·v/65535` (a step of `1.5·10⁻⁵ L0`, far below
+/// what the error budgets allow; half the memory of `f32`). A field whose `L0` is 0 is all 0.
+///
+/// Back sampling (the reference's light, SPEC §5) also keeps `L` itself in `f32`
+/// ([`Self::exact`]): the ground truth is not quantised. Everything that reads `L` in `f32`
+/// or `f64` ([`Self::get`], [`Self::sample`], [`LightFields::sample`]: the reference's path)
+/// reads it when present; the fast viewing kernel reads the 16-bit values of every method.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LightField {
     /// Where the values sit.
     pub lattice: LightLattice,
-    /// `L_f` at each lattice point.
-    pub values: Vec<f32>,
+    /// `L0`, what a stored 65535 stands for.
+    pub l0: f32,
+    /// `v = round(65535·L/L0)` at each lattice point.
+    pub values: Vec<u16>,
+    /// `L` at each lattice point in `f32`, kept by back sampling only (`None` otherwise).
+    pub exact: Option<Vec<f32>>,
+}
+
+/// The stored value of `L/L0 = ratio` with `unit` = [`LightField::unit`]: rounded to the
+/// nearest step of 1/65535 (saturating at 65535; 0 when `unit` is 0).
+#[inline(always)]
+pub fn quantise(ratio: f64, unit: f64) -> u16 {
+    (ratio * unit + 0.5) as u16
 }
 
 impl LightField {
+    /// The largest stored value, `L = L0`.
+    pub const FULL: u16 = u16::MAX;
+
+    /// What [`quantise`] multiplies `L/L0` by for a field of `L0 = l0`: 65535, or 0 when
+    /// `l0` is not positive (the field is then all 0).
+    #[inline]
+    pub fn unit(l0: f32) -> f64 {
+        if l0 > 0.0 { f64::from(Self::FULL) } else { 0.0 }
+    }
+
+    /// A field of `L ≡ 0` on `lattice`.
+    pub fn dark(lattice: LightLattice, l0: f32) -> Self {
+        Self::quantised(lattice, l0, vec![0; lattice.len()])
+    }
+
+    /// The field of the stored values `values` (x fastest), no `f32` copy.
+    pub fn quantised(lattice: LightLattice, l0: f32, values: Vec<u16>) -> Self {
+        Self {
+            lattice,
+            l0,
+            values,
+            exact: None,
+        }
+    }
+
+    /// The field of `L` = `light` (x fastest), kept in `f32` beside its stored values (what
+    /// back sampling makes, see [`Self::exact`]).
+    pub fn exact(lattice: LightLattice, l0: f32, light: Vec<f32>) -> Self {
+        let unit = Self::unit(l0);
+        let l0_f64 = f64::from(l0);
+        let values = light
+            .iter()
+            .map(|&l| {
+                if unit > 0.0 {
+                    quantise(f64::from(l) / l0_f64, unit)
+                } else {
+                    0
+                }
+            })
+            .collect();
+        Self {
+            lattice,
+            l0,
+            values,
+            exact: Some(light),
+        }
+    }
+
+    /// The field of the ratios `L/L0` (x fastest), quantised.
+    pub fn from_ratios(
+        lattice: LightLattice,
+        l0: f32,
+        ratios: impl IntoIterator<Item = f64>,
+    ) -> Self {
+        let unit = Self::unit(l0);
+        Self::quantised(
+            lattice,
+            l0,
+            ratios.into_iter().map(|r| quantise(r, unit)).collect(),
+        )
+    }
+
+    /// `L0/65535`: `L` of a stored value `v` is `v` times this.
+    #[inline]
+    pub fn scale(&self) -> f32 {
+        self.l0 / f32::from(Self::FULL)
+    }
+
+    /// `L0/65535` in `f64`.
+    #[inline]
+    pub fn scale_f64(&self) -> f64 {
+        f64::from(self.l0) / f64::from(Self::FULL)
+    }
+
+    /// `L` at linear index `idx` (x fastest): the `f32` value when kept, else the stored
+    /// one's; 0 past the end.
+    #[inline]
+    pub fn get(&self, idx: usize) -> f32 {
+        match &self.exact {
+            Some(exact) => exact.get(idx).copied().unwrap_or(0.0),
+            None => self
+                .values
+                .get(idx)
+                .map_or(0.0, |&v| f32::from(v) * self.scale()),
+        }
+    }
+
+    /// `L` at linear index `idx` in `f64` (as [`Self::get`]); 0 past the end.
+    #[inline]
+    pub fn get_f64(&self, idx: usize) -> f64 {
+        match &self.exact {
+            Some(exact) => exact.get(idx).copied().map_or(0.0, f64::from),
+            None => self
+                .values
+                .get(idx)
+                .map_or(0.0, |&v| f64::from(v) * self.scale_f64()),
+        }
+    }
+
+    /// Do the two fields hold the same light at linear indices `range` (stored values, and
+    /// the `f32` values where either keeps them, bit for bit)? Ranges past either end
+    /// compare as different.
+    pub fn same_in(&self, other: &Self, range: std::ops::Range<usize>) -> bool {
+        let (Some(a), Some(b)) = (
+            self.values.get(range.clone()),
+            other.values.get(range.clone()),
+        ) else {
+            return false;
+        };
+        if a != b {
+            return false;
+        }
+        match (&self.exact, &other.exact) {
+            (None, None) => true,
+            (Some(a), Some(b)) => match (a.get(range.clone()), b.get(range)) {
+                (Some(a), Some(b)) => {
+                    let a: &[u32] = bytemuck::cast_slice(a);
+                    let b: &[u32] = bytemuck::cast_slice(b);
+                    a == b
+                }
+                _ => false,
+            },
+            _ => false,
+        }
+    }
+
     /// `L` at lattice point `p`; 0 outside the lattice.
     #[inline]
     pub fn value(&self, p: [usize; 3]) -> f32 {
@@ -198,8 +344,17 @@ impl LightField {
         if (0..3).any(|a| p[a] >= dims[a]) {
             return 0.0;
         }
-        let idx = p[0] + dims[0] * (p[1] + dims[1] * p[2]);
-        self.values.get(idx).copied().unwrap_or(0.0)
+        self.get(p[0] + dims[0] * (p[1] + dims[1] * p[2]))
+    }
+
+    /// `L` at every lattice point, x fastest (for tests and tools; the renderer reads the
+    /// stored values).
+    pub fn to_f32(&self) -> Vec<f32> {
+        if let Some(exact) = &self.exact {
+            return exact.clone();
+        }
+        let scale = self.scale();
+        self.values.iter().map(|&v| f32::from(v) * scale).collect()
     }
 
     /// Trilinear interpolation at voxel index coordinates `q`, clamped to the lattice (clamp
@@ -214,7 +369,16 @@ impl LightField {
             .lattice
             .lattice_coords(q)
             .map(|x| if x.is_nan() { 0.0 } else { x });
-        grid::trilinear(c, dims, |x, y, z| f64::from(self.value([x, y, z]))) as f32
+        let [nx, ny, _] = dims;
+        if let Some(exact) = &self.exact {
+            return grid::trilinear(c, dims, |x, y, z| {
+                f64::from(exact.get((z * ny + y) * nx + x).copied().unwrap_or(0.0))
+            }) as f32;
+        }
+        let v = grid::trilinear(c, dims, |x, y, z| {
+            f64::from(self.values.get((z * ny + y) * nx + x).copied().unwrap_or(0))
+        });
+        (v * self.scale_f64()) as f32
     }
 }
 
@@ -228,7 +392,7 @@ impl Drop for LightField {
 /// into the copy while the old fields are still shown; when the old model goes, its fields'
 /// buffers wait here for the next move's copy. Writing into memory that is already mapped
 /// takes a third of the time of a fresh allocation, whose every 4 KiB page faults (measured:
-/// 11 vs 35 ms for a 67 MB field). At most [`spare::MAX_SPARE`] buffers, all of the size of
+/// 11 vs 35 ms for a 67 MB field of `f32`). At most [`spare::MAX_SPARE`] buffers, all of the size of
 /// the last one asked for, are kept.
 mod spare {
     use std::sync::{Mutex, PoisonError};
@@ -238,10 +402,10 @@ mod spare {
     /// Buffers kept at most: enough for the light fields of a scene with two.
     pub(super) const MAX_SPARE: usize = 2;
 
-    static SPARE: Mutex<Vec<Vec<f32>>> = Mutex::new(Vec::new());
+    static SPARE: Mutex<Vec<Vec<u16>>> = Mutex::new(Vec::new());
 
     /// Keep `v` for a later copy, if it is large.
-    pub(super) fn give_back(v: Vec<f32>) {
+    pub(super) fn give_back(v: Vec<u16>) {
         if v.capacity() >= MIN_VALUES {
             keep(&mut SPARE.lock().unwrap_or_else(PoisonError::into_inner), v);
         }
@@ -249,7 +413,7 @@ mod spare {
 
     /// A copy of `src`, in a spare buffer of its size when there is one. Spares of another
     /// size (a lattice of another shape: a new volume or reduction) are dropped.
-    pub(super) fn copy_of(src: &[f32]) -> Vec<f32> {
+    pub(super) fn copy_of(src: &[u16]) -> Vec<u16> {
         if src.len() < MIN_VALUES {
             return src.to_vec();
         }
@@ -268,7 +432,7 @@ mod spare {
     }
 
     /// Add `v` to `spare`, the oldest going when there are [`MAX_SPARE`].
-    fn keep(spare: &mut Vec<Vec<f32>>, v: Vec<f32>) {
+    fn keep(spare: &mut Vec<Vec<u16>>, v: Vec<u16>) {
         if spare.len() >= MAX_SPARE {
             spare.remove(0);
         }
@@ -277,7 +441,7 @@ mod spare {
 
     /// A buffer of `spare` that holds `len` values without wasting as much again, after
     /// dropping those that do not fit.
-    fn take_fitting(spare: &mut Vec<Vec<f32>>, len: usize) -> Option<Vec<f32>> {
+    fn take_fitting(spare: &mut Vec<Vec<u16>>, len: usize) -> Option<Vec<u16>> {
         spare.retain(|v| v.capacity() >= len && v.capacity() - len < MIN_VALUES);
         spare.pop()
     }
@@ -290,8 +454,8 @@ mod spare {
         fn spares_are_bounded_and_only_fitting_ones_are_reused() {
             let mut spare = Vec::new();
             for _ in 0..3 {
-                keep(&mut spare, vec![7.0; MIN_VALUES + 5]);
-                keep(&mut spare, vec![1.0; 4 * MIN_VALUES]);
+                keep(&mut spare, vec![7; MIN_VALUES + 5]);
+                keep(&mut spare, vec![1; 4 * MIN_VALUES]);
             }
             assert_eq!(spare.len(), MAX_SPARE);
             let reused = take_fitting(&mut spare, MIN_VALUES + 5).expect("a fitting spare");
@@ -301,7 +465,7 @@ mod spare {
                 "the 4M-value spare does not fit and is dropped"
             );
             assert!(take_fitting(&mut spare, 10).is_none());
-            let src: Vec<f32> = (0..MIN_VALUES + 5).map(|i| i as f32).collect();
+            let src: Vec<u16> = (0..MIN_VALUES + 5).map(|i| i as u16).collect();
             assert_eq!(copy_of(&src), src);
             assert_eq!(copy_of(&src[..10]), src[..10]);
         }
@@ -309,17 +473,11 @@ mod spare {
 }
 
 /// What template-ray illumination keeps for selective re-illumination: the illuminator
-/// (templates, entry/exit indices) and the σ^ex grid of each field of the grid the fields were
-/// first built on. Probe moves since share both; they only patch σ where it changed, while
-/// retracing (see [`LightFields::reilluminate`]), so a move copies no σ grid.
+/// (templates, entry/exit indices). No σ is kept: a retrace after a probe move reads σ from
+/// the new grid where its rays pass.
 #[derive(Debug)]
 pub struct TemplateState {
     illuminator: Arc<TemplateIlluminator>,
-    /// `σ^ex_f` at every voxel centre of the first grid, one grid per light field.
-    sigma: Arc<Vec<Vec<f32>>>,
-    /// The probe's voxel box in that grid: besides the boxes a move reports, the one place
-    /// where a later grid's σ can differ from `sigma`.
-    base_probe: Option<IndexBox>,
 }
 
 /// The light fields of a scene: one per distinct excitation column, or none at all for
@@ -342,8 +500,59 @@ pub struct LightFields {
     pub template: Option<Arc<TemplateState>>,
 }
 
+/// Template rays over a σ source: every field at once.
+struct TemplateRays<'a> {
+    illuminator: &'a TemplateIlluminator,
+    l0: f32,
+    counters: &'a Counters,
+}
+
+impl GridSigmaFn for TemplateRays<'_> {
+    type Output = Vec<LightField>;
+
+    fn call<S: SigmaSource>(self, sigma: &S) -> Vec<LightField> {
+        self.illuminator
+            .illuminate_fields(sigma, self.l0, self.counters)
+    }
+}
+
+/// Selective re-illumination over a σ source.
+struct Retrace<'a> {
+    illuminator: &'a TemplateIlluminator,
+    l0: f32,
+    blocks: &'a [IndexBox],
+    fields: &'a mut [LightField],
+    counters: &'a Counters,
+}
+
+impl GridSigmaFn for Retrace<'_> {
+    type Output = ();
+
+    fn call<S: SigmaSource>(self, sigma: &S) {
+        self.illuminator.reilluminate_fields(
+            sigma,
+            self.l0,
+            self.blocks,
+            self.fields,
+            self.counters,
+        );
+    }
+}
+
+/// A stored σ^ex grid per field (what layer interpolation reads).
+struct SigmaGrids;
+
+impl GridSigmaFn for SigmaGrids {
+    type Output = Vec<Vec<f32>>;
+
+    fn call<S: SigmaSource>(self, sigma: &S) -> Vec<Vec<f32>> {
+        sigma_grids(sigma)
+    }
+}
+
 impl LightFields {
-    /// Compute the light fields of `coeffs` on `grid` with `options` (SPEC §3.1).
+    /// Compute the light fields of `coeffs` on `grid` with `options` (SPEC §3.1). Template
+    /// rays read σ^ex from the grid's densities as they go (no σ grid).
     pub fn build(
         grid: &DensityGrid,
         coeffs: &Coeffs,
@@ -352,34 +561,16 @@ impl LightFields {
         options: &IllumOptions,
         counters: &Counters,
     ) -> Result<Self, IllumError> {
-        Self::build_reusing(grid, coeffs, direction, l0, options, counters, None)
-    }
-
-    /// [`Self::build`], taking the σ^ex grids from the template state of earlier fields
-    /// `sigma_of` when the caller knows they were computed on this grid's densities with these
-    /// excitation columns (only the light direction, intensity or illumination options
-    /// changed): σ does not depend on the light, so a light edit retraces the rays without
-    /// recomputing σ at every voxel (the probe's blocks are patched, as in
-    /// [`Self::reilluminate`]).
-    pub fn build_reusing(
-        grid: &DensityGrid,
-        coeffs: &Coeffs,
-        direction: DVec3,
-        l0: f64,
-        options: &IllumOptions,
-        counters: &Counters,
-        sigma_of: Option<&TemplateState>,
-    ) -> Result<Self, IllumError> {
         options.validate()?;
         let lattice = LightLattice::new(grid.dims, options.light_reduce);
         let mut template_state = None;
         let fields = match options.method {
             IllumMethod::None => Vec::new(),
             IllumMethod::Back => back::build(grid, coeffs, direction, l0, &lattice, counters),
-            IllumMethod::Layer => sigma_grids(grid, coeffs)
+            IllumMethod::Layer => with_grid_sigma(grid, coeffs, SigmaGrids)
                 .iter()
                 .map(|sigma| {
-                    let sg = sigma_grid(grid, sigma)?;
+                    let sg = SigmaGrid::new(grid.dims, grid.spacing_um, sigma)?;
                     Ok(layer::layer_illuminate(&sg, direction, l0 as f32, counters))
                 })
                 .collect::<Result<Vec<_>, IllumError>>()?,
@@ -391,21 +582,14 @@ impl LightFields {
                     options.rho,
                     options.light_reduce,
                 )?;
-                let sigma = match sigma_of.filter(|s| s.sigma.len() == coeffs.fields) {
-                    Some(state) => sigma_patched(grid, coeffs, state),
-                    None => Arc::new(sigma_grids(grid, coeffs)),
+                let rays = TemplateRays {
+                    illuminator: &illuminator,
+                    l0: l0 as f32,
+                    counters,
                 };
-                let fields = sigma
-                    .iter()
-                    .map(|s| {
-                        let sg = sigma_grid(grid, s)?;
-                        Ok(illuminator.illuminate(&sg, l0 as f32, counters))
-                    })
-                    .collect::<Result<Vec<_>, IllumError>>()?;
+                let fields = with_grid_sigma(grid, coeffs, rays);
                 template_state = Some(Arc::new(TemplateState {
                     illuminator: Arc::new(illuminator),
-                    sigma,
-                    base_probe: grid.probe.as_ref().map(|p| p.bounds),
                 }));
                 fields
             }
@@ -423,9 +607,9 @@ impl LightFields {
 
     /// Selective re-illumination (the paper's, exact): the densities changed only inside
     /// `blocks` (the probe's old and new blocks) of `grid`; retrace only the template rays
-    /// through them, reusing their entry/exit indices. Equal bit for bit to [`Self::build`]
-    /// on the new grid. `None` when these fields were not made by template rays (then the
-    /// caller rebuilds them).
+    /// through them, reusing their entry/exit indices and reading σ from `grid`. Equal bit
+    /// for bit to [`Self::build`] on the new grid. `None` when these fields were not made by
+    /// template rays (then the caller rebuilds them).
     pub fn reilluminate(
         &self,
         grid: &DensityGrid,
@@ -434,35 +618,32 @@ impl LightFields {
         counters: &Counters,
     ) -> Option<Self> {
         let state = self.template.as_ref()?;
-        if self.method != IllumMethod::Template || state.sigma.len() != self.fields.len() {
+        if self.method != IllumMethod::Template || coeffs.fields != self.fields.len() {
+            return None;
+        }
+        if state.illuminator.volume() != (grid.dims, grid.spacing_um) {
             return None;
         }
         let boxes: Vec<IndexBox> = blocks.iter().filter(|b| !b.is_empty()).copied().collect();
-        // 1. σ^ex of `grid` where it may differ from the kept σ: the blocks of this move and
-        // the probe's block at the first build (the grids of a chain of probe moves differ
-        // from the first one only there).
-        let mut dirty = boxes.clone();
-        dirty.extend(state.base_probe);
-        let patches = sigma_patches(grid, coeffs, &dirty);
-        // 2. Retrace the rays through the blocks, field by field, reading the kept σ patched.
-        let mut fields = Vec::with_capacity(self.fields.len());
-        for ((old, s), patches) in self.fields.iter().zip(state.sigma.iter()).zip(&patches) {
-            let sg = sigma_grid(grid, s).ok()?;
-            let mut field = LightField {
-                lattice: self.lattice,
+        // Copies of the fields (into spare buffers), retraced through the blocks.
+        let mut fields: Vec<LightField> = self
+            .fields
+            .iter()
+            .map(|old| LightField {
+                lattice: old.lattice,
+                l0: old.l0,
                 values: spare::copy_of(&old.values),
-            };
-            state.illuminator.reilluminate_patched(
-                &sg,
-                patches,
-                self.l0 as f32,
-                &boxes,
-                &mut field,
-                counters,
-            );
-            fields.push(field);
-        }
-        Counters::add(&counters.light_fields_built, fields.len() as u64);
+                exact: old.exact.clone(),
+            })
+            .collect();
+        let retrace = Retrace {
+            illuminator: &state.illuminator,
+            l0: self.l0 as f32,
+            blocks: &boxes,
+            fields: &mut fields,
+            counters,
+        };
+        with_grid_sigma(grid, coeffs, retrace);
         Some(Self {
             method: self.method,
             lattice: self.lattice,
@@ -485,132 +666,53 @@ impl LightFields {
         let c = self.lattice.lattice_coords(q);
         let [nx, ny, _] = self.lattice.dims;
         for (l, field) in out.iter_mut().zip(&self.fields) {
-            *l = grid::trilinear(c, self.lattice.dims, |i, j, k| {
-                f64::from(field.values[(k * ny + j) * nx + i])
-            });
+            *l = match &field.exact {
+                // Back sampling's light in f32, as it was computed (the reference's path).
+                Some(exact) => grid::trilinear(c, self.lattice.dims, |i, j, k| {
+                    f64::from(exact[(k * ny + j) * nx + i])
+                }),
+                None => {
+                    let v = grid::trilinear(c, self.lattice.dims, |i, j, k| {
+                        f64::from(field.values[(k * ny + j) * nx + i])
+                    });
+                    v * field.scale_f64()
+                }
+            };
         }
     }
 }
 
-/// `sigma`, one σ^ex value per voxel of `grid` (from [`sigma_grids`] or [`sigma_patched`]),
-/// as the illuminators read it. Its length is ours to keep (an invariant, not an error); the
-/// voxel size is the volume's, and one the illuminators cannot use is refused.
-fn sigma_grid<'a>(grid: &DensityGrid, sigma: &'a [f32]) -> Result<SigmaGrid<'a>, IllumError> {
-    debug_assert_eq!(sigma.len(), grid.dims.iter().product::<usize>());
-    SigmaGrid::new(grid.dims, grid.spacing_um, sigma)
-}
-
-/// The σ^ex grids of `grid` from those kept in `state` (computed on a grid that differs from
-/// `grid` at most in the probe's blocks, then and now): shared when there is no probe, else
-/// copied with the two blocks recomputed.
-fn sigma_patched(grid: &DensityGrid, coeffs: &Coeffs, state: &TemplateState) -> Arc<Vec<Vec<f32>>> {
-    let mut dirty: Vec<IndexBox> = state.base_probe.into_iter().collect();
-    dirty.extend(grid.probe.as_ref().map(|p| p.bounds));
-    dirty.retain(|b| !b.is_empty());
-    if dirty.is_empty() {
-        return Arc::clone(&state.sigma);
-    }
-    let patches = sigma_patches(grid, coeffs, &dirty);
-    Arc::new(
-        state
-            .sigma
-            .iter()
-            .zip(&patches)
-            .map(|(s, patches)| SigmaPatch::patched_copy(s, grid.dims, patches))
-            .collect(),
-    )
-}
-
-/// `σ^ex_f` at every voxel centre for every light field `f` (SPEC §3.1:
-/// `σ^ex_f = Σ_k α^ex_{k,f} ρ_k`, the densities at the centre itself, so no interpolation).
-fn sigma_grids(grid: &DensityGrid, coeffs: &Coeffs) -> Vec<Vec<f32>> {
+/// `σ^ex_f` at every voxel centre for every light field `f` of `sigma` (SPEC §3.1), one grid
+/// per field, z-slices in parallel.
+fn sigma_grids<S: SigmaSource>(sigma: &S) -> Vec<Vec<f32>> {
     use rayon::prelude::*;
-    let [nx, ny, nz] = grid.dims;
-    let fields = coeffs.fields;
+    let [nx, ny, nz] = sigma.dims();
+    let fields = sigma.fields();
     let slice = nx * ny;
-    let mut sigma: Vec<Vec<f32>> = (0..fields).map(|_| vec![0.0_f32; slice * nz]).collect();
+    let mut grids: Vec<Vec<f32>> = (0..fields).map(|_| vec![0.0_f32; slice * nz]).collect();
     if slice == 0 {
-        return sigma;
+        return grids;
     }
     // Slice k of every field's grid, filled in parallel straight in place (no temporary).
     let mut slices: Vec<Vec<&mut [f32]>> = (0..nz).map(|_| Vec::with_capacity(fields)).collect();
-    for field in &mut sigma {
+    for field in &mut grids {
         for (k, chunk) in field.chunks_exact_mut(slice).enumerate() {
             slices[k].push(chunk);
         }
     }
     slices.into_par_iter().enumerate().for_each(|(k, mut out)| {
-        sigma_in_slice(grid, coeffs, k, 0..ny, 0..nx, |i, j, s| {
-            for (field, &x) in out.iter_mut().zip(s) {
-                field[j * nx + i] = x as f32;
+        let mut s = vec![0.0; fields];
+        for j in 0..ny {
+            for i in 0..nx {
+                let idx = j * nx + i;
+                sigma.sigma(k * slice + idx, || [i, j, k], &mut s);
+                for (field, &x) in out.iter_mut().zip(&s) {
+                    field[idx] = x as f32;
+                }
             }
-        });
+        }
     });
-    sigma
-}
-
-/// `σ^ex_f` of every field at the voxels `(i, j, k)` of slice `k`, `j` in `ys`, `i` in `xs`
-/// (x fastest), handed to `emit(i, j, σ)`.
-fn sigma_in_slice(
-    grid: &DensityGrid,
-    coeffs: &Coeffs,
-    k: usize,
-    ys: std::ops::Range<usize>,
-    xs: std::ops::Range<usize>,
-    mut emit: impl FnMut(usize, usize, &[f64]),
-) {
-    let mut sample = DensitySample::for_grid(grid);
-    let mut s = vec![0.0; coeffs.fields];
-    for j in ys {
-        for i in xs.clone() {
-            grid.sample_voxel(i, j, k, &mut sample);
-            coeffs.sigma_ex(grid, &sample, &mut s);
-            emit(i, j, &s);
-        }
-    }
-}
-
-/// `σ^ex_f` at the voxel centres of `b` (inside the grid), all fields of a voxel together,
-/// x fastest (parallel over z-slices).
-fn sigma_of_box(grid: &DensityGrid, coeffs: &Coeffs, b: IndexBox) -> Vec<f32> {
-    use rayon::prelude::*;
-    let fields = coeffs.fields;
-    if b.is_empty() || fields == 0 {
-        return Vec::new();
-    }
-    let [x0, y0, z0] = b.lo;
-    let [x1, y1, z1] = b.hi;
-    let slice_len = (x1 - x0) * (y1 - y0) * fields;
-    (z0..z1)
-        .into_par_iter()
-        .flat_map_iter(|k| {
-            let mut out = Vec::with_capacity(slice_len);
-            sigma_in_slice(grid, coeffs, k, y0..y1, x0..x1, |_, _, s| {
-                out.extend(s.iter().map(|&x| x as f32));
-            });
-            out
-        })
-        .collect()
-}
-
-/// Per light field, the σ^ex of `grid` inside each of `boxes`, as patches.
-fn sigma_patches(grid: &DensityGrid, coeffs: &Coeffs, boxes: &[IndexBox]) -> Vec<Vec<SigmaPatch>> {
-    let fields = coeffs.fields;
-    let mut out: Vec<Vec<SigmaPatch>> = vec![Vec::with_capacity(boxes.len()); fields];
-    for b in boxes {
-        let b = b.clamped(grid.dims);
-        if b.is_empty() {
-            continue;
-        }
-        let values = sigma_of_box(grid, coeffs, b);
-        for (f, patches) in out.iter_mut().enumerate() {
-            patches.push(SigmaPatch {
-                bounds: b,
-                values: values.iter().skip(f).step_by(fields).copied().collect(),
-            });
-        }
-    }
-    out
+    grids
 }
 
 #[cfg(test)]
@@ -619,18 +721,29 @@ mod tests {
 
     #[test]
     fn lattice_sample_interpolates_and_clamps() {
-        let lat = LightField {
-            lattice: LightLattice {
-                dims: [2, 1, 1],
-                reduce: 2,
-            },
-            values: vec![1.0, 3.0],
+        let lattice = LightLattice {
+            dims: [2, 1, 1],
+            reduce: 2,
         };
-        // Points at q = 0.5 and 2.5.
+        let lat = LightField::quantised(lattice, 3.0, vec![21845, 65535]);
+        // Points at q = 0.5 and 2.5 hold L = 1 and 3.
         assert_eq!(lat.sample([0.5, 0.0, 0.0]), 1.0);
         assert_eq!(lat.sample([1.5, 0.0, 0.0]), 2.0);
         assert_eq!(lat.sample([-3.0, 0.0, 0.0]), 1.0);
         assert_eq!(lat.sample([9.0, 0.0, 0.0]), 3.0);
         assert_eq!(lat.lattice.index_coords_of([1, 0, 0]), [2.5, 0.5, 0.5]);
+    }
+
+    #[test]
+    fn values_are_quantised_to_the_nearest_step() {
+        let lattice = LightLattice::new([4, 1, 1], 1);
+        let field = LightField::from_ratios(lattice, 2.0, [1.0, 0.5, 1e-9, 0.0]);
+        assert_eq!(field.values, vec![65535, 32768, 0, 0]);
+        assert_eq!(field.get(0), 2.0);
+        assert!((field.get(1) - 1.0).abs() < 2.0 / 65535.0);
+        assert_eq!(field.get(9), 0.0);
+        // L0 = 0: all 0.
+        let dark = LightField::from_ratios(lattice, 0.0, [1.0, 0.5, 0.2, 0.1]);
+        assert!(dark.values.iter().all(|&v| v == 0));
     }
 }

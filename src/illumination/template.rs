@@ -10,6 +10,13 @@
 //! over each lattice point's voxel block. Entry and exit layers of every ray are computed
 //! once, by strip filling ([`EntryExit::by_strips`]), and reused by every (re-)illumination.
 //!
+//! **σ as the rays go**: no σ grid is stored. On the voxel lattice (`R = 1`) a ray reads σ^ex
+//! of every light field at each point it visits from a [`SigmaSource`] — for the renderer the
+//! density grid's raw values ([`crate::illumination::sigma::GridSigma`]) — all fields in one
+//! march; on a reduced lattice the block means (R³ fewer values) are computed first. With
+//! `ρ = 1` every point is written once, its value quantised straight into the field
+//! ([`LightField`]); with `ρ > 1` the templates are summed in `f32`, then the mean quantised.
+//!
 //! **σ sampling within a layer** ([`LayerSampling`]): the default reads σ at the template's
 //! lattice point, as the paper does. The option `Bilinear` interpolates σ bilinearly at the
 //! ray's true sub-voxel position in each layer. Measured (`tests/illumination.rs`,
@@ -33,18 +40,22 @@
 //! template's base plane layer by layer (the refresh surface: per ray, the first layer at which
 //! it meets a block). The points of those rays from that layer on are the ones that may
 //! change. With ρ > 1 a point's value is the mean over all templates, so every template's
-//! rays through a marked point are retraced, and only marked points are rewritten.
+//! rays through a marked point are retraced, and only marked points are rewritten
+//! ([`selective`]).
 
 pub mod paths;
+pub mod selective;
 
 use crate::error::IllumError;
-use crate::illumination::lattice::{LatticeSigma, LightFrame, SigmaGrid, SigmaPatch};
-use crate::illumination::{IllumOptions, LightField, LightLattice};
+use crate::illumination::lattice::{LatticeRead, LatticeSigma, LightFrame, OnVoxels, SigmaGrid};
+use crate::illumination::sigma::SigmaSource;
+use crate::illumination::{IllumOptions, LightField, LightLattice, quantise};
 use crate::model::{Counters, IndexBox};
 use glam::DVec3;
 pub use paths::{EntryExit, TemplatePath, hit_offsets};
 use rayon::prelude::*;
-use std::sync::atomic::{AtomicU32, Ordering};
+pub use selective::{ChangedLight, RefreshRegion};
+use std::sync::atomic::{AtomicU16, AtomicU32, Ordering};
 
 /// Optical depth after which a ray's light counts as spent: `ln 10⁶`, i.e. `L < L0·10⁻⁶`
 /// (far below 8-bit resolution). Points further along the ray get `L = 0`.
@@ -82,100 +93,6 @@ pub struct TemplateIlluminator {
     sampling: LayerSampling,
     frame: LightFrame,
     templates: Vec<Template>,
-}
-
-/// The base-plane region one template retraced in a re-illumination: the rays that meet a
-/// changed block (the paper's refresh surface), in the light frame's canonical base-plane
-/// coordinates `(i, j)`.
-#[derive(Clone, Debug, PartialEq, Eq, Default)]
-pub struct RefreshRegion {
-    /// Rays meeting a changed block.
-    pub rays: u64,
-    /// Their bounding rectangle `[lo, hi)` in base-plane coordinates (empty when `rays = 0`).
-    pub lo: [i64; 2],
-    /// One past the last `(i, j)`.
-    pub hi: [i64; 2],
-}
-
-/// The light-field points a re-illumination may have changed: a bitmask over the lattice
-/// (every point on a ray that meets a changed block, from the layer where it first meets one
-/// onwards) and its bounding box, and the base-plane region each template retraced.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ChangedLight {
-    /// The lattice of the field.
-    pub lattice: LightLattice,
-    /// Bounding box of the marked lattice points (lattice indices); `None` when none.
-    pub bounds: Option<IndexBox>,
-    /// Marked lattice points.
-    pub points: usize,
-    /// Rays retraced, over all templates.
-    pub rays_retraced: u64,
-    /// Per template, the base-plane rays that meet a changed block.
-    pub refresh: Vec<RefreshRegion>,
-    mask: BitMask,
-}
-
-impl ChangedLight {
-    /// Nothing changed.
-    fn none(lattice: LightLattice, templates: usize) -> Self {
-        Self {
-            lattice,
-            bounds: None,
-            points: 0,
-            rays_retraced: 0,
-            refresh: vec![RefreshRegion::default(); templates],
-            mask: BitMask::new(0),
-        }
-    }
-
-    /// Every point may have changed (a full illumination).
-    fn all(lattice: LightLattice, rays: u64, templates: usize) -> Self {
-        let n = lattice.len();
-        let mut mask = BitMask::new(n);
-        mask.fill();
-        Self {
-            lattice,
-            bounds: (n > 0).then_some(IndexBox::new([0; 3], lattice.dims)),
-            points: n,
-            rays_retraced: rays,
-            refresh: vec![RefreshRegion::default(); templates],
-            mask,
-        }
-    }
-
-    /// Did no light value change?
-    pub fn is_empty(&self) -> bool {
-        self.points == 0
-    }
-
-    /// May lattice point `p` have changed?
-    pub fn contains(&self, p: [usize; 3]) -> bool {
-        let dims = self.lattice.dims;
-        if (0..3).any(|a| p[a] >= dims[a]) {
-            return false;
-        }
-        self.mask.get(p[0] + dims[0] * (p[1] + dims[1] * p[2]))
-    }
-
-    /// The marked lattice points, x fastest.
-    pub fn points_iter(&self) -> impl Iterator<Item = [usize; 3]> + '_ {
-        let [nx, ny, _] = self.lattice.dims;
-        self.mask
-            .ones()
-            .map(move |idx| [idx % nx, (idx / nx) % ny, idx / (nx * ny)])
-    }
-
-    /// The voxel box (of a volume of `volume_dims` voxels) outside which
-    /// [`LightField::sample`] returns the same value as before: the marked points' bounds
-    /// widened by one lattice spacing (trilinear interpolation reaches that far).
-    pub fn voxel_bounds(&self, volume_dims: [usize; 3]) -> Option<IndexBox> {
-        let b = self.bounds?;
-        let r = self.lattice.reduce.max(1) as usize;
-        Some(IndexBox {
-            lo: b.lo.map(|l| l.saturating_sub(1) * r),
-            hi: [0, 1, 2].map(|a| ((b.hi[a] + 1) * r).min(volume_dims[a])),
-        })
-    }
 }
 
 impl TemplateIlluminator {
@@ -268,28 +185,133 @@ impl TemplateIlluminator {
         SigmaGrid::new(sigma.dims, sigma.spacing_um, sigma.sigma_per_um).map(|_| ())
     }
 
-    /// The light field of `sigma` with `L0 = l0` (SPEC §3.1:
-    /// `L(x) = L0·exp(−∫_0^∞ σ^ex(x − s·ℓ) ds)`, σ^ex = `sigma.sigma_per_um`, ℓ = the
-    /// direction given to [`TemplateIlluminator::new`], ds = the frame's `step_um`):
-    /// every template's rays march their layers, each point gets
-    /// `L0·exp(−τ)` with τ the trapezoid sum of σ along the ray from its entry point, and the
-    /// field is the mean over templates. Counts one light field, the rays traced and the σ
-    /// samples taken.
+    /// The light field of the σ grid `sigma` with `L0 = l0`: [`Self::illuminate_fields`] of
+    /// its one field.
     pub fn illuminate(&self, sigma: &SigmaGrid<'_>, l0: f32, counters: &Counters) -> LightField {
-        let dims = self.frame.dims;
+        let mut fields = self.illuminate_fields(sigma, l0, counters);
+        fields
+            .pop()
+            .unwrap_or_else(|| LightField::dark(self.lattice(), l0))
+    }
+
+    /// The light field of every field of `sigma` with `L0 = l0` (SPEC §3.1:
+    /// `L(x) = L0·exp(−∫_0^∞ σ^ex(x − s·ℓ) ds)`, σ^ex = what `sigma` gives at the voxel
+    /// centres (block means on a reduced lattice), ℓ = the direction given to
+    /// [`TemplateIlluminator::new`], ds = the frame's `step_um`): every template's rays march
+    /// their layers, reading σ of all fields once per point they visit; each point gets
+    /// `exp(−τ)` with τ the trapezoid sum of σ along the ray from its entry point, the field
+    /// stores the mean over templates (quantised, see [`LightField`]). With one template each
+    /// point is written once, straight into the field; more templates are summed in `f32`
+    /// first. Counts the light fields, the rays traced and the σ samples taken.
+    pub fn illuminate_fields<S: SigmaSource>(
+        &self,
+        sigma: &S,
+        l0: f32,
+        counters: &Counters,
+    ) -> Vec<LightField> {
+        if self.reduce <= 1 {
+            self.illuminate_on(&OnVoxels(sigma), l0, counters)
+        } else {
+            let whole = IndexBox::new([0; 3], self.frame.dims);
+            let sig = LatticeSigma::new(sigma, &self.frame, self.reduce, whole);
+            self.illuminate_on(&sig, l0, counters)
+        }
+    }
+
+    /// [`Self::illuminate_fields`] reading σ on the lattice from `sig`.
+    fn illuminate_on<L: LatticeRead>(
+        &self,
+        sig: &L,
+        l0: f32,
+        counters: &Counters,
+    ) -> Vec<LightField> {
+        let f_n = sig.fields();
+        if f_n == 0 {
+            return Vec::new();
+        }
         let n = self.frame.len();
-        let window = IndexBox::new([0; 3], dims);
-        let sig = LatticeSigma::new(sigma, self.reduce, window);
-        let acc: Vec<AtomicU32> = (0..n).map(|_| AtomicU32::new(0)).collect();
-        let mut rays = 0u64;
-        let mut samples = 0u64;
-        for tm in &self.templates {
-            let [w, h] = tm.path.base_dims;
-            // Each point is written by exactly one ray of a template, so plain loads and
-            // stores suffice; templates run one after the other (rayon's join orders them).
-            let (r, s) = (0..h)
-                .into_par_iter()
-                .map(|row| {
+        let unit = LightField::unit(l0);
+        let lattice = self.lattice();
+        let field = |values| LightField::quantised(lattice, l0, values);
+        let (fields, rays, samples) = if let [tm] = self.templates.as_slice() {
+            // One template: every point written once, quantised in place.
+            let sink = Quantised {
+                out: (0..f_n)
+                    .map(|_| (0..n).map(|_| AtomicU16::new(0)).collect())
+                    .collect(),
+                unit,
+            };
+            let (rays, samples) = self.trace_template(tm, sig, &sink);
+            let fields = sink
+                .out
+                .into_iter()
+                .map(|v| field(v.into_iter().map(AtomicU16::into_inner).collect()))
+                .collect();
+            (fields, rays, samples)
+        } else {
+            // The sum over templates in f32, then the mean quantised.
+            let sink = Summed {
+                acc: (0..f_n)
+                    .map(|_| (0..n).map(|_| AtomicU32::new(0)).collect())
+                    .collect(),
+            };
+            let mut rays = 0u64;
+            let mut samples = 0u64;
+            for tm in &self.templates {
+                let (r, s) = self.trace_template(tm, sig, &sink);
+                rays += r;
+                samples += s;
+            }
+            let templates = self.templates.len() as f32;
+            let fields = sink
+                .acc
+                .into_iter()
+                .map(|a| {
+                    field(
+                        a.into_iter()
+                            .map(|x| {
+                                mean_quantised(f32::from_bits(x.into_inner()), templates, unit)
+                            })
+                            .collect(),
+                    )
+                })
+                .collect();
+            (fields, rays, samples)
+        };
+        Counters::add(&counters.light_fields_built, f_n as u64);
+        Counters::add(&counters.light_rays, rays);
+        Counters::add(&counters.samples, samples);
+        fields
+    }
+
+    /// Trace every ray of template `tm` that meets the volume, base-plane rows in parallel,
+    /// handing each lit point's `L/L0` to `sink`. Returns the rays traced and the σ samples
+    /// taken.
+    ///
+    /// When the frame's `u` axis is the volume's x axis (the light is not mostly along x) a
+    /// row's rays advance together, layer by layer ([`Self::sweep_row`]): in each layer they
+    /// visit a contiguous run of voxels, where one ray at a time would visit a voxel per
+    /// layer a whole slice apart (a power-of-two stride that keeps every cache level busy with
+    /// the same few sets). Otherwise each ray runs along x by itself. Both do the same
+    /// arithmetic per ray ([`Step`]), so they give the same bits.
+    fn trace_template<L: LatticeRead>(
+        &self,
+        tm: &Template,
+        sig: &L,
+        sink: &impl Sink,
+    ) -> (u64, u64) {
+        let [w, h] = tm.path.base_dims;
+        let n_u = self.frame.dims_c[0];
+        let f_n = sig.fields();
+        let sweep = self.frame.axes[0] == 0 && self.sampling == LayerSampling::TemplatePoint;
+        (0..h)
+            .into_par_iter()
+            .map_init(
+                || (RayState::new(f_n), RowState::new(w, n_u, f_n)),
+                |(st, row_state), row| {
+                    if sweep {
+                        return self.sweep_row(tm, row, sig, row_state, sink);
+                    }
                     let mut rays = 0u64;
                     let mut samples = 0u64;
                     for ray in row * w..(row + 1) * w {
@@ -297,349 +319,132 @@ impl TemplateIlluminator {
                             continue;
                         }
                         rays += 1;
-                        samples += self.trace(tm, ray, &sig, l0, |idx, l| {
-                            if let Some(a) = acc.get(idx) {
-                                let old = f32::from_bits(a.load(Ordering::Relaxed));
-                                a.store((old + l).to_bits(), Ordering::Relaxed);
-                            }
-                        });
+                        samples +=
+                            self.trace(tm, ray, sig, st, &mut |idx, f, l| sink.point(idx, f, l));
                     }
                     (rays, samples)
-                })
-                .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
-            rays += r;
-            samples += s;
-        }
-        let templates = self.templates.len() as f32;
-        let values = acc
-            .into_iter()
-            .map(|a| f32::from_bits(a.into_inner()) / templates)
-            .collect();
-        Counters::add(&counters.light_fields_built, 1);
-        Counters::add(&counters.light_rays, rays);
-        Counters::add(&counters.samples, samples);
-        LightField {
-            lattice: self.lattice(),
-            values,
-        }
+                },
+            )
+            .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
     }
 
-    /// Selective re-illumination: retrace only the rays whose paths meet the changed blocks (project the
-    /// blocks onto the base plane = the refresh surface), reusing their entry/exit indices. Afterwards
-    /// `field` equals `illuminate` of the new σ bit for bit. Returns what changed (see below).
-    ///
-    /// `blocks` are voxel index boxes of the volume (clamped to it) where σ may differ from the σ
-    /// `field` was computed with. A `field` of another shape is recomputed in full (and
-    /// everything is reported changed).
-    pub fn reilluminate(
-        &self,
-        sigma: &SigmaGrid<'_>,
-        l0: f32,
-        blocks: &[IndexBox],
-        field: &mut LightField,
-        counters: &Counters,
-    ) -> ChangedLight {
-        self.reilluminate_patched(sigma, &[], l0, blocks, field, counters)
-    }
-
-    /// [`TemplateIlluminator::reilluminate`] for the σ grid `sigma` with `patches` written
-    /// over it (see [`SigmaPatch`]): the σ the rays read is assembled only where they read it,
-    /// so no whole new σ grid is made.
-    pub fn reilluminate_patched(
-        &self,
-        sigma: &SigmaGrid<'_>,
-        patches: &[SigmaPatch],
-        l0: f32,
-        blocks: &[IndexBox],
-        field: &mut LightField,
-        counters: &Counters,
-    ) -> ChangedLight {
-        let tcount = self.templates.len();
-        if field.lattice != self.lattice() || field.values.len() != self.frame.len() {
-            return self.illuminate_whole(sigma, patches, l0, field, counters);
-        }
-        // 1. The changed blocks on the lattice, and the points of the rays that meet them.
-        let boxes = self.canonical_blocks(blocks);
-        if boxes.is_empty() {
-            return ChangedLight::none(self.lattice(), tcount);
-        }
-        let (mask, refresh) = self.mark_changed_points(&boxes);
-        // 2. Every template's rays through a marked point (what a marked point's mean is made
-        // of), and σ on the lattice where those rays read it.
-        let (traced, canon_bounds) = self.rays_through(&mask);
-        let sig = LatticeSigma::patched(
-            sigma,
-            patches,
-            self.reduce,
-            self.frame.real_box(&canon_bounds),
-        );
-        // 3. The marked points recomputed exactly as `illuminate` computes them.
-        let (rays_total, samples) = self.retrace_marked(&traced, &sig, l0, &mask, field);
-        if rays_total > 0 {
-            Counters::add(&counters.light_fields_built, 1);
-        }
-        Counters::add(&counters.light_rays, rays_total);
-        Counters::add(&counters.samples, samples);
-        ChangedLight {
-            lattice: self.lattice(),
-            bounds: mask.bounds(&self.frame),
-            points: mask.count(),
-            rays_retraced: rays_total,
-            refresh,
-            mask,
-        }
-    }
-
-    /// A field of another shape than this illuminator's: `field` recomputed in full on `sigma`
-    /// with `patches` written over it, every point reported changed.
-    fn illuminate_whole(
-        &self,
-        sigma: &SigmaGrid<'_>,
-        patches: &[SigmaPatch],
-        l0: f32,
-        field: &mut LightField,
-        counters: &Counters,
-    ) -> ChangedLight {
-        let whole = SigmaPatch::patched_copy(sigma.sigma_per_um, sigma.dims, patches);
-        let whole = SigmaGrid {
-            sigma_per_um: &whole,
-            ..*sigma
-        };
-        *field = self.illuminate(&whole, l0, counters);
-        let rays = self
-            .templates
-            .iter()
-            .map(|t| {
-                (0..t.path.ray_count())
-                    .filter(|&r| t.indices.hits(r))
-                    .count() as u64
-            })
-            .sum();
-        ChangedLight::all(self.lattice(), rays, self.templates.len())
-    }
-
-    /// How many points bilinear σ sampling reads beyond a ray's own in `u` and `v`.
-    fn sampling_reach(&self) -> usize {
-        usize::from(self.sampling == LayerSampling::Bilinear)
-    }
-
-    /// `b` grown by [`Self::sampling_reach`] in `u` and `v`, within the lattice.
-    fn grown_in_plane(&self, mut b: IndexBox) -> IndexBox {
-        let grow = self.sampling_reach();
-        for role in 0..2 {
-            b.lo[role] = b.lo[role].saturating_sub(grow);
-            b.hi[role] = (b.hi[role] + grow).min(self.frame.dims_c[role]);
-        }
-        b
-    }
-
-    /// The voxel boxes `blocks` (clamped to the volume) as canonical lattice boxes, grown by
-    /// what the layer sampling reads; empty ones dropped.
-    fn canonical_blocks(&self, blocks: &[IndexBox]) -> Vec<IndexBox> {
-        let r = self.reduce.max(1) as usize;
-        blocks
-            .iter()
-            .map(|b| b.clamped(self.volume_dims))
-            .filter(|b| !b.is_empty())
-            .map(|b| {
-                let lat = IndexBox::new(b.lo.map(|l| l / r), b.hi.map(|h| h.div_ceil(r)));
-                self.grown_in_plane(self.frame.canonical_box(&lat))
-            })
-            .collect()
-    }
-
-    /// The points that may change when σ changes inside the canonical `boxes`: per template,
-    /// every point of a ray from the first layer at which it meets a box (the refresh
-    /// surface, [`Self::refresh_surface`]) on; with each template's region of such rays.
-    fn mark_changed_points(&self, boxes: &[IndexBox]) -> (BitMask, Vec<RefreshRegion>) {
-        let mut mask = BitMask::new(self.frame.len());
-        let mut refresh = Vec::with_capacity(self.templates.len());
-        for tm in &self.templates {
-            let start = self.refresh_surface(tm, boxes);
-            let mut region = RefreshRegion::default();
-            for (ray, &t0) in start.iter().enumerate() {
-                if t0 == u32::MAX {
-                    continue;
-                }
-                let [i, j] = tm.path.ray_coords(ray);
-                region.lo = if region.rays == 0 {
-                    [i, j]
-                } else {
-                    [region.lo[0].min(i), region.lo[1].min(j)]
-                };
-                region.hi = if region.rays == 0 {
-                    [i + 1, j + 1]
-                } else {
-                    [region.hi[0].max(i + 1), region.hi[1].max(j + 1)]
-                };
-                region.rays += 1;
-                let (_, exit) = tm.indices.span(ray);
-                for t in t0..exit {
-                    mask.set(self.point_of(tm, [i, j], t as usize));
-                }
-            }
-            refresh.push(region);
-        }
-        (mask, refresh)
-    }
-
-    /// Per template, the rays (that meet the volume) through a point of `mask`, and the
-    /// canonical bounding box of their points grown by what the layer sampling reads.
-    fn rays_through(&self, mask: &BitMask) -> (Vec<Vec<usize>>, IndexBox) {
-        let mut traced: Vec<Vec<usize>> = Vec::with_capacity(self.templates.len());
-        let mut canon_bounds = IndexBox::new([usize::MAX; 3], [0; 3]);
-        for tm in &self.templates {
-            let mut need = vec![false; tm.path.ray_count()];
-            for idx in mask.ones() {
-                let [u, v, t] = self.frame.canonical(self.frame.unlinear(idx));
-                let i = u as i64 - tm.path.steps[0][t];
-                let j = v as i64 - tm.path.steps[1][t];
-                let c = (i - tm.path.base_lo[0]) as usize;
-                let row = (j - tm.path.base_lo[1]) as usize;
-                if let Some(x) = need.get_mut(row * tm.path.base_dims[0] + c) {
-                    *x = true;
-                }
-            }
-            let rays: Vec<usize> = need
-                .iter()
-                .enumerate()
-                .filter(|&(ray, &x)| x && tm.indices.hits(ray))
-                .map(|(ray, _)| ray)
-                .collect();
-            for &ray in &rays {
-                canon_bounds = canon_bounds.union(&Self::ray_bounds(tm, ray));
-            }
-            traced.push(rays);
-        }
-        (traced, self.grown_in_plane(canon_bounds))
-    }
-
-    /// Recompute the points of `mask` in `field` exactly as [`Self::illuminate`] does: 0,
-    /// then each template's contribution (its rays `traced`) in template order, then the mean.
-    /// Returns the rays traced and the σ samples taken.
-    fn retrace_marked(
-        &self,
-        traced: &[Vec<usize>],
-        sig: &LatticeSigma<'_>,
-        l0: f32,
-        mask: &BitMask,
-        field: &mut LightField,
-    ) -> (u64, u64) {
-        for idx in mask.ones() {
-            if let Some(x) = field.values.get_mut(idx) {
-                *x = 0.0;
-            }
-        }
-        let mut rays_total = 0u64;
-        let mut samples = 0u64;
-        for (tm, rays) in self.templates.iter().zip(traced) {
-            let parts: Vec<(u64, Vec<(usize, f32)>)> = rays
-                .par_iter()
-                .map(|&ray| {
-                    let mut out = Vec::new();
-                    let s = self.trace(tm, ray, sig, l0, |idx, l| {
-                        if mask.get(idx) {
-                            out.push((idx, l));
-                        }
-                    });
-                    (s, out)
-                })
-                .collect();
-            rays_total += rays.len() as u64;
-            for (s, out) in parts {
-                samples += s;
-                for (idx, l) in out {
-                    if let Some(x) = field.values.get_mut(idx) {
-                        *x += l;
-                    }
-                }
-            }
-        }
-        let templates = self.templates.len() as f32;
-        for idx in mask.ones() {
-            if let Some(x) = field.values.get_mut(idx) {
-                *x /= templates;
-            }
-        }
-        (rays_total, samples)
-    }
-
-    /// Per base-plane ray of `tm`, the first layer at which it meets one of `boxes` (canonical
-    /// lattice boxes), or `u32::MAX`: each box's cross-section at layer `t` is hit by the
-    /// rectangle of rays `[lo − T(t), hi − T(t))` — the box projected onto the base plane.
-    fn refresh_surface(&self, tm: &Template, boxes: &[IndexBox]) -> Vec<u32> {
-        let [w, h] = tm.path.base_dims;
-        let mut start = vec![u32::MAX; w * h];
-        for b in boxes {
-            for t in b.lo[2]..b.hi[2].min(self.frame.dims_c[2]) {
-                let range = |k: usize| {
-                    let shift = tm.path.steps[k][t] + tm.path.base_lo[k];
-                    let lo = (b.lo[k] as i64 - shift).max(0) as usize;
-                    let hi = (b.hi[k] as i64 - shift).max(0) as usize;
-                    (lo, hi.min(tm.path.base_dims[k]))
-                };
-                let (c0, c1) = range(0);
-                let (r0, r1) = range(1);
-                if c0 >= c1 {
-                    continue;
-                }
-                for row in r0..r1 {
-                    for s in &mut start[row * w + c0..row * w + c1] {
-                        *s = (*s).min(t as u32);
-                    }
-                }
-            }
-        }
-        start
-    }
-
-    /// The linear lattice index of ray `(i, j)`'s point at layer `t` (inside the volume).
-    #[inline]
-    fn point_of(&self, tm: &Template, ij: [i64; 2], t: usize) -> usize {
-        let u = (ij[0] + tm.path.steps[0][t]) as usize;
-        let v = (ij[1] + tm.path.steps[1][t]) as usize;
-        self.frame.linear([u, v, t])
-    }
-
-    /// The canonical bounding box of ray `ray`'s points.
-    fn ray_bounds(tm: &Template, ray: usize) -> IndexBox {
-        let (a, b) = tm.indices.span(ray);
-        if a >= b {
-            return IndexBox::new([usize::MAX; 3], [0; 3]);
-        }
-        let [i, j] = tm.path.ray_coords(ray);
-        let (a, b) = (a as usize, b as usize);
-        let lo = [
-            (i + tm.path.steps[0][a]) as usize,
-            (j + tm.path.steps[1][a]) as usize,
-            a,
-        ];
-        let hi = [
-            (i + tm.path.steps[0][b - 1]) as usize + 1,
-            (j + tm.path.steps[1][b - 1]) as usize + 1,
-            b,
-        ];
-        IndexBox::new(lo, hi)
-    }
-
-    /// March ray `ray` of template `tm` through its layers (SPEC §3.1 along the template):
-    /// from the true entry point of its line (principal face or side face), optical depth
-    /// `τ += ½(σ_{t−1} + σ_t)·ds` per layer (`σ_t·f·ds` for the first, with `f` the fraction of
-    /// a layer between the entry point and the first point), `emit(point, L0·exp(−τ))` at each
-    /// point until the ray leaves the volume or `τ > TAU_SPENT`. Returns the σ samples taken.
-    #[inline]
-    fn trace(
+    /// Trace the rays of base-plane row `row` of `tm` together, layer by layer: at layer `t`
+    /// they are at `v = j + T_v(t)` and cover `u = 0 … n_u − 1` (ray `i = u − T_u(t)`), the
+    /// layer's whole lattice row — the rays inside the volume at `t` are exactly those. Per
+    /// layer: σ of the lattice row ([`LatticeRead::sigma_row`]), each ray's step (what
+    /// [`Step`] does for one ray, without branches: a spent field's later points get
+    /// `exp(−∞) = 0`, which is what they hold anyway), then `exp` and the row's `L/L0` to
+    /// `sink`. The `u` axis is x, so the row is contiguous in memory. Returns the rays
+    /// traced and the σ samples taken (points of rays with light left).
+    fn sweep_row<L: LatticeRead>(
         &self,
         tm: &Template,
-        ray: usize,
-        sig: &LatticeSigma<'_>,
-        l0: f32,
-        mut emit: impl FnMut(usize, f32),
-    ) -> u64 {
-        let (t_in, t_out) = tm.indices.span(ray);
-        if t_in >= t_out {
-            return 0;
+        row: usize,
+        sig: &L,
+        rs: &mut RowState,
+        sink: &impl Sink,
+    ) -> (u64, u64) {
+        let f = &self.frame;
+        let path = &tm.path;
+        let [w, _] = path.base_dims;
+        let f_n = sig.fields();
+        let [n_u, n_v, n_p] = f.dims_c;
+        let j = path.base_lo[1] + row as i64;
+        let first_ray = row * w;
+        // The rays of the row: where they enter, and which meet the volume at all.
+        let mut rays = 0u64;
+        for c in 0..w {
+            let ray = first_ray + c;
+            let (t_in, _) = tm.indices.span(ray);
+            let hits = tm.indices.hits(ray);
+            rays += u64::from(hits);
+            rs.t_in[c] = f64::from(t_in);
+            let e = self.entry_of(tm, ray, t_in);
+            rs.first[c] = e.first;
+            rs.t_entry[c] = e.t_entry;
+            for k in 0..f_n {
+                rs.dead[k * w + c] = if hits { 0.0 } else { 1.0 };
+            }
         }
+        if rays == 0 {
+            return (0, 0);
+        }
+        let inv_slope = path.slope.map(|s| if s > 0.0 { 1.0 / s } else { 0.0 });
+        let max_gain = 0.5 * inv_slope[0].max(inv_slope[1]);
+        let ds = f.step_um;
+        let stride_u = f.linear_stride(0);
+        debug_assert_eq!(stride_u.abs(), 1);
+        let mut samples = 0u64;
+        for t in 0..n_p {
+            let v = j + path.steps[1][t];
+            if v < 0 || v >= n_v as i64 {
+                continue;
+            }
+            let v = v as usize;
+            let tf = t as f64;
+            // The row's rays, from the one at u = 0.
+            let c0 = (-path.steps[0][t] - path.base_lo[0]) as usize;
+            let cs = c0..c0 + n_u;
+            sig.sigma_row(f, v, t, &mut rs.sigma);
+            // The back line's exit layer, `v`'s part (`max` is exact in any order).
+            let mut t_vox_v = f.face[2];
+            if path.slope[1] > 0.0 {
+                let back = v as f64 - tf * path.slope[1];
+                t_vox_v = t_vox_v.max((f.face[1] - back) * inv_slope[1]);
+            }
+            // The back line's exit layer at every point of the row.
+            let t_vox = &mut rs.t_vox[..n_u];
+            if path.slope[0] > 0.0 {
+                for (x, &uf) in t_vox.iter_mut().zip(&rs.u_f64[..n_u]) {
+                    let back = uf - tf * path.slope[0];
+                    *x = t_vox_v.max((f.face[0] - back) * inv_slope[0]);
+                }
+            } else {
+                t_vox.fill(t_vox_v);
+            }
+            rs.lit[..n_u].fill(0.0);
+            for k in 0..f_n {
+                let cell = k * w + c0..k * w + c0 + n_u;
+                let row = RowStep {
+                    tf,
+                    ds,
+                    max_gain,
+                    sigma: &rs.sigma[k * n_u..(k + 1) * n_u],
+                    t_vox: &rs.t_vox[..n_u],
+                    t_in: &rs.t_in[cs.clone()],
+                    first: &rs.first[cs.clone()],
+                    t_entry: &rs.t_entry[cs.clone()],
+                    tau: &mut rs.tau[cell.clone()],
+                    prev: &mut rs.prev[cell.clone()],
+                    sigma_first: &mut rs.sigma_first[cell.clone()],
+                    dead: &mut rs.dead[cell],
+                    arg: &mut rs.arg[k * n_u..(k + 1) * n_u],
+                    lit: &mut rs.lit[..n_u],
+                };
+                row.take();
+            }
+            samples += rs.lit[..n_u].iter().sum::<f64>() as u64;
+            // The row's light, in memory order from its lowest index.
+            let lo = f.linear([0, v, t]).min(f.linear([n_u - 1, v, t]));
+            for k in 0..f_n {
+                let arg = &mut rs.arg[k * n_u..(k + 1) * n_u];
+                if stride_u < 0 {
+                    arg.reverse();
+                }
+                for a in arg.iter_mut() {
+                    *a = exp_neg(*a);
+                }
+                sink.row(lo, k, arg);
+            }
+        }
+        (rays, samples)
+    }
+
+    /// Where ray `ray` of `tm` (entering at layer `t_in`) starts: its line's true entry point
+    /// (principal face or side face) as the layer `t_entry`, the fraction `first` of a layer
+    /// between it and the first point, and the most the entry-face correction can lower τ.
+    #[inline]
+    fn entry_of(&self, tm: &Template, ray: usize, t_in: u32) -> Entry {
         let f = &self.frame;
         let path = &tm.path;
         let [i, j] = path.ray_coords(ray);
@@ -652,174 +457,492 @@ impl TemplateIlluminator {
             }
         }
         let first = (f64::from(t_in) - t_entry).clamp(0.0, 1.0);
-        let t_entry = f64::from(t_in) - first;
         let inv_slope = path.slope.map(|s| if s > 0.0 { 1.0 / s } else { 0.0 });
-        // The entry-face correction can lower τ by at most this much (see below).
-        let max_gain = 0.5 * inv_slope[0].max(inv_slope[1]);
-        let ds = f.step_um;
-        let l0 = f64::from(l0);
-        let mut tau = 0.0f64;
-        let mut prev = 0.0f64;
-        let mut sigma_first = 0.0f64;
+        Entry {
+            start,
+            first,
+            t_entry: f64::from(t_in) - first,
+            // The entry-face correction can lower τ by at most this much (see `Step`).
+            max_gain: 0.5 * inv_slope[0].max(inv_slope[1]),
+        }
+    }
+
+    /// The layer `t_vox` at which the back line of canonical point `(u, v)` of layer `tf`
+    /// (parallel to the ray, through the point) leaves the box.
+    #[inline(always)]
+    fn t_vox(&self, path: &TemplatePath, inv_slope: [f64; 2], uv: [usize; 2], tf: f64) -> f64 {
+        let f = &self.frame;
+        let mut t_vox = f.face[2];
+        for (k, c) in uv.into_iter().enumerate() {
+            let back = c as f64 - tf * path.slope[k];
+            if path.slope[k] > 0.0 {
+                t_vox = t_vox.max((f.face[k] - back) * inv_slope[k]);
+            }
+        }
+        t_vox
+    }
+
+    /// March ray `ray` of template `tm` (see [`Self::march`]) with the layer sampling of this
+    /// illuminator.
+    #[inline]
+    pub(super) fn trace<L: LatticeRead>(
+        &self,
+        tm: &Template,
+        ray: usize,
+        sig: &L,
+        st: &mut RayState,
+        emit: &mut impl FnMut(usize, usize, f64),
+    ) -> u64 {
+        match self.sampling {
+            LayerSampling::TemplatePoint => self.march::<L, false>(tm, ray, sig, st, emit),
+            LayerSampling::Bilinear => self.march::<L, true>(tm, ray, sig, st, emit),
+        }
+    }
+
+    /// March ray `ray` of template `tm` through its layers (SPEC §3.1 along the template):
+    /// from the true entry point of its line ([`Self::entry_of`]), one [`Step`] per layer
+    /// for every field at once (σ of all fields read once per point), until the ray leaves
+    /// the volume or every field's light is spent. `BILINEAR`: σ bilinear in each layer at the
+    /// ray's true position. Returns the σ samples taken (points visited).
+    #[inline]
+    fn march<L: LatticeRead, const BILINEAR: bool>(
+        &self,
+        tm: &Template,
+        ray: usize,
+        sig: &L,
+        st: &mut RayState,
+        emit: &mut impl FnMut(usize, usize, f64),
+    ) -> u64 {
+        let (t_in, t_out) = tm.indices.span(ray);
+        if t_in >= t_out {
+            return 0;
+        }
+        let f = &self.frame;
+        let path = &tm.path;
+        let [i, j] = path.ray_coords(ray);
+        let entry = self.entry_of(tm, ray, t_in);
+        let inv_slope = path.slope.map(|s| if s > 0.0 { 1.0 / s } else { 0.0 });
+        let RayState {
+            sigma,
+            corners,
+            tau,
+            prev,
+            sigma_first,
+            live,
+        } = st;
+        live.iter_mut().for_each(|l| *l = true);
+        let (t_in, t_out) = (t_in as usize, t_out as usize);
+        let steps_u = &path.steps[0][t_in..t_out];
+        let steps_v = &path.steps[1][t_in..t_out];
         let mut samples = 0u64;
-        let (sig_offset, sig_strides) = sig.canonical_strides(f);
-        for t in t_in as usize..t_out as usize {
+        for (n, (&su, &sv)) in steps_u.iter().zip(steps_v).enumerate() {
+            let t = t_in + n;
             let tf = t as f64;
-            let u = (i + path.steps[0][t]) as usize;
-            let v = (j + path.steps[1][t]) as usize;
-            let layer = sig_offset + t as i64 * sig_strides[2];
-            let s = match self.sampling {
-                LayerSampling::TemplatePoint => f64::from(
-                    sig.at_linear(layer + u as i64 * sig_strides[0] + v as i64 * sig_strides[1]),
-                ),
-                LayerSampling::Bilinear => self.bilinear_in_layer(
-                    sig,
-                    layer,
-                    sig_strides,
-                    [start[0] + tf * path.slope[0], start[1] + tf * path.slope[1]],
-                ),
-            };
-            samples += 1;
-            if t == t_in as usize {
-                sigma_first = s;
-                tau = s * first * ds;
+            let u = (i + su) as usize;
+            let v = (j + sv) as usize;
+            if BILINEAR {
+                let uv = [
+                    entry.start[0] + tf * path.slope[0],
+                    entry.start[1] + tf * path.slope[1],
+                ];
+                self.bilinear_in_layer(sig, t, uv, corners, sigma);
             } else {
-                tau += 0.5 * (prev + s) * ds;
+                sig.sigma_at(f, [u, v, t], sigma);
             }
-            prev = s;
-            // Entry-face correction: the point's own back line (parallel to the ray, up to
-            // half a lattice unit beside it) leaves the box `t − t_vox` layers back, the ray
-            // line `t − t_entry`; near a side face the two differ and the difference lies at
-            // the entry, where σ ≈ the ray's first sample. Exact for a uniform medium.
-            let mut t_vox = f.face[2];
-            for (k, c) in [u, v].into_iter().enumerate() {
-                let back = c as f64 - tf * path.slope[k];
-                if path.slope[k] > 0.0 {
-                    t_vox = t_vox.max((f.face[k] - back) * inv_slope[k]);
-                }
-            }
-            let tau_point = (tau + sigma_first * ds * (t_entry - t_vox)).max(0.0);
-            emit(f.linear([u, v, t]), (l0 * (-tau_point).exp()) as f32);
-            if tau - sigma_first * ds * max_gain > TAU_SPENT {
+            samples += 1;
+            let idx = f.linear([u, v, t]);
+            let mut step = Step {
+                at_entry: n == 0,
+                entry: &entry,
+                ds: f.step_um,
+                t_vox: self.t_vox(path, inv_slope, [u, v], tf),
+                sigma,
+                tau,
+                prev,
+                sigma_first,
+                live,
+            };
+            if !step.take(|k, l| emit(idx, k, l)) {
                 break;
             }
         }
         samples
     }
 
-    /// σ bilinear in the layer whose window index is `layer` at canonical position `uv`,
-    /// clamped to the edge points.
+    /// σ of every field bilinear in canonical layer `t` at canonical position `uv`, clamped
+    /// to the edge points, into `out` (`corners`: scratch for the four corner points).
     #[inline]
-    fn bilinear_in_layer(
+    fn bilinear_in_layer<L: LatticeRead>(
         &self,
-        sig: &LatticeSigma<'_>,
-        layer: i64,
-        strides: [i64; 3],
+        sig: &L,
+        t: usize,
         uv: [f64; 2],
-    ) -> f64 {
+        corners: &mut [Vec<f64>; 4],
+        out: &mut [f64],
+    ) {
         let f = &self.frame;
         let axis = |k: usize| {
             let n = f.dims_c[k];
             let x = uv[k].clamp(0.0, (n - 1) as f64);
             let x0 = x.floor();
             let i0 = x0 as usize;
-            let step = if i0 + 1 < n { strides[k] } else { 0 };
-            (i0 as i64 * strides[k], step, x - x0)
+            let i1 = if i0 + 1 < n { i0 + 1 } else { i0 };
+            (i0, i1, x - x0)
         };
-        let (u0, du, fu) = axis(0);
-        let (v0, dv, fv) = axis(1);
-        let base = layer + u0 + v0;
-        let at = |idx: i64| f64::from(sig.at_linear(idx));
-        let (s00, s10) = (at(base), at(base + du));
-        let (s01, s11) = (at(base + dv), at(base + du + dv));
-        let a = s00 + (s10 - s00) * fu;
-        let b = s01 + (s11 - s01) * fu;
-        a + (b - a) * fv
+        let (u0, u1, fu) = axis(0);
+        let (v0, v1, fv) = axis(1);
+        let [c00, c10, c01, c11] = corners;
+        sig.sigma_at(f, [u0, v0, t], c00);
+        sig.sigma_at(f, [u1, v0, t], c10);
+        sig.sigma_at(f, [u0, v1, t], c01);
+        sig.sigma_at(f, [u1, v1, t], c11);
+        for (k, o) in out.iter_mut().enumerate() {
+            let (s00, s10, s01, s11) = (c00[k], c10[k], c01[k], c11[k]);
+            let a = s00 + (s10 - s00) * fu;
+            let b = s01 + (s11 - s01) * fu;
+            *o = a + (b - a) * fv;
+        }
     }
 }
 
-/// A bit per lattice point.
-#[derive(Clone, Debug, PartialEq, Eq)]
-struct BitMask {
-    len: usize,
-    words: Vec<u64>,
+/// A ray's running sums, one per light field (reused from ray to ray).
+#[derive(Clone, Debug)]
+pub(super) struct RayState {
+    /// σ of every field at the current point.
+    sigma: Vec<f64>,
+    /// σ at the four corners of a bilinear sample.
+    corners: [Vec<f64>; 4],
+    /// Optical depth so far.
+    tau: Vec<f64>,
+    /// σ at the previous point.
+    prev: Vec<f64>,
+    /// σ at the ray's first point.
+    sigma_first: Vec<f64>,
+    /// The field's light is not spent yet.
+    live: Vec<bool>,
 }
 
-impl BitMask {
-    fn new(len: usize) -> Self {
+impl RayState {
+    /// Buffers for `fields` light fields.
+    pub(super) fn new(fields: usize) -> Self {
         Self {
-            len,
-            words: vec![0; len.div_ceil(64)],
+            sigma: vec![0.0; fields],
+            corners: std::array::from_fn(|_| vec![0.0; fields]),
+            tau: vec![0.0; fields],
+            prev: vec![0.0; fields],
+            sigma_first: vec![0.0; fields],
+            live: vec![true; fields],
+        }
+    }
+}
+
+/// Where a ray starts (see [`TemplateIlluminator::entry_of`]).
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct Entry {
+    /// The ray's line on the base plane, `(i + φ_u, j + φ_v)`.
+    start: [f64; 2],
+    /// The fraction of a layer between the entry point and the first point.
+    first: f64,
+    /// The layer of the entry point.
+    t_entry: f64,
+    /// The most the entry-face correction can lower τ.
+    max_gain: f64,
+}
+
+/// One point of a ray, every field (SPEC §3.1 along the template): optical depth
+/// `τ += ½(σ_{t−1} + σ_t)·ds` (`σ_t·f·ds` at the first point, `f` = [`Entry::first`]), and
+/// the point's light `exp(−τ')` with τ' corrected for the point's own back line; a field's
+/// light is spent once `τ` less the largest correction passes [`TAU_SPENT`].
+struct Step<'a> {
+    /// The ray's first point.
+    at_entry: bool,
+    entry: &'a Entry,
+    /// µm per layer along ℓ.
+    ds: f64,
+    /// The layer at which the point's back line leaves the box.
+    t_vox: f64,
+    /// σ of every field at the point.
+    sigma: &'a [f64],
+    tau: &'a mut [f64],
+    prev: &'a mut [f64],
+    sigma_first: &'a mut [f64],
+    live: &'a mut [bool],
+}
+
+impl Step<'_> {
+    /// Take the step: `emit(field, exp(−τ'))` for every field still lit. Returns whether any
+    /// field is still lit after it.
+    #[inline(always)]
+    fn take(&mut self, mut emit: impl FnMut(usize, f64)) -> bool {
+        let Entry {
+            first,
+            t_entry,
+            max_gain,
+            ..
+        } = *self.entry;
+        let ds = self.ds;
+        let mut any_live = false;
+        for (k, &s) in self.sigma.iter().enumerate() {
+            if !self.live[k] {
+                continue;
+            }
+            if self.at_entry {
+                self.sigma_first[k] = s;
+                self.tau[k] = s * first * ds;
+            } else {
+                self.tau[k] += 0.5 * (self.prev[k] + s) * ds;
+            }
+            self.prev[k] = s;
+            // Entry-face correction: the point's own back line (parallel to the ray, up to
+            // half a lattice unit beside it) leaves the box `t − t_vox` layers back, the ray
+            // line `t − t_entry`; near a side face the two differ and the difference lies at
+            // the entry, where σ ≈ the ray's first sample. Exact for a uniform medium.
+            let tau_point =
+                (self.tau[k] + self.sigma_first[k] * ds * (t_entry - self.t_vox)).max(0.0);
+            emit(k, exp_neg(tau_point));
+            if self.tau[k] - self.sigma_first[k] * ds * max_gain > TAU_SPENT {
+                self.live[k] = false;
+            } else {
+                any_live = true;
+            }
+        }
+        any_live
+    }
+}
+
+/// The running sums of a base-plane row's rays (see [`TemplateIlluminator::sweep_row`]):
+/// per ray (field-major, `F` rows of `W`) and per point of a lattice row (`F` rows of `n_u`).
+/// Flags are `f64` 0/1 so that a row's step is one loop of one type (it vectorises).
+#[derive(Clone, Debug)]
+struct RowState {
+    /// Per ray: its entry layer, [`Entry::first`], [`Entry::t_entry`].
+    t_in: Vec<f64>,
+    first: Vec<f64>,
+    t_entry: Vec<f64>,
+    /// Per ray and field.
+    tau: Vec<f64>,
+    prev: Vec<f64>,
+    sigma_first: Vec<f64>,
+    /// 1 once the field's light is spent (or when the ray misses the volume).
+    dead: Vec<f64>,
+    /// Per point of the lattice row and field: σ, then the optical depth whose `exp(−·)` is
+    /// the point's light.
+    sigma: Vec<f64>,
+    arg: Vec<f64>,
+    /// Per point: 1 when a field of its ray had light left.
+    lit: Vec<f64>,
+    /// Per point: `u`, and the layer at which its back line leaves the box.
+    u_f64: Vec<f64>,
+    t_vox: Vec<f64>,
+}
+
+impl RowState {
+    /// Buffers for rows of `rays` rays over lattice rows of `points` points, `fields` light
+    /// fields.
+    fn new(rays: usize, points: usize, fields: usize) -> Self {
+        Self {
+            t_in: vec![0.0; rays],
+            first: vec![0.0; rays],
+            t_entry: vec![0.0; rays],
+            tau: vec![0.0; rays * fields],
+            prev: vec![0.0; rays * fields],
+            sigma_first: vec![0.0; rays * fields],
+            dead: vec![1.0; rays * fields],
+            sigma: vec![0.0; points * fields],
+            arg: vec![0.0; points * fields],
+            lit: vec![0.0; points],
+            u_f64: (0..points).map(|u| u as f64).collect(),
+            t_vox: vec![0.0; points],
+        }
+    }
+}
+
+/// One field's step of a lattice row's rays at layer `tf`: [`Step`] for each ray, as selects.
+struct RowStep<'a> {
+    tf: f64,
+    ds: f64,
+    max_gain: f64,
+    /// Per point of the row.
+    sigma: &'a [f64],
+    t_vox: &'a [f64],
+    /// Per ray of the row (ray `u` at point `u`).
+    t_in: &'a [f64],
+    first: &'a [f64],
+    t_entry: &'a [f64],
+    tau: &'a mut [f64],
+    prev: &'a mut [f64],
+    sigma_first: &'a mut [f64],
+    dead: &'a mut [f64],
+    /// Out: per point, the optical depth of its light (`+∞` once spent), and whether its ray
+    /// had light left.
+    arg: &'a mut [f64],
+    lit: &'a mut [f64],
+}
+
+impl RowStep<'_> {
+    /// The step (the arithmetic of [`Step::take`], bit for bit).
+    #[inline(always)]
+    fn take(self) {
+        row_step(
+            [self.tf, self.ds, self.max_gain],
+            [self.sigma, self.t_vox, self.t_in, self.first, self.t_entry],
+            self.tau,
+            self.prev,
+            self.sigma_first,
+            self.dead,
+            self.arg,
+            self.lit,
+        );
+    }
+}
+
+/// [`RowStep::take`] with every slice its own argument, so the compiler knows they do not
+/// overlap (and vectorises the loop).
+#[expect(clippy::too_many_arguments)] // The row's arrays, each needed.
+#[inline(always)]
+fn row_step(
+    [tf, ds, max_gain]: [f64; 3],
+    [sigma, t_vox, t_in, first, t_entry]: [&[f64]; 5],
+    tau: &mut [f64],
+    prev: &mut [f64],
+    sigma_first: &mut [f64],
+    dead: &mut [f64],
+    arg: &mut [f64],
+    lit: &mut [f64],
+) {
+    let n = sigma.len();
+    let (t_vox, t_in, first, t_entry) = (&t_vox[..n], &t_in[..n], &first[..n], &t_entry[..n]);
+    let (tau, prev, sigma_first) = (&mut tau[..n], &mut prev[..n], &mut sigma_first[..n]);
+    let (dead, arg, lit) = (&mut dead[..n], &mut arg[..n], &mut lit[..n]);
+    for u in 0..n {
+        let s = sigma[u];
+        let at_entry = t_in[u] == tf;
+        let (sf0, tau0, prev0) = (sigma_first[u], tau[u], prev[u]);
+        let sf = if at_entry { s } else { sf0 };
+        let entered = s * first[u] * ds;
+        let went_on = tau0 + 0.5 * (prev0 + s) * ds;
+        let tau_u = if at_entry { entered } else { went_on };
+        prev[u] = s;
+        tau[u] = tau_u;
+        sigma_first[u] = sf;
+        let tau_point = (tau_u + sf * ds * (t_entry[u] - t_vox[u])).max(0.0);
+        let was_dead = dead[u] != 0.0;
+        arg[u] = if was_dead { f64::INFINITY } else { tau_point };
+        lit[u] = if was_dead { lit[u] } else { 1.0 };
+        let spent = tau_u - sf * ds * max_gain > TAU_SPENT;
+        dead[u] = if was_dead | spent { 1.0 } else { 0.0 };
+    }
+}
+
+/// Where template rays put the light `L/L0` of the points they light (each point once per
+/// template).
+trait Sink: Sync {
+    /// `ratio` at lattice point `idx` of field `field`.
+    fn point(&self, idx: usize, field: usize, ratio: f64);
+
+    /// `ratios` at the lattice points `lo, lo + 1, …` of field `field`.
+    fn row(&self, lo: usize, field: usize, ratios: &[f64]) {
+        for (n, &r) in ratios.iter().enumerate() {
+            self.point(lo + n, field, r);
+        }
+    }
+}
+
+/// One template: each point's value quantised straight into its field.
+struct Quantised {
+    out: Vec<Vec<AtomicU16>>,
+    unit: f64,
+}
+
+impl Sink for Quantised {
+    #[inline(always)]
+    fn point(&self, idx: usize, field: usize, ratio: f64) {
+        if let Some(a) = self.out.get(field).and_then(|v| v.get(idx)) {
+            a.store(quantise(ratio, self.unit), Ordering::Relaxed);
         }
     }
 
-    fn fill(&mut self) {
-        self.words.fill(u64::MAX);
-        let tail = self.len % 64;
-        if tail != 0
-            && let Some(last) = self.words.last_mut()
-        {
-            *last = (1u64 << tail) - 1;
+    fn row(&self, lo: usize, field: usize, ratios: &[f64]) {
+        let Some(out) = self
+            .out
+            .get(field)
+            .and_then(|v| v.get(lo..lo + ratios.len()))
+        else {
+            return;
+        };
+        let mut q = [0u16; 64];
+        for (out, ratios) in out.chunks(q.len()).zip(ratios.chunks(q.len())) {
+            for (q, &r) in q.iter_mut().zip(ratios) {
+                *q = quantise(r, self.unit);
+            }
+            for (a, &q) in out.iter().zip(&q) {
+                a.store(q, Ordering::Relaxed);
+            }
         }
     }
+}
 
-    #[inline]
-    fn set(&mut self, idx: usize) {
-        if let Some(w) = self.words.get_mut(idx / 64) {
-            *w |= 1u64 << (idx % 64);
+/// Several templates: each point's values summed in `f32` (one template after the other, and
+/// a point is lit by one ray of a template, so plain loads and stores suffice).
+struct Summed {
+    acc: Vec<Vec<AtomicU32>>,
+}
+
+impl Sink for Summed {
+    #[inline(always)]
+    fn point(&self, idx: usize, field: usize, ratio: f64) {
+        if let Some(a) = self.acc.get(field).and_then(|v| v.get(idx)) {
+            let old = f32::from_bits(a.load(Ordering::Relaxed));
+            a.store((old + ratio as f32).to_bits(), Ordering::Relaxed);
         }
     }
+}
 
-    #[inline]
-    fn get(&self, idx: usize) -> bool {
-        self.words
-            .get(idx / 64)
-            .is_some_and(|w| (w >> (idx % 64)) & 1 == 1)
+/// `e^{−x}` for `x ≥ 0` (`+∞` gives 0), to about 10⁻¹³ relative: `2^{−x·log₂e}` split into
+/// `2^n` (the exponent bits) and `2^r`, `|r| ≤ ½`, a degree-11 Taylor polynomial of `e^{r·ln 2}`.
+/// Branch-free, so a row of them vectorises; the light's only `exp`, so every path that
+/// lights a point gets the same bits.
+#[inline(always)]
+pub(super) fn exp_neg(x: f64) -> f64 {
+    // 1.5·2⁵²: adding it rounds to an integer, held in the low mantissa bits.
+    const ROUND: f64 = 6_755_399_441_055_744.0;
+    // Beyond this e^{−x} < 10⁻³⁰⁴, 0 to the light fields.
+    const X_MAX: f64 = 700.0;
+    let y = -x.min(X_MAX) * std::f64::consts::LOG2_E;
+    let n = (y + ROUND) - ROUND;
+    let z = (y - n) * std::f64::consts::LN_2;
+    // e^z, |z| ≤ ln 2 / 2.
+    let mut p = 1.0 / 39_916_800.0;
+    for c in [
+        1.0 / 3_628_800.0,
+        1.0 / 362_880.0,
+        1.0 / 40_320.0,
+        1.0 / 5_040.0,
+        1.0 / 720.0,
+        1.0 / 120.0,
+        1.0 / 24.0,
+        1.0 / 6.0,
+        0.5,
+        1.0,
+        1.0,
+    ] {
+        p = p * z + c;
     }
+    // 2^n from its exponent bits (n ≥ −1010 here, so a normal number).
+    let k = (y + ROUND).to_bits().wrapping_sub(ROUND.to_bits());
+    let two_n = f64::from_bits(k.wrapping_add(1023) << 52);
+    p * two_n
+}
 
-    fn count(&self) -> usize {
-        self.words.iter().map(|w| w.count_ones() as usize).sum()
-    }
-
-    fn ones(&self) -> impl Iterator<Item = usize> + '_ {
-        self.words.iter().enumerate().flat_map(|(k, &w)| {
-            let mut w = w;
-            std::iter::from_fn(move || {
-                if w == 0 {
-                    return None;
-                }
-                let b = w.trailing_zeros() as usize;
-                w &= w - 1;
-                Some(k * 64 + b)
-            })
-        })
-    }
-
-    fn bounds(&self, frame: &LightFrame) -> Option<IndexBox> {
-        let mut b = IndexBox::new([usize::MAX; 3], [0; 3]);
-        for idx in self.ones() {
-            let p = frame.unlinear(idx);
-            b = b.union(&IndexBox::new(p, p.map(|x| x + 1)));
-        }
-        (!b.is_empty()).then_some(b)
-    }
+/// The stored value of the mean `sum / templates` of `templates` ratios.
+#[inline(always)]
+pub(super) fn mean_quantised(sum: f32, templates: f32, unit: f64) -> u16 {
+    quantise(f64::from(sum / templates), unit)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn bitmask_roundtrip() {
-        let mut m = BitMask::new(130);
-        m.set(0);
-        m.set(64);
-        m.set(129);
-        assert_eq!(m.ones().collect::<Vec<_>>(), vec![0, 64, 129]);
-        assert_eq!(m.count(), 3);
-        m.fill();
-        assert_eq!(m.count(), 130);
-    }
 
     #[test]
     fn rejects_bad_options() {

@@ -222,6 +222,11 @@ pub struct GreySlot {
 }
 
 impl GreySlot {
+    /// `lo′ = lo + shift`: the window's low end as the values are read (shifted), `f64`.
+    pub fn read_lo(&self) -> f64 {
+        self.window[0] + self.shift
+    }
+
     /// SPEC §2 as the kernels apply it to a value read `x` (shifted, interpolated):
     /// `ρ = clamp((x − lo′)·scale, 0, 1)` with `lo′ = lo + shift` and `scale = 1/(hi − lo)`
     /// (0 for an empty window: density 0 everywhere). Returns `(lo′, scale)`.
@@ -492,7 +497,7 @@ impl DensityGrid {
             return 0.0;
         };
         let [lo, hi] = slot.window;
-        let lo_read = lo + slot.shift;
+        let lo_read = slot.read_lo();
         let x = read(values, lo_read as f32);
         let width = hi - lo;
         if width == 0.0 || !width.is_finite() {

@@ -15,7 +15,7 @@ pub mod update;
 pub use crate::model::{CounterSnapshot, Counters};
 
 use crate::error::RenderError;
-use crate::illumination::{IllumOptions, LightFields, TemplateState};
+use crate::illumination::{IllumOptions, LightFields};
 use crate::model::grid::RawKind;
 use crate::model::{Coeffs, DensityGrid, IndexBox, ProbeBlock, VolumeBox};
 use crate::scene::material::{self, MaterialList};
@@ -156,13 +156,11 @@ impl Model {
             materials,
             GridSource::New(Box::new(grid)),
             None,
-            None,
             counters,
         )
     }
 
-    /// Put the parts together, computing the light fields unless `light` is given (with the
-    /// σ^ex grids of `sigma_of`, when given: see [`LightFields::build_reusing`]).
+    /// Put the parts together, computing the light fields unless `light` is given.
     #[expect(clippy::too_many_arguments)] // The model's parts, each needed.
     fn assemble(
         volume: Arc<Volume>,
@@ -172,7 +170,6 @@ impl Model {
         materials: MaterialList,
         grid: GridSource,
         light: Option<(Arc<LightFields>, Arc<LightKey>)>,
-        sigma_of: Option<Arc<TemplateState>>,
         counters: Arc<Counters>,
     ) -> Result<Self, RenderError> {
         let coeffs = Coeffs::new(&materials);
@@ -191,14 +188,13 @@ impl Model {
             Some(l) => l,
             None => {
                 let key = LightKey::new(&scene, &materials, illum)?;
-                let fields = LightFields::build_reusing(
+                let fields = LightFields::build(
                     &grid,
                     &coeffs,
                     key.direction,
                     scene.light.intensity,
                     &illum,
                     &counters,
-                    sigma_of.as_deref(),
                 )?;
                 (Arc::new(fields), Arc::new(key))
             }

@@ -41,8 +41,8 @@ impl Renderer {
     /// * the table points whose light march (along `−ℓ`, SPEC §3.5) crosses a changed voxel:
     ///   each changed box is projected along `ℓ` onto the table plane and then to the screen.
     ///
-    /// When the light fields cannot be compared (another lattice or number of fields) every
-    /// pixel is returned.
+    /// When the light fields cannot be compared (another lattice, number of fields or `L0`)
+    /// every pixel is returned.
     pub fn pixels_changed_since(&self, old: &Model, changed_blocks: &[IndexBox]) -> Vec<bool> {
         let (w, h) = self.size();
         let new = &*self.model;
@@ -168,10 +168,12 @@ fn fill_rect(mask: &mut [bool], w: u32, h: u32, (x0, y0, x1, y1): (f64, f64, f64
 
 /// The regions, in voxel index coordinates `(q_lo, q_hi)`, where trilinear light samples can
 /// differ between `old` and `new`: for every run of changed lattice points along x (any
-/// field, bit for bit) in lattice row `(j, k)`, the open box of points within one lattice
-/// cell of it — lattice point `P` sits at `q = P·R + (R − 1)/2` and weighs in every sample
-/// strictly within one cell of it (the lattice clamps to its edge, and the edge points'
-/// regions reach past the box faces). `None` when the two cannot be compared.
+/// field, stored value for stored value, and bit for bit where back sampling keeps `L` in
+/// `f32`) in lattice row `(j, k)`, the open box of points
+/// within one lattice cell of it — lattice point `P` sits at `q = P·R + (R − 1)/2` and weighs
+/// in every sample strictly within one cell of it (the lattice clamps to its edge, and the
+/// edge points' regions reach past the box faces). `None` when the two cannot be compared
+/// (another lattice, number of fields or `L0`).
 fn changed_light_regions(
     old: &LightFields,
     new: &LightFields,
@@ -184,8 +186,13 @@ fn changed_light_regions(
         || old
             .fields
             .iter()
+            .zip(&new.fields)
+            .any(|(a, b)| a.l0.to_bits() != b.l0.to_bits())
+        || old
+            .fields
+            .iter()
             .chain(&new.fields)
-            .any(|f| f.values.len() != n)
+            .any(|f| f.values.len() != n || f.exact.as_ref().is_some_and(|e| e.len() != n))
     {
         return None;
     }
@@ -201,15 +208,14 @@ fn changed_light_regions(
         old.fields
             .iter()
             .zip(&new.fields)
-            .any(|(a, b)| a.values[p].to_bits() != b.values[p].to_bits())
+            .any(|(a, b)| !a.same_in(b, p..p + 1))
     };
-    // Most rows are unchanged: compare them whole (as bits) first, slices in parallel.
+    // Most rows are unchanged: compare them whole first, slices in parallel.
     let row_changed = |row: usize| {
-        old.fields.iter().zip(&new.fields).any(|(a, b)| {
-            let a: &[u32] = bytemuck::cast_slice(&a.values[row..row + nx]);
-            let b: &[u32] = bytemuck::cast_slice(&b.values[row..row + nx]);
-            a != b
-        })
+        old.fields
+            .iter()
+            .zip(&new.fields)
+            .any(|(a, b)| !a.same_in(b, row..row + nx))
     };
     let regions = (0..nz)
         .into_par_iter()

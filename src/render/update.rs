@@ -5,7 +5,7 @@
 
 use super::{GridSource, LightKey, Model, Rebuilt, data_labels, probe_block};
 use crate::error::RenderError;
-use crate::illumination::{IllumOptions, LightFields, TemplateState};
+use crate::illumination::{IllumOptions, LightFields};
 use crate::model::{Coeffs, DensityGrid, IndexBox};
 use crate::scene::material::{self, MaterialList};
 use crate::scene::{Change, Scene};
@@ -17,8 +17,8 @@ enum Light {
     Kept,
     /// This model's retraced through the probe's changed blocks.
     Retraced(LightFields),
-    /// To be built, with the σ^ex grids of earlier fields when they still hold.
-    Build(Option<Arc<TemplateState>>),
+    /// To be built.
+    Build,
 }
 
 impl Model {
@@ -26,8 +26,8 @@ impl Model {
     /// is rebuilt only when what it depends on changed (ARCHITECTURE.md, "What invalidates
     /// what"): the density grid (a window rewrites its channel, a probe move swaps the
     /// probe's block, another material change rebuilds it), then the light fields (kept,
-    /// retraced through the probe's blocks, or built reusing the kept σ^ex); everything else
-    /// is shared with this model.
+    /// retraced through the probe's blocks, or built); everything else is shared with this
+    /// model.
     pub fn update(
         &self,
         scene: Scene,
@@ -59,15 +59,10 @@ impl Model {
             look: !change.is_none() || new_grid.is_some(),
             changed_blocks,
         };
-        let (light, sigma_of) = match light {
-            Light::Kept => (
-                Some((Arc::clone(&self.light), Arc::clone(&self.light_key))),
-                None,
-            ),
-            Light::Retraced(fields) => {
-                (Some((Arc::new(fields), Arc::clone(&self.light_key))), None)
-            }
-            Light::Build(sigma_of) => (None, sigma_of),
+        let light = match light {
+            Light::Kept => Some((Arc::clone(&self.light), Arc::clone(&self.light_key))),
+            Light::Retraced(fields) => Some((Arc::new(fields), Arc::clone(&self.light_key))),
+            Light::Build => None,
         };
         let grid = new_grid.map_or_else(
             || GridSource::Shared(Arc::clone(&self.grid)),
@@ -81,7 +76,6 @@ impl Model {
             materials,
             grid,
             light,
-            sigma_of,
             Arc::clone(&self.counters),
         )?;
         Ok((model, rebuilt))
@@ -135,10 +129,9 @@ impl Model {
     ///   absorbs excitation light has — the grid is this model's, or only visibilities
     ///   changed (an invisible material's excitation column is 0, so hiding one that absorbs
     ///   changes the key);
-    /// * retraced through `changed_blocks` only (selective re-illumination, exact), when the
-    ///   key is the same and the probe moved, nothing else;
-    /// * else built, reading the σ^ex this model's fields kept when the grid and the
-    ///   excitation columns are this model's (σ does not depend on the light).
+    /// * retraced through `changed_blocks` only (selective re-illumination, exact, reading σ
+    ///   from the new grid), when the key is the same and the probe moved, nothing else;
+    /// * else built.
     fn light_for(
         &self,
         key: &LightKey,
@@ -149,13 +142,7 @@ impl Model {
     ) -> Light {
         let same_key = *key == *self.light_key;
         let Some(grid) = new_grid else {
-            if same_key {
-                return Light::Kept;
-            }
-            let sigma_of = (key.light_columns == self.light_key.light_columns)
-                .then(|| self.light.template.clone())
-                .flatten();
-            return Light::Build(sigma_of);
+            return if same_key { Light::Kept } else { Light::Build };
         };
         if same_key && self.only_visibilities_changed(materials, change) {
             return Light::Kept;
@@ -169,7 +156,7 @@ impl Model {
                 return Light::Retraced(fields);
             }
         }
-        Light::Build(None)
+        Light::Build
     }
 
     /// Do `materials` have this model's materials, from the same sources, each stored as

@@ -60,8 +60,10 @@ pub struct Kernel<'a, T: Raw> {
     coef: Vec<Coef>,
     labels: Option<&'a [u16]>,
     probe: Option<(&'a ProbeBlock, usize)>,
-    /// The light fields' values (empty for `--illum none`).
-    light: Vec<&'a [f32]>,
+    /// The light fields' stored values (empty for `--illum none`): `L = v·scale`.
+    light: Vec<&'a [u16]>,
+    /// Per light field, `L0/65535` (see [`crate::illumination::LightField`]).
+    light_scale: Vec<f32>,
     /// The light lattice's reduction (1: on the voxels).
     light_reduce: usize,
     light_dims: [usize; 3],
@@ -201,6 +203,7 @@ impl<'a, T: Raw> Kernel<'a, T> {
                 .iter()
                 .map(|f| f.values.as_slice())
                 .collect(),
+            light_scale: ctx.light.fields.iter().map(|f| f.scale()).collect(),
             light_reduce: ctx.light.lattice.reduce as usize,
             light_dims: ctx.light.lattice.dims,
             l0: ctx.light.l0 as f32,
@@ -241,12 +244,12 @@ impl<'a, T: Raw> Kernel<'a, T> {
         if self.light.is_empty() {
             out.iter_mut().for_each(|l| *l = self.l0);
         } else if self.light_reduce == 1 {
-            for (l, field) in out.iter_mut().zip(&self.light) {
+            for ((l, field), &scale) in out.iter_mut().zip(&self.light).zip(&self.light_scale) {
                 let mut x = 0.0;
                 for n in 0..N {
-                    x += c.w[n] * field[c.idx[n]];
+                    x += c.w[n] * f32::from(field[c.idx[n]]);
                 }
-                *l = x;
+                *l = x * scale;
             }
         } else {
             let r = self.light_reduce as f32;
@@ -257,15 +260,15 @@ impl<'a, T: Raw> Kernel<'a, T> {
             let (y0, dy, fy) = lerp_axis(lc[1], ny, nx);
             let (z0, dz, fz) = lerp_axis(lc[2], nz, nx * ny);
             let base = x0 + y0 + z0;
-            for (l, field) in out.iter_mut().zip(&self.light) {
-                let at = |i: usize| field[i];
+            for ((l, field), &scale) in out.iter_mut().zip(&self.light).zip(&self.light_scale) {
+                let at = |i: usize| f32::from(field[i]);
                 let c00 = at(base) + fx * (at(base + dx) - at(base));
                 let c10 = at(base + dy) + fx * (at(base + dy + dx) - at(base + dy));
                 let c01 = at(base + dz) + fx * (at(base + dz + dx) - at(base + dz));
                 let c11 = at(base + dz + dy) + fx * (at(base + dz + dy + dx) - at(base + dz + dy));
                 let lo = c00 + fy * (c10 - c00);
                 let hi = c01 + fy * (c11 - c01);
-                *l = lo + fz * (hi - lo);
+                *l = (lo + fz * (hi - lo)) * scale;
             }
         }
     }
