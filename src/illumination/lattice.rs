@@ -58,6 +58,24 @@ impl<'a> SigmaGrid<'a> {
     }
 }
 
+/// A stored σ grid is a σ source of one field.
+impl SigmaSource for SigmaGrid<'_> {
+    fn dims(&self) -> [usize; 3] {
+        self.dims
+    }
+
+    fn fields(&self) -> usize {
+        1
+    }
+
+    #[inline(always)]
+    fn sigma(&self, idx: usize, _xyz: impl FnOnce() -> [usize; 3], out: &mut [f64]) {
+        if let Some(s) = out.first_mut() {
+            *s = f64::from(self.sigma_per_um.get(idx).copied().unwrap_or(0.0));
+        }
+    }
+}
+
 /// `nx·ny·nz`, or an error when an axis is empty or the product overflows.
 fn voxel_count(dims: [usize; 3]) -> Result<usize, IllumError> {
     if dims.contains(&0) {

@@ -4,10 +4,9 @@
 //! A [`SigmaSource`] gives σ^ex of every light field at a voxel. [`GridSigma`] computes it on
 //! the fly from the density grid's raw values (one monomorphised reader per raw type, like the
 //! viewing kernel), so no σ grid is stored: template rays read the densities of the voxels
-//! they visit, once per visit for all fields. [`SigmaGrid`] is a stored σ grid of one field
+//! they visit, once per visit for all fields. [`super::lattice::SigmaGrid`] is a stored σ grid of one field
 //! (the tests' closed-form volumes, and layer interpolation's grid).
 
-use super::lattice::SigmaGrid;
 use crate::model::grid::{GreyView, Raw, RawKind};
 use crate::model::{Coeffs, DensityGrid, ProbeBlock};
 
@@ -36,23 +35,6 @@ pub trait SigmaSource: Sync {
                     *o = v;
                 }
             }
-        }
-    }
-}
-
-impl SigmaSource for SigmaGrid<'_> {
-    fn dims(&self) -> [usize; 3] {
-        self.dims
-    }
-
-    fn fields(&self) -> usize {
-        1
-    }
-
-    #[inline(always)]
-    fn sigma(&self, idx: usize, _xyz: impl FnOnce() -> [usize; 3], out: &mut [f64]) {
-        if let Some(s) = out.first_mut() {
-            *s = f64::from(self.sigma_per_um.get(idx).copied().unwrap_or(0.0));
         }
     }
 }

@@ -518,8 +518,8 @@ impl DensityGrid {
     }
 
     /// The densities at the centre of voxel `(i, j, k)`: what [`Self::sample_trilinear`] gives
-    /// at integer index coordinates, read directly (the illumination's σ grids need every
-    /// voxel centre).
+    /// at integer index coordinates, read directly (what the illumination's σ^ex at the voxel
+    /// centres is, see `illumination::sigma`).
     #[inline]
     pub fn sample_voxel(&self, i: usize, j: usize, k: usize, out: &mut DensitySample) {
         let [nx, ny, _] = self.dims;
