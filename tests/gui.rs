@@ -108,6 +108,8 @@ fn sample_harness_with(answers: &Arc<Answers>) -> Harness<'static, SfpApp> {
     step_until(&mut h, "the sample's exact picture", |app| {
         exact(app) && app.texture_updates() > 0
     });
+    // The condition was seen after the frame was drawn: one more frame shows it.
+    h.run_steps(1);
     h
 }
 
