@@ -43,6 +43,9 @@ pub enum LoadError {
     Unsupported(String),
     #[error("loading cancelled")]
     Cancelled,
+    /// The load options ask for a time point the file does not hold.
+    #[error("time point {asked} was asked; the file holds {count} (0 to {})", count - 1)]
+    NoTimePoint { asked: usize, count: usize },
 }
 
 // ---------------------------------------------------------------------------------------

@@ -223,6 +223,7 @@ fn shared_stack(name: &str) -> Option<Volume> {
     let path = crate::util::require_shared_file(&format!("data/{name}"))?;
     let options = LoadOptions {
         memory_budget_bytes: 1 << 30,
+        time_point: 0,
         progress: None,
         cancel: None,
     };

@@ -835,6 +835,7 @@ fn a_real_stack_converges_exactly_for_every_interaction() {
     };
     let options = sfpview::volume::LoadOptions {
         memory_budget_bytes: 1 << 30,
+        time_point: 0,
         progress: None,
         cancel: None,
     };

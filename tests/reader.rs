@@ -40,6 +40,15 @@ pub fn load(path: &Path) -> Result<Volume, LoadError> {
     volume::load(path, &LoadOptions::default())
 }
 
+/// Load time point `t` (0-based) with otherwise default options.
+pub fn load_time_point(path: &Path, t: usize) -> Result<Volume, LoadError> {
+    let options = LoadOptions {
+        time_point: t,
+        ..LoadOptions::default()
+    };
+    volume::load(path, &options)
+}
+
 /// A fresh temporary folder.
 pub fn tmp() -> tempfile::TempDir {
     tempfile::tempdir().unwrap()
@@ -128,12 +137,18 @@ fn u16_pages(w: u32, h: u32, n: usize, order: impl Fn(usize) -> (usize, usize)) 
 
 /// Check that channel `c` of `v` holds `pattern(c, z, i) * scale` everywhere.
 fn assert_pattern(v: &Volume, scale: f64) {
+    assert_pattern_shifted(v, scale, 0);
+}
+
+/// Check that channel `c` of `v` holds `pattern(c, z + z_shift, i) * scale` everywhere (the
+/// test files give time point `t` the slices' pattern shifted by a multiple of `t`).
+fn assert_pattern_shifted(v: &Volume, scale: f64, z_shift: usize) {
     let [nx, ny, nz] = v.dims;
     for (c, ch) in v.channels.iter().enumerate() {
         for z in 0..nz {
             for i in 0..nx * ny {
                 let got = ch.data.get_f64(z * nx * ny + i);
-                let want = pattern(c, z, i) as f64 * scale;
+                let want = pattern(c, z + z_shift, i) as f64 * scale;
                 assert_eq!(got, want, "channel {c}, slice {z}, pixel {i}");
             }
         }
@@ -293,7 +308,56 @@ fn imagej_hyperstack_order_and_first_time_point() {
     assert_eq!(v.channels.len(), 2);
     assert_eq!(v.source.time_points, 2);
     assert_eq!(v.voxel_size_um, Some([0.25, 0.2, 0.75]));
+    assert_eq!(v.source.time_point, 0);
     assert_pattern(&v, 100.0);
+    // Every time point on request, each with its own values; beyond them an error.
+    for t in 0..t_n {
+        let v = load_time_point(&p, t).unwrap();
+        assert_eq!((v.dims, v.source.time_point, v.source.time_points), ([9, 7, 3], t, 2));
+        assert_eq!(v.voxel_size_um, Some([0.25, 0.2, 0.75]));
+        assert_pattern_shifted(&v, 100.0, 50 * t);
+    }
+    let e = load_time_point(&p, 2).unwrap_err();
+    assert!(
+        matches!(e, LoadError::NoTimePoint { asked: 2, count: 2 }),
+        "{e}"
+    );
+    assert_eq!(
+        e.to_string(),
+        "time point 2 was asked; the file holds 2 (0 to 1)"
+    );
+}
+
+#[test]
+fn imagej_frames_beyond_the_pages_are_truncated() {
+    // `frames=3` but only two time points of pages: the third is refused, the first two load.
+    let d = tmp();
+    let p = d.path().join("short.tif");
+    let desc = "ImageJ=1.54f\nimages=6\nslices=2\nframes=3\n";
+    let pages = u16_pages(5, 4, 4, |p| (0, (p % 2) + 50 * (p / 2)));
+    let opt = Enc {
+        description: Some(desc),
+        ..Enc::default()
+    };
+    encode::<colortype::Gray16, tiff::encoder::TiffKindStandard>(&p, 5, 4, &pages, &opt);
+    assert_pattern_shifted(&load_time_point(&p, 1).unwrap(), 100.0, 50);
+    assert!(matches!(
+        load_time_point(&p, 2),
+        Err(LoadError::Truncated(_))
+    ));
+    // A plain TIFF has one time point.
+    let plain = d.path().join("plain.tif");
+    encode::<colortype::Gray16, tiff::encoder::TiffKindStandard>(
+        &plain,
+        5,
+        4,
+        &pages,
+        &Enc::default(),
+    );
+    assert!(matches!(
+        load_time_point(&plain, 1),
+        Err(LoadError::NoTimePoint { asked: 1, count: 1 })
+    ));
 }
 
 #[test]
@@ -494,6 +558,13 @@ fn ome_dimension_orders_map_planes() {
         assert_eq!(v.source.format, FileFormat::Ome, "{order}");
         assert_eq!(v.dims, [6, 5, 3], "{order}");
         assert_eq!(v.source.time_points, 2, "{order}");
+        let later = load_time_point(&p, 1).unwrap_or_else(|e| panic!("{order}: {e}"));
+        assert_eq!(later.source.time_point, 1, "{order}");
+        assert_pattern_shifted(&later, 100.0, 40);
+        assert!(matches!(
+            load_time_point(&p, 2),
+            Err(LoadError::NoTimePoint { asked: 2, count: 2 })
+        ));
         assert_eq!(v.channels[0].name.as_deref(), Some("DAPI"));
         assert_eq!(v.channels[1].name.as_deref(), Some("GFP"));
         let s = v.voxel_size_um.unwrap();

@@ -70,7 +70,7 @@ impl Loader {
         let what = source.clone();
         Self::start_with(source, wake, move |progress, cancel| match &what {
             Source::Sample => Ok(crate::sample::bundled()),
-            Source::Path(path) => load_path(path, progress, cancel),
+            Source::Path(path) => load_path(path, 0, progress, cancel),
         })
     }
 
@@ -161,14 +161,16 @@ fn describe(source: Source, volume: Volume) -> Loaded {
     }
 }
 
-/// Loads a file or folder; the error names it.
-fn load_path(
+/// Loads time point `time_point` (0-based) of a file or folder; the error names it.
+pub fn load_path(
     path: &Path,
+    time_point: usize,
     progress: &(dyn Fn(Progress) + Sync),
     cancel: &CancelToken,
 ) -> Result<Volume, String> {
     let options = LoadOptions {
         memory_budget_bytes: crate::memory::budget().bytes,
+        time_point,
         progress: Some(progress),
         cancel: Some(cancel),
     };

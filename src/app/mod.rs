@@ -19,6 +19,7 @@
 //! * [`voxel`]: the voxel size, asked for when the file has none and overridable;
 //! * [`worker`]: the render thread owning the [`crate::refine::Session`];
 //! * [`texture`]: the image texture, updated in place per refinement step;
+//! * [`time`]: the time slider of a file with several time points;
 //! * [`edits`]: the [`Edit`] enum and the one function mapping an edit to a new scene;
 //! * [`loader`]: loading on a background thread with progress and cancel.
 
@@ -35,6 +36,7 @@ pub mod looks;
 pub mod measure_ui;
 pub mod settings;
 pub mod texture;
+pub mod time;
 pub mod ui;
 pub mod view;
 pub mod voxel;
@@ -247,6 +249,10 @@ pub struct SfpApp {
     pub(crate) carry: Option<ViewState>,
     /// The voxel size form.
     pub(crate) voxel_form: voxel::VoxelForm,
+    /// The time point under the slider while it is dragged (0-based).
+    pub(crate) time_drag: Option<usize>,
+    /// The time point being loaded (0-based).
+    pub(crate) time_pending: Option<usize>,
     /// The labels of the label channel shown, counted.
     pub(crate) labels: Option<labels_ui::LabelTable>,
     /// The label selected in the table (or picked on the picture).
@@ -316,6 +322,8 @@ impl SfpApp {
             picture: None,
             carry: None,
             voxel_form: voxel::VoxelForm::default(),
+            time_drag: None,
+            time_pending: None,
             labels: None,
             selected_label: None,
             crop: None,

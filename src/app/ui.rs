@@ -284,6 +284,9 @@ fn file_ui(app: &mut SfpApp, ui: &mut egui::Ui) {
     if let Some(n) = &app.notice {
         notice_label(ui, n);
     }
+    if app.doc.is_some() {
+        super::time::time_ui(app, ui);
+    }
     if app.doc.is_some() && app.opening.is_none() && app.loader.is_none() {
         super::voxel::voxel_ui(app, ui);
     }

@@ -201,8 +201,11 @@ pub struct SourceInfo {
     pub format: FileFormat,
     /// Compression scheme(s) met, e.g. `"none"`, `"LZW"`, `"Deflate"`.
     pub compression: String,
-    /// Total time points in the file; only the first is loaded (SPEC §1).
+    /// Total time points in the file; the first is loaded unless the load options ask for
+    /// another (SPEC §1; the window's time slider).
     pub time_points: usize,
+    /// The time point loaded, 0-based (below `time_points`).
+    pub time_point: usize,
     /// BigTIFF container.
     pub bigtiff: bool,
     /// Big-endian (`MM`) byte order.
@@ -250,6 +253,7 @@ impl SourceInfo {
             format: FileFormat::Generated,
             compression: "none".to_owned(),
             time_points: 1,
+            time_point: 0,
             bigtiff: false,
             big_endian: false,
             unit: None,
@@ -336,17 +340,21 @@ impl CancelToken {
     }
 }
 
-/// How to load: a memory budget, progress reporting and cancellation.
+/// How to load: a memory budget, the time point, progress reporting and cancellation.
 pub struct LoadOptions<'a> {
     /// Refuse (before allocating) any volume whose decoded size exceeds this many bytes.
     pub memory_budget_bytes: u64,
+    /// The time point to load, 0-based (0: the first, as SPEC §1 loads; beyond the file's
+    /// time points: [`crate::error::LoadError::NoTimePoint`]).
+    pub time_point: usize,
     /// Called after each plane with planes done of total.
     pub progress: Option<&'a (dyn Fn(Progress) + Sync)>,
     /// Checked between planes; a raised flag ends the load with `LoadError::Cancelled`.
     pub cancel: Option<&'a CancelToken>,
 }
 
-/// Load a TIFF file, or a folder of single-plane TIFFs, as one volume (first time point).
+/// Load a TIFF file, or a folder of single-plane TIFFs, as one volume (the options' time
+/// point, the first by default).
 pub fn load(
     path: &std::path::Path,
     options: &LoadOptions<'_>,

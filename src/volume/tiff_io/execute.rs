@@ -104,6 +104,7 @@ pub fn execute(
             format: plan.format,
             compression: compressions.join(", "),
             time_points: plan.time_points.max(1),
+            time_point: plan.time_point,
             bigtiff: first.is_some_and(|f| f.header.bigtiff),
             big_endian: first.is_some_and(|f| f.header.big_endian),
             unit: plan.unit,

@@ -34,8 +34,14 @@ pub fn load(dir: &Path, options: &LoadOptions<'_>) -> Result<Volume, LoadError> 
             "the folder holds no .tif or .tiff files".to_owned(),
         ));
     };
+    if options.time_point > 0 {
+        return Err(LoadError::NoTimePoint {
+            asked: options.time_point,
+            count: 1,
+        });
+    }
     let budget = options.memory_budget_bytes;
-    let (first_file, first_plan) = plan_file(first_path, budget)?;
+    let (first_file, first_plan) = plan_file(first_path, budget, 0)?;
     let first_pages = single_slice(&first_plan, first_path)?;
     let reference = first_pages[0].page.clone();
 
@@ -57,7 +63,7 @@ pub fn load(dir: &Path, options: &LoadOptions<'_>) -> Result<Volume, LoadError> 
         if options.cancel.is_some_and(|c| c.is_cancelled()) {
             return Err(LoadError::Cancelled);
         }
-        let (file, plan) = plan_file(path, budget)?;
+        let (file, plan) = plan_file(path, budget, 0)?;
         let slice = single_slice(&plan, path)?;
         if plan.channels != first_plan.channels || !slice[0].page.same_geometry(&reference) {
             return Err(LoadError::Inconsistent(format!(
@@ -79,6 +85,7 @@ pub fn load(dir: &Path, options: &LoadOptions<'_>) -> Result<Volume, LoadError> 
         pages,
         format: FileFormat::Folder,
         time_points: 1,
+        time_point: 0,
         ..first_plan
     };
     execute(plan, &files, options)

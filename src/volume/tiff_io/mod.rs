@@ -1,5 +1,5 @@
 //! The TIFF reader: multi-page stacks, ImageJ hyperstacks, OME-TIFF, plain TIFF, BigTIFF, and
-//! folders of single-plane TIFFs, loaded as one [`Volume`] (first time point, SPEC §1).
+//! folders of single-plane TIFFs, loaded as one [`Volume`] (the first time point, SPEC §1, or the one the options ask for).
 //!
 //! Loading runs in three steps, each in its own files (each file uses only the ones listed
 //! before it):
@@ -50,6 +50,7 @@ impl Default for LoadOptions<'_> {
     fn default() -> Self {
         Self {
             memory_budget_bytes: crate::memory::budget().bytes,
+            time_point: 0,
             progress: None,
             cancel: None,
         }
@@ -61,6 +62,6 @@ pub fn load(path: &Path, options: &LoadOptions<'_>) -> Result<Volume, LoadError>
     if path.is_dir() {
         return folder::load(path, options);
     }
-    let (file, plan) = plan::plan_file(path, options.memory_budget_bytes)?;
+    let (file, plan) = plan::plan_file(path, options.memory_budget_bytes, options.time_point)?;
     execute::execute(plan, &[file], options)
 }

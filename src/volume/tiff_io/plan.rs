@@ -42,6 +42,8 @@ pub struct Plan {
     pub unit: Option<String>,
     pub format: FileFormat,
     pub time_points: usize,
+    /// The time point planned, 0-based.
+    pub time_point: usize,
     /// How the first page stores its samples.
     pub stored: StoredSamples,
 }
@@ -62,8 +64,24 @@ fn stored_samples(page: &PageInfo) -> StoredSamples {
     }
 }
 
-/// Open a file, walk the IFDs it needs and plan the load.
-pub fn plan_file(path: &Path, budget_bytes: u64) -> Result<(FileRef, Plan), LoadError> {
+/// The error of a time point `asked` of a file holding `count`, if it does not hold it.
+fn check_time_point(asked: usize, count: usize) -> Result<(), LoadError> {
+    if asked < count.max(1) {
+        Ok(())
+    } else {
+        Err(LoadError::NoTimePoint {
+            asked,
+            count: count.max(1),
+        })
+    }
+}
+
+/// Open a file, walk the IFDs it needs and plan the load of time point `time_point`.
+pub fn plan_file(
+    path: &Path,
+    budget_bytes: u64,
+    time_point: usize,
+) -> Result<(FileRef, Plan), LoadError> {
     let file = File::open(path)?;
     let len = file.metadata()?.len();
     let mut src = ByteSource::new(BufReader::with_capacity(64 << 10, file), len);
@@ -76,10 +94,14 @@ pub fn plan_file(path: &Path, budget_bytes: u64) -> Result<(FileRef, Plan), Load
     let file_name = path.file_name().and_then(|n| n.to_str());
     let plan = if ome::is_ome(&description) {
         let meta = ome::parse(&description, file_name)?;
-        plan_ome(&mut walker, first, meta)?
+        check_time_point(time_point, meta.size_t)?;
+        plan_ome(&mut walker, first, meta, time_point)?
     } else if imagej::is_imagej(&description) {
-        plan_imagej(&mut walker, first, &imagej::parse(&description), len)?
+        let meta = imagej::parse(&description);
+        check_time_point(time_point, meta.frames)?;
+        plan_imagej(&mut walker, first, &meta, len, time_point)?
     } else {
+        check_time_point(time_point, 1)?;
         plan_plain(&mut walker, first, budget_bytes)?
     };
     let file = FileRef {
@@ -204,6 +226,7 @@ fn plan_plain<R: std::io::Read + std::io::Seek>(
         unit,
         format: FileFormat::Plain,
         time_points: 1,
+        time_point: 0,
         stored,
     })
 }
@@ -223,12 +246,14 @@ fn walk_to<R: std::io::Read + std::io::Seek>(
     Ok(())
 }
 
-/// ImageJ hyperstack: page `c + C·(z + Z·t)` holds channel `c`, slice `z`, frame `t`.
+/// ImageJ hyperstack: page `c + C·(z + Z·t)` holds channel `c`, slice `z`, frame `t`; the
+/// plan loads frame `time_point`.
 fn plan_imagej<R: std::io::Read + std::io::Seek>(
     walker: &mut Walker<'_, R>,
     first: PageInfo,
     meta: &imagej::ImageJMeta,
     file_len: u64,
+    time_point: usize,
 ) -> Result<Plan, LoadError> {
     let (c_n, z_n) = (meta.channels, meta.slices);
     let needed = c_n
@@ -243,15 +268,20 @@ fn plan_imagej<R: std::io::Read + std::io::Seek>(
     let unit = voxel_size_um
         .and(meta.unit.as_deref())
         .map(units::display_unit);
+    // The planes before the frame asked for, and the frame's.
+    let skip = needed.saturating_mul(time_point);
+    let through = skip.saturating_add(needed);
     let mut pages = vec![first];
-    walk_to(walker, &mut pages, needed)?;
-    if pages.len() < needed {
-        pages = contiguous_imagej_pages(&pages, needed, file_len).ok_or_else(|| {
+    walk_to(walker, &mut pages, through)?;
+    if pages.len() < through {
+        pages = contiguous_imagej_pages(&pages, skip, needed, file_len).ok_or_else(|| {
             LoadError::Truncated(format!(
-                "the ImageJ description declares {needed} planes for the first time point, the file has {} pages",
+                "the ImageJ description declares {needed} planes a time point, the file has {} pages for time points 0 to {time_point}",
                 pages.len()
             ))
         })?;
+    } else {
+        pages.drain(..skip);
     }
     let spp = pages[0].samples;
     let stored = stored_samples(&pages[0]);
@@ -280,14 +310,17 @@ fn plan_imagej<R: std::io::Read + std::io::Seek>(
         unit,
         format: FileFormat::ImageJ,
         time_points: meta.frames,
+        time_point,
         stored,
     })
 }
 
 /// ImageJ writes files over 4 GiB with one IFD and all planes back to back after the first
-/// plane's data. Rebuild the page list when the file is laid out like that.
+/// plane's data. Rebuild the page list of planes `skip..skip + needed` when the file is laid
+/// out like that.
 fn contiguous_imagej_pages(
     pages: &[PageInfo],
+    skip: usize,
     needed: usize,
     file_len: u64,
 ) -> Option<Vec<PageInfo>> {
@@ -307,14 +340,15 @@ fn contiguous_imagej_pages(
     if at - start != bytes || first.planar_separate {
         return None;
     }
-    let end = start.checked_add(bytes.checked_mul(needed as u64)?)?;
+    let planes = skip.checked_add(needed)?;
+    let end = start.checked_add(bytes.checked_mul(planes as u64)?)?;
     if end > file_len {
         return None;
     }
     Some(
         (0..needed)
             .map(|i| {
-                let shift = bytes * i as u64;
+                let shift = bytes * (skip + i) as u64;
                 PageInfo {
                     index: i,
                     chunk_offsets: first.chunk_offsets.iter().map(|o| o + shift).collect(),
@@ -330,6 +364,7 @@ fn plan_ome<R: std::io::Read + std::io::Seek>(
     walker: &mut Walker<'_, R>,
     first: PageInfo,
     mut meta: ome::OmeMeta,
+    time_point: usize,
 ) -> Result<Plan, LoadError> {
     // The pages' own samples decide how many OME channels one plane holds.
     let spp = first.samples;
@@ -354,14 +389,14 @@ fn plan_ome<R: std::io::Read + std::io::Seek>(
         .plane_count()
         .saturating_add(meta.tiff_data.iter().map(|t| t.ifd).max().unwrap_or(0));
     let map = meta.plane_ifds(hint);
-    // The IFD of each (c, z) plane of the first time point.
+    // The IFD of each (c, z) plane of the time point.
     let mut wanted = Vec::with_capacity(c_planes * meta.size_z);
     for z in 0..meta.size_z {
         for c in 0..c_planes {
-            let ifd = map.get(meta.plane_index(z, c, 0)).copied().flatten();
+            let ifd = map.get(meta.plane_index(z, c, time_point)).copied().flatten();
             let ifd = ifd.ok_or_else(|| {
                 LoadError::Malformed(format!(
-                    "OME-XML TiffData gives no IFD for channel {c}, slice {z}"
+                    "OME-XML TiffData gives no IFD for channel {c}, slice {z}, time point {time_point}"
                 ))
             })?;
             wanted.push((c, z, ifd));
@@ -415,6 +450,7 @@ fn plan_ome<R: std::io::Read + std::io::Seek>(
         unit,
         format: FileFormat::Ome,
         time_points: meta.size_t,
+        time_point,
         stored,
     })
 }
