@@ -131,6 +131,12 @@ pub enum RenderError {
     Scene(#[from] SceneError),
     #[error(transparent)]
     Illum(#[from] IllumError),
+    /// The model would exceed the memory budget (refused before it is built).
+    #[error(transparent)]
+    OutOfMemory(#[from] crate::memory::MemoryError),
+    /// A newer edit made the model being built stale: its build stopped.
+    #[error("the model build was cancelled")]
+    Cancelled,
     /// A caller's bug, not the user's: `Renderer::render_pixels` got output slots of another
     /// number than the pixels.
     #[error("render_pixels: {pixels} pixels but {slots} output slots")]

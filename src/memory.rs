@@ -32,6 +32,8 @@ pub enum Limit {
     Cgroup,
     /// `--memory-limit`.
     Override,
+    /// The memory limit set in the window (Render ▸ Memory limit).
+    Window,
     /// Nothing could be read; a fixed 4 GiB.
     Unknown,
 }
@@ -44,6 +46,7 @@ impl Limit {
             Self::AddressSpace => "the address-space limit (RLIMIT_AS) of this process",
             Self::Cgroup => "the cgroup memory limit of this process",
             Self::Override => "--memory-limit",
+            Self::Window => "the window's memory limit",
             Self::Unknown => "an assumed 4 GiB (the memory could not be read)",
         }
     }
@@ -163,6 +166,9 @@ pub fn check_within(budget: Budget, need_bytes: u64, what: &str) -> Result<(), M
 pub fn needs_message(what: &str, need_bytes: u64, budget: Budget) -> String {
     let hint = match budget.limit {
         Limit::Override => "raise --memory-limit, or use a smaller stack",
+        Limit::Window => {
+            "raise the memory limit (side panel, Render), crop the stack, or raise the light reduction"
+        }
         _ => {
             "free memory, use a smaller stack, or --memory-limit SIZE if more is free than measured"
         }

@@ -1080,3 +1080,346 @@ fn a_crop_is_rendered_as_the_volume_and_saved_as_a_scene_of_the_whole_stack() {
     let back = probe_of(h.state()).expect("probe");
     assert!((back.a_um - probe.a_um).length() < 1e-9);
 }
+
+/// A harness on the sample whose window holds loads and models to `memory_limit` bytes.
+fn limited_sample_harness(memory_limit: u64) -> Harness<'static, SfpApp> {
+    let options = AppOptions {
+        worker: worker_options(),
+        memory_limit: Some(memory_limit),
+        ..AppOptions::default()
+    };
+    Harness::builder()
+        .with_size(WINDOW)
+        .build_eframe(move |cc| SfpApp::new(&cc.egui_ctx, options).expect("app starts"))
+}
+
+#[test]
+fn a_first_model_over_the_memory_limit_says_why_and_the_window_stays_usable() {
+    // The sample loads (it is built in code) but its render model needs more than 64 KiB.
+    let mut h = limited_sample_harness(64 << 10);
+    step_until(&mut h, "the model refused", |app| {
+        !app.is_loading() && app.load_error().is_some()
+    });
+    let error = h.state().load_error().expect("error").to_owned();
+    assert!(
+        error.contains("cannot show bundled sample")
+            && error.contains("the render model of this stack needs")
+            && error.contains("the window's memory limit")
+            && error.contains("raise the memory limit"),
+        "{error}"
+    );
+    assert!(!error.contains('\n'));
+    assert!(h.state().volume().is_none(), "no half-open document");
+    h.run_steps(1);
+    assert!(h.query_by_label_contains("render model").is_some());
+    // The window answers: the limit is switched off and the sample opens.
+    h.get_by_label("Memory limit").click();
+    h.run_steps(1);
+    assert_eq!(h.state().memory_limit(), None);
+    h.get_by_label("Sample").click();
+    step_until(&mut h, "the sample shown", |app| {
+        exact(app) && app.volume().is_some()
+    });
+    assert!(h.state().load_error().is_none());
+}
+
+#[test]
+fn a_rebuild_over_the_memory_limit_keeps_the_last_good_model() {
+    let mut h = sample_harness();
+    let good = h.state().view_state().expect("state").clone();
+    let exact_before = h.state().worker_status().applied_seq;
+    h.state_mut().set_memory_limit(Some(64 << 10));
+    h.state_mut().push_edit(Edit::Exposure(1.3));
+    step_until(&mut h, "the failure reported", |app| {
+        app.load_error().is_some()
+    });
+    let error = h.state().load_error().expect("error").to_owned();
+    assert!(
+        error.contains("cannot render this view")
+            && error.contains("needs")
+            && error.contains("raise the memory limit"),
+        "{error}"
+    );
+    // The picture, its model and the settings are those of the last good view.
+    let st = h.state().worker_status();
+    assert_eq!(st.applied_seq, exact_before);
+    assert_eq!(st.shown.as_deref(), Some(&good));
+    assert_eq!(h.state().view_state(), Some(&good));
+    assert_eq!(
+        h.state().volume().expect("volume kept").dims,
+        sfpview::sample::DIMS
+    );
+    // Under the program's budget again, the next edit renders.
+    h.state_mut().set_memory_limit(None);
+    h.state_mut().push_edit(Edit::Exposure(1.3));
+    step_until(&mut h, "the edit shown", |app| {
+        exact(app) && app.view_state().is_some_and(|s| s.scene.exposure == 1.3)
+    });
+}
+
+/// A 10 × 8 × 3 two-channel uint16 ImageJ hyperstack of 4 time points: channel `c`, slice
+/// `z`, frame `t` holds `1000·t + 100·c + 10·z + (i % 7)` at pixel `i`.
+fn time_series(path: &Path) {
+    let (w, h, c_n, z_n, t_n) = (10u32, 8u32, 2u16, 3u16, 4u16);
+    let file = std::fs::File::create(path).expect("create");
+    let mut tiff = tiff::encoder::TiffEncoder::new(file).expect("encoder");
+    let description = format!(
+        "ImageJ=1.54f\nimages={}\nchannels={c_n}\nslices={z_n}\nframes={t_n}\nhyperstack=true\nunit=micron\nspacing=0.5\n",
+        c_n * z_n * t_n
+    );
+    for page in 0..c_n * z_n * t_n {
+        let (c, z, t) = (page % c_n, (page / c_n) % z_n, page / (c_n * z_n));
+        let plane: Vec<u16> = (0..w * h)
+            .map(|i| 1000 * t + 100 * c + 10 * z + (i % 7) as u16)
+            .collect();
+        let mut image = tiff
+            .new_image::<tiff::encoder::colortype::Gray16>(w, h)
+            .expect("image");
+        if page == 0 {
+            image
+                .encoder()
+                .write_tag(tiff::tags::Tag::ImageDescription, description.as_str())
+                .expect("description");
+        }
+        image.write_data(&plane).expect("plane");
+    }
+}
+
+#[test]
+fn the_time_slider_loads_the_chosen_time_point_with_the_settings_kept() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("series.tif");
+    time_series(&path);
+    let mut h = harness(Some(path));
+    step_until(&mut h, "the first time point shown", |app| {
+        exact(app) && app.volume().is_some()
+    });
+    assert_eq!(h.state().time_point(), Some((0, 4)));
+    h.run_steps(1);
+    assert!(h.query_by_label("Time point").is_some(), "the slider is there");
+    h.state_mut().push_edit(Edit::Exposure(1.6));
+    h.run_steps(2);
+    let before = h.state().view_state().expect("state").clone();
+    h.state_mut().show_time_point(2);
+    step_until(&mut h, "time point 3 of 4 shown", |app| {
+        exact(app) && app.time_point() == Some((2, 4))
+    });
+    let v = h.state().volume().expect("volume");
+    // Channel 1, slice 2, pixel 3 of frame 2.
+    assert_eq!(v.channels[1].data.get_f64(v.index(3, 0, 2)), 2123.0);
+    assert_eq!(h.state().view_state(), Some(&before), "the settings kept");
+    assert_eq!(h.state().worker_status().shown.as_deref(), Some(&before));
+}
+
+/// A small 24 × 20 × 8 three-channel uint16 stack (plain RGB TIFF, voxel size unknown), its
+/// values shifted by `seed`.
+fn small_stack(path: &Path, seed: u16) {
+    let file = std::fs::File::create(path).expect("create");
+    let mut tiff = tiff::encoder::TiffEncoder::new(file).expect("encoder");
+    for k in 0..8u16 {
+        let plane: Vec<u16> = (0..24 * 20u16)
+            .flat_map(|i| {
+                let (x, y) = (i % 24, i / 24);
+                let blob = if (x as i32 - 12).pow(2) + (y as i32 - 10).pow(2) < 40 {
+                    3000
+                } else {
+                    0
+                };
+                [blob + 37 * x + seed, 50 * y + 90 * k + seed, (x * y) % 200 * 9]
+            })
+            .collect();
+        tiff.write_image::<tiff::encoder::colortype::RGB16>(24, 20, &plane)
+            .expect("plane");
+    }
+}
+
+/// A deterministic generator (xorshift64*) for the storm.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+
+    fn below(&mut self, n: u64) -> u64 {
+        self.next() % n
+    }
+
+    fn unit(&mut self) -> f64 {
+        (self.next() >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// Resident memory of this process, MB (Linux `/proc/self/statm`).
+fn rss_mb() -> f64 {
+    let statm = std::fs::read_to_string("/proc/self/statm").unwrap_or_default();
+    let pages: f64 = statm
+        .split_whitespace()
+        .nth(1)
+        .and_then(|p| p.parse().ok())
+        .unwrap_or(0.0);
+    pages * 4096.0 / 1e6
+}
+
+/// One random edit of the storm on the state `s` of `volume`.
+fn storm_edit(rng: &mut Rng, s: &sfpview::app::ViewState, volume: &sfpview::volume::Volume) -> Edit {
+    use sfpview::illumination::{IllumMethod, IllumOptions};
+    use sfpview::viewing::Interp;
+    match rng.below(13) {
+        0 => Edit::Rotate {
+            dyaw_deg: 20.0 * rng.unit() - 10.0,
+            dpitch_deg: 10.0 * rng.unit() - 5.0,
+        },
+        1 => Edit::Pan {
+            dx_px: rng.below(9) as i64 - 4,
+            dy_px: rng.below(9) as i64 - 4,
+        },
+        2 => {
+            // Zoom within 0.5..4.
+            let zoom = s.scene.camera.zoom;
+            let want = 0.5 + 3.5 * rng.unit();
+            Edit::Zoom {
+                factor: (want / zoom).clamp(0.8, 1.25),
+            }
+        }
+        3 => Edit::Exposure(0.5 + 1.5 * rng.unit()),
+        4 => Edit::Background([rng.unit() * 0.2, rng.unit() * 0.2, rng.unit() * 0.2]),
+        5 => Edit::Interp(Interp::ALL[rng.below(Interp::ALL.len() as u64) as usize]),
+        6 => Edit::Illum(IllumOptions {
+            method: IllumMethod::ALL[rng.below(4) as usize],
+            // Back sampling with rho ≠ 1 is refused: bad edits are part of the storm.
+            rho: 1 + rng.below(2) as u32,
+            light_reduce: 1 + rng.below(2) as u32,
+        }),
+        7 => Edit::LightAngles {
+            tilt_deg: 80.0 * rng.unit(),
+            azimuth_deg: 360.0 * rng.unit(),
+        },
+        8 => Edit::Table(
+            (rng.below(2) == 0).then(|| sfpview::scene::defaults::default_table(volume.extent_um())),
+        ),
+        9 => Edit::Probe((rng.below(3) > 0).then(|| default_probe(volume))),
+        10 if s.scene.probe.is_some() => Edit::MoveProbeEnd {
+            end: ProbeEnd::A,
+            dx_px: 6.0 * rng.unit() - 3.0,
+            dy_px: 6.0 * rng.unit() - 3.0,
+        },
+        _ => {
+            let index = rng.below(s.scene.channels.len() as u64) as usize;
+            let mut style = s.scene.channels[index].clone();
+            if rng.below(2) == 0 {
+                let [lo, hi] = style.window;
+                style.window = [lo, lo + (hi - lo).max(1.0) * (0.5 + rng.unit())];
+            } else {
+                style.material.color = [rng.unit(), rng.unit(), rng.unit()];
+            }
+            Edit::Channel { index, style }
+        }
+    }
+}
+
+/// The soak of issue 13 in this process: see [`a_storm_of_edits_and_loads_converges_to_the_plain_render`].
+#[test]
+#[ignore = "run in a process of its own by a_storm_of_edits_and_loads_converges_to_the_plain_render"]
+fn soak_storm_child() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let good: Vec<PathBuf> = (0..2)
+        .map(|i| {
+            let p = dir.path().join(format!("good{i}.tif"));
+            small_stack(&p, 7 * i);
+            p
+        })
+        .collect();
+    let bad = dir.path().join("bad.tif");
+    std::fs::write(&bad, b"II*\0 not really a TIFF").expect("write");
+    let options = AppOptions {
+        path: Some(good[0].clone()),
+        worker: worker_options(),
+        ..AppOptions::default()
+    };
+    let mut h = Harness::builder()
+        .with_size([560.0, 420.0])
+        .build_eframe(move |cc| SfpApp::new(&cc.egui_ctx, options).expect("app starts"));
+    step_until(&mut h, "the first stack shown", |app| {
+        exact(app) && app.volume().is_some()
+    });
+    let seed: u64 = std::env::var("SFPVIEW_SOAK_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0x5eed_2026);
+    let mut rng = Rng(seed | 1);
+    let edits: usize = 3000;
+    let mut warm_rss = 0.0;
+    let (mut loads, mut bad_loads) = (0, 0);
+    for n in 0..edits {
+        if n == edits / 4 {
+            warm_rss = rss_mb();
+        }
+        if rng.below(250) == 0 {
+            // A load of a good or a bad file (the open volume stays on a bad one).
+            let pick = rng.below(3) as usize;
+            let path = if pick == 2 { &bad } else { &good[pick] };
+            bad_loads += usize::from(pick == 2);
+            loads += 1;
+            h.state_mut().open(sfpview::app::loader::Source::Path(path.clone()));
+        }
+        if let (Some(s), Some(v)) = (h.state().view_state().cloned(), h.state().volume().cloned()) {
+            let edit = storm_edit(&mut rng, &s, &v);
+            h.state_mut().push_edit(edit);
+        }
+        // One frame every few edits: the edits of a frame are applied together, as the
+        // widgets' are; the worker refines meanwhile.
+        if rng.below(3) == 0 {
+            h.run_steps(1);
+        }
+    }
+    step_until(&mut h, "the final scene exact", exact);
+    let end_rss = rss_mb();
+    let app = h.state();
+    let state = app.view_state().expect("state").clone();
+    let volume = app.volume().expect("volume").clone();
+    let exact_image = app.exact_image().expect("exact image");
+    assert_eq!(*exact_image.state, state);
+    let model = sfpview::render::Model::new(
+        Arc::clone(&volume),
+        state.scene.clone(),
+        state.illum,
+        Arc::new(sfpview::render::Counters::default()),
+    )
+    .expect("the final scene renders");
+    let plain = sfpview::render::Renderer::new(Arc::new(model), &state.scene.camera, state.interp)
+        .expect("renderer")
+        .render_image();
+    assert_eq!(exact_image.image, plain, "converged to the plain render");
+    let st = app.worker_status();
+    println!(
+        "soak: {edits} edits, {loads} loads ({bad_loads} bad), {} requests applied, {} builds cancelled; rss {warm_rss:.0} MB after a quarter, {end_rss:.0} MB at the end",
+        st.edits_applied, st.builds_cancelled
+    );
+    assert!(loads > 0 && bad_loads > 0, "the storm loads good and bad files");
+    assert!(
+        end_rss < warm_rss + 128.0,
+        "memory grew from {warm_rss:.0} MB to {end_rss:.0} MB"
+    );
+}
+
+#[test]
+fn a_storm_of_edits_and_loads_converges_to_the_plain_render() {
+    // Its own process, so the memory it measures is the storm's alone.
+    let exe = std::env::current_exe().expect("test binary");
+    let out = Command::new(exe)
+        .args(["--exact", "gui::soak_storm_child", "--ignored", "--nocapture"])
+        .output()
+        .expect("the soak runs");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && stdout.contains("1 passed"),
+        "soak failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let line = stdout.lines().find(|l| l.starts_with("soak:")).expect("figures");
+    println!("{line}");
+}

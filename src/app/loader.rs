@@ -65,12 +65,17 @@ pub struct Loader {
 }
 
 impl Loader {
-    /// Starts loading `source`; `wake` is called on progress and at the end.
-    pub fn start(source: Source, wake: impl Fn() + Send + Sync + 'static) -> std::io::Result<Self> {
+    /// Starts loading `source` within `budget_bytes`; `wake` is called on progress and at
+    /// the end.
+    pub fn start(
+        source: Source,
+        budget_bytes: u64,
+        wake: impl Fn() + Send + Sync + 'static,
+    ) -> std::io::Result<Self> {
         let what = source.clone();
         Self::start_with(source, wake, move |progress, cancel| match &what {
             Source::Sample => Ok(crate::sample::bundled()),
-            Source::Path(path) => load_path(path, 0, progress, cancel),
+            Source::Path(path) => load_path(path, 0, budget_bytes, progress, cancel),
         })
     }
 
@@ -161,15 +166,17 @@ fn describe(source: Source, volume: Volume) -> Loaded {
     }
 }
 
-/// Loads time point `time_point` (0-based) of a file or folder; the error names it.
+/// Loads time point `time_point` (0-based) of a file or folder within `budget_bytes`; the
+/// error names it.
 pub fn load_path(
     path: &Path,
     time_point: usize,
+    budget_bytes: u64,
     progress: &(dyn Fn(Progress) + Sync),
     cancel: &CancelToken,
 ) -> Result<Volume, String> {
     let options = LoadOptions {
-        memory_budget_bytes: crate::memory::budget().bytes,
+        memory_budget_bytes: budget_bytes,
         time_point,
         progress: Some(progress),
         cancel: Some(cancel),

@@ -139,11 +139,13 @@ fn open_loaded(app: &mut SfpApp, loaded: Loaded) {
         seq: app.seq,
         volume: Some(Arc::clone(&doc.volume)),
         state: Box::new(doc.state.clone()),
+        memory_limit: app.memory_limit,
     });
     app.opening = Some(Opening {
         doc,
         seq: app.seq,
         carried: carrying,
+        memory_limit: app.memory_limit,
     });
 }
 
@@ -168,6 +170,7 @@ fn poll_worker(app: &mut SfpApp, ctx: &egui::Context) {
                     None => {}
                 }
                 app.sent = Some(opening.doc.state.clone());
+                app.sent_memory_limit = opening.memory_limit;
                 app.doc = Some(opening.doc);
                 app.measurement = None;
                 app.pan_remainder_px = [0.0; 2];
@@ -322,14 +325,16 @@ pub fn apply_edits(app: &mut SfpApp) {
     for edit in &edits {
         edits::apply(&mut doc.state, edit, &doc.volume);
     }
-    if app.sent.as_ref() != Some(&doc.state) {
+    if app.sent.as_ref() != Some(&doc.state) || app.sent_memory_limit != app.memory_limit {
         app.seq += 1;
         app.worker.send(Request {
             seq: app.seq,
             volume: None,
             state: Box::new(doc.state.clone()),
+            memory_limit: app.memory_limit,
         });
         app.sent = Some(doc.state.clone());
+        app.sent_memory_limit = app.memory_limit;
     }
 }
 

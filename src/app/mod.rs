@@ -73,6 +73,8 @@ pub struct AppOptions {
     pub worker: WorkerOptions,
     /// The file dialogs (tests inject answers).
     pub picker: Arc<dyn FilePicker>,
+    /// The window's memory limit at start, bytes (`None`: the program's budget).
+    pub memory_limit: Option<u64>,
 }
 
 impl Default for AppOptions {
@@ -84,6 +86,7 @@ impl Default for AppOptions {
             exit_when_exact: false,
             worker: WorkerOptions::default(),
             picker: Arc::new(NativePicker),
+            memory_limit: None,
         }
     }
 }
@@ -136,6 +139,8 @@ pub struct Opening {
     pub seq: u64,
     /// The open stack again (another voxel size or crop), not a new one.
     pub carried: bool,
+    /// The memory limit it was sent with.
+    pub memory_limit: Option<u64>,
 }
 
 /// The probe's measurements for one probe (recomputed when the probe or labels change).
@@ -227,6 +232,13 @@ pub struct SfpApp {
     pub(crate) seq: u64,
     /// The state last sent.
     pub(crate) sent: Option<ViewState>,
+    /// The window's memory limit, bytes (`None`: the program's budget, see
+    /// [`crate::memory::budget`]); the worker's models and the loader are held to it.
+    pub(crate) memory_limit: Option<u64>,
+    /// The memory limit last sent.
+    pub(crate) sent_memory_limit: Option<u64>,
+    /// The memory limit as typed, MiB.
+    pub(crate) memory_form_mib: f64,
     /// Pan drag not yet sent (less than a whole pixel), pixels.
     pub(crate) pan_remainder_px: [f32; 2],
     pub(crate) measurement: Option<MeasurementCache>,
@@ -305,6 +317,11 @@ impl SfpApp {
             edits: Vec::new(),
             seq: 0,
             sent: None,
+            memory_limit: options.memory_limit,
+            sent_memory_limit: None,
+            memory_form_mib: options
+                .memory_limit
+                .map_or(1024.0, |b| b as f64 / f64::from(1u32 << 20)),
             pan_remainder_px: [0.0; 2],
             measurement: None,
             tool: ClickTool::Navigate,
@@ -341,7 +358,28 @@ impl SfpApp {
     /// volume stays until the new one is shown; a failed load keeps it.
     pub fn open(&mut self, source: Source) {
         let wake = self.wake();
-        self.start_loader(Loader::start(source, wake));
+        let budget = self.memory_budget_bytes();
+        self.start_loader(Loader::start(source, budget, wake));
+    }
+
+    /// The bytes a load may take: the window's memory limit, else the program's budget.
+    pub(crate) fn memory_budget_bytes(&self) -> u64 {
+        self.memory_limit
+            .unwrap_or_else(|| crate::memory::budget().bytes)
+    }
+
+    /// The window's memory limit in bytes (`None`: the program's budget).
+    pub fn memory_limit(&self) -> Option<u64> {
+        self.memory_limit
+    }
+
+    /// Sets the window's memory limit (`None`: the program's budget) for the loads and
+    /// model builds from now on; the open model is rebuilt under it with the next request.
+    pub fn set_memory_limit(&mut self, bytes: Option<u64>) {
+        self.memory_limit = bytes;
+        if let Some(b) = bytes {
+            self.memory_form_mib = b as f64 / f64::from(1u32 << 20);
+        }
     }
 
     /// Takes a loader just started (or the reason it could not start).
@@ -377,6 +415,11 @@ impl SfpApp {
     /// What the worker is asked to show.
     pub fn view_state(&self) -> Option<&ViewState> {
         self.doc.as_ref().map(|d| &d.state)
+    }
+
+    /// The exact image of the picture shown, once it is exact (what Save image writes).
+    pub fn exact_image(&self) -> Option<Arc<worker::Exact>> {
+        self.worker.exact()
     }
 
     /// What the worker reports.

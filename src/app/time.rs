@@ -26,9 +26,10 @@ impl SfpApp {
         self.time_pending = Some(time_point);
         // A voxel size set by hand stays; the file's is the same at every time point.
         let voxel_size_um = doc.volume.voxel_size_um;
+        let budget = self.memory_budget_bytes();
         let wake = self.wake();
         let loader = Loader::start_with(doc.source.clone(), wake, move |progress, cancel| {
-            let mut volume = load_path(&path, time_point, progress, cancel)?;
+            let mut volume = load_path(&path, time_point, budget, progress, cancel)?;
             volume.voxel_size_um = voxel_size_um.or(volume.voxel_size_um);
             Ok(volume)
         });

@@ -177,6 +177,7 @@ fn notice_label(ui: &mut egui::Ui, n: &super::Notice) {
 /// The side panel.
 fn controls_ui(app: &mut SfpApp, ui: &mut egui::Ui) {
     file_ui(app, ui);
+    memory_ui(app, ui);
     if app.doc.is_none() {
         return;
     }
@@ -210,6 +211,34 @@ fn controls_ui(app: &mut SfpApp, ui: &mut egui::Ui) {
         super::crop::crop_ui(app, ui);
         ui.separator();
         measure_ui::probe_ui(app, ui);
+    });
+}
+
+/// The window's memory limit (the budget `--memory-limit` sets): loads and render models
+/// over it are refused with the reason, and the open volume stays.
+fn memory_ui(app: &mut SfpApp, ui: &mut egui::Ui) {
+    ui.horizontal(|ui| {
+        let mut limited = app.memory_limit.is_some();
+        let toggled = ui
+            .checkbox(&mut limited, "Memory limit")
+            .on_hover_text(
+                "Hold loads and render models to this many MiB, as --memory-limit does; off: \
+                 the smaller of the available memory and the process's limits",
+            )
+            .changed();
+        let field = ui.add_enabled(
+            limited,
+            egui::DragValue::new(&mut app.memory_form_mib)
+                .range(1.0..=1.0e7)
+                .speed(16.0)
+                .suffix(" MiB"),
+        );
+        let field = field.on_hover_text("The memory limit; applied when you let go");
+        let committed = field.drag_stopped() || (field.changed() && !field.dragged());
+        if toggled || committed {
+            let bytes = (app.memory_form_mib * f64::from(1u32 << 20)).round() as u64;
+            app.set_memory_limit(limited.then_some(bytes.max(1)));
+        }
     });
 }
 

@@ -4,13 +4,19 @@
 //! taken yet), the renderer it shows (for picking) and, once the picture is exact, the exact
 //! image (for saving), and wakes the UI.
 //!
-//! A request that fails (a model that cannot be built) leaves the session as it was: the last
-//! good picture stays, and the status names the failed request and why.
+//! A request that fails (a model that cannot be built: over the memory budget, a bad scene)
+//! leaves the session as it was: the last good picture stays, and the status names the
+//! failed request and why.
+//!
+//! A newer request cancels the model build in progress: [`Worker::send`] raises the build's
+//! token (the model checks it between its stages, [`BuildLimits`]); the cancelled request
+//! stays pending, merged with the newer one, so nothing the UI sent is lost.
 
 use super::edits::ViewState;
 use crate::refine::{Budget, Rect, RefinerOptions, Session};
-use crate::render::{Counters, Image, Model, Renderer};
-use crate::volume::Volume;
+use crate::memory::{self, Limit};
+use crate::render::{BuildLimits, Counters, Image, Model, Renderer};
+use crate::volume::{CancelToken, Volume};
 use std::sync::mpsc::{Receiver, Sender, TryRecvError};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread::JoinHandle;
@@ -49,6 +55,9 @@ pub struct Request {
     pub volume: Option<Arc<Volume>>,
     /// What to show.
     pub state: Box<ViewState>,
+    /// The window's memory limit in bytes (`None`: the program's budget, as
+    /// [`crate::memory::budget`] measures it or `--memory-limit` sets it).
+    pub memory_limit: Option<u64>,
 }
 
 /// Pixels for the texture: the RGBA of `rect` of a `size` image.
@@ -94,6 +103,8 @@ pub struct WorkerStatus {
     pub converged: Option<Duration>,
     /// The last request that failed; cleared by a later one that succeeds.
     pub failed: Option<Failure>,
+    /// Model builds stopped because a newer request arrived.
+    pub builds_cancelled: u64,
 }
 
 /// The exact image of a state (every pixel traced: equal to `sfpview render`'s).
@@ -163,6 +174,8 @@ impl Notifier {
 pub struct Worker {
     tx: Option<Sender<Request>>,
     shared: Arc<Mutex<Shared>>,
+    /// The token of the worker's model builds: raised by [`Self::send`].
+    cancel: CancelToken,
     thread: Option<JoinHandle<()>>,
 }
 
@@ -176,21 +189,26 @@ impl Worker {
         let (tx, rx) = std::sync::mpsc::channel();
         let shared = Arc::new(Mutex::new(Shared::default()));
         let thread_shared = Arc::clone(&shared);
+        let cancel = CancelToken::new();
+        let thread_cancel = cancel.clone();
         let thread = std::thread::Builder::new()
             .name("sfpview-render".to_owned())
-            .spawn(move || run(&rx, &thread_shared, &wake, options))?;
+            .spawn(move || run(&rx, &thread_shared, &wake, options, &thread_cancel))?;
         Ok(Self {
             tx: Some(tx),
             shared,
+            cancel,
             thread: Some(thread),
         })
     }
 
-    /// Sends a request; the worker drops any older one it has not started.
+    /// Sends a request; the worker drops any older one it has not started and stops the
+    /// model build in progress, if any.
     pub fn send(&self, request: Request) {
         if let Some(tx) = &self.tx {
             // A closed channel means the thread ended (it only ends when we drop `tx`).
             let _ = tx.send(request);
+            self.cancel.cancel();
         }
     }
 
@@ -249,36 +267,57 @@ fn merge(pending: Option<Request>, newer: Request) -> Request {
 }
 
 /// The thread's loop.
-fn run(rx: &Receiver<Request>, shared: &Mutex<Shared>, wake: &dyn Fn(), options: WorkerOptions) {
+fn run(
+    rx: &Receiver<Request>,
+    shared: &Mutex<Shared>,
+    wake: &dyn Fn(),
+    options: WorkerOptions,
+    cancel: &CancelToken,
+) {
     let mut session: Option<Session> = None;
+    // A request whose build a newer one cancelled: applied again, merged with the newer.
+    let mut retry: Option<Request> = None;
     let mut edit_started = Instant::now();
     let mut first_response_pending = false;
     // A new session's image replaces the whole texture (its first pixels may equal the
     // blank surface and so never count as changed).
     let mut send_whole_image = false;
     loop {
-        // Wait when there is nothing to refine; else only look.
-        let idle = session.as_ref().is_none_or(|s| s.refiner().is_done());
-        let mut pending = None;
+        // Wait when there is nothing to refine or retry; else only look.
+        let idle = retry.is_none() && session.as_ref().is_none_or(|s| s.refiner().is_done());
+        let mut pending = retry.take();
+        let mut received = false;
         if idle {
             match rx.recv() {
-                Ok(r) => pending = Some(r),
+                Ok(r) => {
+                    pending = Some(r);
+                    received = true;
+                }
                 Err(_) => return,
             }
         }
         loop {
             match rx.try_recv() {
-                Ok(r) => pending = Some(merge(pending, r)),
+                Ok(r) => {
+                    pending = Some(merge(pending, r));
+                    received = true;
+                }
                 Err(TryRecvError::Empty) => break,
                 Err(TryRecvError::Disconnected) => return,
             }
         }
-        if let Some(request) = pending {
+        // Lowered once the channel is drained: a request sent from now on (the UI sends, then
+        // raises the token) stops the build of this one.
+        cancel.reset();
+        if received {
+            // Timed from the newest request's arrival (a retried build keeps its start).
             edit_started = Instant::now();
+        }
+        if let Some(request) = pending {
             let opens = request.volume.is_some();
             let seq = request.seq;
             let shown = Arc::new((*request.state).clone());
-            match apply(&mut session, request, options.refiner) {
+            match apply(&mut session, request.clone(), options.refiner, cancel) {
                 Ok(()) => {
                     first_response_pending = true;
                     send_whole_image |= opens;
@@ -293,7 +332,12 @@ fn run(rx: &Receiver<Request>, shared: &Mutex<Shared>, wake: &dyn Fn(), options:
                     s.renderer = session.as_ref().map(|x| x.renderer().clone());
                     s.exact = None;
                 }
-                Err(message) => {
+                Err(Applied::Cancelled) => {
+                    lock(shared).status.builds_cancelled += 1;
+                    retry = Some(request);
+                    continue;
+                }
+                Err(Applied::Failed(message)) => {
                     lock(shared).status.failed = Some(Failure { seq, message });
                     wake();
                 }
@@ -348,31 +392,71 @@ fn run(rx: &Receiver<Request>, shared: &Mutex<Shared>, wake: &dyn Fn(), options:
     }
 }
 
-/// Plans and commits `request` on the session (a new one for a new volume). Errors are one
-/// line for the UI; the old session stays.
+/// Why a request was not applied.
+#[derive(Clone, Debug, PartialEq, Eq)]
+enum Applied {
+    /// A newer request stopped its model build.
+    Cancelled,
+    /// It cannot be shown: one line for the UI.
+    Failed(String),
+}
+
+impl From<crate::error::RenderError> for Applied {
+    fn from(e: crate::error::RenderError) -> Self {
+        match e {
+            crate::error::RenderError::Cancelled => Self::Cancelled,
+            e => Self::Failed(e.to_string().replace('\n', " ")),
+        }
+    }
+}
+
+/// The memory budget of `memory_limit` (the window's setting), else the program's.
+fn budget_of(memory_limit: Option<u64>) -> memory::Budget {
+    memory_limit.map_or_else(memory::budget, |bytes| memory::Budget {
+        bytes,
+        limit: Limit::Window,
+    })
+}
+
+/// Plans and commits `request` on the session: a new one for a new volume or another memory
+/// limit, else an update of its model. On an error the old session stays.
 fn apply(
     session: &mut Option<Session>,
     request: Request,
     refiner: RefinerOptions,
-) -> Result<(), String> {
-    let one_line = |e: crate::error::RenderError| e.to_string().replace('\n', " ");
+    cancel: &CancelToken,
+) -> Result<(), Applied> {
     let ViewState {
         scene,
         illum,
         interp,
     } = *request.state;
-    if let Some(volume) = request.volume {
+    let new_limit = session.as_ref().is_some_and(|s| {
+        let budget = s.model().limits().budget;
+        match request.memory_limit {
+            Some(bytes) => budget.limit != Limit::Window || budget.bytes != bytes,
+            None => budget.limit == Limit::Window,
+        }
+    });
+    let volume = match (request.volume, session.as_ref()) {
+        (Some(v), _) => Some(v),
+        (None, Some(s)) if new_limit => Some(Arc::clone(s.model().volume())),
+        _ => None,
+    };
+    if let Some(volume) = volume {
         let camera = scene.camera;
-        let model =
-            Model::new(volume, scene, illum, Arc::new(Counters::default())).map_err(one_line)?;
-        let new = Session::new(Arc::new(model), &camera, interp, refiner).map_err(one_line)?;
-        *session = Some(new);
+        let limits = BuildLimits {
+            budget: budget_of(request.memory_limit),
+            cancel: cancel.clone(),
+        };
+        let model = Model::new_within(volume, scene, illum, Arc::new(Counters::default()), limits)?;
+        *session = Some(Session::new(Arc::new(model), &camera, interp, refiner)?);
         return Ok(());
     }
     let Some(s) = session.as_mut() else {
-        return Err("no volume is open".to_owned());
+        return Err(Applied::Failed("no volume is open".to_owned()));
     };
-    let plan = s.plan(scene, illum, interp).map_err(one_line)?;
+    let plan = s.plan(scene, illum, interp)?;
     s.commit(plan);
     Ok(())
 }
@@ -480,6 +564,7 @@ mod tests {
             seq: 1,
             volume: Some(Arc::clone(&v)),
             state: state(&v, 0.0),
+            memory_limit: None,
         });
         entered_rx.recv().expect("the worker stepped once");
         assert_eq!(worker.status().edits_applied, 1);
@@ -488,6 +573,7 @@ mod tests {
                 seq: 1 + yaw,
                 volume: None,
                 state: state(&v, f64::from(yaw as u32)),
+                memory_limit: None,
             });
         }
         release_tx.send(()).expect("release");
@@ -517,6 +603,7 @@ mod tests {
             seq: 1,
             volume: Some(Arc::clone(&v)),
             state: s.clone(),
+            memory_limit: None,
         });
         wait_until(&worker, &notifier, "became exact", |st| {
             shows_exact(st, 30.0)
@@ -546,6 +633,7 @@ mod tests {
             seq: 1,
             volume: Some(Arc::clone(&v)),
             state: state(&v, 5.0),
+            memory_limit: None,
         });
         wait_until(&worker, &notifier, "showed yaw 5", |st| {
             shows_exact(st, 5.0)
@@ -559,6 +647,7 @@ mod tests {
             seq: 2,
             volume: None,
             state: bad,
+            memory_limit: None,
         });
         let st = wait_until(&worker, &notifier, "reported the failure", |st| {
             st.failed.is_some()
@@ -575,6 +664,85 @@ mod tests {
         assert_eq!(
             worker.exact().map(|e| e.state.scene.camera.yaw_deg),
             Some(5.0)
+        );
+    }
+
+    #[test]
+    fn a_raised_token_stops_the_build_and_keeps_the_session() {
+        let v = volume();
+        let token = CancelToken::new();
+        let request = |seq, volume, state| Request {
+            seq,
+            volume,
+            state,
+            memory_limit: None,
+        };
+        let mut session = None;
+        apply(
+            &mut session,
+            request(1, Some(Arc::clone(&v)), state(&v, 0.0)),
+            options().refiner,
+            &token,
+        )
+        .expect("built");
+        token.cancel();
+        let mut brighter = state(&v, 0.0);
+        brighter.scene.exposure = 2.5;
+        let stopped = apply(
+            &mut session,
+            request(2, None, brighter.clone()),
+            options().refiner,
+            &token,
+        );
+        assert_eq!(stopped, Err(Applied::Cancelled));
+        let new_volume = apply(
+            &mut session,
+            request(3, Some(Arc::clone(&v)), brighter.clone()),
+            options().refiner,
+            &token,
+        );
+        assert_eq!(new_volume, Err(Applied::Cancelled));
+        let kept = session.as_ref().expect("session");
+        assert_eq!(kept.model().scene().exposure, 1.0, "the old model stays");
+        token.reset();
+        apply(&mut session, request(4, None, brighter), options().refiner, &token)
+            .expect("built once lowered");
+        assert_eq!(session.expect("session").model().scene().exposure, 2.5);
+    }
+
+    #[test]
+    fn a_model_over_the_windows_memory_limit_fails_and_the_session_stays() {
+        let v = volume();
+        let token = CancelToken::new();
+        let mut session = None;
+        let limited = |seq, limit| Request {
+            seq,
+            volume: Some(Arc::clone(&v)),
+            state: state(&v, 0.0),
+            memory_limit: limit,
+        };
+        let Err(Applied::Failed(message)) =
+            apply(&mut session, limited(1, Some(100)), options().refiner, &token)
+        else {
+            panic!("a 100-byte limit must refuse the model");
+        };
+        assert!(
+            message.contains("the render model of this stack needs")
+                && message.contains("the window's memory limit"),
+            "{message}"
+        );
+        assert!(session.is_none());
+        apply(&mut session, limited(2, None), options().refiner, &token).expect("built");
+        // The same volume under a tiny limit: a rebuild, refused; the session stays.
+        let mut again = limited(3, Some(100));
+        again.volume = None;
+        assert!(matches!(
+            apply(&mut session, again, options().refiner, &token),
+            Err(Applied::Failed(_))
+        ));
+        assert_ne!(
+            session.expect("session").model().limits().budget.limit,
+            Limit::Window
         );
     }
 }

@@ -9,6 +9,7 @@
 //!   renders any list of pixels, [`Renderer::render_image`] all of them; a pixel's value
 //!   depends only on the pixel and the model, never on the batch it was rendered in.
 
+pub mod budget;
 pub mod pick;
 pub mod screen;
 pub mod update;
@@ -101,6 +102,37 @@ impl LightKey {
     }
 }
 
+/// What bounds the builds of a model and of the models [`Model::update`] derives from it:
+/// the memory budget they are checked against before allocating, and a token another
+/// thread raises to stop a build made stale by a newer edit (checked between the build's
+/// stages; a raised token ends the build with [`RenderError::Cancelled`]).
+#[derive(Clone, Debug)]
+pub struct BuildLimits {
+    /// The memory budget.
+    pub budget: crate::memory::Budget,
+    /// Raised: stop building.
+    pub cancel: crate::volume::CancelToken,
+}
+
+impl BuildLimits {
+    /// The program's budget ([`crate::memory::budget`]), never cancelled.
+    pub fn program() -> Self {
+        Self {
+            budget: crate::memory::budget(),
+            cancel: crate::volume::CancelToken::new(),
+        }
+    }
+
+    /// `Err(Cancelled)` once the token is raised.
+    fn check_cancelled(&self) -> Result<(), RenderError> {
+        if self.cancel.is_cancelled() {
+            Err(RenderError::Cancelled)
+        } else {
+            Ok(())
+        }
+    }
+}
+
 /// A freshly built grid, or the previous model's, shared.
 enum GridSource {
     New(Box<DensityGrid>),
@@ -121,6 +153,7 @@ pub struct Model {
     light_key: Arc<LightKey>,
     termination: Arc<TerminationBounds>,
     counters: Arc<Counters>,
+    limits: BuildLimits,
 }
 
 /// The light direction of `scene`, normalised; a zero or non-finite vector is an error.
@@ -134,12 +167,25 @@ fn light_direction(scene: &Scene) -> Result<DVec3, RenderError> {
 }
 
 impl Model {
-    /// Prepare `scene` on `volume` with illumination `illum`, counting work in `counters`.
+    /// Prepare `scene` on `volume` with illumination `illum`, counting work in `counters`;
+    /// a model over the program's memory budget ([`crate::memory::budget`]) is refused.
     pub fn new(
         volume: Arc<Volume>,
         scene: Scene,
         illum: IllumOptions,
         counters: Arc<Counters>,
+    ) -> Result<Self, RenderError> {
+        Self::new_within(volume, scene, illum, counters, BuildLimits::program())
+    }
+
+    /// [`Self::new`] within `limits` (the window's memory limit and cancel token), which the
+    /// models [`Self::update`] derives keep.
+    pub fn new_within(
+        volume: Arc<Volume>,
+        scene: Scene,
+        illum: IllumOptions,
+        counters: Arc<Counters>,
+        limits: BuildLimits,
     ) -> Result<Self, RenderError> {
         illum.validate()?;
         if volume.voxel_count() == 0 {
@@ -147,6 +193,8 @@ impl Model {
         }
         let data_labels = data_labels(&scene, &volume);
         let materials = material::build(&scene, &volume, &data_labels)?;
+        budget::check_model(&volume, &materials, illum, limits.budget)?;
+        limits.check_cancelled()?;
         let probe = probe_block(&scene, &volume);
         let grid = DensityGrid::build(&volume, &scene, &materials, probe)?;
         Self::assemble(
@@ -159,6 +207,7 @@ impl Model {
             None,
             None,
             counters,
+            limits,
         )
     }
 
@@ -175,7 +224,9 @@ impl Model {
         light: Option<(Arc<LightFields>, Arc<LightKey>)>,
         sigma_of: Option<Arc<TemplateState>>,
         counters: Arc<Counters>,
+        limits: BuildLimits,
     ) -> Result<Self, RenderError> {
+        limits.check_cancelled()?;
         let coeffs = Coeffs::new(&materials);
         let termination = termination_bounds(
             &coeffs,
@@ -216,7 +267,13 @@ impl Model {
             light_key,
             termination: Arc::new(termination),
             counters,
+            limits,
         })
+    }
+
+    /// What bounds this model's builds (and those of the models derived from it).
+    pub fn limits(&self) -> &BuildLimits {
+        &self.limits
     }
 
     /// The volume.

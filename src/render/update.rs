@@ -44,6 +44,8 @@ impl Model {
             data_labels(&scene, &self.volume)
         };
         let materials = material::build(&scene, &self.volume, &data_labels)?;
+        super::budget::check_model(&self.volume, &materials, illum, self.limits.budget)?;
+        self.limits.check_cancelled()?;
         let (new_grid, changed_blocks) = self.grid_for(&scene, &materials, &change)?;
         let key = LightKey::new(&scene, &materials, illum)?;
         let light = self.light_for(
@@ -83,6 +85,7 @@ impl Model {
             light,
             sigma_of,
             Arc::clone(&self.counters),
+            self.limits.clone(),
         )?;
         Ok((model, rebuilt))
     }

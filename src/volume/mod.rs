@@ -338,6 +338,11 @@ impl CancelToken {
     pub fn is_cancelled(&self) -> bool {
         self.0.load(Ordering::Relaxed)
     }
+
+    /// Lower the flag again (a worker reusing one token for its successive builds).
+    pub fn reset(&self) {
+        self.0.store(false, Ordering::Relaxed);
+    }
 }
 
 /// How to load: a memory budget, the time point, progress reporting and cancellation.
