@@ -1111,7 +1111,7 @@ fn a_first_model_over_the_memory_limit_says_why_and_the_window_stays_usable() {
     assert!(!error.contains('\n'));
     assert!(h.state().volume().is_none(), "no half-open document");
     h.run_steps(1);
-    assert!(h.query_by_label_contains("render model").is_some());
+    assert!(h.query_all_by_label_contains("render model").count() >= 1);
     // The window answers: the limit is switched off and the sample opens.
     h.get_by_label("Memory limit").click();
     h.run_steps(1);
@@ -1158,7 +1158,8 @@ fn a_rebuild_over_the_memory_limit_keeps_the_last_good_model() {
 }
 
 /// A 10 × 8 × 3 two-channel uint16 ImageJ hyperstack of 4 time points: channel `c`, slice
-/// `z`, frame `t` holds `1000·t + 100·c + 10·z + (i % 7)` at pixel `i`.
+/// `z`, frame `t` holds `100·c + 10·z + (i % 7) + 3·t` at pixel `i` (the ranges of the time
+/// points overlap, as a time series' do).
 fn time_series(path: &Path) {
     let (w, h, c_n, z_n, t_n) = (10u32, 8u32, 2u16, 3u16, 4u16);
     let file = std::fs::File::create(path).expect("create");
@@ -1170,7 +1171,7 @@ fn time_series(path: &Path) {
     for page in 0..c_n * z_n * t_n {
         let (c, z, t) = (page % c_n, (page / c_n) % z_n, page / (c_n * z_n));
         let plane: Vec<u16> = (0..w * h)
-            .map(|i| 1000 * t + 100 * c + 10 * z + (i % 7) as u16)
+            .map(|i| 100 * c + 10 * z + (i % 7) as u16 + 3 * t)
             .collect();
         let mut image = tiff
             .new_image::<tiff::encoder::colortype::Gray16>(w, h)
@@ -1206,7 +1207,7 @@ fn the_time_slider_loads_the_chosen_time_point_with_the_settings_kept() {
     });
     let v = h.state().volume().expect("volume");
     // Channel 1, slice 2, pixel 3 of frame 2.
-    assert_eq!(v.channels[1].data.get_f64(v.index(3, 0, 2)), 2123.0);
+    assert_eq!(v.channels[1].data.get_f64(v.index(3, 0, 2)), 129.0);
     assert_eq!(h.state().view_state(), Some(&before), "the settings kept");
     assert_eq!(h.state().worker_status().shown.as_deref(), Some(&before));
 }
