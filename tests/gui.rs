@@ -1197,7 +1197,10 @@ fn the_time_slider_loads_the_chosen_time_point_with_the_settings_kept() {
     });
     assert_eq!(h.state().time_point(), Some((0, 4)));
     h.run_steps(1);
-    assert!(h.query_by_label("Time point").is_some(), "the slider is there");
+    assert!(
+        h.query_by_label("Time point").is_some(),
+        "the slider is there"
+    );
     h.state_mut().push_edit(Edit::Exposure(1.6));
     h.run_steps(2);
     let before = h.state().view_state().expect("state").clone();
@@ -1226,7 +1229,11 @@ fn small_stack(path: &Path, seed: u16) {
                 } else {
                     0
                 };
-                [blob + 37 * x + seed, 50 * y + 90 * k + seed, (x * y) % 200 * 9]
+                [
+                    blob + 37 * x + seed,
+                    50 * y + 90 * k + seed,
+                    (x * y) % 200 * 9,
+                ]
             })
             .collect();
         tiff.write_image::<tiff::encoder::colortype::RGB16>(24, 20, &plane)
@@ -1266,7 +1273,11 @@ fn rss_mb() -> f64 {
 }
 
 /// One random edit of the storm on the state `s` of `volume`.
-fn storm_edit(rng: &mut Rng, s: &sfpview::app::ViewState, volume: &sfpview::volume::Volume) -> Edit {
+fn storm_edit(
+    rng: &mut Rng,
+    s: &sfpview::app::ViewState,
+    volume: &sfpview::volume::Volume,
+) -> Edit {
     use sfpview::illumination::{IllumMethod, IllumOptions};
     use sfpview::viewing::Interp;
     match rng.below(13) {
@@ -1300,7 +1311,8 @@ fn storm_edit(rng: &mut Rng, s: &sfpview::app::ViewState, volume: &sfpview::volu
             azimuth_deg: 360.0 * rng.unit(),
         },
         8 => Edit::Table(
-            (rng.below(2) == 0).then(|| sfpview::scene::defaults::default_table(volume.extent_um())),
+            (rng.below(2) == 0)
+                .then(|| sfpview::scene::defaults::default_table(volume.extent_um())),
         ),
         9 => Edit::Probe((rng.below(3) > 0).then(|| default_probe(volume))),
         10 if s.scene.probe.is_some() => Edit::MoveProbeEnd {
@@ -1365,7 +1377,8 @@ fn soak_storm_child() {
             let path = if pick == 2 { &bad } else { &good[pick] };
             bad_loads += usize::from(pick == 2);
             loads += 1;
-            h.state_mut().open(sfpview::app::loader::Source::Path(path.clone()));
+            h.state_mut()
+                .open(sfpview::app::loader::Source::Path(path.clone()));
         }
         if let (Some(s), Some(v)) = (h.state().view_state().cloned(), h.state().volume().cloned()) {
             let edit = storm_edit(&mut rng, &s, &v);
@@ -1400,7 +1413,10 @@ fn soak_storm_child() {
         "soak: {edits} edits, {loads} loads ({bad_loads} bad), {} requests applied, {} builds cancelled; rss {warm_rss:.0} MB after a quarter, {end_rss:.0} MB at the end",
         st.edits_applied, st.builds_cancelled
     );
-    assert!(loads > 0 && bad_loads > 0, "the storm loads good and bad files");
+    assert!(
+        loads > 0 && bad_loads > 0,
+        "the storm loads good and bad files"
+    );
     assert!(
         end_rss < warm_rss + 128.0,
         "memory grew from {warm_rss:.0} MB to {end_rss:.0} MB"
@@ -1412,7 +1428,12 @@ fn a_storm_of_edits_and_loads_converges_to_the_plain_render() {
     // Its own process, so the memory it measures is the storm's alone.
     let exe = std::env::current_exe().expect("test binary");
     let out = Command::new(exe)
-        .args(["--exact", "gui::soak_storm_child", "--ignored", "--nocapture"])
+        .args([
+            "--exact",
+            "gui::soak_storm_child",
+            "--ignored",
+            "--nocapture",
+        ])
         .output()
         .expect("the soak runs");
     let stdout = String::from_utf8_lossy(&out.stdout);
@@ -1421,6 +1442,9 @@ fn a_storm_of_edits_and_loads_converges_to_the_plain_render() {
         "soak failed:\n{stdout}\n{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let line = stdout.lines().find(|l| l.starts_with("soak:")).expect("figures");
+    let line = stdout
+        .lines()
+        .find(|l| l.starts_with("soak:"))
+        .expect("figures");
     println!("{line}");
 }

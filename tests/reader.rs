@@ -313,7 +313,10 @@ fn imagej_hyperstack_order_and_first_time_point() {
     // Every time point on request, each with its own values; beyond them an error.
     for t in 0..t_n {
         let v = load_time_point(&p, t).unwrap();
-        assert_eq!((v.dims, v.source.time_point, v.source.time_points), ([9, 7, 3], t, 2));
+        assert_eq!(
+            (v.dims, v.source.time_point, v.source.time_points),
+            ([9, 7, 3], t, 2)
+        );
         assert_eq!(v.voxel_size_um, Some([0.25, 0.2, 0.75]));
         assert_pattern_shifted(&v, 100.0, 50 * t);
     }

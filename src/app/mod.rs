@@ -295,6 +295,7 @@ impl SfpApp {
         options: AppOptions,
         settings: Settings,
     ) -> std::io::Result<Self> {
+        let memory_limit = options.memory_limit.or(settings.memory_limit);
         let notifier = Arc::new(Notifier::default());
         let (wake_ctx, wake_notifier) = (ctx.clone(), Arc::clone(&notifier));
         let worker = Worker::spawn(options.worker, move || {
@@ -317,11 +318,9 @@ impl SfpApp {
             edits: Vec::new(),
             seq: 0,
             sent: None,
-            memory_limit: options.memory_limit,
+            memory_limit,
             sent_memory_limit: None,
-            memory_form_mib: options
-                .memory_limit
-                .map_or(1024.0, |b| b as f64 / f64::from(1u32 << 20)),
+            memory_form_mib: memory_limit.map_or(1024.0, |b| b as f64 / f64::from(1u32 << 20)),
             pan_remainder_px: [0.0; 2],
             measurement: None,
             tool: ClickTool::Navigate,

@@ -1,5 +1,5 @@
 //! What the window keeps between runs (eframe's storage; eframe itself keeps the window's
-//! size and place): the recent stacks, the last view and the overlays shown.
+//! size and place): the recent stacks, the last view, the overlays shown and the memory limit.
 
 use super::SfpApp;
 use crate::viewing::Interp;
@@ -57,6 +57,8 @@ pub struct Settings {
     pub last_view: Option<LastView>,
     /// The overlays shown.
     pub overlays: Overlays,
+    /// The window's memory limit in bytes (`None`: the program's budget).
+    pub memory_limit: Option<u64>,
 }
 
 impl Settings {
@@ -90,6 +92,7 @@ pub fn store(app: &mut SfpApp, storage: &mut dyn eframe::Storage) {
             interp: doc.state.interp.name().to_owned(),
         });
     }
+    app.settings.memory_limit = app.memory_limit;
     eframe::set_value(storage, KEY, &app.settings);
 }
 

@@ -13,8 +13,8 @@
 //! stays pending, merged with the newer one, so nothing the UI sent is lost.
 
 use super::edits::ViewState;
-use crate::refine::{Budget, Rect, RefinerOptions, Session};
 use crate::memory::{self, Limit};
+use crate::refine::{Budget, Rect, RefinerOptions, Session};
 use crate::render::{BuildLimits, Counters, Image, Model, Renderer};
 use crate::volume::{CancelToken, Volume};
 use std::sync::mpsc::{Receiver, Sender, TryRecvError};
@@ -705,8 +705,13 @@ mod tests {
         let kept = session.as_ref().expect("session");
         assert_eq!(kept.model().scene().exposure, 1.0, "the old model stays");
         token.reset();
-        apply(&mut session, request(4, None, brighter), options().refiner, &token)
-            .expect("built once lowered");
+        apply(
+            &mut session,
+            request(4, None, brighter),
+            options().refiner,
+            &token,
+        )
+        .expect("built once lowered");
         assert_eq!(session.expect("session").model().scene().exposure, 2.5);
     }
 
@@ -721,9 +726,12 @@ mod tests {
             state: state(&v, 0.0),
             memory_limit: limit,
         };
-        let Err(Applied::Failed(message)) =
-            apply(&mut session, limited(1, Some(100)), options().refiner, &token)
-        else {
+        let Err(Applied::Failed(message)) = apply(
+            &mut session,
+            limited(1, Some(100)),
+            options().refiner,
+            &token,
+        ) else {
             panic!("a 100-byte limit must refuse the model");
         };
         assert!(

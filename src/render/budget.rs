@@ -32,7 +32,9 @@ pub fn model_bytes(volume: &Volume, materials: &MaterialList, illum: IllumOption
         IllumMethod::None => 0,
         IllumMethod::Back => lattice.saturating_mul(4),
         IllumMethod::Layer => voxels.saturating_mul(8),
-        IllumMethod::Template => voxels.saturating_mul(4).saturating_add(lattice.saturating_mul(4)),
+        IllumMethod::Template => voxels
+            .saturating_mul(4)
+            .saturating_add(lattice.saturating_mul(4)),
     };
     let fields = materials.light.columns.len() as u64;
     grey.saturating_add(labels)

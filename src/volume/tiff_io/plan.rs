@@ -393,7 +393,10 @@ fn plan_ome<R: std::io::Read + std::io::Seek>(
     let mut wanted = Vec::with_capacity(c_planes * meta.size_z);
     for z in 0..meta.size_z {
         for c in 0..c_planes {
-            let ifd = map.get(meta.plane_index(z, c, time_point)).copied().flatten();
+            let ifd = map
+                .get(meta.plane_index(z, c, time_point))
+                .copied()
+                .flatten();
             let ifd = ifd.ok_or_else(|| {
                 LoadError::Malformed(format!(
                     "OME-XML TiffData gives no IFD for channel {c}, slice {z}, time point {time_point}"
