@@ -1261,6 +1261,12 @@ impl Rng {
     }
 }
 
+/// The worker shows what the UI holds (the newest request applied, or refused and the UI's
+/// settings put back to the picture's), and no volume is waiting.
+fn settled(app: &SfpApp) -> bool {
+    !app.is_loading() && app.worker_status().shown.as_deref() == app.view_state()
+}
+
 /// Resident memory of this process, MB (Linux `/proc/self/statm`).
 fn rss_mb() -> f64 {
     let statm = std::fs::read_to_string("/proc/self/statm").unwrap_or_default();
@@ -1367,27 +1373,36 @@ fn soak_storm_child() {
     let edits: usize = 3000;
     let mut warm_rss = 0.0;
     let (mut loads, mut bad_loads) = (0, 0);
+    let mut converged = 0;
     for n in 0..edits {
         if n == edits / 4 {
             warm_rss = rss_mb();
         }
-        if rng.below(250) == 0 {
-            // A load of a good or a bad file (the open volume stays on a bad one).
+        if rng.below(300) == 0 {
+            // A load of a good or a bad file (the open volume stays on a bad one); edits
+            // are dropped while a volume waits for its model, so wait for the outcome.
             let pick = rng.below(3) as usize;
             let path = if pick == 2 { &bad } else { &good[pick] };
             bad_loads += usize::from(pick == 2);
             loads += 1;
             h.state_mut()
                 .open(sfpview::app::loader::Source::Path(path.clone()));
+            step_until(&mut h, "the load's outcome", |app| !app.is_loading());
         }
         if let (Some(s), Some(v)) = (h.state().view_state().cloned(), h.state().volume().cloned()) {
             let edit = storm_edit(&mut rng, &s, &v);
             h.state_mut().push_edit(edit);
         }
-        // One frame every few edits: the edits of a frame are applied together, as the
-        // widgets' are; the worker refines meanwhile.
+        // One frame every few edits (the edits of a frame are applied together, as the
+        // widgets' are), then the worker takes the request (applied or refused); now and
+        // then the picture refines to exact before the next edits.
         if rng.below(3) == 0 {
             h.run_steps(1);
+            step_until(&mut h, "the request taken", settled);
+            if rng.below(25) == 0 {
+                step_until(&mut h, "the picture exact", exact);
+                converged += 1;
+            }
         }
     }
     step_until(&mut h, "the final scene exact", exact);
@@ -1410,7 +1425,7 @@ fn soak_storm_child() {
     assert_eq!(exact_image.image, plain, "converged to the plain render");
     let st = app.worker_status();
     println!(
-        "soak: {edits} edits, {loads} loads ({bad_loads} bad), {} requests applied, {} builds cancelled; rss {warm_rss:.0} MB after a quarter, {end_rss:.0} MB at the end",
+        "soak: {edits} edits, {loads} loads ({bad_loads} bad), {} requests applied, {converged} waits for the exact picture, {} builds cancelled; rss {warm_rss:.0} MB after a quarter, {end_rss:.0} MB at the end",
         st.edits_applied, st.builds_cancelled
     );
     assert!(
