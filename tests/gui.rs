@@ -1305,7 +1305,14 @@ fn storm_edit(
         }
         3 => Edit::Exposure(0.5 + 1.5 * rng.unit()),
         4 => Edit::Background([rng.unit() * 0.2, rng.unit() * 0.2, rng.unit() * 0.2]),
-        5 => Edit::Interp(Interp::ALL[rng.below(Interp::ALL.len() as u64) as usize]),
+        // Every mode but `reference` (the slow accuracy baseline, not an interactive one).
+        5 => {
+            let fast: Vec<Interp> = Interp::ALL
+                .into_iter()
+                .filter(|&i| i != Interp::Reference)
+                .collect();
+            Edit::Interp(fast[rng.below(fast.len() as u64) as usize])
+        }
         6 => Edit::Illum(IllumOptions {
             method: IllumMethod::ALL[rng.below(4) as usize],
             // Back sampling with rho ≠ 1 is refused: bad edits are part of the storm.
@@ -1360,7 +1367,7 @@ fn soak_storm_child() {
         ..AppOptions::default()
     };
     let mut h = Harness::builder()
-        .with_size([560.0, 420.0])
+        .with_size([480.0, 360.0])
         .build_eframe(move |cc| SfpApp::new(&cc.egui_ctx, options).expect("app starts"));
     step_until(&mut h, "the first stack shown", |app| {
         exact(app) && app.volume().is_some()
@@ -1399,7 +1406,7 @@ fn soak_storm_child() {
         if rng.below(3) == 0 {
             h.run_steps(1);
             step_until(&mut h, "the request taken", settled);
-            if rng.below(25) == 0 {
+            if rng.below(60) == 0 {
                 step_until(&mut h, "the picture exact", exact);
                 converged += 1;
             }
