@@ -683,6 +683,7 @@ fn render_progressive_writes_the_same_bytes_as_render() {
 #[test]
 fn bench_refine_writes_csv_and_chart_and_every_run_converges_exactly() {
     use sfpview::cli::bench_refine::{Settings, bench, write_outputs};
+    use sfpview::image_error::eq1_percent;
     let dir = tempfile::tempdir().expect("temp dir");
     let out_dir = dir.path().join("bench");
     let out_s = out_dir.to_str().expect("utf-8 path").to_owned();
@@ -712,7 +713,7 @@ fn bench_refine_writes_csv_and_chart_and_every_run_converges_exactly() {
         options: fixed(8, true),
         repeat: 2,
     };
-    let report = bench(vol, sc, &settings).expect("bench");
+    let report = bench(vol.clone(), sc.clone(), &settings).expect("bench");
     write_outputs(&report, &out_dir).expect("outputs");
     let csv = std::fs::read_to_string(out_dir.join("refine.csv")).expect("csv");
     let mut lines = csv.lines();
@@ -720,18 +721,83 @@ fn bench_refine_writes_csv_and_chart_and_every_run_converges_exactly() {
         lines.next(),
         Some("interaction,mode,step,elapsed_ms,rays,error_pct")
     );
-    let mut seen = std::collections::BTreeSet::new();
-    for line in lines {
-        let f: Vec<&str> = line.split(',').collect();
-        assert_eq!(f.len(), 6, "row {line}");
-        assert!(["scratch", "accelerated"].contains(&f[1]), "mode in {line}");
-        let err: f64 = f[5].parse().expect("error_pct");
-        assert!((0.0..=100.0).contains(&err), "error in {line}");
-        f[3].parse::<f64>().expect("elapsed_ms");
-        f[4].parse::<u64>().expect("rays");
-        seen.insert((f[0].to_owned(), f[1].to_owned()));
+    // The CSV holds every step of every run as measured, in order.
+    let measured: Vec<(String, String, u32, f64, u64, f64)> = report
+        .results
+        .iter()
+        .flat_map(|r| {
+            [&r.scratch, &r.accelerated]
+                .into_iter()
+                .flat_map(move |run| {
+                    run.rows.iter().map(move |row| {
+                        (
+                            r.interaction.to_owned(),
+                            run.mode.name().to_owned(),
+                            row.step,
+                            row.elapsed_ms,
+                            row.rays,
+                            row.error_pct,
+                        )
+                    })
+                })
+        })
+        .collect();
+    let written: Vec<(String, String, u32, f64, u64, f64)> = lines
+        .map(|line| {
+            let f: Vec<&str> = line.split(',').collect();
+            assert_eq!(f.len(), 6, "row {line}");
+            (
+                f[0].to_owned(),
+                f[1].to_owned(),
+                f[2].parse().expect("step"),
+                f[3].parse().expect("elapsed_ms"),
+                f[4].parse().expect("rays"),
+                f[5].parse().expect("error_pct"),
+            )
+        })
+        .collect();
+    assert_eq!(written.len(), measured.len());
+    for (w, m) in written.iter().zip(&measured) {
+        assert_eq!((&w.0, &w.1, w.2, w.4), (&m.0, &m.1, m.2, m.4));
+        assert!(
+            (w.3 - m.3).abs() < 1e-3 && (w.5 - m.5).abs() < 1e-5,
+            "{w:?} vs {m:?}"
+        );
     }
+    let seen: std::collections::BTreeSet<(&str, &str)> = written
+        .iter()
+        .map(|w| (w.0.as_str(), w.1.as_str()))
+        .collect();
     assert_eq!(seen.len(), 8, "four interactions × two modes: {seen:?}");
+    for r in &report.results {
+        // From scratch the first image is blank: its error is that of a black image against
+        // the full render of the new view, computed here on its own.
+        let after = sfpview::cli::bench_refine::after_scene(
+            r.interaction,
+            &sfpview::cli::bench_refine::bench_scene(sc.clone(), &vol, 40, 32),
+            &vol,
+        );
+        let full = full_render(&vol, &after, IllumMethod::Back, Interp::Trilinear).to_rgb8();
+        let black = eq1_percent(&vec![0; full.len()], &full);
+        assert!(black > 1.0, "{}: the view shows something", r.interaction);
+        assert!(
+            (r.scratch.rows[0].error_pct - black).abs() < 1e-9,
+            "{}: scratch starts blank: {} vs {black}",
+            r.interaction,
+            r.scratch.rows[0].error_pct
+        );
+        // Each mode's model update is counted in its times.
+        assert!(
+            r.scratch.rows[0].elapsed_ms >= r.scratch_prepare_ms,
+            "{}",
+            r.interaction
+        );
+        assert!(
+            r.accelerated.rows[0].elapsed_ms >= r.prepare_ms,
+            "{}",
+            r.interaction
+        );
+    }
     for r in &report.results {
         assert!(
             r.scratch.exact && r.accelerated.exact,

@@ -28,6 +28,9 @@ mod sample;
 // The probe: scan conversion, measurements against the sample's geometry, `sfpview probe`.
 mod probe;
 
+// `sfpview bench charts`: every CSV's columns and sweeps, the charts, Table 1.
+mod charts;
+
 // Viewing modes against `reference` (Eq. 1 budgets, quality order), pixel subsets per mode.
 mod interp;
 // The TIFF reader and `sfpview info`: generated, hostile, corpus and real files; fuzzing.

@@ -100,23 +100,7 @@ pub fn run(args: &RefineBenchArgs) -> anyhow::Result<()> {
     let report = bench(volume, scene, &settings)?;
     write_outputs(&report, &args.out_dir)?;
     print!("{}", report.summary());
-    let inexact: Vec<String> = report
-        .results
-        .iter()
-        .flat_map(|r| {
-            [&r.scratch, &r.accelerated]
-                .into_iter()
-                .filter(|run| !run.exact)
-                .map(|run| format!("{} {}", r.interaction, run.mode.name()))
-        })
-        .collect();
-    if !inexact.is_empty() {
-        anyhow::bail!(
-            "converged images differ from the full render: {}",
-            inexact.join(", ")
-        );
-    }
-    Ok(())
+    report.ensure_exact()
 }
 
 /// How the bench runs.
@@ -145,8 +129,12 @@ pub struct InteractionResult {
     pub interaction: &'static str,
     /// The chart title.
     pub title: &'static str,
-    /// Time to prepare the new model and renderer (common to both modes), ms.
+    /// Time to prepare the new model and renderer by editing the old model
+    /// ([`Session::plan`]), ms; counted in the accelerated run's times.
     pub prepare_ms: f64,
+    /// Time to prepare them from nothing ([`Model::new`] when the interaction changes the
+    /// scene, else only the renderer), ms; counted in the scratch run's times.
+    pub scratch_prepare_ms: f64,
     /// Pixels the accelerated edit marks (the changed-pixel mask, or the uncovered part).
     pub marked_px: Option<usize>,
     /// From scratch.
@@ -204,16 +192,39 @@ impl Report {
         out
     }
 
+    /// An error naming every run whose converged image differs from the full render.
+    pub fn ensure_exact(&self) -> anyhow::Result<()> {
+        let inexact: Vec<String> = self
+            .results
+            .iter()
+            .flat_map(|r| {
+                [&r.scratch, &r.accelerated]
+                    .into_iter()
+                    .filter(|run| !run.exact)
+                    .map(|run| format!("{} {}", r.interaction, run.mode.name()))
+            })
+            .collect();
+        if inexact.is_empty() {
+            Ok(())
+        } else {
+            anyhow::bail!(
+                "converged images differ from the full render: {}",
+                inexact.join(", ")
+            )
+        }
+    }
+
     /// A human-readable table of the figures.
     pub fn summary(&self) -> String {
         let mut out = format!(
             "bench refine, {}×{} pixels (errors: scratch / accelerated; first frame = after one \
              step, first iteration = error % at ms)\n\
-             {:<12} {:>10} {:>11} {:>14} {:>8} {:>15} {:>27} {:>10} {:>6}\n",
+             prepare = model update, scratch / accelerated, ms (counted in the times)\n\
+             {:<12} {:>15} {:>11} {:>14} {:>8} {:>15} {:>27} {:>10} {:>6}\n",
             self.size.0,
             self.size.1,
             "interaction",
-            "prepare_ms",
+            "prepare ms",
             "scratch_ms",
             "accelerated_ms",
             "speedup",
@@ -228,9 +239,9 @@ impl Report {
             let frame = format!("{fs:.2} / {fa:.2}");
             let first = format!("{es:.2}%@{ts:.0} / {ea:.2}%@{ta:.0}");
             out.push_str(&format!(
-                "{:<12} {:>10.1} {:>11.1} {:>14.1} {:>7.2}× {:>15} {:>27} {:>10} {:>6}\n",
+                "{:<12} {:>15} {:>11.1} {:>14.1} {:>7.2}× {:>15} {:>27} {:>10} {:>6}\n",
                 r.interaction,
-                r.prepare_ms,
+                format!("{:.1} / {:.1}", r.scratch_prepare_ms, r.prepare_ms),
                 r.scratch.converged_ms(),
                 r.accelerated.converged_ms(),
                 r.speedup(),
@@ -264,7 +275,7 @@ pub fn bench_scene(mut scene: Scene, volume: &Volume, width: u32, height: u32) -
 }
 
 /// The scene after each interaction of [`INTERACTIONS`].
-fn after_scene(interaction: &str, before: &Scene, volume: &Volume) -> Scene {
+pub fn after_scene(interaction: &str, before: &Scene, volume: &Volume) -> Scene {
     let mut after = before.clone();
     match interaction {
         "view_angle" => after.camera.yaw_deg += 10.0,
@@ -296,10 +307,17 @@ fn after_scene(interaction: &str, before: &Scene, volume: &Volume) -> Scene {
     after
 }
 
-/// Measures every interaction on `volume` with `scene` (made ready by [`bench_scene`]).
-pub fn bench(volume: Volume, scene: Scene, settings: &Settings) -> anyhow::Result<Report> {
+/// Measures every interaction on `volume` with `scene` (made ready by [`bench_scene`]). Each
+/// run's times start at the edit and include the model update of its mode: editing the old
+/// model (accelerated) or building the new one from nothing (scratch; nothing for a camera
+/// change, whose model is the old one).
+pub fn bench(
+    volume: impl Into<Arc<Volume>>,
+    scene: Scene,
+    settings: &Settings,
+) -> anyhow::Result<Report> {
+    let volume: Arc<Volume> = volume.into();
     let scene = bench_scene(scene, &volume, settings.width, settings.height);
-    let volume = Arc::new(volume);
     let model = Model::new(
         Arc::clone(&volume),
         scene.clone(),
@@ -320,7 +338,7 @@ pub fn bench(volume: Volume, scene: Scene, settings: &Settings) -> anyhow::Resul
         let after = after_scene(interaction, &scene, &volume);
         let t0 = Instant::now();
         let plan = before
-            .plan(after, settings.illum, settings.interp)
+            .plan(after.clone(), settings.illum, settings.interp)
             .with_context(|| format!("{interaction}: cannot prepare the new view"))?;
         let prepare_ms = t0.elapsed().as_secs_f64() * 1e3;
         let marked_px = plan.edits.iter().find_map(|e| match e {
@@ -332,11 +350,20 @@ pub fn bench(volume: Volume, scene: Scene, settings: &Settings) -> anyhow::Resul
             }
             _ => None,
         });
-        let (scratch, accelerated) = fastest_runs(&before, &plan, settings);
+        let scratch_prepare_ms = scratch_prepare_ms(before.model(), &after, settings)
+            .with_context(|| format!("{interaction}: cannot prepare the new view from scratch"))?;
+        let (mut scratch, mut accelerated) = fastest_runs(&before, &plan, settings);
+        for (run, offset) in [
+            (&mut scratch, scratch_prepare_ms),
+            (&mut accelerated, prepare_ms),
+        ] {
+            run.rows.iter_mut().for_each(|r| r.elapsed_ms += offset);
+        }
         results.push(InteractionResult {
             interaction,
             title,
             prepare_ms,
+            scratch_prepare_ms,
             marked_px,
             scratch,
             accelerated,
@@ -346,6 +373,36 @@ pub fn bench(volume: Volume, scene: Scene, settings: &Settings) -> anyhow::Resul
         size: (settings.width, settings.height),
         results,
     })
+}
+
+/// The time to prepare `after` from nothing, ms (best of `settings.repeat`): a new model
+/// when anything but the camera changed from `before`'s scene, and the renderer.
+fn scratch_prepare_ms(
+    before: &Arc<Model>,
+    after: &Scene,
+    settings: &Settings,
+) -> anyhow::Result<f64> {
+    let mut model_scene = after.clone();
+    model_scene.camera = before.scene().camera;
+    let camera_only = model_scene == *before.scene();
+    let (took, _) = super::bench::best_of(settings.repeat, || {
+        let model = if camera_only {
+            Arc::clone(before)
+        } else {
+            Arc::new(Model::new(
+                Arc::clone(before.volume()),
+                after.clone(),
+                settings.illum,
+                Arc::new(Counters::default()),
+            )?)
+        };
+        Ok(crate::render::Renderer::new(
+            model,
+            &after.camera,
+            settings.interp,
+        )?)
+    })?;
+    Ok(super::bench::ms(took))
 }
 
 /// `settings.repeat` runs of `plan` from scratch and accelerated, alternating so both meet
@@ -390,96 +447,38 @@ pub fn write_outputs(report: &Report, dir: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The font family the charts use (registered by [`super::bench::register_chart_font`]).
-const FONT: &str = "sans-serif";
-
-/// The bottom of the chart's log error axis: an exact image (0 %) is drawn here.
-const ERROR_FLOOR_PCT: f64 = 1e-3;
-
 /// Chart size in pixels.
 const CHART_PX: (u32, u32) = (1200, 900);
 
 /// `refine.png`: a 2×2 grid, one panel per interaction, error (%, log axis) against time
-/// (ms), from scratch and accelerated.
+/// (ms, model update included), from scratch and accelerated.
 pub fn chart_png(report: &Report) -> anyhow::Result<Vec<u8>> {
-    use plotters::prelude::*;
-    super::bench::register_chart_font()?;
-    let (w, h) = CHART_PX;
-    let mut rgb = vec![255u8; w as usize * h as usize * 3];
-    {
-        let root = BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
-        let (title_area, body) = root.split_vertically(50);
-        title_area
-            .titled(
-                &format!(
-                    "Error against the final image vs time, {}×{} pixels (Fig. 11)",
-                    report.size.0, report.size.1
-                ),
-                (FONT, 24),
-            )
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
-        let panels = body.split_evenly((2, 2));
-        for (panel, r) in panels.iter().zip(&report.results) {
-            let x_max = r
-                .scratch
-                .converged_ms()
-                .max(r.accelerated.converged_ms())
-                .max(1e-3)
-                * 1.05;
-            let y_max = [&r.scratch, &r.accelerated]
-                .iter()
-                .flat_map(|run| run.rows.iter().map(|row| row.error_pct))
-                .fold(0.0f64, f64::max)
-                .max(1.0)
-                * 2.0;
-            let mut chart = ChartBuilder::on(panel)
-                .caption(
-                    format!("{} — {:.1}× faster", r.title, r.speedup()),
-                    (FONT, 20),
-                )
-                .margin(12)
-                .x_label_area_size(40)
-                .y_label_area_size(55)
-                .build_cartesian_2d(0.0..x_max, (ERROR_FLOOR_PCT..y_max).log_scale())
-                .map_err(|e| anyhow::anyhow!("{e}"))?;
-            chart
-                .configure_mesh()
-                .x_desc("time (ms)")
-                .y_desc("error, Eq. 1 % (log; 0 drawn at 0.001)")
-                .label_style((FONT, 14))
-                .draw()
-                .map_err(|e| anyhow::anyhow!("{e}"))?;
-            for (run, colour) in [(&r.scratch, RED), (&r.accelerated, BLUE)] {
-                let points: Vec<(f64, f64)> = run
-                    .rows
-                    .iter()
-                    .map(|row| (row.elapsed_ms, row.error_pct.max(ERROR_FLOOR_PCT)))
-                    .collect();
-                chart
-                    .draw_series(LineSeries::new(points.clone(), colour.stroke_width(2)))
-                    .map_err(|e| anyhow::anyhow!("{e}"))?
-                    .label(run.mode.name())
-                    .legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
-                    });
-                chart
-                    .draw_series(points.iter().map(|&p| Circle::new(p, 3, colour.filled())))
-                    .map_err(|e| anyhow::anyhow!("{e}"))?;
-            }
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .label_font((FONT, 14))
-                .draw()
-                .map_err(|e| anyhow::anyhow!("{e}"))?;
-        }
-        root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
-    }
-    let mut png = Vec::new();
-    let encoder = image::codecs::png::PngEncoder::new(&mut png);
-    image::ImageEncoder::write_image(encoder, &rgb, w, h, image::ExtendedColorType::Rgb8)
-        .context("cannot encode PNG")?;
-    Ok(png)
+    use super::chart::{Line, LinePanel, lines_png};
+    let panels: Vec<LinePanel> = report
+        .results
+        .iter()
+        .map(|r| LinePanel {
+            caption: format!("{} — {:.1}× faster", r.title, r.speedup()),
+            x_desc: "time since the edit, ms (model update included)".to_owned(),
+            y_desc: "error vs final image, Eq. 1 % (log; 0 at 0.001)".to_owned(),
+            lines: [&r.scratch, &r.accelerated]
+                .into_iter()
+                .map(|run| Line {
+                    name: run.mode.name().to_owned(),
+                    points: run
+                        .rows
+                        .iter()
+                        .map(|row| (row.elapsed_ms, row.error_pct))
+                        .collect(),
+                })
+                .collect(),
+            x_log: false,
+            y_error: true,
+        })
+        .collect();
+    let title = format!(
+        "Error against the final image vs time, {}×{} pixels (Fig. 11)",
+        report.size.0, report.size.1
+    );
+    lines_png(&title, &panels, (2, 2), CHART_PX)
 }

@@ -2,6 +2,8 @@
 
 pub mod bench;
 pub mod bench_refine;
+pub mod chart;
+pub mod charts;
 pub mod info;
 pub mod probe;
 pub mod render;

@@ -435,6 +435,9 @@ pub struct View {
     pub geometry: ViewGeometry,
     /// Sampling along view rays.
     pub interp: Interp,
+    /// Adaptive ray termination (on unless [`Renderer::without_termination`]): a ray stops
+    /// once what it can still add is below a quarter of an 8-bit step.
+    pub terminate: bool,
 }
 
 /// A model seen through a view: renders any set of pixels.
@@ -465,13 +468,24 @@ impl Renderer {
         let geometry = ViewGeometry::new(camera, model.volume.extent_um());
         Ok(Self {
             model,
-            view: View { geometry, interp },
+            view: View {
+                geometry,
+                interp,
+                terminate: true,
+            },
         })
     }
 
     /// The same model through another camera or interpolation (touches nothing but the view).
     pub fn with_view(&self, camera: &Camera, interp: Interp) -> Result<Self, RenderError> {
         Self::new(Arc::clone(&self.model), camera, interp)
+    }
+
+    /// The same renderer with adaptive ray termination off: every ray runs to the end of the
+    /// volume (what `bench charts` compares termination with; `reference` never terminates).
+    pub fn without_termination(mut self) -> Self {
+        self.view.terminate = false;
+        self
     }
 
     /// The same view on another model (after [`Model::edit`]).
@@ -509,7 +523,11 @@ impl Renderer {
             background: m.scene.background,
             exposure: m.scene.exposure,
             interp: self.view.interp,
-            termination: &m.termination,
+            termination: if self.view.terminate {
+                &m.termination
+            } else {
+                &crate::viewing::NEVER_TERMINATE
+            },
         }
     }
 

@@ -81,6 +81,13 @@ pub struct TerminationBounds {
     pub background_bound: f64,
 }
 
+/// Bounds that never allow adaptive termination: an unbounded background term (what a ray
+/// can still add is never below the limit).
+pub static NEVER_TERMINATE: TerminationBounds = TerminationBounds {
+    emission_bounds: Vec::new(),
+    background_bound: f64::INFINITY,
+};
+
 /// Everything a view ray needs to read: the prepared model's parts and the scene's constants.
 #[derive(Clone, Copy, Debug)]
 pub struct ViewContext<'a> {

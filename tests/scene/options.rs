@@ -122,26 +122,23 @@ fn camera_options_and_keys_share_their_rules() {
     }
 }
 
-/// `bench methods` and `bench refine`: sizes by the image-side rule, angles finite, counts at
-/// least 1 — checked before the output folder is made.
+/// `bench charts` and `bench refine`: a stack that cannot be read, sizes by the image-side
+/// rule, counts at least 1 — checked before the output folder is made.
 #[test]
 fn bench_refuses_every_bad_option_value_by_name() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("charts");
     let out = out.to_str().unwrap();
     let too_wide = (MAX_IMAGE_SIDE_PX + 1).to_string();
-    let methods: &[(&[&str], &str)] = &[
-        (&["--size", "0"], "--size"),
-        (&["--size", &too_wide], "--size"),
-        (&["--yaw", "nan"], "--yaw"),
-        (&["--pitch", "inf"], "--pitch"),
-        (&["--runs", "0"], "--runs"),
+    let missing = dir.path().join("no-such-stack.tif");
+    let argv = [
+        "bench",
+        "charts",
+        missing.to_str().unwrap(),
+        "--out-dir",
+        out,
     ];
-    for (args, option) in methods {
-        let mut argv = vec!["bench", "methods", "--sample", "--out-dir", out];
-        argv.extend_from_slice(args);
-        assert_refused(&argv, option, dir.path());
-    }
+    assert_refused(&argv, "no-such-stack.tif", dir.path());
     let refine: &[(&[&str], &str)] = &[
         (&["--width", "0"], "--width"),
         (&["--height", &too_wide], "--height"),

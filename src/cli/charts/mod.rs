@@ -1,0 +1,295 @@
+//! `sfpview bench charts [PATH | --sample] [--quick] --out-dir DIR`: every speed/accuracy CSV
+//! and chart in one run (issue 12 §2).
+//!
+//! | file | what |
+//! |---|---|
+//! | `interp.csv` / `.png` | every viewing method × zoom × view (oblique, along x, along z, grazing) ([`interp`]) |
+//! | `illum.csv` / `.png` | template rays at hit density ρ × light-buffer reduction r, layer, back ([`illum`]) |
+//! | `refine.csv` / `.png` | the four interactions of the refiner, model update included ([`refine`]) |
+//! | `scaling.csv` / `.png` | illumination, full view and first response against volume and view size ([`scaling`]) |
+//! | `table1.csv` / `.md` | the paper's Table 1: each technique against the one it replaces ([`table1`]) |
+//!
+//! Errors are Eq. 1 (SPEC §5) — the mean — and the 99th-percentile pixel error, against the
+//! reference: `--interp reference --illum back` of the same scene and view. Everything is
+//! measured through the renderer's public API (`render::{Model, Renderer}`,
+//! `refine::Session`), so the bench measures whatever the renderer is.
+
+pub mod illum;
+pub mod interp;
+pub mod refine;
+pub mod scaling;
+pub mod table1;
+
+use super::VolumeSource;
+use super::bench::{best_of, ms};
+use crate::illumination::{IllumMethod, IllumOptions};
+use crate::render::{Counters, Model};
+use crate::scene::Scene;
+use crate::volume::Volume;
+use anyhow::Context as _;
+use clap::Args;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Arguments of `sfpview bench charts`.
+#[derive(Debug, Args)]
+pub struct ChartsArgs {
+    #[command(flatten)]
+    pub source: VolumeSource,
+    /// Small views, fewer zooms and sizes, one run per measurement: the whole set in about a
+    /// minute on the sample (for CI and a first look; the full run is what README shows).
+    #[arg(long)]
+    pub quick: bool,
+    /// Folder for the CSV files, the charts and table1.md (created when missing).
+    #[arg(long)]
+    pub out_dir: PathBuf,
+}
+
+/// What one run measures: view sizes, the sweeps and the repetitions.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Sweep {
+    /// View side of the interp, illum and Table 1 views, pixels.
+    pub view_px: u32,
+    /// The zooms of interp.csv.
+    pub zooms: Vec<f64>,
+    /// Timed runs per measurement (the best is kept; fewer once one takes 5 s).
+    pub runs: u32,
+    /// Hit densities ρ of illum.csv.
+    pub rhos: Vec<u32>,
+    /// Light-buffer reductions r of illum.csv.
+    pub reduces: Vec<u32>,
+    /// View side of the refinement bench, pixels.
+    pub refine_px: u32,
+    /// Runs per interaction and mode of the refinement bench.
+    pub refine_repeat: u32,
+    /// Volume sides `n` (n³ voxels) of the scaling sweep.
+    pub scaling_n: Vec<usize>,
+    /// The view side of the volume sweep, pixels (one of `scaling_views`).
+    pub scaling_view_px: u32,
+    /// View sides of the view sweep, pixels.
+    pub scaling_views: Vec<u32>,
+    /// The volume side of the view sweep (one of `scaling_n`).
+    pub scaling_view_n: usize,
+}
+
+impl Sweep {
+    /// The full run: the issue's sweeps, best of 3.
+    pub fn full() -> Self {
+        Self {
+            view_px: 256,
+            zooms: vec![1.0, 2.0, 4.0, 8.0, 16.0],
+            runs: 3,
+            rhos: vec![1, 2, 4, 8],
+            reduces: vec![1, 2, 4],
+            refine_px: 512,
+            refine_repeat: 3,
+            scaling_n: vec![32, 64, 128, 256],
+            scaling_view_px: 256,
+            scaling_views: vec![128, 256, 512, 1024],
+            scaling_view_n: 128,
+        }
+    }
+
+    /// `--quick`: every sweep's dials, on small views and volumes, one run each.
+    pub fn quick() -> Self {
+        Self {
+            view_px: 64,
+            runs: 1,
+            refine_px: 128,
+            refine_repeat: 1,
+            scaling_n: vec![32, 48, 64, 96],
+            scaling_view_px: 128,
+            scaling_views: vec![128, 256, 512],
+            scaling_view_n: 64,
+            ..Self::full()
+        }
+    }
+}
+
+/// What every part of the bench shares: the volume, its scene (oblique camera) and the
+/// reference model (`--illum back`), built once.
+pub struct Bench {
+    /// The name of the volume in the CSV files (`sample`, or the file's name).
+    pub name: String,
+    /// The volume.
+    pub volume: Arc<Volume>,
+    /// The default scene of the volume, seen obliquely.
+    pub scene: Scene,
+    /// The scene lit by back sampling: the reference's model.
+    pub back: Arc<Model>,
+    /// The illumination's part of building `back` (less the grid alone), ms (one run).
+    pub back_ms: f64,
+    /// The sweeps.
+    pub sweep: Sweep,
+}
+
+/// The oblique view of the bench's scene (no mode is favoured by an axis view).
+pub const OBLIQUE_DEG: (f64, f64) = (30.0, -25.0);
+
+impl Bench {
+    /// The bench on `volume`: its default scene seen at [`OBLIQUE_DEG`] and the reference
+    /// model.
+    pub fn new(name: String, volume: Volume, sweep: Sweep) -> anyhow::Result<Self> {
+        let volume = Arc::new(volume);
+        let mut scene = crate::scene::defaults::default_scene(&volume);
+        (scene.camera.yaw_deg, scene.camera.pitch_deg) = OBLIQUE_DEG;
+        scene.camera.width = sweep.view_px;
+        scene.camera.height = sweep.view_px;
+        let (grid_only, _) = best_of(sweep.runs, || {
+            model(&volume, &scene, illum(IllumMethod::None))
+        })?;
+        let t0 = Instant::now();
+        let back = model(&volume, &scene, illum(IllumMethod::Back))?;
+        let back_ms = (ms(t0.elapsed()) - ms(grid_only)).max(1e-3);
+        Ok(Self {
+            name,
+            volume,
+            scene,
+            back: Arc::new(back),
+            back_ms,
+            sweep,
+        })
+    }
+
+    /// The volume's name and size, for titles: `sample (167×153×33)`.
+    pub fn what(&self) -> String {
+        let [nx, ny, nz] = self.volume.dims;
+        format!("{} ({nx}×{ny}×{nz})", self.name)
+    }
+
+    /// The bench's scene lit with `options`.
+    pub fn model(&self, options: IllumOptions) -> anyhow::Result<Model> {
+        model(&self.volume, &self.scene, options)
+    }
+
+    /// The time of building the model with `options` less that of the grid alone
+    /// (`--illum none`), best of the runs each, ms: the illumination's own time.
+    pub fn illumination_ms(&self, options: IllumOptions) -> anyhow::Result<(f64, Model)> {
+        illumination_ms(&self.volume, &self.scene, options, self.sweep.runs)
+    }
+}
+
+/// The options of `method` with ρ = r = 1.
+pub fn illum(method: IllumMethod) -> IllumOptions {
+    IllumOptions {
+        method,
+        ..IllumOptions::default()
+    }
+}
+
+/// `scene` on `volume` lit with `options`, with its own counters.
+pub fn model(volume: &Arc<Volume>, scene: &Scene, options: IllumOptions) -> anyhow::Result<Model> {
+    Model::new(
+        Arc::clone(volume),
+        scene.clone(),
+        options,
+        Arc::new(Counters::default()),
+    )
+    .with_context(|| {
+        format!(
+            "cannot prepare --illum {} --rho {} --light-reduce {}",
+            super::bench::illum_name(options.method),
+            options.rho,
+            options.light_reduce
+        )
+    })
+}
+
+/// [`Bench::illumination_ms`] on any volume and scene. The difference of two best-of times
+/// is at least 1 µs, so a log axis can show it.
+pub fn illumination_ms(
+    volume: &Arc<Volume>,
+    scene: &Scene,
+    options: IllumOptions,
+    runs: u32,
+) -> anyhow::Result<(f64, Model)> {
+    let (grid_only, _) = best_of(runs, || model(volume, scene, illum(IllumMethod::None)))?;
+    let (lit, m) = best_of(runs, || model(volume, scene, options))?;
+    Ok(((ms(lit) - ms(grid_only)).max(1e-3), m))
+}
+
+/// A name fit for a CSV field: no commas, quotes or line breaks.
+pub fn csv_field(name: &str) -> String {
+    name.chars()
+        .map(|c| {
+            if matches!(c, ',' | '"' | '\n' | '\r') {
+                '_'
+            } else {
+                c
+            }
+        })
+        .collect()
+}
+
+/// The volume's name: `sample`, or the file's (or folder's) name.
+fn volume_name(source: &VolumeSource) -> String {
+    match (&source.path, source.sample) {
+        (Some(p), false) => p.file_name().map_or_else(
+            || p.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        ),
+        _ => "sample".to_owned(),
+    }
+}
+
+/// Write `bytes` to `dir/file` atomically, with the path as context.
+fn write(dir: &Path, file: &str, bytes: &[u8]) -> anyhow::Result<()> {
+    let path = dir.join(file);
+    super::write_atomic(&path, bytes).with_context(|| path.display().to_string())
+}
+
+/// Run `sfpview bench charts`.
+pub fn run(args: &ChartsArgs) -> anyhow::Result<()> {
+    let started = Instant::now();
+    let volume = args.source.load()?;
+    std::fs::create_dir_all(&args.out_dir)
+        .with_context(|| format!("{}: cannot create the folder", args.out_dir.display()))?;
+    let sweep = if args.quick {
+        Sweep::quick()
+    } else {
+        Sweep::full()
+    };
+    let name = csv_field(&volume_name(&args.source));
+    let bench = Bench::new(name, volume, sweep)?;
+    write_all(&bench, &args.out_dir, |text| print!("{text}"))?;
+    println!(
+        "bench charts{} on {}: {:.1} s",
+        if args.quick { " --quick" } else { "" },
+        bench.what(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// Measure everything on `bench` and write the files into `dir` (which exists), each
+/// atomically as soon as it is measured; `report` gets what is printed on the way (the
+/// refinement summary, the fitted exponents, Table 1).
+pub fn write_all(bench: &Bench, dir: &Path, mut report: impl FnMut(&str)) -> anyhow::Result<()> {
+    let what = bench.what();
+    let rows = interp::measure(bench)?;
+    write(dir, "interp.csv", interp::csv(&rows).as_bytes())?;
+    write(dir, "interp.png", &interp::chart(&rows, &what, bench)?)?;
+    report(&format!("interp.csv: {} rows\n", rows.len()));
+
+    let rows = illum::measure(bench)?;
+    write(dir, "illum.csv", illum::csv(&rows).as_bytes())?;
+    write(dir, "illum.png", &illum::chart(&rows, &what, bench)?)?;
+    report(&format!("illum.csv: {} rows\n", rows.len()));
+
+    let refined = refine::measure(bench)?;
+    super::bench_refine::write_outputs(&refined, dir)?;
+    report(&refined.summary());
+
+    let rows = scaling::measure(&bench.sweep, bench.sweep.runs)?;
+    write(dir, "scaling.csv", scaling::csv(&rows).as_bytes())?;
+    write(dir, "scaling.png", &scaling::chart(&rows, &bench.sweep)?)?;
+    report(&scaling::exponents_text(&rows, &bench.sweep));
+
+    let table = table1::measure(bench, &refined)?;
+    write(dir, "table1.csv", table1::csv(&table).as_bytes())?;
+    let markdown = table1::markdown(&table, &what, bench);
+    write(dir, "table1.md", markdown.as_bytes())?;
+    report(&markdown);
+    Ok(())
+}
