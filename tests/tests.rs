@@ -39,5 +39,8 @@ mod reader;
 // Light fields: template rays, layer interpolation, selective re-illumination.
 mod illumination;
 
+// Stability where each method fails: ripples, zoom, degenerate views, layer blur, extremes.
+mod stability;
+
 // The GUI, headless with egui_kittest: sample on screen, widgets to edits, errors, probe, drags.
 mod gui;

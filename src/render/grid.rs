@@ -231,8 +231,14 @@ impl DensityGrid {
         let write = |first: usize, out: &mut [f32]| {
             ch.data
                 .for_each_f64_in(first..first + out.len() / ns, |i, v| {
-                    // SPEC §2: a NaN raw value counts as lo.
-                    let w = if v.is_nan() { 0.0 } else { (v - lo) * scale };
+                    // SPEC §2: a NaN raw value counts as lo. ±∞ (and anything windowed
+                    // beyond ±BEYOND_WINDOW) is stored as ±BEYOND_WINDOW: beyond both window
+                    // ends as the value is, and interpolation never meets ∞·0 or ∞ − ∞.
+                    let w = if v.is_nan() {
+                        0.0
+                    } else {
+                        ((v - lo) * scale).clamp(-BEYOND_WINDOW, BEYOND_WINDOW)
+                    };
                     out[(i - first) * ns + slot] = w as f32;
                 });
         };
@@ -363,6 +369,10 @@ impl DensityGrid {
             .map_or(0.0, |b| f64::from(b.get(i, j, k)).clamp(0.0, 1.0));
     }
 }
+
+/// The largest windowed value stored (in window widths from `lo`): a raw value this far
+/// beyond a window end is far beyond it for every interpolation weight, and finite in f32.
+const BEYOND_WINDOW: f64 = 1e30;
 
 /// The raw value range of a channel (the window of a grey channel the scene does not list).
 fn data_range(volume: &Volume, channel: usize) -> [f64; 2] {

@@ -122,6 +122,21 @@ fn probe_only_change(a: &Scene, b: &Scene) -> bool {
     strip(a) == strip(b)
 }
 
+/// Every grey channel's window has finite ends with `lo < hi` (SPEC §2 divides by
+/// `hi − lo`); the scene file and the GUI keep to this, a scene built in code may not.
+fn check_windows(scene: &Scene) -> Result<(), RenderError> {
+    for (i, style) in scene.channels.iter().enumerate() {
+        let [lo, hi] = style.window;
+        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+            return Err(RenderError::Scene(crate::error::SceneError::Invalid {
+                key: format!("channels[{i}].window"),
+                message: format!("needs finite ends with lo < hi, got [{lo}, {hi}]"),
+            }));
+        }
+    }
+    Ok(())
+}
+
 /// The light direction of `scene`, normalised; a zero or non-finite vector is an error.
 fn light_direction(scene: &Scene) -> Result<DVec3, RenderError> {
     scene.light.direction.try_normalize().ok_or_else(|| {
@@ -141,6 +156,7 @@ impl Model {
         counters: Arc<Counters>,
     ) -> Result<Self, RenderError> {
         illum.validate()?;
+        check_windows(&scene)?;
         if volume.voxel_count() == 0 {
             return Err(RenderError::InvalidOptions(
                 "the volume has no voxels".into(),
@@ -239,6 +255,7 @@ impl Model {
     /// replaces the probe block and relights, reporting the old and new blocks.
     pub fn edit(&self, scene: Scene, illum: IllumOptions) -> Result<(Self, Rebuilt), RenderError> {
         illum.validate()?;
+        check_windows(&scene)?;
         let volume = Arc::clone(&self.volume);
         let old = &*self.scene;
         let mut rebuilt = Rebuilt::default();
