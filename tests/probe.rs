@@ -4,8 +4,8 @@
 use crate::sample::bundled;
 use glam::DVec3;
 use sfpview::probe::{self, ProbeMeasurement, scan_convert};
-use sfpview::scene::json::default_probe_material;
-use sfpview::scene::{Probe, json};
+use sfpview::scene::defaults::default_probe_material;
+use sfpview::scene::{Probe, defaults, json};
 use sfpview::volume::{Channel, ChannelData, ChannelKind, SourceInfo, Volume};
 use std::process::Command;
 
@@ -200,7 +200,7 @@ fn trilinear_for_grey_and_nearest_for_labels() {
     assert_eq!(edge.channels[0].value_at_a, Some(f64::from(23_u16 * 10)));
     assert_eq!(edge.channels[1].value_at_a, Some(4.0));
     // No probe in the scene: nothing to measure.
-    assert!(probe::measure_scene(&volume, &json::default_scene(&volume)).is_none());
+    assert!(probe::measure_scene(&volume, &defaults::default_scene(&volume)).is_none());
 }
 
 #[test]

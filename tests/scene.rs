@@ -3,7 +3,8 @@
 use crate::sample::bundled;
 use glam::DVec3;
 use sfpview::error::SceneError;
-use sfpview::scene::json::{self, SCENE_DEFAULTS_HELP};
+use sfpview::scene::defaults::{self, SCENE_DEFAULTS_HELP};
+use sfpview::scene::json::{self};
 use sfpview::scene::{Absorb, Scene};
 use sfpview::volume::{Channel, ChannelData, ChannelKind, SourceInfo, Volume};
 
@@ -435,9 +436,9 @@ fn malformed_json_and_duplicate_keys_are_json_errors() {
 #[test]
 fn empty_scene_is_the_default_scene() {
     let v = grey2();
-    assert_eq!(json::parse("{}", &v).unwrap(), json::default_scene(&v));
+    assert_eq!(json::parse("{}", &v).unwrap(), defaults::default_scene(&v));
     let s = bundled();
-    assert_eq!(json::parse(" { } ", s).unwrap(), json::default_scene(s));
+    assert_eq!(json::parse(" { } ", s).unwrap(), defaults::default_scene(s));
 }
 
 /// `sfpview render --help`, as a user reads it.
@@ -618,7 +619,7 @@ fn documented_defaults_hold_on_the_sample() {
 #[test]
 fn channel_entries_may_be_partial() {
     let v = grey2();
-    let defaults = json::default_scene(&v);
+    let defaults = defaults::default_scene(&v);
     let scene = json::parse(r#"{"channels": [{"color": [1, 0.5, 0]}]}"#, &v).unwrap();
     assert_eq!(scene.channels.len(), 2);
     assert_eq!(scene.channels[0].material.color, [1.0, 0.5, 0.0]);
@@ -697,7 +698,7 @@ fn spec_example_parses() {
 fn labels_follow_the_volume_and_the_scene() {
     // The reader proposed channel 1 as labels: the default scene takes it.
     let v = grey_and_labels();
-    let scene = json::default_scene(&v);
+    let scene = defaults::default_scene(&v);
     assert_eq!(scene.labels.as_ref().map(|l| l.channel), Some(1));
     assert_eq!(scene.channels.len(), 1);
     // `"labels": null` makes both channels grey.
@@ -716,29 +717,29 @@ fn labels_follow_the_volume_and_the_scene() {
     assert_eq!(labels.channel, 0);
     assert_eq!(scene.channels.len(), 1);
     let extent = g.extent_um();
-    let default7 = json::default_label_material(7, extent);
+    let default7 = defaults::default_label_material(7, extent);
     assert_eq!(labels.materials[&7].color, [0.1, 0.2, 0.3]);
     assert_eq!(labels.materials[&7].scatter, default7.scatter);
     assert_eq!(labels.materials[&7].absorb_ex, default7.absorb_ex);
     assert!(!labels.materials[&-2].visible);
     assert_eq!(
         labels.materials[&-2].color,
-        json::default_label_material(-2, extent).color
+        defaults::default_label_material(-2, extent).color
     );
     // Channel 1 is now the only grey channel and keeps its own histogram window.
     assert_eq!(
         scene.channels[0].window,
-        json::default_scene(&g).channels[1].window
+        defaults::default_scene(&g).channels[1].window
     );
 }
 
 #[test]
 fn default_label_materials_are_distinct_and_like_grey_channels() {
     let v = grey2();
-    let grey = json::default_scene(&v).channels[0].material.clone();
+    let grey = defaults::default_scene(&v).channels[0].material.clone();
     let extent = v.extent_um();
     let mats: Vec<_> = (1..=37)
-        .map(|l| json::default_label_material(l, extent))
+        .map(|l| defaults::default_label_material(l, extent))
         .collect();
     for (i, m) in mats.iter().enumerate() {
         assert_eq!(m.scatter, grey.scatter);

@@ -14,14 +14,14 @@ fn probe_at(a_um: [f64; 3], b_um: [f64; 3]) -> Probe {
         a_um: DVec3::from(a_um),
         b_um: Some(DVec3::from(b_um)),
         radius_um: 0.6,
-        material: sfpview::scene::json::default_probe_material(),
+        material: sfpview::scene::defaults::default_probe_material(),
     }
 }
 
 #[test]
 fn probe_move_relights_selectively_and_exactly() {
     let volume = Arc::new(sfpview::sample::bundled());
-    let mut scene = sfpview::scene::json::default_scene(&volume);
+    let mut scene = sfpview::scene::defaults::default_scene(&volume);
     scene.light.direction = DVec3::new(0.4, 0.3, 1.0).normalize_or_zero();
     scene.probe = Some(probe_at([6.0, 6.0, 2.0], [12.0, 9.0, 4.0]));
     for (rho, light_reduce) in [(1, 1), (2, 1), (1, 2)] {
@@ -43,7 +43,7 @@ fn probe_move_relights_selectively_and_exactly() {
         let mut moved = scene.clone();
         moved.probe = Some(probe_at([14.0, 12.0, 3.0], [18.0, 16.0, 5.0]));
         let before = counters.snapshot();
-        let (edited, rebuilt) = base.edit(moved.clone(), illum).expect("edit");
+        let (edited, rebuilt) = base.update(moved.clone(), illum).expect("edit");
         let selective_rays = (counters.snapshot() - before).light_rays;
         assert!(rebuilt.light && !rebuilt.changed_blocks.is_empty());
         assert!(
@@ -83,7 +83,7 @@ fn probe_move_relights_selectively_and_exactly() {
 #[test]
 fn a_chain_of_probe_moves_stays_exact() {
     let volume = Arc::new(sfpview::sample::bundled());
-    let mut one_field = sfpview::scene::json::default_scene(&volume);
+    let mut one_field = sfpview::scene::defaults::default_scene(&volume);
     one_field.light.direction = DVec3::new(-0.5, 0.3, 1.0).normalize_or_zero();
     one_field.probe = Some(probe_at([6.0, 6.0, 2.0], [12.0, 9.0, 4.0]));
     let mut two_fields = one_field.clone();
@@ -108,7 +108,7 @@ fn a_chain_of_probe_moves_stays_exact() {
             for (step, (a_um, b_um)) in path.into_iter().enumerate() {
                 let mut moved = model.scene().clone();
                 moved.probe = Some(probe_at(a_um, b_um));
-                let (edited, rebuilt) = model.edit(moved.clone(), illum).expect("edit");
+                let (edited, rebuilt) = model.update(moved.clone(), illum).expect("edit");
                 assert!(rebuilt.light && !rebuilt.changed_blocks.is_empty());
                 let fresh = Model::new(Arc::clone(&volume), moved, illum, Arc::default())
                     .expect("fresh model");
@@ -130,7 +130,7 @@ fn a_chain_of_probe_moves_stays_exact() {
 #[test]
 fn a_light_edit_after_probe_moves_equals_a_rebuild() {
     let volume = Arc::new(sfpview::sample::bundled());
-    let mut scene = sfpview::scene::json::default_scene(&volume);
+    let mut scene = sfpview::scene::defaults::default_scene(&volume);
     scene.probe = Some(probe_at([6.0, 6.0, 2.0], [12.0, 9.0, 4.0]));
     let illum = IllumOptions {
         method: IllumMethod::Template,
@@ -155,10 +155,10 @@ fn a_light_edit_after_probe_moves_equals_a_rebuild() {
         let mut moved = model.scene().clone();
         let d = 2.0 * (step + 1) as f64;
         moved.probe = Some(probe_at([6.0 + d, 6.0, 2.0], [12.0 + d, 9.0, 4.0]));
-        model = model.edit(moved, illum).expect("probe edit").0;
+        model = model.update(moved, illum).expect("probe edit").0;
         let mut lit = model.scene().clone();
         lit.light.direction = DVec3::new(0.2 * step as f64 - 0.3, 0.4, 1.0).normalize_or_zero();
-        let (edited, rebuilt) = model.edit(lit, illum).expect("light edit");
+        let (edited, rebuilt) = model.update(lit, illum).expect("light edit");
         assert!(rebuilt.light && !rebuilt.grid);
         check(&edited, &format!("step {step}, light moved"));
         // Another lattice (R = 2) and hit density from the same σ.
@@ -168,16 +168,16 @@ fn a_light_edit_after_probe_moves_equals_a_rebuild() {
             ..illum
         };
         let (other, _) = edited
-            .edit(edited.scene().clone(), coarser)
+            .update(edited.scene().clone(), coarser)
             .expect("options edit");
         check(&other, &format!("step {step}, rho 2 R 2"));
         model = edited;
     }
-    // A window edit rewrites one channel's values into a new buffer (the old model still
-    // holds the shared one), chunk by chunk in parallel: the same grid as a fresh build.
+    // A window edit changes that channel's window (the raw values are shared): the same grid
+    // as a fresh build.
     let mut windowed = model.scene().clone();
     windowed.channels[1].window[1] *= 0.8;
-    let (edited, rebuilt) = model.edit(windowed, illum).expect("window edit");
+    let (edited, rebuilt) = model.update(windowed, illum).expect("window edit");
     assert!(rebuilt.grid && rebuilt.light);
     let fresh = Model::new(
         Arc::clone(&volume),
@@ -186,8 +186,8 @@ fn a_light_edit_after_probe_moves_equals_a_rebuild() {
         Arc::default(),
     )
     .expect("fresh model");
-    assert!(edited.grid().grey_values() == fresh.grid().grey_values());
-    assert!(model.grid().grey_values() != fresh.grid().grey_values());
+    assert_eq!(edited.grid().grey_sources(), fresh.grid().grey_sources());
+    assert_ne!(model.grid().grey_sources(), fresh.grid().grey_sources());
     check(&edited, "window");
     // Without a probe the σ grids are shared as they are.
     let mut bare = scene.clone();
@@ -195,13 +195,13 @@ fn a_light_edit_after_probe_moves_equals_a_rebuild() {
     let model = Model::new(Arc::clone(&volume), bare, illum, Arc::default()).expect("model");
     let mut lit = model.scene().clone();
     lit.light.direction = DVec3::new(-0.6, 0.1, 1.0).normalize_or_zero();
-    check(&model.edit(lit, illum).expect("light edit").0, "no probe");
+    check(&model.update(lit, illum).expect("light edit").0, "no probe");
 }
 
 #[test]
 fn template_and_layer_light_are_close_to_back_sampling_on_the_sample() {
     let volume = Arc::new(sfpview::sample::bundled());
-    let scene = sfpview::scene::json::default_scene(&volume);
+    let scene = sfpview::scene::defaults::default_scene(&volume);
     let field = |method| {
         let m = Model::new(
             Arc::clone(&volume),

@@ -6,7 +6,6 @@
 //! * `bench refine` — the four interactions of the progressive refiner alone, from scratch and
 //!   accelerated: `refine.csv` and `refine.png` (see [`super::bench_refine`]).
 
-use crate::illumination::IllumMethod;
 use anyhow::Context as _;
 use clap::Subcommand;
 use std::time::{Duration, Instant};
@@ -23,6 +22,9 @@ pub enum BenchArgs {
     /// Progressive refinement: error against time of the four interactions, from scratch and
     /// accelerated; writes refine.csv and refine.png.
     Refine(super::bench_refine::RefineBenchArgs),
+    /// How fast the program answers, stage by stage (load, model, render, the interactions,
+    /// memory) on generated scenes P1–P3 or a stack; writes perf.csv.
+    Perf(super::bench_perf::PerfArgs),
 }
 
 /// Run `sfpview bench`.
@@ -30,16 +32,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     match args {
         BenchArgs::Charts(a) => super::charts::run(a),
         BenchArgs::Refine(a) => super::bench_refine::run(a),
-    }
-}
-
-/// The CLI name of an illumination method.
-pub fn illum_name(method: IllumMethod) -> &'static str {
-    match method {
-        IllumMethod::Template => "template",
-        IllumMethod::Layer => "layer",
-        IllumMethod::Back => "back",
-        IllumMethod::None => "none",
+        BenchArgs::Perf(a) => super::bench_perf::run(a),
     }
 }
 

@@ -226,11 +226,11 @@ pub fn render_volume(args: &RenderArgs, volume: Volume) -> anyhow::Result<()> {
     write_image(&image, out, format).with_context(|| out.display().to_string())
 }
 
-/// The memory budget the image buffers are checked against.
-// TODO(lead): point this at the process's real budget (`src/memory.rs`: the available
-// memory, RLIMIT_AS and the cgroup limit, `--memory-limit`) when it is merged.
+/// The memory budget the image buffers are checked against: the process's
+/// ([`crate::memory::budget`]: available memory, RLIMIT_AS, the cgroup limit, or
+/// `--memory-limit`).
 pub fn memory_budget_bytes() -> u64 {
-    crate::volume::tiff_io::default_memory_budget()
+    crate::memory::budget().bytes
 }
 
 /// The most bytes the image buffers of one `render` of `camera` hold at once: per pixel,

@@ -1,26 +1,35 @@
 //! The viewing phase (SPEC §3.3), driven from the screen: any set of pixels.
 //!
-//! Every mode cuts a view ray into segments and feeds them to the one integrator
-//! ([`integrator::add_segment`]); the modes differ only in where they sample. Labels are
-//! nearest-neighbour in every mode (the density grid samples them so).
+//! Every mode cuts a view ray into segments whose densities are taken as constant and
+//! integrates them exactly; the modes differ only in where they sample. `template`,
+//! `nearest`, `bilinear` and `trilinear` run in the `f32` [`kernel`] on the raw values;
+//! `reference` (SPEC §5) runs the `f64` [`integrator`]. Labels are nearest-neighbour in
+//! every mode.
+//!
+//! * `template` — "template samples, no interpolation": every ray of a view shares one
+//!   template of integer in-plane offsets (`round(m·Δq)` for plane `m`); a ray starts at the
+//!   voxel nearest to where it crosses its first voxel-centre plane and follows the template.
+//! * `nearest` — the voxel nearest to the ray's own position on each voxel-centre plane.
+//! * `bilinear` (the default, the paper's bilinear template viewing) — one sample per
+//!   voxel-centre plane perpendicular to the principal axis, bilinear in-plane from 4 voxels,
+//!   the light read on the same plane. See [`planes`] for the walk and its segments.
+//! * `trilinear` — DDA steps of one finest voxel, trilinear samples ([`trilinear`]).
+//! * `reference` — trilinear samples every `0.1·min(s)` µm, no early termination
+//!   ([`reference`]).
 
-pub mod bilinear;
 pub mod integrator;
-pub mod nearest;
+pub mod kernel;
 pub mod planes;
 pub mod reference;
 pub mod table;
-pub mod template;
+pub mod template_cache;
 pub mod trilinear;
 
-use crate::error::RenderError;
 use crate::illumination::LightFields;
-use crate::illumination::back::reference_step_um;
-use crate::render::coeffs::Coeffs;
-use crate::render::grid::DensityGrid;
+use crate::model::grid::reference_step_um;
+use crate::model::{Coeffs, DensityGrid, VolumeBox};
 use crate::scene::camera::box_interval;
 use crate::scene::{Ray, Table};
-use glam::DVec3;
 use integrator::Scratch;
 
 /// Sampling along view rays (`--interp`).
@@ -40,16 +49,8 @@ pub enum Interp {
 }
 
 impl Interp {
-    /// Check the mode (every mode is built; kept so a future mode can refuse clearly).
-    pub fn validate(self) -> Result<(), RenderError> {
-        match self {
-            Self::Template | Self::Nearest | Self::Bilinear | Self::Trilinear | Self::Reference => {
-                Ok(())
-            }
-        }
-    }
-
-    /// Every mode, cheapest first.
+    /// Every mode, cheapest first, in the order `--interp` lists them and the window offers
+    /// them.
     pub const ALL: [Self; 5] = [
         Self::Template,
         Self::Nearest,
@@ -97,8 +98,8 @@ pub struct ViewContext<'a> {
     pub coeffs: &'a Coeffs,
     /// The light fields.
     pub light: &'a LightFields,
-    /// Half the box extent, µm (world = volume − half).
-    pub half_extent_um: DVec3,
+    /// The volume's box: world and volume frames.
+    pub volume_box: VolumeBox,
     /// The table, if any.
     pub table: Option<&'a Table>,
     /// Background colour.
@@ -123,33 +124,35 @@ pub struct RayResult {
 }
 
 impl ViewContext<'_> {
-    /// March `ray` over `span` with this context's mode.
+    /// March `ray` over `span` with the `f64` integrator: the reference's samples, or for
+    /// any other mode its trilinear DDA (the fast kernel is what renders those).
     fn march(&self, ray: &Ray, span: (f64, f64), scratch: &mut Scratch) -> u64 {
         match self.interp {
-            Interp::Template => template::march(self, ray, span, scratch),
-            Interp::Nearest => nearest::march(self, ray, span, scratch),
-            Interp::Bilinear => bilinear::march(self, ray, span, scratch),
-            Interp::Trilinear => trilinear::march(self, ray, span, scratch),
             Interp::Reference => reference::march(self, ray, span, scratch),
+            Interp::Template | Interp::Nearest | Interp::Bilinear | Interp::Trilinear => {
+                trilinear::march(self, ray, span, scratch)
+            }
         }
     }
 
     /// The step of light marches towards the table: the reference spacing for `reference`,
     /// else one voxel along `ℓ`.
-    fn table_light_step_um(&self) -> f64 {
+    pub(crate) fn table_light_step_um(&self) -> f64 {
         match self.interp {
             Interp::Reference => reference_step_um(self.grid.spacing_um),
             _ => trilinear::one_voxel_step_um(self.grid.spacing_um, self.light.direction),
         }
     }
 
-    /// SPEC §3.3 + §3.5 for one view ray: the volume, then the table (with its mirror's
-    /// second view) or the background attenuated by `T̄`; everything times `exposure`.
+    /// SPEC §3.3 + §3.5 for one view ray with the `f64` integrator (the reference's path;
+    /// the renderer traces every other mode with [`kernel::Kernel::trace`]): the volume, then
+    /// the table (with its mirror's second view) or the background attenuated by `T̄`;
+    /// everything times `exposure`.
     pub fn trace(&self, ray: &Ray, scratch: &mut Scratch) -> RayResult {
         scratch.state.reset();
         let mut result = RayResult::default();
         // 1. Through the volume.
-        if let Some(span) = box_interval(ray, self.half_extent_um) {
+        if let Some(span) = box_interval(ray, self.volume_box.half_extent_um) {
             result.met = true;
             result.samples += self.march(ray, span, scratch);
         }
@@ -159,7 +162,7 @@ impl ViewContext<'_> {
         // 2. The table, or the background.
         match self
             .table
-            .and_then(|t| table::hit(t, ray, self.half_extent_um).map(|h| (t, h)))
+            .and_then(|t| table::hit(t, ray, self.volume_box.half_extent_um).map(|h| (t, h)))
         {
             Some((tbl, (_, p))) => {
                 result.met = true;
@@ -172,7 +175,7 @@ impl ViewContext<'_> {
                     // The second view: the reflected ray, with the accumulated transmissions,
                     // through the volume again and on to the background.
                     let reflected = table::reflect(ray, p);
-                    if let Some((a, b)) = box_interval(&reflected, self.half_extent_um) {
+                    if let Some((a, b)) = box_interval(&reflected, self.volume_box.half_extent_um) {
                         let span = (a.max(0.0), b);
                         if span.1 > span.0 {
                             result.samples += self.march(&reflected, span, scratch);

@@ -2,8 +2,8 @@
 //! 10:1 anisotropic voxels, zoom 0.05 and 50, fully opaque and fully transparent materials,
 //! exposure 0, a zero-range window, NaN and ±Inf in float data.
 
-use crate::analytic::{material, scene, volume};
 use crate::util::measure::{all_finite, rays_meeting_box};
+use crate::util::synthetic::{material, scene, volume};
 use glam::DVec3;
 use sfpview::illumination::{IllumMethod, IllumOptions};
 use sfpview::render::{Counters, Image, Model, Renderer};
@@ -108,7 +108,7 @@ fn a_one_by_one_column_is_beer_lambert_along_its_axis() {
     for method in LIT {
         for interp in Interp::ALL {
             let image = render(&v, &s, method, interp);
-            let centre = f64::from(image.rgb[(16 * 33 + 16) as usize][0]);
+            let centre = f64::from(image.rgb[16 * 33 + 16][0]);
             assert!(
                 all_finite(&image) && (centre - expected).abs() < 5e-3 * expected,
                 "{method:?}, {}: centre {centre} vs {expected}",
@@ -141,7 +141,7 @@ fn ten_to_one_voxels_seen_obliquely_match_the_closed_form() {
     for method in LIT {
         for interp in Interp::ALL {
             let image = render(&v, &s, method, interp);
-            let centre = f64::from(image.rgb[(16 * 33 + 16) as usize][0]);
+            let centre = f64::from(image.rgb[16 * 33 + 16][0]);
             let rel = (centre - expected) / expected;
             println!(
                 "10:1 voxels, {method:?} light, {}: {rel:+.5}",
@@ -204,7 +204,7 @@ fn zoom_0_05_and_50_trace_the_same_centre_ray_and_only_rays_that_meet_the_box() 
                     .count() as u64;
                 assert!(all_finite(&image), "{method:?} {interp:?} zoom {zoom}");
                 assert_eq!(rays, meeting, "{method:?} {interp:?} zoom {zoom}: rays");
-                centres.push(image.rgb[(16 * 33 + 16) as usize].map(f32::to_bits));
+                centres.push(image.rgb[16 * 33 + 16].map(f32::to_bits));
             }
             assert!(
                 centres.iter().all(|c| *c == centres[0]),

@@ -4,8 +4,8 @@
 //! light buffer its shadow falls on — what the volume below it and the table are lit by — is
 //! read at three distances from the plate.
 
-use crate::analytic::{material, scene, volume};
 use crate::util::measure::edge_width;
+use crate::util::synthetic::{material, scene, volume};
 use glam::DVec3;
 use sfpview::illumination::{IllumMethod, IllumOptions};
 use sfpview::render::{Counters, Model, Renderer};

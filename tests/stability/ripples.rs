@@ -3,8 +3,8 @@
 //! light just inside a lit face repeats the staircase; more rays per point (ρ) average it out,
 //! and back sampling has none.
 
-use crate::analytic::{material, scene, volume};
 use crate::util::measure::{grey, ripple};
+use crate::util::synthetic::{material, scene, volume};
 use glam::DVec3;
 use sfpview::illumination::{IllumMethod, IllumOptions};
 use sfpview::render::{Counters, Model, Renderer};

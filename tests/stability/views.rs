@@ -3,8 +3,8 @@
 //! grazing (pitch ±89.99°), and light along each axis and grazing. No NaN, no missing ray,
 //! no seam, every mode within its budget against `reference`.
 
-use crate::analytic::{material, scene, volume};
 use crate::util::measure::{all_finite, max_pixel_error_pct, rays_meeting_box};
+use crate::util::synthetic::{material, scene, volume};
 use glam::DVec3;
 use sfpview::illumination::{IllumMethod, IllumOptions};
 use sfpview::image_error::eq1_stats;

@@ -4,7 +4,6 @@
 //! image (bilinear viewing, the oblique view at zoom 1) with the reference image.
 
 use super::{Bench, illum};
-use crate::cli::bench::illum_name;
 use crate::cli::chart::{Mark, ScatterPanel, scatter_png};
 use crate::illumination::{IllumMethod, IllumOptions};
 use crate::image_error::{ErrorStats, eq1_stats};
@@ -140,7 +139,7 @@ pub fn csv(rows: &[Row]) -> String {
         out.push_str(&format!(
             "{},{},{},{},{:.3},{:.6},{:.6},{:.4},{:.4}\n",
             r.scene,
-            illum_name(r.options.method),
+            r.options.method.name(),
             r.options.rho,
             r.options.light_reduce,
             r.ms,
@@ -177,7 +176,7 @@ pub fn chart(rows: &[Row], what: &str, bench: &Bench) -> anyhow::Result<Vec<u8>>
     series.push("back".to_owned());
     let label = |r: &Row| match r.options.method {
         IllumMethod::Template => format!("ρ{}", r.options.rho),
-        m => illum_name(m).to_owned(),
+        m => m.name().to_owned(),
     };
     let image = ScatterPanel {
         caption: "image: bilinear view against the reference".to_owned(),

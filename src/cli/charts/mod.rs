@@ -189,7 +189,7 @@ pub fn model(volume: &Arc<Volume>, scene: &Scene, options: IllumOptions) -> anyh
     .with_context(|| {
         format!(
             "cannot prepare --illum {} --rho {} --light-reduce {}",
-            super::bench::illum_name(options.method),
+            options.method.name(),
             options.rho,
             options.light_reduce
         )

@@ -177,7 +177,7 @@ fn selective_row(bench: &Bench) -> anyhow::Result<Row> {
     let options = IllumOptions::default();
     let old = bench_model(bench, &before, options)?;
     let (edit_took, (edited, _)) =
-        best_of(runs, || Ok(old.edit(after.clone(), options)?)).context("the probe move")?;
+        best_of(runs, || Ok(old.update(after.clone(), options)?)).context("the probe move")?;
     let (full_ms, fresh) = super::illumination_ms(v, &after, options, runs)?;
     let (_, a) = view(&Arc::new(edited), &cam, Interp::Bilinear, true, 1)?;
     let (_, b) = view(&Arc::new(fresh), &cam, Interp::Bilinear, true, 1)?;
