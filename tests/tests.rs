@@ -39,6 +39,12 @@ mod reader;
 // Light fields: template rays, layer interpolation, selective re-illumination.
 mod illumination;
 
+// Model no more than the scene needs: unabsorbed fields, window edits, crops (counters).
+mod model_needs;
+
+// Density windowing against closed forms: inside the window, above hi, NaN, a ramp.
+mod windowed;
+
 // Stability where each method fails: ripples, zoom, degenerate views, layer blur, extremes.
 mod stability;
 

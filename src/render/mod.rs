@@ -9,6 +9,7 @@
 //!   renders any list of pixels, [`Renderer::render_image`] all of them; a pixel's value
 //!   depends only on the pixel and the model, never on the batch it was rendered in.
 
+mod light;
 pub mod pick;
 pub mod screen;
 pub mod update;
@@ -16,7 +17,7 @@ pub mod update;
 pub use crate::model::{CounterSnapshot, Counters};
 
 use crate::error::RenderError;
-use crate::illumination::{IllumOptions, LightFields, TemplateState};
+use crate::illumination::{IllumOptions, LightFields};
 use crate::model::grid::RawKind;
 use crate::model::{Coeffs, DensityGrid, IndexBox, ProbeBlock, VolumeBox};
 use crate::scene::material::{self, MaterialList};
@@ -173,13 +174,13 @@ impl Model {
             materials,
             GridSource::New(Box::new(grid)),
             None,
-            None,
+            light::Reuse::Nothing,
             counters,
         )
     }
 
-    /// Put the parts together, computing the light fields unless `light` is given (with the
-    /// σ^ex grids of `sigma_of`, when given: see [`LightFields::build_reusing`]).
+    /// Put the parts together, computing the light fields unless `light` is given (reusing
+    /// what `reuse` hands on: see [`light::build`]).
     #[expect(clippy::too_many_arguments)] // The model's parts, each needed.
     fn assemble(
         volume: Arc<Volume>,
@@ -189,7 +190,7 @@ impl Model {
         materials: MaterialList,
         grid: GridSource,
         light: Option<(Arc<LightFields>, Arc<LightKey>)>,
-        sigma_of: Option<Arc<TemplateState>>,
+        reuse: light::Reuse,
         counters: Arc<Counters>,
     ) -> Result<Self, RenderError> {
         let coeffs = Coeffs::new(&materials);
@@ -208,14 +209,14 @@ impl Model {
             Some(l) => l,
             None => {
                 let key = LightKey::new(&scene, &materials, illum)?;
-                let fields = LightFields::build_reusing(
+                let fields = light::build(
                     &grid,
                     &coeffs,
                     key.direction,
                     scene.light.intensity,
                     &illum,
                     &counters,
-                    sigma_of.as_deref(),
+                    reuse,
                 )?;
                 (Arc::new(fields), Arc::new(key))
             }

@@ -3,9 +3,10 @@
 //! ("What invalidates what"), decided here for the model and in
 //! [`crate::refine::Session::plan`] for the refiner.
 
+use super::light::{Reuse, unabsorbed};
 use super::{GridSource, LightKey, Model, Rebuilt, data_labels, probe_block};
 use crate::error::RenderError;
-use crate::illumination::{IllumOptions, LightFields, TemplateState};
+use crate::illumination::{IllumOptions, LightFields};
 use crate::model::{Coeffs, DensityGrid, IndexBox};
 use crate::scene::material::{self, MaterialList};
 use crate::scene::{Change, Scene};
@@ -17,8 +18,8 @@ enum Light {
     Kept,
     /// This model's retraced through the probe's changed blocks.
     Retraced(LightFields),
-    /// To be built, with the σ^ex grids of earlier fields when they still hold.
-    Build(Option<Arc<TemplateState>>),
+    /// To be built, with what still holds of this model's fields.
+    Build(Reuse),
 }
 
 impl Model {
@@ -60,15 +61,16 @@ impl Model {
             look: !change.is_none() || new_grid.is_some(),
             changed_blocks,
         };
-        let (light, sigma_of) = match light {
+        let (light, reuse) = match light {
             Light::Kept => (
                 Some((Arc::clone(&self.light), Arc::clone(&self.light_key))),
-                None,
+                Reuse::Nothing,
             ),
-            Light::Retraced(fields) => {
-                (Some((Arc::new(fields), Arc::clone(&self.light_key))), None)
-            }
-            Light::Build(sigma_of) => (None, sigma_of),
+            Light::Retraced(fields) => (
+                Some((Arc::new(fields), Arc::clone(&self.light_key))),
+                Reuse::Nothing,
+            ),
+            Light::Build(reuse) => (None, reuse),
         };
         let grid = new_grid.map_or_else(
             || GridSource::Shared(Arc::clone(&self.grid)),
@@ -82,7 +84,7 @@ impl Model {
             materials,
             grid,
             light,
-            sigma_of,
+            reuse,
             Arc::clone(&self.counters),
         )?;
         Ok((model, rebuilt))
@@ -156,7 +158,7 @@ impl Model {
             let sigma_of = (key.light_columns == self.light_key.light_columns)
                 .then(|| self.light.template.clone())
                 .flatten();
-            return Light::Build(sigma_of);
+            return Light::Build(sigma_of.map_or(Reuse::Nothing, Reuse::Sigma));
         };
         if same_key && self.only_visibilities_changed(materials, change) {
             return Light::Kept;
@@ -170,7 +172,33 @@ impl Model {
                 return Light::Retraced(fields);
             }
         }
-        Light::Build(None)
+        if same_key && change.windows && !change.materials && !change.probe_geometry {
+            // A window edit: the fields whose σ^ex no rewindowed material enters hold.
+            let coeffs = Coeffs::new(materials);
+            let moved = self.rewindowed_materials(grid);
+            let holds = (0..coeffs.fields)
+                .map(|f| {
+                    moved
+                        .iter()
+                        .all(|&k| coeffs.ex[k * coeffs.fields + f] == 0.0)
+                        || unabsorbed(&coeffs, f)
+                })
+                .collect();
+            return Light::Build(Reuse::Fields(Arc::clone(&self.light), holds));
+        }
+        Light::Build(Reuse::Nothing)
+    }
+
+    /// The materials whose grey slot in `grid` has another window than in this model's.
+    fn rewindowed_materials(&self, grid: &DensityGrid) -> Vec<usize> {
+        let old = self.grid.grey_sources();
+        grid.grey_sources()
+            .iter()
+            .zip(&old)
+            .zip(&grid.grey_materials)
+            .filter(|((new, old), _)| new != old)
+            .map(|(_, &k)| k)
+            .collect()
     }
 
     /// Do `materials` have this model's materials, from the same sources, each stored as

@@ -141,20 +141,25 @@ mod tests {
 
     #[test]
     fn segments_tile_the_span_exactly() {
-        // Segments of a walk sum to t_out − t_in for oblique rays entering through side faces.
+        // Segments of a walk sum to t_out − t_in for oblique rays entering through side faces
+        // (and one along an axis): every ray passes through a point inside the box, so every
+        // direction is checked (none misses the box).
         let dims = [7, 5, 9];
         let s = [1.0, 0.7, 1.3];
         let half = [3.5, 1.75, 5.85];
+        let inside = DVec3::new(0.4, -0.3, 0.9);
+        let mut principal = Vec::new();
         for d in [
             [0.3, 0.2, 1.0],
             [-0.8, 0.1, 0.4],
             [0.0, 0.0, -1.0],
             [1.0, 0.0, 1.0],
+            [0.2, -0.9, 0.3],
         ] {
-            let ray = ray_at([0.4, -0.3, -50.0], d);
-            let Some(span) = crate::scene::camera::box_interval(&ray, DVec3::from(half)) else {
-                continue;
-            };
+            let ray = ray_at((inside - 50.0 * DVec3::from(d).normalize()).into(), d);
+            let span = crate::scene::camera::box_interval(&ray, DVec3::from(half))
+                .expect("the ray passes through the box");
+            assert!(span.1 - span.0 > 1.0, "direction {d:?}: span {span:?}");
             let walk = PlaneWalk::new(&VolumeBox::new(dims, s), &ray, span).unwrap();
             let total: f64 = (0..walk.count).map(|m| walk.segment_um(m).max(0.0)).sum();
             assert!(
@@ -166,7 +171,10 @@ mod tests {
             let n = DVec3::from(d).try_normalize().unwrap();
             let p = walk.axis;
             assert!((walk.delta_um - s[p] / n[p].abs()).abs() < 1e-12);
+            principal.push(p);
         }
+        // The directions' principal axes (anisotropic voxels): z, x, z, x (sz = 1.3), y.
+        assert_eq!(principal, [2, 0, 2, 0, 1]);
     }
 
     #[test]

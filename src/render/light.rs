@@ -1,0 +1,101 @@
+//! Which light fields a model builds (issue 12 §4, "model no more than the scene needs"):
+//! a field whose excitation column is 0 for every material has `σ^ex ≡ 0`, so its light is
+//! `L0` everywhere — filled, never traced; a field whose `σ^ex` an update left as it was
+//! (a window edit on materials that do not absorb its excitation light) keeps its values.
+//! Only the other fields go through an illumination pass.
+
+use crate::error::RenderError;
+use crate::illumination::{IllumMethod, IllumOptions, LightField, LightFields, TemplateState};
+use crate::model::{Coeffs, Counters, DensityGrid};
+use glam::DVec3;
+use std::sync::Arc;
+
+/// What an update can hand on to the new model's light fields.
+pub(super) enum Reuse {
+    /// Nothing: every field with excitation absorption is traced.
+    Nothing,
+    /// The σ^ex grids of earlier fields on the same densities and columns (see
+    /// [`LightFields::build_reusing`]).
+    Sigma(Arc<TemplateState>),
+    /// Earlier fields on the same lattice and columns, and which of them still hold (their
+    /// `σ^ex` is unchanged).
+    Fields(Arc<LightFields>, Vec<bool>),
+}
+
+/// Does light field `f` of `coeffs` have no excitation absorption at all (`σ^ex_f ≡ 0`)?
+pub(super) fn unabsorbed(coeffs: &Coeffs, f: usize) -> bool {
+    let n = coeffs.fields;
+    coeffs.ex.chunks_exact(n.max(1)).all(|row| row[f] == 0.0)
+}
+
+/// The light fields of `coeffs` on `grid`, tracing only the fields that need it (see the
+/// module): when every field needs it, exactly [`LightFields::build_reusing`].
+pub(super) fn build(
+    grid: &DensityGrid,
+    coeffs: &Coeffs,
+    direction: DVec3,
+    l0: f64,
+    illum: &IllumOptions,
+    counters: &Counters,
+    reuse: Reuse,
+) -> Result<LightFields, RenderError> {
+    let n = coeffs.fields;
+    let kept = |f: usize| match &reuse {
+        Reuse::Fields(old, holds) => holds.get(f).copied().unwrap_or(false) && f < old.fields.len(),
+        _ => false,
+    };
+    let traced: Vec<usize> = (0..n)
+        .filter(|&f| !unabsorbed(coeffs, f) && !kept(f))
+        .collect();
+    if illum.method == IllumMethod::None || traced.len() == n {
+        let sigma_of = match &reuse {
+            Reuse::Sigma(s) => Some(&**s),
+            _ => None,
+        };
+        return Ok(LightFields::build_reusing(
+            grid, coeffs, direction, l0, illum, counters, sigma_of,
+        )?);
+    }
+    // The traced fields alone: their columns of the coefficient table.
+    let ex = coeffs
+        .ex
+        .chunks_exact(n)
+        .flat_map(|row| traced.iter().map(|&f| row[f]))
+        .collect();
+    let sub = Coeffs {
+        fields: traced.len(),
+        ex,
+        ..coeffs.clone()
+    };
+    let mut built = LightFields::build(grid, &sub, direction, l0, illum, counters)?.fields;
+    let lattice = crate::illumination::LightLattice::new(grid.dims, illum.light_reduce);
+    let points = lattice.dims.iter().product::<usize>();
+    let mut traced_fields = traced.iter().zip(built.drain(..)).rev().collect::<Vec<_>>();
+    let fields = (0..n)
+        .map(|f| {
+            if let Some(&(&t, _)) = traced_fields.last()
+                && t == f
+            {
+                let (_, field) = traced_fields.pop().expect("the field just seen");
+                return field;
+            }
+            match &reuse {
+                Reuse::Fields(old, _) if kept(f) => old.fields[f].clone(),
+                _ => LightField {
+                    lattice,
+                    values: vec![l0 as f32; points],
+                },
+            }
+        })
+        .collect();
+    Ok(LightFields {
+        method: illum.method,
+        lattice,
+        fields,
+        l0,
+        groups: n,
+        direction,
+        // Selective re-illumination needs every field's σ: it falls back to a full build.
+        template: None,
+    })
+}
