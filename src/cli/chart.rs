@@ -354,7 +354,7 @@ fn line_panel(
     };
     let x_label = |v: &f64| {
         if panel.x_log {
-            significant(10f64.powf(*v))
+            two_figures(10f64.powf(*v))
         } else {
             significant(*v)
         }
@@ -396,7 +396,12 @@ fn line_panel(
     }
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
+        // Errors fall to the lower right, costs rise to the upper right: keep clear of both.
+        .position(if panel.y_error {
+            SeriesLabelPosition::UpperRight
+        } else {
+            SeriesLabelPosition::UpperLeft
+        })
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font((FONT, 13))
@@ -405,6 +410,27 @@ fn line_panel(
 }
 
 /// `v` with about three significant figures and no trailing zeros: 32, 1.5, 0.012, 2.6e5.
+/// A positive tick value of a log axis with two significant figures, thousands as `k` and
+/// millions as `M` (`31.6` → `32`, `63096` → `63k`): evenly spaced log ticks fall between
+/// round numbers, and five digits read badly.
+fn two_figures(v: f64) -> String {
+    let (scaled, suffix) = if v >= 1e6 {
+        (v / 1e6, "M")
+    } else if v >= 1e3 {
+        (v / 1e3, "k")
+    } else {
+        (v, "")
+    };
+    let digits = if scaled > 0.0 {
+        scaled.log10().floor()
+    } else {
+        0.0
+    };
+    let step = 10f64.powf(digits - 1.0);
+    let rounded = (scaled / step).round() * step;
+    format!("{}{suffix}", significant(rounded))
+}
+
 fn significant(v: f64) -> String {
     let a = v.abs();
     if a == 0.0 {
@@ -497,6 +523,15 @@ fn place_labels(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn log_ticks_read_as_two_figures() {
+        let got: Vec<String> = [31.62, 39.81, 50.12, 63.1, 15849.0, 25119.0, 1.0e5, 2.5e6]
+            .into_iter()
+            .map(two_figures)
+            .collect();
+        assert_eq!(got, ["32", "40", "50", "63", "16k", "25k", "100k", "2.5M"]);
+    }
 
     #[test]
     fn labels_of_crowded_points_do_not_overlap() {

@@ -156,7 +156,8 @@ mod tests {
             [1.0, 0.0, 1.0],
             [0.2, -0.9, 0.3],
         ] {
-            let ray = ray_at((inside - 50.0 * DVec3::from(d).normalize()).into(), d);
+            let unit = DVec3::from(d).try_normalize().expect("a direction");
+            let ray = ray_at((inside - 50.0 * unit).into(), d);
             let span = crate::scene::camera::box_interval(&ray, DVec3::from(half))
                 .expect("the ray passes through the box");
             assert!(span.1 - span.0 > 1.0, "direction {d:?}: span {span:?}");
