@@ -28,6 +28,9 @@ mod sample;
 // The probe: scan conversion, measurements against the sample's geometry, `sfpview probe`.
 mod probe;
 
+// `sfpview bench charts`: every CSV's columns and sweeps, the charts, Table 1.
+mod charts;
+
 // Viewing modes against `reference` (Eq. 1 budgets, quality order), pixel subsets per mode.
 mod interp;
 // The TIFF reader and `sfpview info`: generated, hostile, corpus and real files; fuzzing.
@@ -35,6 +38,15 @@ mod reader;
 
 // Light fields: template rays, layer interpolation, selective re-illumination.
 mod illumination;
+
+// Model no more than the scene needs: unabsorbed fields, window edits, crops (counters).
+mod model_needs;
+
+// Density windowing against closed forms: inside the window, above hi, NaN, a ramp.
+mod windowed;
+
+// Stability where each method fails: ripples, zoom, degenerate views, layer blur, extremes.
+mod stability;
 
 // The GUI, headless with egui_kittest: sample on screen, widgets to edits, errors, probe, drags.
 mod gui;

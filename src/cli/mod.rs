@@ -4,6 +4,7 @@ pub mod bench;
 pub mod bench_perf;
 pub mod bench_refine;
 pub mod chart;
+pub mod charts;
 pub mod info;
 pub mod probe;
 pub mod render;

@@ -103,7 +103,7 @@ impl DensitySample {
 /// read as one of these ([`DensityGrid`] converts the others once, exactly where it can).
 pub trait Raw: Copy + Send + Sync + 'static {
     /// The value as `f32`; a NaN becomes `nan` (SPEC §2: a NaN raw value counts as `lo`;
-    /// integers are never NaN).
+    /// integers are never NaN), and ±∞ becomes ±[`BEYOND_WINDOW`].
     fn value(self, nan: f32) -> f32;
 
     /// The samples of `data` when it holds this type.
@@ -158,7 +158,11 @@ impl Raw for u16 {
 impl Raw for f32 {
     #[inline(always)]
     fn value(self, nan: f32) -> f32 {
-        if self.is_nan() { nan } else { self }
+        if self.is_nan() {
+            nan
+        } else {
+            self.clamp(-BEYOND_WINDOW, BEYOND_WINDOW)
+        }
     }
 
     fn of_channel(data: &ChannelData) -> Option<&[Self]> {
@@ -175,6 +179,12 @@ impl Raw for f32 {
         }
     }
 }
+
+/// The largest magnitude a raw `f32` value is read with: ±∞ (and anything beyond) reads as
+/// ±`BEYOND_WINDOW`, beyond both ends of every finite window as the value is, so that
+/// interpolation never meets `∞·0` or `∞ − ∞` (a NaN density) and the difference of two
+/// values read stays finite.
+pub const BEYOND_WINDOW: f32 = 1e30;
 
 /// The type a grid's grey values are read in (one for all slots).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

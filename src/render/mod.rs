@@ -10,6 +10,7 @@
 //!   depends only on the pixel and the model, never on the batch it was rendered in.
 
 pub mod budget;
+mod light;
 pub mod pick;
 pub mod screen;
 pub mod update;
@@ -156,6 +157,21 @@ pub struct Model {
     limits: BuildLimits,
 }
 
+/// Every grey channel's window has finite ends with `lo < hi` (SPEC §2 divides by
+/// `hi − lo`); the scene file and the GUI keep to this, a scene built in code may not.
+fn check_windows(scene: &Scene) -> Result<(), RenderError> {
+    for (i, style) in scene.channels.iter().enumerate() {
+        let [lo, hi] = style.window;
+        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+            return Err(RenderError::Scene(crate::error::SceneError::Invalid {
+                key: format!("channels[{i}].window"),
+                message: format!("needs finite ends with lo < hi, got [{lo}, {hi}]"),
+            }));
+        }
+    }
+    Ok(())
+}
+
 /// The light direction of `scene`, normalised; a zero or non-finite vector is an error.
 fn light_direction(scene: &Scene) -> Result<DVec3, RenderError> {
     scene.light.direction.try_normalize().ok_or_else(|| {
@@ -188,6 +204,7 @@ impl Model {
         limits: BuildLimits,
     ) -> Result<Self, RenderError> {
         illum.validate()?;
+        check_windows(&scene)?;
         if volume.voxel_count() == 0 {
             return Err(RenderError::EmptyVolume);
         }
@@ -205,12 +222,14 @@ impl Model {
             materials,
             GridSource::New(Box::new(grid)),
             None,
+            light::Reuse::Nothing,
             counters,
             limits,
         )
     }
 
-    /// Put the parts together, computing the light fields unless `light` is given.
+    /// Put the parts together, computing the light fields unless `light` is given (reusing
+    /// what `reuse` hands on: see [`light::build`]).
     #[expect(clippy::too_many_arguments)] // The model's parts, each needed.
     fn assemble(
         volume: Arc<Volume>,
@@ -220,6 +239,7 @@ impl Model {
         materials: MaterialList,
         grid: GridSource,
         light: Option<(Arc<LightFields>, Arc<LightKey>)>,
+        reuse: light::Reuse,
         counters: Arc<Counters>,
         limits: BuildLimits,
     ) -> Result<Self, RenderError> {
@@ -240,13 +260,14 @@ impl Model {
             Some(l) => l,
             None => {
                 let key = LightKey::new(&scene, &materials, illum)?;
-                let fields = LightFields::build(
+                let fields = light::build(
                     &grid,
                     &coeffs,
                     key.direction,
                     scene.light.intensity,
                     &illum,
                     &counters,
+                    reuse,
                 )?;
                 (Arc::new(fields), Arc::new(key))
             }
@@ -339,6 +360,9 @@ pub struct View {
     pub geometry: ViewGeometry,
     /// Sampling along view rays.
     pub interp: Interp,
+    /// Adaptive ray termination (on unless [`Renderer::without_termination`]): a ray stops
+    /// once what it can still add is below a quarter of an 8-bit step.
+    pub terminate: bool,
 }
 
 /// A model seen through a view: renders any set of pixels.
@@ -380,13 +404,24 @@ impl Renderer {
         let geometry = ViewGeometry::new(camera, model.volume.extent_um());
         Ok(Self {
             model,
-            view: View { geometry, interp },
+            view: View {
+                geometry,
+                interp,
+                terminate: true,
+            },
         })
     }
 
     /// The same model through another camera or interpolation (touches nothing but the view).
     pub fn with_view(&self, camera: &Camera, interp: Interp) -> Result<Self, RenderError> {
         Self::new(Arc::clone(&self.model), camera, interp)
+    }
+
+    /// The same renderer with adaptive ray termination off: every ray runs to the end of the
+    /// volume (what `bench charts` compares termination with; `reference` never terminates).
+    pub fn without_termination(mut self) -> Self {
+        self.view.terminate = false;
+        self
     }
 
     /// The same view on another model (after [`Model::update`]).
@@ -424,7 +459,11 @@ impl Renderer {
             background: m.scene.background,
             exposure: m.scene.exposure,
             interp: self.view.interp,
-            termination: &m.termination,
+            termination: if self.view.terminate {
+                &m.termination
+            } else {
+                &crate::viewing::NEVER_TERMINATE
+            },
         }
     }
 

@@ -3,6 +3,7 @@
 //! ("What invalidates what"), decided here for the model and in
 //! [`crate::refine::Session::plan`] for the refiner.
 
+use super::light::{Reuse, unabsorbed};
 use super::{GridSource, LightKey, Model, Rebuilt, data_labels, probe_block};
 use crate::error::RenderError;
 use crate::illumination::{IllumOptions, LightFields};
@@ -17,8 +18,8 @@ enum Light {
     Kept,
     /// This model's retraced through the probe's changed blocks.
     Retraced(LightFields),
-    /// To be built.
-    Build,
+    /// To be built, with what still holds of this model's fields.
+    Build(Reuse),
 }
 
 impl Model {
@@ -34,6 +35,7 @@ impl Model {
         illum: IllumOptions,
     ) -> Result<(Self, Rebuilt), RenderError> {
         illum.validate()?;
+        super::check_windows(&scene)?;
         let change = Change::between(&self.scene, &scene);
         // Label values in the data depend only on the label channel.
         let data_labels = if material::label_channel(&scene, &self.volume)
@@ -61,10 +63,16 @@ impl Model {
             look: !change.is_none() || new_grid.is_some(),
             changed_blocks,
         };
-        let light = match light {
-            Light::Kept => Some((Arc::clone(&self.light), Arc::clone(&self.light_key))),
-            Light::Retraced(fields) => Some((Arc::new(fields), Arc::clone(&self.light_key))),
-            Light::Build => None,
+        let (light, reuse) = match light {
+            Light::Kept => (
+                Some((Arc::clone(&self.light), Arc::clone(&self.light_key))),
+                Reuse::Nothing,
+            ),
+            Light::Retraced(fields) => (
+                Some((Arc::new(fields), Arc::clone(&self.light_key))),
+                Reuse::Nothing,
+            ),
+            Light::Build(reuse) => (None, reuse),
         };
         let grid = new_grid.map_or_else(
             || GridSource::Shared(Arc::clone(&self.grid)),
@@ -78,6 +86,7 @@ impl Model {
             materials,
             grid,
             light,
+            reuse,
             Arc::clone(&self.counters),
             self.limits.clone(),
         )?;
@@ -145,7 +154,11 @@ impl Model {
     ) -> Light {
         let same_key = *key == *self.light_key;
         let Some(grid) = new_grid else {
-            return if same_key { Light::Kept } else { Light::Build };
+            return if same_key {
+                Light::Kept
+            } else {
+                Light::Build(Reuse::Nothing)
+            };
         };
         if same_key && self.only_visibilities_changed(materials, change) {
             return Light::Kept;
@@ -159,7 +172,33 @@ impl Model {
                 return Light::Retraced(fields);
             }
         }
-        Light::Build
+        if same_key && change.windows && !change.materials && !change.probe_geometry {
+            // A window edit: the fields whose σ^ex no rewindowed material enters hold.
+            let coeffs = Coeffs::new(materials);
+            let moved = self.rewindowed_materials(grid);
+            let holds = (0..coeffs.fields)
+                .map(|f| {
+                    moved
+                        .iter()
+                        .all(|&k| coeffs.ex[k * coeffs.fields + f] == 0.0)
+                        || unabsorbed(&coeffs, f)
+                })
+                .collect();
+            return Light::Build(Reuse::Fields(Arc::clone(&self.light), holds));
+        }
+        Light::Build(Reuse::Nothing)
+    }
+
+    /// The materials whose grey slot in `grid` has another window than in this model's.
+    fn rewindowed_materials(&self, grid: &DensityGrid) -> Vec<usize> {
+        let old = self.grid.grey_sources();
+        grid.grey_sources()
+            .iter()
+            .zip(&old)
+            .zip(&grid.grey_materials)
+            .filter(|((new, old), _)| new != old)
+            .map(|(_, &k)| k)
+            .collect()
     }
 
     /// Do `materials` have this model's materials, from the same sources, each stored as

@@ -3,6 +3,7 @@
 
 use std::path::PathBuf;
 
+pub mod measure;
 pub mod synthetic;
 
 /// `../shared` beside the repository (or `$SFPVIEW_SHARED_DIR`, for a checkout elsewhere),
