@@ -145,11 +145,12 @@ fn a_window_edit_relights_only_the_fields_whose_sigma_it_changes() {
             base.light().fields[0].values,
             "{method:?}: field 0 kept"
         );
-        // The pass is one field's: half the rays of relighting both (back sampling traces
-        // one ray per lattice point for all fields together, so as many as one pass).
+        // The pass is one field's: half the rays of relighting both with layer
+        // interpolation (one pass per field); template rays and back sampling trace one ray
+        // for all fields together, so there it is as many rays as one pass.
         let fresh = model(&v, &edited, method);
         let full = fresh.counters().snapshot();
-        let passes = if method == IllumMethod::Back { 1 } else { 2 };
+        let passes = if method == IllumMethod::Layer { 2 } else { 1 };
         assert_eq!(passes * d.light_rays, full.light_rays, "{method:?}: rays");
         // The result is the fresh model's.
         assert_eq!(

@@ -268,3 +268,67 @@ fn info_on_every_corpus_file_under_address_space_limits_never_dies() {
         }
     }
 }
+
+/// How `sfpview render PATH -o OUT` ended under an address-space limit of `as_bytes`, and
+/// whether `OUT` exists afterwards.
+fn render_under(as_bytes: u64, path: &Path, out: &Path) -> (Run, bool) {
+    let out_run = Command::new("prlimit")
+        .arg(format!("--as={as_bytes}"))
+        .arg(env!("CARGO_BIN_EXE_sfpview"))
+        .arg("render")
+        .arg(path)
+        .args(["--width", "48", "--height", "48", "-o"])
+        .arg(out)
+        .output()
+        .expect("run sfpview under prlimit (util-linux)");
+    let run = Run {
+        code: out_run.status.code(),
+        stdout: String::from_utf8_lossy(&out_run.stdout).into_owned(),
+        stderr: String::from_utf8_lossy(&out_run.stderr).into_owned(),
+    };
+    (run, out.exists())
+}
+
+#[test]
+fn render_of_every_corpus_file_and_a_large_stack_under_address_space_limits_never_dies() {
+    let d = tmp();
+    // A 512×512×64×2 uint16 stack (67 MB), as issue 13 names it.
+    let big = d.path().join("P2.tif");
+    let volume = sfpview::synth::stack([512, 512, 64], 2);
+    sfpview::cli::bench_perf::write_imagej(&volume, &big).expect("write the stack");
+    drop(volume);
+    let mut files = vec![big.clone(), deflate_bomb(d.path())];
+    if let Some(shared) = crate::util::require_shared("the shared corpus") {
+        tiffs_in(&shared.join("corpus"), &mut files);
+    }
+    let mut outcomes = Vec::new();
+    for limit in [200u64 << 20, 400 << 20, 1 << 30, 8 << 30] {
+        for f in &files {
+            let out = d.path().join("out.png");
+            let _ = std::fs::remove_file(&out);
+            let (run, written) = render_under(limit, f, &out);
+            let what = format!("render {} under {limit} bytes", f.display());
+            let Some(code) = run.code else {
+                panic!("{what}: killed by a signal; stderr {:?}", run.stderr);
+            };
+            assert!(!run.stderr.contains("panicked"), "{what}: {}", run.stderr);
+            if code == 0 {
+                assert!(written, "{what}: exit 0 but no image");
+            } else {
+                let lines: Vec<&str> = run.stderr.lines().collect();
+                assert!(
+                    lines.len() == 1 && lines[0].starts_with("error: "),
+                    "{what}: exit {code}, stderr {:?}",
+                    run.stderr
+                );
+                assert!(!written, "{what}: failed but left {}", out.display());
+            }
+            if f == &big {
+                outcomes.push((limit, code));
+            }
+        }
+    }
+    // The large stack is refused under the smallest limit and renders under the largest.
+    assert_ne!(outcomes[0].1, 0, "P2 under 200 MiB: {outcomes:?}");
+    assert_eq!(outcomes.last().map(|o| o.1), Some(0), "P2 under 8 GiB: {outcomes:?}");
+}
