@@ -118,6 +118,11 @@ impl Coeffs {
     }
 }
 
+/// An optical depth past which the light is exactly 0 in `f64`: `exp(−746) ≈ 1.0·10⁻³²⁴` is
+/// below half the smallest subnormal (`4.9·10⁻³²⁴`), so `exp(−τ)` rounds to 0 for every
+/// `τ ≥ TAU_DARK`, and `L0·exp(−τ) = 0` for every finite `L0`.
+pub const TAU_DARK: f64 = 746.0;
+
 /// Optical depth `τ_f = ∫ σ^ex_f` along `x(s) = start + s·dir` for `s ∈ [0, length]` (index
 /// coordinates are taken from µm volume positions), midpoint rule with `ceil(length/step)`
 /// equal segments, added into `tau`. Returns the number of samples taken.
@@ -130,6 +135,50 @@ impl Coeffs {
 // march took 9 % more instructions (callgrind, RAYON_NUM_THREADS=1, back light on 20³).
 #[inline(never)]
 pub fn optical_depth(
+    grid: &DensityGrid,
+    coeffs: &Coeffs,
+    start_um: DVec3,
+    dir: DVec3,
+    length_um: f64,
+    step_um: f64,
+    sample: &mut DensitySample,
+    sigma: &mut [f64],
+    tau: &mut [f64],
+) -> u64 {
+    depth_march::<false>(
+        grid, coeffs, start_um, dir, length_um, step_um, sample, sigma, tau,
+    )
+}
+
+/// [`optical_depth`] that stops once every `τ_f` has reached [`TAU_DARK`]: the samples it
+/// skips only add `σ·Δ ≥ 0`, so every `exp(−τ_f)` is 0 either way and the light
+/// `L0·exp(−τ_f)` is the same to the bit (the `τ_f` themselves are smaller). For callers that
+/// read `τ` only through `exp(−τ)`.
+#[expect(clippy::too_many_arguments)]
+// The march's inputs, each needed.
+#[inline(never)]
+pub fn optical_depth_to_dark(
+    grid: &DensityGrid,
+    coeffs: &Coeffs,
+    start_um: DVec3,
+    dir: DVec3,
+    length_um: f64,
+    step_um: f64,
+    sample: &mut DensitySample,
+    sigma: &mut [f64],
+    tau: &mut [f64],
+) -> u64 {
+    depth_march::<true>(
+        grid, coeffs, start_um, dir, length_um, step_um, sample, sigma, tau,
+    )
+}
+
+/// The march of [`optical_depth`]; with `STOP_DARK`, it ends after the first sample that
+/// leaves every `τ_f ≥ TAU_DARK`.
+#[expect(clippy::too_many_arguments)]
+// The march's inputs, each needed.
+#[inline(always)]
+fn depth_march<const STOP_DARK: bool>(
     grid: &DensityGrid,
     coeffs: &Coeffs,
     start_um: DVec3,
@@ -154,6 +203,9 @@ pub fn optical_depth(
         coeffs.sigma_ex(grid, sample, sigma);
         for (t, &sg) in tau.iter_mut().zip(sigma.iter()) {
             *t += sg * delta;
+        }
+        if STOP_DARK && tau.iter().all(|&t| t >= TAU_DARK) {
+            return i + 1;
         }
     }
     count

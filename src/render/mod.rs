@@ -16,7 +16,7 @@ pub mod update;
 pub use crate::model::{CounterSnapshot, Counters};
 
 use crate::error::RenderError;
-use crate::illumination::{IllumOptions, LightFields, TemplateState};
+use crate::illumination::{IllumMethod, IllumOptions, LightFields, TemplateState, back};
 use crate::model::grid::RawKind;
 use crate::model::{Coeffs, DensityGrid, IndexBox, ProbeBlock, VolumeBox};
 use crate::scene::material::{self, MaterialList};
@@ -27,7 +27,7 @@ use crate::viewing::{Interp, RayResult, TerminationBounds, ViewContext, terminat
 use crate::volume::Volume;
 use glam::DVec3;
 use rayon::prelude::*;
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 /// SPEC §3.3: the displayed 8-bit value of one linear component `x = exposure·I`:
 /// `round(255 · clamp(x, 0, 1))`, half away from zero (NaN → 0). Everybody uses this one.
@@ -101,6 +101,85 @@ impl LightKey {
     }
 }
 
+/// A model's light fields (SPEC §3.4). Those of back sampling are built only when first read
+/// ([`Model::light`]): the reference (`--illum back --interp reference`, SPEC §5) integrates
+/// the light back from every view sample point and reads no field, so a model seen only
+/// through it never builds them. Every other method's are built with the model. Models whose
+/// light is the same (an update that keeps it) share one, so whichever reads the fields
+/// first builds them for all (on its grid, which has the same `σ^ex`).
+#[derive(Debug)]
+struct ModelLight {
+    /// The fields, once built.
+    fields: OnceLock<Arc<LightFields>>,
+    /// The light without any field (method `none`: `L0`, `ℓ`, the lattice): what per-point
+    /// light reads.
+    bare: LightFields,
+}
+
+impl ModelLight {
+    /// The light of `key` on `grid` (a method but back sampling builds its fields now).
+    fn new(
+        grid: &DensityGrid,
+        coeffs: &Coeffs,
+        key: &LightKey,
+        counters: &Counters,
+        sigma_of: Option<&TemplateState>,
+    ) -> Result<Self, RenderError> {
+        let bare_options = IllumOptions {
+            method: IllumMethod::None,
+            rho: 1,
+            light_reduce: key.options.light_reduce,
+        };
+        let bare = LightFields::build(grid, coeffs, key.direction, key.l0, &bare_options, counters)?;
+        if key.options.method == IllumMethod::Back {
+            return Ok(Self {
+                fields: OnceLock::new(),
+                bare,
+            });
+        }
+        let built = LightFields::build_reusing(
+            grid,
+            coeffs,
+            key.direction,
+            key.l0,
+            &key.options,
+            counters,
+            sigma_of,
+        )?;
+        Ok(Self {
+            fields: OnceLock::from(Arc::new(built)),
+            bare,
+        })
+    }
+
+    /// `fields`, already built (selective re-illumination's).
+    fn built(fields: LightFields) -> Self {
+        let bare = LightFields {
+            method: IllumMethod::None,
+            fields: Vec::new(),
+            template: None,
+            ..fields.clone()
+        };
+        Self {
+            fields: OnceLock::from(Arc::new(fields)),
+            bare,
+        }
+    }
+
+    /// The fields, back sampling's built now on `grid` when they were not yet (the options
+    /// were validated when `self` was made, and back sampling cannot fail otherwise).
+    fn fields(&self, grid: &DensityGrid, coeffs: &Coeffs, counters: &Counters) -> &Arc<LightFields> {
+        self.fields.get_or_init(|| {
+            let bare = &self.bare;
+            Arc::new(LightFields {
+                method: IllumMethod::Back,
+                fields: back::build(grid, coeffs, bare.direction, bare.l0, &bare.lattice, counters),
+                ..bare.clone()
+            })
+        })
+    }
+}
+
 /// A freshly built grid, or the previous model's, shared.
 enum GridSource {
     New(Box<DensityGrid>),
@@ -117,7 +196,7 @@ pub struct Model {
     materials: Arc<MaterialList>,
     coeffs: Arc<Coeffs>,
     grid: Arc<DensityGrid>,
-    light: Arc<LightFields>,
+    light: Arc<ModelLight>,
     light_key: Arc<LightKey>,
     termination: Arc<TerminationBounds>,
     counters: Arc<Counters>,
@@ -163,7 +242,8 @@ impl Model {
     }
 
     /// Put the parts together, computing the light fields unless `light` is given (with the
-    /// σ^ex grids of `sigma_of`, when given: see [`LightFields::build_reusing`]).
+    /// σ^ex grids of `sigma_of`, when given: see [`LightFields::build_reusing`]; back
+    /// sampling's when first read, see [`ModelLight`]).
     #[expect(clippy::too_many_arguments)] // The model's parts, each needed.
     fn assemble(
         volume: Arc<Volume>,
@@ -172,7 +252,7 @@ impl Model {
         data_labels: Arc<Vec<i64>>,
         materials: MaterialList,
         grid: GridSource,
-        light: Option<(Arc<LightFields>, Arc<LightKey>)>,
+        light: Option<(Arc<ModelLight>, Arc<LightKey>)>,
         sigma_of: Option<Arc<TemplateState>>,
         counters: Arc<Counters>,
     ) -> Result<Self, RenderError> {
@@ -192,16 +272,8 @@ impl Model {
             Some(l) => l,
             None => {
                 let key = LightKey::new(&scene, &materials, illum)?;
-                let fields = LightFields::build_reusing(
-                    &grid,
-                    &coeffs,
-                    key.direction,
-                    scene.light.intensity,
-                    &illum,
-                    &counters,
-                    sigma_of.as_deref(),
-                )?;
-                (Arc::new(fields), Arc::new(key))
+                let light = ModelLight::new(&grid, &coeffs, &key, &counters, sigma_of.as_deref())?;
+                (Arc::new(light), Arc::new(key))
             }
         };
         Ok(Self {
@@ -244,9 +316,22 @@ impl Model {
         &self.grid
     }
 
-    /// The light fields.
+    /// The light fields (back sampling's are built here when first asked for).
     pub fn light(&self) -> &Arc<LightFields> {
-        &self.light
+        self.light.fields(&self.grid, &self.coeffs, &self.counters)
+    }
+
+    /// The light fields if they are built: `None` only for back sampling's before anything
+    /// read them (see [`Self::light`]).
+    pub fn light_built(&self) -> Option<&Arc<LightFields>> {
+        self.light.fields.get()
+    }
+
+    /// Does viewing with `interp` integrate the light back from every view sample point
+    /// instead of reading light fields? The reference of SPEC §5: `reference` viewing of
+    /// back sampling's light.
+    pub fn light_per_point(&self, interp: Interp) -> bool {
+        interp == Interp::Reference && self.illum.method == IllumMethod::Back
     }
 
     /// The work counters (shared by every model derived by [`Self::update`]).
@@ -360,12 +445,20 @@ impl Renderer {
         (c.width, c.height)
     }
 
+    /// What the view's rays read. A view that reads light fields has them built here, on
+    /// the calling thread, before any ray is traced.
     fn context(&self) -> ViewContext<'_> {
         let m = &*self.model;
+        let per_point_light = m.light_per_point(self.view.interp);
         ViewContext {
             grid: &m.grid,
             coeffs: &m.coeffs,
-            light: &m.light,
+            light: if per_point_light {
+                &m.light.bare
+            } else {
+                m.light()
+            },
+            per_point_light,
             volume_box: m.volume_box(),
             table: m.scene.table.as_ref(),
             background: m.scene.background,

@@ -4,7 +4,7 @@
 //! spare on every side).
 
 use super::{Model, Renderer};
-use crate::illumination::LightFields;
+use crate::illumination::{IllumMethod, LightFields};
 use crate::model::{DensityGrid, IndexBox};
 use glam::DVec3;
 use rayon::prelude::*;
@@ -42,11 +42,19 @@ impl Renderer {
     ///   each changed box is projected along `ℓ` onto the table plane and then to the screen.
     ///
     /// When the light fields cannot be compared (another lattice or number of fields) every
-    /// pixel is returned.
+    /// pixel is returned. When this view integrates the light per point (the reference,
+    /// [`Model::light_per_point`]), no field is read: the light changed where a march towards
+    /// the light crosses a changed voxel, i.e. within each changed voxel box (with trilinear
+    /// support) swept along `ℓ` through the volume ([`Self::add_light_sweeps`]).
     pub fn pixels_changed_since(&self, old: &Model, changed_blocks: &[IndexBox]) -> Vec<bool> {
         let (w, h) = self.size();
         let new = &*self.model;
-        let Some(light_regions) = changed_light_regions(&old.light, &new.light) else {
+        let light_regions = if new.light_per_point(self.view.interp) {
+            Some(Vec::new())
+        } else {
+            changed_light_regions(old.light(), new.light())
+        };
+        let Some(light_regions) = light_regions else {
             return vec![true; w as usize * h as usize];
         };
         let changed_rows = changed_probe_rows(&old.grid, &new.grid, changed_blocks);
@@ -59,8 +67,29 @@ impl Renderer {
             let (lo, hi) = volume_box.world_box_of_index_coords(q_lo, q_hi);
             self.mark_world_box(lo, hi, &mut mask);
         }
+        if new.light_per_point(self.view.interp) {
+            self.add_light_sweeps(changed_blocks, &mut mask);
+        }
         self.add_table_shadows(changed_blocks, &mut mask);
         mask
+    }
+
+    /// Marks the pixels whose rays can meet a point whose light, integrated back from that
+    /// point (SPEC §3.1), crosses a voxel of `blocks`: the points `y + s·ℓ` (`s ≥ 0`) with
+    /// `y` where trilinear samples see the block. Each block's box is swept along `ℓ` by the
+    /// box diagonal (every such point inside the volume is within it), bounded, clipped to the
+    /// volume box and projected.
+    fn add_light_sweeps(&self, blocks: &[IndexBox], mask: &mut [bool]) {
+        let m = &*self.model;
+        let volume_box = m.volume_box();
+        let half = volume_box.half_extent_um;
+        let sweep = m.light.bare.direction * (2.0 * half.length());
+        for b in blocks.iter().filter(|b| !b.is_empty()) {
+            let (lo, hi) = volume_box.world_box_seeing(b);
+            let lo = lo.min(lo + sweep).max(-half);
+            let hi = hi.max(hi + sweep).min(half);
+            self.mark_world_box(lo, hi, mask);
+        }
     }
 
     /// Marks the pixels whose rays can meet the world box `[lo, hi]`, directly or (with a
@@ -108,11 +137,13 @@ impl Renderer {
         let Some(table) = m.scene.table.as_ref() else {
             return;
         };
-        let ell = m.light.direction;
+        let ell = m.light.bare.direction;
         // The table receives light only when lit from the front, and only rays with d_z > 0
         // reach it (SPEC §3.5).
-        // Without light fields (`--illum none`) the table receives L0 everywhere.
-        if ell.z <= 0.0 || self.view.geometry.d.z <= 1e-12 || m.light.fields.is_empty() {
+        // Without light fields (`--illum none`, or no light group) the table receives L0
+        // everywhere.
+        let uniform = m.illum.method == IllumMethod::None || m.coeffs.fields == 0;
+        if ell.z <= 0.0 || self.view.geometry.d.z <= 1e-12 || uniform {
             return;
         }
         let volume_box = m.volume_box();

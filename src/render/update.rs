@@ -3,7 +3,7 @@
 //! ("What invalidates what"), decided here for the model and in
 //! [`crate::refine::Session::plan`] for the refiner.
 
-use super::{GridSource, LightKey, Model, Rebuilt, data_labels, probe_block};
+use super::{GridSource, LightKey, Model, ModelLight, Rebuilt, data_labels, probe_block};
 use crate::error::RenderError;
 use crate::illumination::{IllumOptions, LightFields, TemplateState};
 use crate::model::{Coeffs, DensityGrid, IndexBox};
@@ -64,9 +64,13 @@ impl Model {
                 Some((Arc::clone(&self.light), Arc::clone(&self.light_key))),
                 None,
             ),
-            Light::Retraced(fields) => {
-                (Some((Arc::new(fields), Arc::clone(&self.light_key))), None)
-            }
+            Light::Retraced(fields) => (
+                Some((
+                    Arc::new(ModelLight::built(fields)),
+                    Arc::clone(&self.light_key),
+                )),
+                None,
+            ),
             Light::Build(sigma_of) => (None, sigma_of),
         };
         let grid = new_grid.map_or_else(
@@ -153,7 +157,7 @@ impl Model {
                 return Light::Kept;
             }
             let sigma_of = (key.light_columns == self.light_key.light_columns)
-                .then(|| self.light.template.clone())
+                .then(|| self.light_built().and_then(|l| l.template.clone()))
                 .flatten();
             return Light::Build(sigma_of);
         };
@@ -162,9 +166,9 @@ impl Model {
         }
         if same_key && !changed_blocks.is_empty() && change.is_probe_move() {
             let coeffs = Coeffs::new(materials);
-            if let Some(fields) =
-                self.light
-                    .reilluminate(grid, &coeffs, changed_blocks, &self.counters)
+            if let Some(fields) = self
+                .light_built()
+                .and_then(|l| l.reilluminate(grid, &coeffs, changed_blocks, &self.counters))
             {
                 return Light::Retraced(fields);
             }

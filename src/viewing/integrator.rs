@@ -17,11 +17,19 @@
 //! β_g`; the background/table can add at most `T̄ · (max albedo · L0 + max background)`. The
 //! sum, times `(1 + mirror)` and `exposure`, is compared with the limit. A group without
 //! self-absorption never allows termination. `reference` never terminates early.
+//!
+//! **Per-point light.** With [`ViewContext::per_point_light`] (the reference, SPEC §5) the
+//! light of a segment is not read from light fields: SPEC §3.1 is integrated back from the
+//! segment's own sample point ([`light_at_point`]), once per segment that emits.
 
 use super::ViewContext;
 use super::template_cache::TemplateCache;
 use crate::model::DensitySample;
+use crate::model::coeffs::optical_depth_to_dark;
+use crate::model::grid::reference_step_um;
 use crate::scene::Ray;
+use crate::volume::grid::pos_from_index;
+use glam::DVec3;
 
 /// What a ray may still add, in display units (`exposure · I`), when it stops early:
 /// 1/1024, a quarter of an 8-bit step (1/255).
@@ -40,6 +48,11 @@ pub struct Scratch {
     pub sigma_ex: Vec<f64>,
     /// `τ_f` (light marches towards the table).
     pub tau: Vec<f64>,
+    /// The densities at the current sample of a light march from a view sample point
+    /// (per-point light; the view's own sample stays in `sample`).
+    pub light_sample: DensitySample,
+    /// Density samples the per-point light marches of the current ray took.
+    pub light_samples: u64,
     /// The ray's running state.
     pub state: RayState,
     /// The view's template of `template` viewing (per thread, per direction).
@@ -55,6 +68,8 @@ impl Scratch {
             light: vec![0.0; ctx.coeffs.fields],
             sigma_ex: vec![0.0; ctx.coeffs.fields],
             tau: vec![0.0; ctx.coeffs.fields],
+            light_sample: DensitySample::for_grid(ctx.grid),
+            light_samples: 0,
             state: RayState {
                 transmission: vec![1.0; ctx.coeffs.groups],
                 radiance: [0.0; 3],
@@ -102,10 +117,37 @@ impl RayState {
 
 /// SPEC §3.3 over one segment of length `delta_um` whose densities are in `scratch.sample`
 /// (sampled at index coordinates `q`): adds `color_j·η_j·ρ_j·L_j·T_g·(1 − e^{−σ_g Δ})/σ_g`
-/// for every emitting material `j` and multiplies every `T_g` by `e^{−σ_g Δ}`.
+/// for every emitting material `j` and multiplies every `T_g` by `e^{−σ_g Δ}`. The light is
+/// the light fields' at `q`, or with [`ViewContext::per_point_light`] integrated back from
+/// the point `q` itself ([`light_at_point`]); either only when something emits there.
 #[inline]
 pub fn add_segment(ctx: &ViewContext<'_>, scratch: &mut Scratch, q: [f64; 3], delta_um: f64) {
-    add_segment_lit(ctx, scratch, delta_um, |light| ctx.light.sample(q, light));
+    let Scratch {
+        sample,
+        sigma_em,
+        light,
+        sigma_ex,
+        tau,
+        light_sample,
+        light_samples,
+        state,
+        ..
+    } = scratch;
+    if ctx.per_point_light {
+        let from = DVec3::from(pos_from_index(q, ctx.grid.spacing_um));
+        let mut march = LightMarch {
+            sample: light_sample,
+            sigma: sigma_ex,
+            tau,
+        };
+        integrate_segment(ctx, sample, sigma_em, light, state, delta_um, |light| {
+            *light_samples += light_at_point(ctx, from, &mut march, light);
+        });
+    } else {
+        integrate_segment(ctx, sample, sigma_em, light, state, delta_um, |light| {
+            ctx.light.sample(q, light);
+        });
+    }
 }
 
 /// [`add_segment`] with the light read by `sample_light` (which writes `L_f` of every field;
@@ -125,6 +167,20 @@ pub fn add_segment_lit(
         state,
         ..
     } = scratch;
+    integrate_segment(ctx, sample, sigma_em, light, state, delta_um, sample_light);
+}
+
+/// The body of [`add_segment`] on the scratch buffers it needs.
+#[inline]
+fn integrate_segment(
+    ctx: &ViewContext<'_>,
+    sample: &DensitySample,
+    sigma_em: &mut [f64],
+    light: &mut [f64],
+    state: &mut RayState,
+    delta_um: f64,
+    sample_light: impl FnOnce(&mut [f64]),
+) {
     ctx.coeffs.sigma_em(ctx.grid, sample, sigma_em);
     // Emission: the light is sampled only where something emits.
     let mut sample_light = Some(sample_light);
@@ -153,6 +209,50 @@ pub fn add_segment_lit(
             *t *= (-sigma * delta_um).exp();
         }
     }
+}
+
+/// The buffers of one light march: the densities at its sample, `σ^ex_f` there, `τ_f`.
+pub struct LightMarch<'a> {
+    /// The densities at the march's current sample.
+    pub sample: &'a mut DensitySample,
+    /// `σ^ex_f` at it.
+    pub sigma: &'a mut [f64],
+    /// `τ_f` so far.
+    pub tau: &'a mut [f64],
+}
+
+/// SPEC §3.1 at the point `from_um` (volume frame, µm) for every light field `f`, into
+/// `light`: `L_f = L0·exp(−τ_f)`, `τ_f = ∫_0^∞ σ^ex_f(x − s·ℓ) ds` marched towards the light
+/// to the box face with trilinear samples every `0.1·min(s)` µm — the quadrature of back
+/// sampling's per-point optical depth ([`optical_depth_to_dark`], one march for all fields,
+/// stopped once every field is exactly dark). Returns the samples taken.
+pub fn light_at_point(
+    ctx: &ViewContext<'_>,
+    from_um: DVec3,
+    march: &mut LightMarch<'_>,
+    light: &mut [f64],
+) -> u64 {
+    let l0 = ctx.light.l0;
+    let towards = -ctx.light.direction;
+    march.tau.iter_mut().for_each(|t| *t = 0.0);
+    let mut taken = 0;
+    if let Some((s_in, s_out)) = ctx.volume_box.span_from(from_um, towards) {
+        taken = optical_depth_to_dark(
+            ctx.grid,
+            ctx.coeffs,
+            from_um + towards * s_in,
+            towards,
+            s_out - s_in,
+            reference_step_um(ctx.grid.spacing_um),
+            march.sample,
+            march.sigma,
+            march.tau,
+        );
+    }
+    for (l, &t) in light.iter_mut().zip(march.tau.iter()) {
+        *l = l0 * (-t).exp();
+    }
+    taken
 }
 
 /// March `ray` from `t_in` to `t_out` in `ceil((t_out − t_in)/step)` equal segments, one

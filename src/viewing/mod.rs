@@ -15,7 +15,10 @@
 //!   the light read on the same plane. See [`planes`] for the walk and its segments.
 //! * `trilinear` — DDA steps of one finest voxel, trilinear samples ([`trilinear`]).
 //! * `reference` — trilinear samples every `0.1·min(s)` µm, no early termination
-//!   ([`reference`]).
+//!   ([`reference`]). With `--illum back` (SPEC §5's reference) the light of every view
+//!   sample is integrated back from that sample point ([`ViewContext::per_point_light`]);
+//!   with another `--illum` it is read from that method's light fields, so the image shows
+//!   that method's light error alone.
 
 pub mod integrator;
 pub mod kernel;
@@ -89,8 +92,12 @@ pub struct ViewContext<'a> {
     pub grid: &'a DensityGrid,
     /// The material coefficients.
     pub coeffs: &'a Coeffs,
-    /// The light fields.
+    /// The light fields; with `per_point_light`, only their light (direction, `L0`) is read.
     pub light: &'a LightFields,
+    /// The light of every view sample integrated back from that sample point (SPEC §3.1,
+    /// the reference of SPEC §5: `--illum back --interp reference`) instead of read from
+    /// `light`'s fields: see [`integrator::add_segment`].
+    pub per_point_light: bool,
     /// The volume's box: world and volume frames.
     pub volume_box: VolumeBox,
     /// The table, if any.
@@ -143,6 +150,7 @@ impl ViewContext<'_> {
     /// everything times `exposure`.
     pub fn trace(&self, ray: &Ray, scratch: &mut Scratch) -> RayResult {
         scratch.state.reset();
+        scratch.light_samples = 0;
         let mut result = RayResult::default();
         // 1. Through the volume.
         if let Some(span) = box_interval(ray, self.volume_box.half_extent_um) {
@@ -187,8 +195,15 @@ impl ViewContext<'_> {
                 }
             }
         }
+        result.samples += scratch.light_samples;
         result.rgb = rgb.map(|x| x * self.exposure);
         result
+    }
+
+    /// Is `L ≡ L0` everywhere? With `--illum none` (no light fields), unless the light is
+    /// integrated per point.
+    pub fn uniform_light(&self) -> bool {
+        !self.per_point_light && self.light.fields.is_empty()
     }
 }
 

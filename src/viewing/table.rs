@@ -4,7 +4,7 @@
 
 use super::ViewContext;
 use super::integrator::Scratch;
-use crate::model::coeffs::optical_depth;
+use crate::model::coeffs::optical_depth_to_dark;
 use crate::scene::{Ray, Table};
 use glam::DVec3;
 
@@ -24,8 +24,9 @@ pub fn hit(table: &Table, ray: &Ray, half_extent_um: DVec3) -> Option<(f64, DVec
 
 /// `L̄ = mean_j L_j` over the visible materials at table point `p_world` (SPEC §3.5), by
 /// back-sampling towards the light through the volume with samples every `step_um`
-/// (exact up to the quadrature: no light-field interpolation). 0 when `ℓ_z ≤ 0` (lit from
-/// behind); `L0` for `--illum none`. Returns `(L̄, samples taken)`.
+/// (exact up to the quadrature: no light-field interpolation; the march ends once the light
+/// is exactly 0, [`optical_depth_to_dark`]). 0 when `ℓ_z ≤ 0` (lit from behind); `L0` for
+/// `--illum none`. Returns `(L̄, samples taken)`.
 pub fn mean_light(
     ctx: &ViewContext<'_>,
     p_world: DVec3,
@@ -36,7 +37,7 @@ pub fn mean_light(
     if light.direction.z <= 0.0 {
         return (0.0, 0);
     }
-    if light.fields.is_empty() || ctx.coeffs.visible_fields.is_empty() {
+    if ctx.uniform_light() || ctx.coeffs.visible_fields.is_empty() {
         return (light.l0, 0);
     }
     let p_um = ctx.volume_box.volume_from_world(p_world);
@@ -44,7 +45,7 @@ pub fn mean_light(
     scratch.tau.iter_mut().for_each(|t| *t = 0.0);
     let mut samples = 0;
     if let Some((s_in, s_out)) = ctx.volume_box.span_from(p_um, towards) {
-        samples = optical_depth(
+        samples = optical_depth_to_dark(
             ctx.grid,
             ctx.coeffs,
             p_um + towards * s_in,
@@ -79,12 +80,13 @@ pub fn mean_light_from_fields(
     p_world: DVec3,
     scratch: &mut Scratch,
 ) -> (f64, u64) {
+    debug_assert!(!ctx.per_point_light, "per-point light has no fields to read");
     let light = ctx.light;
     if light.direction.z <= 0.0 {
         return (0.0, 0);
     }
     let fields = &ctx.coeffs.visible_fields;
-    if light.fields.is_empty() || fields.is_empty() {
+    if ctx.uniform_light() || fields.is_empty() {
         return (light.l0, 0);
     }
     let vb = &ctx.volume_box;
