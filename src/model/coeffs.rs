@@ -2,6 +2,7 @@
 //! absorption towards each light field, its emission absorption towards each emission group,
 //! and what it emits.
 
+use super::clear::ClearCells;
 use super::grid::{DensityGrid, DensitySample};
 use crate::scene::material::MaterialList;
 use crate::volume::grid::index_coords;
@@ -146,20 +147,23 @@ pub fn optical_depth(
     tau: &mut [f64],
 ) -> u64 {
     depth_march::<false>(
-        grid, coeffs, start_um, dir, length_um, step_um, sample, sigma, tau,
+        grid, coeffs, None, start_um, dir, length_um, step_um, sample, sigma, tau,
     )
 }
 
 /// [`optical_depth`] that stops once every `τ_f` has reached [`TAU_DARK`]: the samples it
 /// skips only add `σ·Δ ≥ 0`, so every `exp(−τ_f)` is 0 either way and the light
 /// `L0·exp(−τ_f)` is the same to the bit (the `τ_f` themselves are smaller). For callers that
-/// read `τ` only through `exp(−τ)`.
+/// read `τ` only through `exp(−τ)`. With `clear`, the samples in clear cells are not read
+/// (they add exactly 0, see [`ClearCells`]); the samples of the march are counted all the
+/// same.
 #[expect(clippy::too_many_arguments)]
 // The march's inputs, each needed.
 #[inline(never)]
 pub fn optical_depth_to_dark(
     grid: &DensityGrid,
     coeffs: &Coeffs,
+    clear: Option<&ClearCells>,
     start_um: DVec3,
     dir: DVec3,
     length_um: f64,
@@ -169,18 +173,19 @@ pub fn optical_depth_to_dark(
     tau: &mut [f64],
 ) -> u64 {
     depth_march::<true>(
-        grid, coeffs, start_um, dir, length_um, step_um, sample, sigma, tau,
+        grid, coeffs, clear, start_um, dir, length_um, step_um, sample, sigma, tau,
     )
 }
 
 /// The march of [`optical_depth`]; with `STOP_DARK`, it ends after the first sample that
-/// leaves every `τ_f ≥ TAU_DARK`.
+/// leaves every `τ_f ≥ TAU_DARK`; samples in `clear` cells are skipped.
 #[expect(clippy::too_many_arguments)]
 // The march's inputs, each needed.
 #[inline(always)]
 fn depth_march<const STOP_DARK: bool>(
     grid: &DensityGrid,
     coeffs: &Coeffs,
+    clear: Option<&ClearCells>,
     start_um: DVec3,
     dir: DVec3,
     length_um: f64,
@@ -199,6 +204,10 @@ fn depth_march<const STOP_DARK: bool>(
         let s = (i as f64 + 0.5) * delta;
         let p = start_um + dir * s;
         let q = index_coords(p.to_array(), grid.spacing_um);
+        if clear.is_some_and(|c| c.is_clear(q)) {
+            // σ = 0: τ would not change, nor would its darkness.
+            continue;
+        }
         grid.sample_trilinear(q, sample);
         coeffs.sigma_ex(grid, sample, sigma);
         for (t, &sg) in tau.iter_mut().zip(sigma.iter()) {

@@ -501,6 +501,91 @@ impl DensityGrid {
         ((x - lo_read) / width).clamp(0.0, 1.0)
     }
 
+    /// Per voxel (x fastest): is it *empty* for the materials `k` with `counts(k)` — every
+    /// trilinear sample ([`Self::sample_trilinear`]) whose eight corner voxels are all empty
+    /// gives each of them density 0 (not `> 0`)? A voxel is empty when
+    /// * every counted grey slot with a window of positive width reads there a value `v`
+    ///   with `v < lo′ − m`, `m = 10⁻¹²·max(max |v|, |lo′|)` over the slot's values, or
+    ///   `v ≤ 0 ≤ lo′` (a slot with an empty window has density 0 everywhere; one with an
+    ///   inverted window, `hi < lo`, is never empty). The interpolated value `x = Σ w_i v_i`
+    ///   (weights ≥ 0, summing to 1 within 3ε) then lies within `20ε·max |v|` of the
+    ///   corners' largest value, so `x < lo′` — or `x ≤ 0 ≤ lo′` when every corner is ≤ 0 —
+    ///   and `clamp((x − lo′)/(hi − lo), 0, 1)` is not `> 0`;
+    /// * its label (the nearest voxel of a sample is one of its corners) is not counted;
+    /// * the probe block is 0 there, when the probe's material is counted.
+    pub fn empty_voxels(&self, counts: impl Fn(usize) -> bool + Sync) -> Vec<bool> {
+        let n = self.dims.iter().product::<usize>();
+        let mut empty = vec![true; n];
+        for s in 0..self.grey.len() {
+            if !counts(self.grey[s].material) {
+                continue;
+            }
+            match self.kind {
+                RawKind::U8 => self.mark_full::<u8>(s, &mut empty),
+                RawKind::U16 => self.mark_full::<u16>(s, &mut empty),
+                RawKind::F32 => self.mark_full::<f32>(s, &mut empty),
+            }
+        }
+        if let Some(labels) = &self.labels {
+            for (e, &m) in empty.iter_mut().zip(labels.iter()) {
+                if m != 0 && counts(usize::from(m) - 1) {
+                    *e = false;
+                }
+            }
+        }
+        if let (Some(block), Some(k)) = (&self.probe, self.probe_material)
+            && counts(k)
+        {
+            let IndexBox { lo, hi } = block.bounds;
+            let [nx, ny, _] = self.dims;
+            for kz in lo[2]..hi[2] {
+                for j in lo[1]..hi[1] {
+                    for i in lo[0]..hi[0] {
+                        if block.get(i, j, kz) != 0.0 {
+                            empty[(kz * ny + j) * nx + i] = false;
+                        }
+                    }
+                }
+            }
+        }
+        empty
+    }
+
+    /// Clears `empty` where grey slot `s` can give a density > 0 (see [`Self::empty_voxels`]).
+    fn mark_full<T: Raw>(&self, s: usize, empty: &mut [bool]) {
+        let slot = &self.grey[s];
+        let [lo, hi] = slot.window;
+        let width = hi - lo;
+        if width == 0.0 || !width.is_finite() {
+            return;
+        }
+        let lo_read = lo + slot.shift;
+        let nan_reads = lo_read as f32;
+        let values = match &slot.values {
+            Values::Volume(c) => self
+                .volume
+                .channels
+                .get(*c)
+                .and_then(|ch| T::of_channel(&ch.data)),
+            Values::Owned(o) => T::of_owned(o),
+        };
+        let Some(values) = values.filter(|_| width > 0.0) else {
+            empty.iter_mut().for_each(|e| *e = false);
+            return;
+        };
+        let read = |v: T| f64::from(v.value(nan_reads));
+        let largest = values.iter().map(|&v| read(v).abs()).fold(0.0, f64::max);
+        let margin = 1e-12 * largest.max(lo_read.abs());
+        let below = lo_read - margin;
+        for (e, &v) in empty.iter_mut().zip(values) {
+            let x = read(v);
+            let low = x < below || (x <= 0.0 && lo_read >= 0.0);
+            if !low {
+                *e = false;
+            }
+        }
+    }
+
     /// The label material at index coordinates `q` (nearest voxel), if any.
     #[inline]
     pub fn label_at(&self, q: [f64; 3]) -> Option<usize> {

@@ -4,12 +4,14 @@
 //! `scene`; [`crate::render::Model`] assembles these parts with the light fields.
 
 pub mod boxes;
+pub mod clear;
 pub mod coeffs;
 pub mod counters;
 pub mod grid;
 pub mod space;
 
 pub use boxes::IndexBox;
+pub use clear::ClearCells;
 pub use coeffs::Coeffs;
 pub use counters::{CounterSnapshot, Counters};
 pub use grid::{DensityGrid, DensitySample, ProbeBlock};

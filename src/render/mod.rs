@@ -18,7 +18,7 @@ pub use crate::model::{CounterSnapshot, Counters};
 use crate::error::RenderError;
 use crate::illumination::{IllumMethod, IllumOptions, LightFields, TemplateState, back};
 use crate::model::grid::RawKind;
-use crate::model::{Coeffs, DensityGrid, IndexBox, ProbeBlock, VolumeBox};
+use crate::model::{ClearCells, Coeffs, DensityGrid, IndexBox, ProbeBlock, VolumeBox};
 use crate::scene::material::{self, MaterialList};
 use crate::scene::{Camera, Ray, Scene, ViewGeometry};
 use crate::viewing::integrator::Scratch;
@@ -114,6 +114,8 @@ struct ModelLight {
     /// The light without any field (method `none`: `L0`, `ℓ`, the lattice): what per-point
     /// light reads.
     bare: LightFields,
+    /// Where `σ^ex` is exactly 0, for per-point light marches; made when first needed.
+    clear: OnceLock<ClearCells>,
 }
 
 impl ModelLight {
@@ -135,6 +137,7 @@ impl ModelLight {
             return Ok(Self {
                 fields: OnceLock::new(),
                 bare,
+                clear: OnceLock::new(),
             });
         }
         let built = LightFields::build_reusing(
@@ -149,6 +152,7 @@ impl ModelLight {
         Ok(Self {
             fields: OnceLock::from(Arc::new(built)),
             bare,
+            clear: OnceLock::new(),
         })
     }
 
@@ -163,7 +167,13 @@ impl ModelLight {
         Self {
             fields: OnceLock::from(Arc::new(fields)),
             bare,
+            clear: OnceLock::new(),
         }
+    }
+
+    /// The clear cells of `grid` for `coeffs` (see [`ClearCells`]), made now when not yet.
+    fn clear(&self, grid: &DensityGrid, coeffs: &Coeffs) -> &ClearCells {
+        self.clear.get_or_init(|| ClearCells::new(grid, coeffs))
     }
 
     /// The fields, back sampling's built now on `grid` when they were not yet (the options
@@ -459,6 +469,7 @@ impl Renderer {
                 m.light()
             },
             per_point_light,
+            clear: per_point_light.then(|| m.light.clear(&m.grid, &m.coeffs)),
             volume_box: m.volume_box(),
             table: m.scene.table.as_ref(),
             background: m.scene.background,

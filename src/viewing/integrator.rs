@@ -240,6 +240,7 @@ pub fn light_at_point(
         taken = optical_depth_to_dark(
             ctx.grid,
             ctx.coeffs,
+            ctx.clear,
             from_um + towards * s_in,
             towards,
             s_out - s_in,

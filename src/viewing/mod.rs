@@ -30,7 +30,7 @@ pub mod trilinear;
 
 use crate::illumination::LightFields;
 use crate::model::grid::reference_step_um;
-use crate::model::{Coeffs, DensityGrid, VolumeBox};
+use crate::model::{ClearCells, Coeffs, DensityGrid, VolumeBox};
 use crate::scene::camera::box_interval;
 use crate::scene::{Ray, Table};
 use integrator::Scratch;
@@ -98,6 +98,8 @@ pub struct ViewContext<'a> {
     /// the reference of SPEC §5: `--illum back --interp reference`) instead of read from
     /// `light`'s fields: see [`integrator::add_segment`].
     pub per_point_light: bool,
+    /// Where `σ^ex` is exactly 0 (light marches skip it), when known.
+    pub clear: Option<&'a ClearCells>,
     /// The volume's box: world and volume frames.
     pub volume_box: VolumeBox,
     /// The table, if any.

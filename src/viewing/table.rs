@@ -48,6 +48,7 @@ pub fn mean_light(
         samples = optical_depth_to_dark(
             ctx.grid,
             ctx.coeffs,
+            ctx.clear,
             p_um + towards * s_in,
             towards,
             s_out - s_in,

@@ -38,7 +38,9 @@ pub fn lerp_axis(q: f64, n: usize) -> (usize, usize, f64) {
     debug_assert!(n > 0);
     let max = (n - 1) as f64;
     let q = q.clamp(0.0, max);
-    let i0 = q.floor() as usize;
+    // `q ≥ 0` (or NaN, which casts to 0): truncation is `floor`, without a libm call (a
+    // tenth of the reference's time went to `floor`).
+    let i0 = q as usize;
     let i1 = (i0 + 1).min(n - 1);
     (i0, i1, q - i0 as f64)
 }
