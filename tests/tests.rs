@@ -10,6 +10,9 @@ mod analytic;
 // edits, the screen mask, and `sfpview render`.
 mod render;
 
+// The reference where absorption is strong: closed forms, an independent per-point integral.
+mod reference;
+
 // Selective re-illumination through the renderer: probe moves exact and cheap.
 mod selective;
 

@@ -44,7 +44,9 @@ impl ClearCells {
                     (0..nx).map(move |i| {
                         let i1 = (i + 1).min(nx - 1);
                         [i, i1].iter().all(|&x| {
-                            [j, j1].iter().all(|&y| [k, k1].iter().all(|&z| at(x, y, z)))
+                            [j, j1]
+                                .iter()
+                                .all(|&y| [k, k1].iter().all(|&z| at(x, y, z)))
                         })
                     })
                 })
@@ -65,11 +67,152 @@ impl ClearCells {
         let (j, _, _) = grid::lerp_axis(q[1], ny);
         let (k, _, _) = grid::lerp_axis(q[2], nz);
         let c = (k * ny + j) * nx + i;
-        self.bits.get(c / 64).is_some_and(|w| w >> (c % 64) & 1 == 1)
+        self.bits
+            .get(c / 64)
+            .is_some_and(|w| w >> (c % 64) & 1 == 1)
     }
 
     /// The number of clear cells.
     pub fn count(&self) -> usize {
         self.bits.iter().map(|w| w.count_ones() as usize).sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::coeffs::{TAU_DARK, optical_depth, optical_depth_to_dark};
+    use crate::model::{DensitySample, VolumeBox};
+    use crate::scene::Absorb;
+    use crate::volume::{Channel, ChannelData, ChannelKind, SourceInfo, Volume};
+    use glam::DVec3;
+    use std::sync::Arc;
+
+    /// A noisy background just below the window's `lo` with a bright block, and a grid of it.
+    fn grid(absorb_ex: f64) -> (DensityGrid, Coeffs) {
+        let n = 12;
+        let data: Vec<f32> = (0..n * n * n)
+            .map(|v| {
+                let (i, j, k) = (v % n, (v / n) % n, v / (n * n));
+                if (4..7).contains(&i) && (3..9).contains(&j) && (5..8).contains(&k) {
+                    150.0 + (v % 7) as f32
+                } else {
+                    90.0 + (v % 11) as f32
+                }
+            })
+            .collect();
+        let volume = Arc::new(Volume {
+            dims: [n; 3],
+            voxel_size_um: Some([1.0, 0.5, 2.0]),
+            channels: vec![Channel {
+                name: None,
+                kind: ChannelKind::Grey,
+                data: ChannelData::F32(data),
+            }],
+            source: SourceInfo::generated(),
+        });
+        let mut scene = crate::scene::defaults::default_scene(&volume);
+        scene.channels[0].window = [100.0, 160.0];
+        scene.channels[0].material.absorb_ex = Absorb::Scalar(absorb_ex);
+        let materials = crate::scene::material::build(&scene, &volume, &[]).unwrap();
+        let grid = DensityGrid::build(&volume, &scene, &materials, None).unwrap();
+        (grid, Coeffs::new(&materials))
+    }
+
+    #[test]
+    fn clear_cells_give_density_zero_and_the_skipping_march_is_bit_identical() {
+        let (grid, coeffs) = grid(0.7);
+        let clear = ClearCells::new(&grid, &coeffs);
+        assert!(clear.count() > 1000, "{} clear cells", clear.count());
+        // Every sample in a clear cell has no density at all.
+        let mut sample = DensitySample::for_grid(&grid);
+        let mut seen = 0;
+        for i in 0..20_000u32 {
+            let f = |m: u32| f64::from((i * m) % 1000) / 1000.0;
+            let q = [f(7) * 12.0 - 0.5, f(13) * 12.0 - 0.5, f(29) * 12.0 - 0.5];
+            if clear.is_clear(q) {
+                seen += 1;
+                grid.sample_trilinear(q, &mut sample);
+                assert!(sample.grey.iter().all(|&g| g <= 0.0), "{q:?}");
+            }
+        }
+        assert!(seen > 1000);
+        // The march skipping clear cells gives the optical depth of the full march, bit for
+        // bit, along lines through the block and beside it.
+        let vb = VolumeBox::new(grid.dims, grid.spacing_um);
+        for (start, dir) in [
+            ([0.3, 0.2, 0.1], [0.4, 0.5, 1.0]),
+            ([11.9, 5.0, 23.0], [-1.0, 0.1, -0.3]),
+            ([5.5, 3.0, 12.0], [0.0, 1.0, 0.0]),
+        ] {
+            let start = DVec3::from(start);
+            let dir = DVec3::from(dir).normalize();
+            let (_, length) = vb.span_from(start, dir).unwrap();
+            let mut tau = [[0.0]; 2];
+            let mut sigma = [0.0];
+            optical_depth(
+                &grid,
+                &coeffs,
+                start,
+                dir,
+                length,
+                0.05,
+                &mut sample,
+                &mut sigma,
+                &mut tau[0],
+            );
+            optical_depth_to_dark(
+                &grid,
+                &coeffs,
+                Some(&clear),
+                start,
+                dir,
+                length,
+                0.05,
+                &mut sample,
+                &mut sigma,
+                &mut tau[1],
+            );
+            assert_eq!(tau[0][0].to_bits(), tau[1][0].to_bits(), "{start} {dir}");
+        }
+    }
+
+    #[test]
+    fn a_dark_march_stops_early_with_the_same_light() {
+        let (grid, coeffs) = grid(5000.0);
+        let mut sample = DensitySample::for_grid(&grid);
+        let start = DVec3::new(5.0, 3.0, 23.9);
+        let dir = DVec3::new(0.0, 0.0, -1.0);
+        let (mut full, mut dark, mut sigma) = ([0.0], [0.0], [0.0]);
+        let n_full = optical_depth(
+            &grid,
+            &coeffs,
+            start,
+            dir,
+            23.9,
+            0.05,
+            &mut sample,
+            &mut sigma,
+            &mut full,
+        );
+        let n_dark = optical_depth_to_dark(
+            &grid,
+            &coeffs,
+            None,
+            start,
+            dir,
+            23.9,
+            0.05,
+            &mut sample,
+            &mut sigma,
+            &mut dark,
+        );
+        assert!(
+            full[0] > dark[0] && dark[0] >= TAU_DARK,
+            "{full:?} {dark:?}"
+        );
+        assert!(n_dark < n_full, "{n_dark} of {n_full} samples");
+        assert_eq!((-full[0]).exp(), 0.0);
+        assert_eq!((-dark[0]).exp(), 0.0);
     }
 }

@@ -132,7 +132,8 @@ impl ModelLight {
             rho: 1,
             light_reduce: key.options.light_reduce,
         };
-        let bare = LightFields::build(grid, coeffs, key.direction, key.l0, &bare_options, counters)?;
+        let bare =
+            LightFields::build(grid, coeffs, key.direction, key.l0, &bare_options, counters)?;
         if key.options.method == IllumMethod::Back {
             return Ok(Self {
                 fields: OnceLock::new(),
@@ -178,12 +179,24 @@ impl ModelLight {
 
     /// The fields, back sampling's built now on `grid` when they were not yet (the options
     /// were validated when `self` was made, and back sampling cannot fail otherwise).
-    fn fields(&self, grid: &DensityGrid, coeffs: &Coeffs, counters: &Counters) -> &Arc<LightFields> {
+    fn fields(
+        &self,
+        grid: &DensityGrid,
+        coeffs: &Coeffs,
+        counters: &Counters,
+    ) -> &Arc<LightFields> {
         self.fields.get_or_init(|| {
             let bare = &self.bare;
             Arc::new(LightFields {
                 method: IllumMethod::Back,
-                fields: back::build(grid, coeffs, bare.direction, bare.l0, &bare.lattice, counters),
+                fields: back::build(
+                    grid,
+                    coeffs,
+                    bare.direction,
+                    bare.l0,
+                    &bare.lattice,
+                    counters,
+                ),
                 ..bare.clone()
             })
         })

@@ -81,7 +81,10 @@ pub fn mean_light_from_fields(
     p_world: DVec3,
     scratch: &mut Scratch,
 ) -> (f64, u64) {
-    debug_assert!(!ctx.per_point_light, "per-point light has no fields to read");
+    debug_assert!(
+        !ctx.per_point_light,
+        "per-point light has no fields to read"
+    );
     let light = ctx.light;
     if light.direction.z <= 0.0 {
         return (0.0, 0);
