@@ -250,7 +250,11 @@ fn per_point_image(vol: &Volume, sc: &Scene) -> Image {
         (sfpview::scene::Absorb::Scalar(x), sfpview::scene::Absorb::Scalar(e)) => (*x, *e),
         _ => panic!("scalar absorptions"),
     };
-    let ell = sc.light.direction.normalize();
+    let ell = sc
+        .light
+        .direction
+        .try_normalize()
+        .expect("a light direction");
     let size = DVec3::from(vol.extent_um());
     let h = 0.1 * s[0].min(s[1]).min(s[2]);
     // Density at a volume point (µm, box corner at 0).

@@ -88,6 +88,9 @@ fn light_fields_are_counted_per_distinct_excitation_column() {
         DVec3::Z,
     );
     let m = model(&vol, &sc, IllumMethod::Back);
+    // Back sampling's fields are built when first read (the reference reads none).
+    assert_eq!(m.counters().snapshot().light_fields_built, 0);
+    assert_eq!(m.light().fields.len(), 1);
     let n = m.counters().snapshot();
     assert_eq!(n.light_fields_built, 1, "scalar absorption: fields");
     assert_eq!(n.light_rays, 216, "one back ray per light-field point");
@@ -96,6 +99,7 @@ fn light_fields_are_counted_per_distinct_excitation_column() {
     sc2.channels[0].material.absorb_ex = Absorb::PerMaterial(vec![0.1, 0.3]);
     sc2.channels[1].material.absorb_ex = Absorb::PerMaterial(vec![0.2, 0.05]);
     let m2 = model(&vol, &sc2, IllumMethod::Back);
+    assert_eq!(m2.light().fields.len(), 2);
     assert_eq!(
         m2.counters().snapshot().light_fields_built,
         2,
@@ -105,11 +109,10 @@ fn light_fields_are_counted_per_distinct_excitation_column() {
     let mut sc3 = sc.clone();
     sc3.channels[0].material.absorb_ex = Absorb::PerMaterial(vec![0.1, 0.3]);
     sc3.channels[1].material.absorb_ex = Absorb::PerMaterial(vec![0.1, 0.3]);
+    let m3 = model(&vol, &sc3, IllumMethod::Back);
+    assert_eq!(m3.light().fields.len(), 2);
     assert_eq!(
-        model(&vol, &sc3, IllumMethod::Back)
-            .counters()
-            .snapshot()
-            .light_fields_built,
+        m3.counters().snapshot().light_fields_built,
         2,
         "columns (0.1, 0.1) and (0.3, 0.3) differ"
     );
@@ -246,7 +249,11 @@ fn edits_rebuild_only_what_depends_on_them() {
         ..IllumOptions::default()
     };
     let base = Arc::new(model(&vol, &sc, IllumMethod::Back));
+    // Back sampling's fields are built when first read (the reference reads none).
+    assert!(base.light_built().is_none());
+    assert_eq!(base.light().fields.len(), 1);
     let fields0 = base.counters().snapshot().light_fields_built;
+    assert_eq!(fields0, 1);
     let fresh = |s: &sfpview::scene::Scene| {
         Renderer::new(
             Arc::new(model(&vol, s, IllumMethod::Back)),

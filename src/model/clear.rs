@@ -146,7 +146,7 @@ mod tests {
             ([5.5, 3.0, 12.0], [0.0, 1.0, 0.0]),
         ] {
             let start = DVec3::from(start);
-            let dir = DVec3::from(dir).normalize();
+            let dir = DVec3::from(dir).try_normalize().unwrap();
             let (_, length) = vb.span_from(start, dir).unwrap();
             let mut tau = [[0.0]; 2];
             let mut sigma = [0.0];
