@@ -11,6 +11,7 @@ use glam::DVec3;
 use std::sync::Arc;
 
 /// What an update can hand on to the new model's light fields.
+#[derive(Clone, Debug)]
 pub(super) enum Reuse {
     /// Nothing: every field with excitation absorption is traced.
     Nothing,

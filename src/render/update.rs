@@ -4,7 +4,7 @@
 //! [`crate::refine::Session::plan`] for the refiner.
 
 use super::light::{Reuse, unabsorbed};
-use super::{GridSource, LightKey, Model, Rebuilt, data_labels, probe_block};
+use super::{GridSource, LightKey, Model, ModelLight, Rebuilt, data_labels, probe_block};
 use crate::error::RenderError;
 use crate::illumination::{IllumOptions, LightFields};
 use crate::model::{Coeffs, DensityGrid, IndexBox};
@@ -69,7 +69,10 @@ impl Model {
                 Reuse::Nothing,
             ),
             Light::Retraced(fields) => (
-                Some((Arc::new(fields), Arc::clone(&self.light_key))),
+                Some((
+                    Arc::new(ModelLight::built(fields)),
+                    Arc::clone(&self.light_key),
+                )),
                 Reuse::Nothing,
             ),
             Light::Build(reuse) => (None, reuse),
@@ -165,9 +168,9 @@ impl Model {
         }
         if same_key && !changed_blocks.is_empty() && change.is_probe_move() {
             let coeffs = Coeffs::new(materials);
-            if let Some(fields) =
-                self.light
-                    .reilluminate(grid, &coeffs, changed_blocks, &self.counters)
+            if let Some(fields) = self
+                .light_built()
+                .and_then(|l| l.reilluminate(grid, &coeffs, changed_blocks, &self.counters))
             {
                 return Light::Retraced(fields);
             }
@@ -184,7 +187,11 @@ impl Model {
                         || unabsorbed(&coeffs, f)
                 })
                 .collect();
-            return Light::Build(Reuse::Fields(Arc::clone(&self.light), holds));
+            // Back sampling's fields may not be built yet: then nothing is handed on.
+            return Light::Build(
+                self.light_built()
+                    .map_or(Reuse::Nothing, |l| Reuse::Fields(Arc::clone(l), holds)),
+            );
         }
         Light::Build(Reuse::Nothing)
     }

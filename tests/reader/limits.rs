@@ -330,5 +330,9 @@ fn render_of_every_corpus_file_and_a_large_stack_under_address_space_limits_neve
     }
     // The large stack is refused under the smallest limit and renders under the largest.
     assert_ne!(outcomes[0].1, 0, "P2 under 200 MiB: {outcomes:?}");
-    assert_eq!(outcomes.last().map(|o| o.1), Some(0), "P2 under 8 GiB: {outcomes:?}");
+    assert_eq!(
+        outcomes.last().map(|o| o.1),
+        Some(0),
+        "P2 under 8 GiB: {outcomes:?}"
+    );
 }
