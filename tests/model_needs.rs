@@ -48,14 +48,18 @@ fn options(method: IllumMethod) -> IllumOptions {
     }
 }
 
+/// The model of `s` on `v` with its light fields built (back sampling builds them when a
+/// view first reads them: here, as any view but the reference would).
 fn model(v: &Volume, s: &Scene, method: IllumMethod) -> Model {
-    Model::new(
+    let m = Model::new(
         Arc::new(v.clone()),
         s.clone(),
         options(method),
         Arc::new(Counters::default()),
     )
-    .expect("model")
+    .expect("model");
+    m.light();
+    m
 }
 
 fn image(m: Model, s: &Scene) -> Vec<[f32; 3]> {
@@ -137,6 +141,7 @@ fn a_window_edit_relights_only_the_fields_whose_sigma_it_changes() {
         let (m, rebuilt) = base
             .update(edited.clone(), options(method))
             .expect("update");
+        m.light();
         let d = base.counters().snapshot() - before;
         assert!(rebuilt.light && rebuilt.grid, "{method:?}: {rebuilt:?}");
         assert_eq!(d.light_fields_built, 1, "{method:?}: one field relit");
@@ -168,7 +173,8 @@ fn a_window_edit_relights_only_the_fields_whose_sigma_it_changes() {
         let before = base.counters().snapshot();
         let mut edited = dark.clone();
         edited.channels[0].window = [0.2, 0.9];
-        let (_, rebuilt) = base.update(edited, options(method)).expect("update");
+        let (m, rebuilt) = base.update(edited, options(method)).expect("update");
+        m.light();
         let d = base.counters().snapshot() - before;
         assert!(rebuilt.grid, "{method:?}");
         assert_eq!(

@@ -680,9 +680,14 @@ impl<'a, T: Raw> Kernel<'a, T> {
         if st.spent {
             return 0;
         }
+        // Every mode named, so a new one does not compile until it has its walk here.
         match self.ctx.interp {
             Interp::Trilinear => self.march_dda(ray, span, st),
-            _ => self.march_planes(ray, span, st),
+            Interp::Template | Interp::Nearest | Interp::Bilinear => {
+                self.march_planes(ray, span, st)
+            }
+            // The renderer traces the reference with the f64 integrator, never here.
+            Interp::Reference => self.march_dda(ray, span, st),
         }
     }
 

@@ -328,11 +328,41 @@ fn render_of_every_corpus_file_and_a_large_stack_under_address_space_limits_neve
             }
         }
     }
-    // The large stack is refused under the smallest limit and renders under the largest.
-    assert_ne!(outcomes[0].1, 0, "P2 under 200 MiB: {outcomes:?}");
+    // The large stack renders under the largest limit (today under every one of them: its
+    // model is the volume plus 16-bit light).
     assert_eq!(
         outcomes.last().map(|o| o.1),
         Some(0),
         "P2 under 8 GiB: {outcomes:?}"
     );
+    // Under a budget that holds the volume (67 MB) but not its model (back sampling keeps
+    // 6 bytes of light a voxel: 101 MB) it is refused before the model is built, with what
+    // it needs, and nothing is written.
+    let out = d.path().join("refused.png");
+    let run = Command::new(env!("CARGO_BIN_EXE_sfpview"))
+        .arg("render")
+        .arg(&big)
+        .args([
+            "--memory-limit",
+            "80M",
+            "--illum",
+            "back",
+            "--width",
+            "48",
+            "--height",
+            "48",
+            "-o",
+        ])
+        .arg(&out)
+        .output()
+        .expect("run sfpview");
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert_ne!(run.status.code(), Some(0), "{stderr}");
+    assert!(run.status.code().is_some(), "killed by a signal: {stderr}");
+    let lines: Vec<&str> = stderr.lines().collect();
+    assert!(
+        lines.len() == 1 && lines[0].starts_with("error: ") && lines[0].contains("needs"),
+        "{stderr}"
+    );
+    assert!(!out.exists());
 }
