@@ -682,12 +682,11 @@ impl<'a, T: Raw> Kernel<'a, T> {
         }
         // Every mode named, so a new one does not compile until it has its walk here.
         match self.ctx.interp {
-            Interp::Trilinear => self.march_dda(ray, span, st),
+            // The renderer traces the reference with the f64 integrator, never here.
+            Interp::Trilinear | Interp::Reference => self.march_dda(ray, span, st),
             Interp::Template | Interp::Nearest | Interp::Bilinear => {
                 self.march_planes(ray, span, st)
             }
-            // The renderer traces the reference with the f64 integrator, never here.
-            Interp::Reference => self.march_dda(ray, span, st),
         }
     }
 
