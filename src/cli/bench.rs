@@ -6,9 +6,7 @@
 //! * `bench refine` — the four interactions of the progressive refiner alone, from scratch and
 //!   accelerated: `refine.csv` and `refine.png` (see [`super::bench_refine`]).
 
-use anyhow::Context as _;
 use clap::Subcommand;
-use std::time::{Duration, Instant};
 
 /// The `sfpview bench` subcommands.
 #[derive(Debug, Subcommand)]
@@ -34,36 +32,4 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         BenchArgs::Refine(a) => super::bench_refine::run(a),
         BenchArgs::Perf(a) => super::bench_perf::run(a),
     }
-}
-
-/// Longest a measurement is repeated for: after the run that passes it, no more runs.
-const MAX_TIMED: Duration = Duration::from_secs(5);
-
-/// Time `f`: the best of `runs` runs (fewer once the runs so far took [`MAX_TIMED`]), with the
-/// last run's result.
-pub fn best_of<T>(
-    runs: u32,
-    mut f: impl FnMut() -> anyhow::Result<T>,
-) -> anyhow::Result<(Duration, T)> {
-    let mut best = Duration::MAX;
-    let mut spent = Duration::ZERO;
-    let mut last = None;
-    for _ in 0..runs.max(1) {
-        let start = Instant::now();
-        let out = f()?;
-        let took = start.elapsed();
-        best = best.min(took);
-        spent += took;
-        last = Some(out);
-        if spent > MAX_TIMED {
-            break;
-        }
-    }
-    let out = last.context("no run")?;
-    Ok((best, out))
-}
-
-/// A duration in milliseconds.
-pub fn ms(d: Duration) -> f64 {
-    d.as_secs_f64() * 1e3
 }

@@ -385,7 +385,7 @@ fn scratch_prepare_ms(
     let mut model_scene = after.clone();
     model_scene.camera = before.scene().camera;
     let camera_only = model_scene == *before.scene();
-    let (took, _) = super::bench::best_of(settings.repeat, || {
+    let (took, _) = super::timing::best_of(settings.repeat, || {
         let model = if camera_only {
             Arc::clone(before)
         } else {
@@ -402,7 +402,7 @@ fn scratch_prepare_ms(
             settings.interp,
         )?)
     })?;
-    Ok(super::bench::ms(took))
+    Ok(super::timing::ms(took))
 }
 
 /// `settings.repeat` runs of `plan` from scratch and accelerated, alternating so both meet

@@ -8,6 +8,7 @@ pub mod charts;
 pub mod info;
 pub mod probe;
 pub mod render;
+pub mod timing;
 
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;

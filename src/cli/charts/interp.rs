@@ -3,8 +3,8 @@
 //! and error against the reference image (the paper's Figs. 7–8).
 
 use super::Bench;
-use crate::cli::bench::{best_of, ms};
 use crate::cli::chart::{Mark, ScatterPanel, scatter_png};
+use crate::cli::timing::{best_of, ms};
 use crate::image_error::{ErrorStats, eq1_stats};
 use crate::render::Renderer;
 use crate::scene::Camera;

@@ -21,7 +21,7 @@ pub mod scaling;
 pub mod table1;
 
 use super::VolumeSource;
-use super::bench::{best_of, ms};
+use super::timing::{best_of, ms};
 use crate::illumination::{IllumMethod, IllumOptions};
 use crate::render::{Counters, Model};
 use crate::scene::Scene;

@@ -4,8 +4,8 @@
 //! of each (least squares on the logarithms).
 
 use super::{Sweep, illumination_ms};
-use crate::cli::bench::{best_of, ms};
 use crate::cli::chart::{Line, LinePanel, lines_png};
+use crate::cli::timing::{best_of, ms};
 use crate::illumination::IllumOptions;
 use crate::refine::{Budget, RefinerOptions, Session};
 use crate::render::Renderer;

@@ -14,8 +14,8 @@
 //! | blur prevention, local update, view movement | from scratch | the refinement bench's colour change, probe move and translation: to converge (exact) and to an unnoticeable image (< 1.5 %), model update included |
 
 use super::Bench;
-use crate::cli::bench::{best_of, ms};
 use crate::cli::bench_refine::{InteractionResult, Report, after_scene, bench_scene};
+use crate::cli::timing::{best_of, ms};
 use crate::illumination::IllumOptions;
 use crate::illumination::lattice::LightFrame;
 use crate::illumination::template::{EntryExit, TemplatePath};
