@@ -178,9 +178,11 @@ pub fn illum(method: IllumMethod) -> IllumOptions {
     }
 }
 
-/// `scene` on `volume` lit with `options`, with its own counters.
+/// `scene` on `volume` lit with `options`, with its own counters and its light fields built
+/// (back sampling builds them only when a view first reads them: here, so its time is
+/// counted like every other method's).
 pub fn model(volume: &Arc<Volume>, scene: &Scene, options: IllumOptions) -> anyhow::Result<Model> {
-    Model::new(
+    let m = Model::new(
         Arc::clone(volume),
         scene.clone(),
         options,
@@ -193,7 +195,9 @@ pub fn model(volume: &Arc<Volume>, scene: &Scene, options: IllumOptions) -> anyh
             options.rho,
             options.light_reduce
         )
-    })
+    })?;
+    m.light();
+    Ok(m)
 }
 
 /// [`Bench::illumination_ms`] on any volume and scene. The difference of two best-of times
