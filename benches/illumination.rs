@@ -51,14 +51,14 @@ fn bench_illumination(c: &mut Criterion) {
             return;
         };
         group.bench_function(format!("{name}/{n}"), |b| {
-            b.iter(|| black_box(ill.illuminate(&g, 1.0, &counters)));
+            b.iter(|| black_box(ill.illuminate(&g, 1.0, &counters).expect("fits in memory")));
         });
     }
     // σ bilinear in each layer (the option), for its cost against the template point.
     if let Ok(ill) = TemplateIlluminator::new(dims, spacing, dir, 1, 1) {
         let ill = ill.with_sampling(LayerSampling::Bilinear);
         group.bench_function(format!("template_bilinear/{n}"), |b| {
-            b.iter(|| black_box(ill.illuminate(&g, 1.0, &counters)));
+            b.iter(|| black_box(ill.illuminate(&g, 1.0, &counters).expect("fits in memory")));
         });
     }
     // Selective re-illumination after a 6³ probe block moved (both blocks retraced).
@@ -74,18 +74,20 @@ fn bench_illumination(c: &mut Criterion) {
             })
             .collect();
         if let Ok(g_new) = SigmaGrid::new(dims, spacing, &moved) {
-            let before = ill.illuminate(&g, 1.0, &counters);
+            let before = ill.illuminate(&g, 1.0, &counters).expect("fits in memory");
             group.bench_function(format!("reilluminate_probe/{n}"), |b| {
                 b.iter(|| {
                     let mut field = before.clone();
-                    let changed = ill.reilluminate(&g_new, 1.0, &[old, new], &mut field, &counters);
+                    let changed = ill
+                        .reilluminate(&g_new, 1.0, &[old, new], &mut field, &counters)
+                        .expect("fits in memory");
                     black_box((field, changed))
                 });
             });
         }
     }
     group.bench_function(format!("layer/{n}"), |b| {
-        b.iter(|| black_box(layer_illuminate(&g, dir, 1.0, &counters)));
+        b.iter(|| black_box(layer_illuminate(&g, dir, 1.0, &counters).expect("fits in memory")));
     });
     group.bench_function(format!("back_sigma/{n}"), |b| {
         b.iter(|| black_box(reference::back_sample_sigma(&g, dir, 1.0, 1)));

@@ -77,7 +77,7 @@ fn bench_refine(c: &mut Criterion) {
     group.bench_function(format!("trace_all/{n}"), |b| {
         b.iter(|| tracer.trace(black_box(&pixels), &mut out));
     });
-    let mut r = Refiner::with_options(&tracer, options());
+    let mut r = Refiner::with_options(&tracer, options()).expect("fits in memory");
     group.bench_function(format!("scratch/{n}"), |b| {
         b.iter(|| {
             r.restart(&tracer);
@@ -98,7 +98,7 @@ fn bench_refine(c: &mut Criterion) {
     group.bench_function(format!("translate33/{n}"), |b| {
         b.iter_batched(
             || {
-                let mut r = Refiner::with_options(&tracer, options());
+                let mut r = Refiner::with_options(&tracer, options()).expect("fits in memory");
                 converge(&mut r, &tracer);
                 r
             },

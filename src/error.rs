@@ -110,6 +110,9 @@ pub enum IllumError {
         sigma: [usize; 3],
         built: [usize; 3],
     },
+    /// A light field's buffer could not be allocated (what the model's estimate missed).
+    #[error(transparent)]
+    OutOfMemory(#[from] crate::memory::MemoryError),
 }
 
 // ---------------------------------------------------------------------------------------

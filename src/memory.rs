@@ -59,13 +59,20 @@ pub struct Budget {
     pub limit: Limit,
 }
 
-/// Allocation refused: `what` needs `need_bytes`, the budget allows `budget.bytes`.
-#[derive(Debug, Error)]
-#[error("{}", needs_message(what, *need_bytes, *budget))]
+/// Allocation refused: `what` needs `need_bytes`, the budget allows `budget.bytes` — or,
+/// when `by_system`, the budget allowed it and the system refused it all the same (a limit
+/// the budget did not see, or memory taken since it was measured).
+#[derive(Clone, Debug, Error, PartialEq, Eq)]
+#[error("{}", if *by_system {
+    refused_message(what, *need_bytes, *budget)
+} else {
+    needs_message(what, *need_bytes, *budget)
+})]
 pub struct MemoryError {
     pub what: String,
     pub need_bytes: u64,
     pub budget: Budget,
+    pub by_system: bool,
 }
 
 /// Replace the budget by `bytes` (`--memory-limit`), or go back to the measured one (`None`).
@@ -159,6 +166,7 @@ pub fn check_within(budget: Budget, need_bytes: u64, what: &str) -> Result<(), M
         what: what.to_owned(),
         need_bytes,
         budget,
+        by_system: false,
     })
 }
 
@@ -181,10 +189,64 @@ pub fn needs_message(what: &str, need_bytes: u64, budget: Budget) -> String {
     )
 }
 
+/// "… needs 1.4 GB; the system refused it although the budget (…) allowed it; …".
+pub fn refused_message(what: &str, need_bytes: u64, budget: Budget) -> String {
+    let hint = match budget.limit {
+        Limit::Override => "lower --memory-limit to what this process can really get",
+        Limit::Window => "lower the memory limit (side panel, Render), or crop the stack",
+        _ => "free memory, or use a smaller stack",
+    };
+    format!(
+        "{what} needs {}; the system refused it although the budget ({}, {}) allowed it; {hint}",
+        format_bytes(need_bytes),
+        format_bytes(budget.bytes),
+        budget.limit.name()
+    )
+}
+
 /// A zeroed vector of `n` elements, or an error instead of an abort when the memory is not
 /// there. Large ones come fresh from the system (calloc), so untouched pages cost nothing.
 pub fn try_zeroed_vec<T: bytemuck::Zeroable>(n: usize, what: &str) -> Result<Vec<T>, MemoryError> {
     bytemuck::allocation::try_zeroed_vec(n).map_err(|()| refused(what, n, size_of::<T>()))
+}
+
+/// `n` copies of `value`, or an error instead of an abort when the memory is not there.
+pub fn try_filled<T: Clone>(n: usize, value: T, what: &str) -> Result<Vec<T>, MemoryError> {
+    let mut v = try_empty(n, what)?;
+    v.resize(n, value);
+    Ok(v)
+}
+
+/// The `n` values `f` makes, in order, or an error instead of an abort when the memory
+/// is not there (the vector is reserved whole before `f` runs).
+pub fn try_vec_with<T>(
+    n: usize,
+    what: &str,
+    mut f: impl FnMut(usize) -> T,
+) -> Result<Vec<T>, MemoryError> {
+    let mut v = try_empty(n, what)?;
+    v.extend((0..n).map(&mut f));
+    Ok(v)
+}
+
+/// The values of `iter` (at most `n` of them), reserved whole first: a collect that
+/// fails with an error instead of an abort.
+pub fn try_collect<T>(
+    n: usize,
+    iter: impl IntoIterator<Item = T>,
+    what: &str,
+) -> Result<Vec<T>, MemoryError> {
+    let mut v = try_empty(n, what)?;
+    v.extend(iter.into_iter().take(n));
+    Ok(v)
+}
+
+/// An empty vector with room for `n` values.
+fn try_empty<T>(n: usize, what: &str) -> Result<Vec<T>, MemoryError> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(n)
+        .map_err(|_| refused(what, n, size_of::<T>()))?;
+    Ok(v)
 }
 
 /// Resize `buf` to `len` bytes (new bytes 0), failing instead of aborting.
@@ -203,6 +265,7 @@ fn refused(what: &str, n: usize, size: usize) -> MemoryError {
         what: what.to_owned(),
         need_bytes: (n as u64).saturating_mul(size as u64),
         budget: budget(),
+        by_system: true,
     }
 }
 
@@ -247,6 +310,24 @@ pub fn parse_size(text: &str) -> Result<u64, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_impossible_allocation_is_an_error_not_an_abort() {
+        let n = usize::MAX / 16;
+        let e = try_filled(n, 0u64, "a test buffer").unwrap_err();
+        assert_eq!(e.what, "a test buffer");
+        assert_eq!(e.need_bytes, (n as u64).saturating_mul(8));
+        assert!(e.by_system);
+        assert!(e.to_string().starts_with("a test buffer needs "), "{e}");
+        assert!(e.to_string().contains("the system refused it"), "{e}");
+        assert!(try_vec_with(n, "a test buffer", |i| i as u32).is_err());
+        assert!(try_collect(n, 0..n, "a test buffer").is_err());
+        assert!(try_zeroed_vec::<u32>(n, "a test buffer").is_err());
+        // And what fits is what was asked.
+        assert_eq!(try_filled(3, 7u8, "x").unwrap(), vec![7, 7, 7]);
+        assert_eq!(try_vec_with(3, "x", |i| i * 2).unwrap(), vec![0, 2, 4]);
+        assert_eq!(try_collect(2, [5, 6, 7], "x").unwrap(), vec![5, 6]);
+    }
 
     #[test]
     fn sizes_parse() {

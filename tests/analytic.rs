@@ -39,7 +39,9 @@ fn slab_lit_along_the_view_is_beer_lambert() {
         let vol = volume([4, 4, depth], [1.0, 1.0, sz], &[&|_, _, _| 1.0]);
         let sc = scene(vec![material([1.0, 0.5, 0.25], eta, a_ex, a_em)], DVec3::Z);
         for interp in Interp::ALL {
-            let img = renderer(&vol, &sc, IllumMethod::Back, interp).render_image();
+            let img = renderer(&vol, &sc, IllumMethod::Back, interp)
+                .render_image()
+                .unwrap();
             let d = depth as f64 * sz;
             let a = a_ex + a_em;
             let expected = eta * (1.0 - (-a * d).exp()) / a;
@@ -65,7 +67,9 @@ fn slab_lit_from_the_side_decays_with_depth_along_x() {
     let geometry = ViewGeometry::new(&sc.camera, vol.extent_um());
     let mut cases = Vec::new();
     for interp in [Interp::Reference, Interp::Trilinear, Interp::Bilinear] {
-        let img = renderer(&vol, &sc, IllumMethod::Back, interp).render_image();
+        let img = renderer(&vol, &sc, IllumMethod::Back, interp)
+            .render_image()
+            .unwrap();
         for px in [5u32, 10, 16, 22, 27] {
             let ray = geometry.ray(px, 16);
             let x_um = ray.origin_in_world.x + 12.0;
@@ -91,7 +95,9 @@ fn chord_through_a_rotated_box_with_no_illumination() {
     let half = DVec3::from(vol.extent_um()) * 0.5;
     let mut cases = Vec::new();
     for interp in Interp::ALL {
-        let img = renderer(&vol, &sc, IllumMethod::None, interp).render_image();
+        let img = renderer(&vol, &sc, IllumMethod::None, interp)
+            .render_image()
+            .unwrap();
         for (px, py) in [(16, 16), (10, 12), (20, 22), (13, 19)] {
             let ray = geometry.ray(px, py);
             let (t0, t1) = sfpview::scene::camera::box_interval(&ray, half).unwrap();
@@ -111,7 +117,9 @@ fn illum_none_is_l0_everywhere() {
     let vol = volume([4, 4, 12], [1.0; 3], &[&|_, _, _| 1.0]);
     let mut sc = scene(vec![material([1.0; 3], 1.0, 2.0, 0.1)], DVec3::Z);
     sc.light.intensity = 0.7;
-    let img = renderer(&vol, &sc, IllumMethod::None, Interp::Reference).render_image();
+    let img = renderer(&vol, &sc, IllumMethod::None, Interp::Reference)
+        .render_image()
+        .unwrap();
     let expected = 0.7 * (1.0 - (-0.1f64 * 12.0).exp()) / 0.1;
     check(
         &[Case {
@@ -135,7 +143,9 @@ fn background_is_attenuated_by_the_mean_transmission() {
         DVec3::Z,
     );
     sc.background = [0.2, 0.4, 0.6];
-    let img = renderer(&vol, &sc, IllumMethod::None, Interp::Reference).render_image();
+    let img = renderer(&vol, &sc, IllumMethod::None, Interp::Reference)
+        .render_image()
+        .unwrap();
     let t_bar = (-0.4f64 * 5.0).exp();
     let mut cases = Vec::new();
     for (c, bg) in sc.background.iter().enumerate() {
@@ -168,9 +178,13 @@ fn exposure_scales_everything() {
         mirror: 0.3,
     });
     sc.camera.yaw_deg = 20.0;
-    let base = renderer(&vol, &sc, IllumMethod::Back, Interp::Trilinear).render_image();
+    let base = renderer(&vol, &sc, IllumMethod::Back, Interp::Trilinear)
+        .render_image()
+        .unwrap();
     sc.exposure = 2.5;
-    let bright = renderer(&vol, &sc, IllumMethod::Back, Interp::Trilinear).render_image();
+    let bright = renderer(&vol, &sc, IllumMethod::Back, Interp::Trilinear)
+        .render_image()
+        .unwrap();
     for (i, (a, b)) in base.rgb.iter().zip(&bright.rgb).enumerate() {
         for c in 0..3 {
             let want = 2.5 * f64::from(a[c]);
@@ -210,7 +224,9 @@ fn table_shows_the_shadow_of_a_slab() {
     let t_bar = (-0.2f64 * 2.0).exp();
     let mut cases = Vec::new();
     for interp in Interp::ALL {
-        let img = renderer(&vol, &sc, IllumMethod::Back, interp).render_image();
+        let img = renderer(&vol, &sc, IllumMethod::Back, interp)
+            .render_image()
+            .unwrap();
         for (what, x, expected) in [
             ("under the slab", 0.5, shadow * t_bar),
             ("shadow beside the slab", 4.6, shadow),
@@ -233,7 +249,9 @@ fn table_shows_the_shadow_of_a_slab() {
 fn table_lit_from_behind_receives_nothing() {
     let (vol, mut sc) = slab_over_table(DVec3::new(0.0, 0.3, -1.0));
     sc.background = [0.5; 3];
-    let img = renderer(&vol, &sc, IllumMethod::Back, Interp::Reference).render_image();
+    let img = renderer(&vol, &sc, IllumMethod::Back, Interp::Reference)
+        .render_image()
+        .unwrap();
     let (px, py) = pixel_of(&sc, &vol, DVec3::new(8.5, 0.3, 3.0));
     assert_eq!(
         pixel(&img, px, py),
@@ -263,7 +281,9 @@ fn mirror_adds_the_second_view() {
     let expected = i1 + albedo * t + m * (i1 * t + bg * t * t);
     let mut cases = Vec::new();
     for interp in Interp::ALL {
-        let img = renderer(&vol, &sc, IllumMethod::None, interp).render_image();
+        let img = renderer(&vol, &sc, IllumMethod::None, interp)
+            .render_image()
+            .unwrap();
         cases.push(Case {
             what: format!("{interp:?} mirror {m}"),
             got: f64::from(pixel(&img, 16, 16)[0]),
@@ -301,7 +321,9 @@ fn a_bright_voxel_lands_in_its_projected_pixel() {
             width: 48,
             height: 40,
         };
-        let img = renderer(&vol, &sc, IllumMethod::None, Interp::Reference).render_image();
+        let img = renderer(&vol, &sc, IllumMethod::None, Interp::Reference)
+            .render_image()
+            .unwrap();
         let (best, _) = img
             .rgb
             .iter()
@@ -342,7 +364,9 @@ fn a_label_slab_is_beer_lambert_with_density_one() {
     let expected = eta * (1.0 - (-a * 8.0f64).exp()) / a;
     let mut cases = Vec::new();
     for interp in Interp::ALL {
-        let img = renderer(&vol, &sc, IllumMethod::Back, interp).render_image();
+        let img = renderer(&vol, &sc, IllumMethod::Back, interp)
+            .render_image()
+            .unwrap();
         for (c, colour) in [0.0, 1.0, 0.5].into_iter().enumerate().skip(1) {
             cases.push(Case {
                 what: format!("{interp:?} label slab, channel {c}"),

@@ -685,7 +685,8 @@ fn save_image_writes_the_exact_view_as_sfpview_render_does() {
     .expect("model");
     let plain = sfpview::render::Renderer::new(Arc::new(model), &state.scene.camera, state.interp)
         .expect("renderer")
-        .render_image();
+        .render_image()
+        .unwrap();
     let written = image::open(&png).expect("a PNG").to_rgb8();
     assert_eq!(
         (written.width(), written.height()),
@@ -1105,7 +1106,7 @@ fn a_first_model_over_the_memory_limit_says_why_and_the_window_stays_usable() {
     let error = h.state().load_error().expect("error").to_owned();
     assert!(
         error.contains("cannot show bundled sample")
-            && error.contains("the render model of this stack needs")
+            && error.contains("the stack with its render model needs")
             && error.contains("the window's memory limit")
             && error.contains("raise the memory limit"),
         "{error}"
@@ -1430,7 +1431,8 @@ fn soak_storm_child() {
     .expect("the final scene renders");
     let plain = sfpview::render::Renderer::new(Arc::new(model), &state.scene.camera, state.interp)
         .expect("renderer")
-        .render_image();
+        .render_image()
+        .unwrap();
     assert_eq!(exact_image.image, plain, "converged to the plain render");
     let st = app.worker_status();
     println!(

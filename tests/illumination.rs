@@ -158,8 +158,8 @@ fn uniform_slab_follows_beer_lambert() {
             let ill = TemplateIlluminator::new(dims, spacing, dir, rho, 1)
                 .unwrap()
                 .with_sampling(sampling);
-            let field = ill.illuminate(&g, l0, &counters);
-            let layer = layer_illuminate(&g, dir, l0, &counters);
+            let field = ill.illuminate(&g, l0, &counters).unwrap();
+            let layer = layer_illuminate(&g, dir, l0, &counters).unwrap();
             let p_axis = ill.frame().principal_axis();
             let mut checked = 0;
             for (idx, (&l, &ll)) in field.to_f32().iter().zip(&layer.to_f32()).enumerate() {
@@ -185,7 +185,7 @@ fn uniform_slab_follows_beer_lambert() {
         // A reduced lattice: exact at its points too (those inside the box).
         for reduce in [2, 3] {
             let ill = TemplateIlluminator::new(dims, spacing, dir, 2, reduce).unwrap();
-            let field = ill.illuminate(&g, l0, &counters);
+            let field = ill.illuminate(&g, l0, &counters).unwrap();
             for (idx, &l) in field.to_f32().iter().enumerate() {
                 let q = field
                     .lattice
@@ -225,7 +225,7 @@ fn template_matches_back_sampling_on_smooth_data() {
         let exact = back_sample_sigma(&g, dir, 1.0, 1);
         for (rho, mean_max, max_max) in [(1, 0.01, 0.06), (4, 0.003, 0.02)] {
             let ill = TemplateIlluminator::new(dims, spacing, dir, rho, 1).unwrap();
-            let field = ill.illuminate(&g, 1.0, &counters);
+            let field = ill.illuminate(&g, 1.0, &counters).unwrap();
             let (mean, max) = errors(&field, &exact, 1.0, |_| true);
             println!("smooth {dir} rho {rho}: mean {mean:.5} max {max:.5}");
             assert!(
@@ -251,7 +251,7 @@ fn light_reduce_error_is_small_on_smooth_data() {
         let exact = back_sample_sigma(&g, dir, 1.0, 1);
         for (reduce, mean_max, max_max) in [(2, 0.0075, 0.05), (3, 0.015, 0.08)] {
             let ill = TemplateIlluminator::new(dims, spacing, dir, 2, reduce).unwrap();
-            let field = ill.illuminate(&g, 1.0, &counters);
+            let field = ill.illuminate(&g, 1.0, &counters).unwrap();
             assert_eq!(field.lattice.dims, LightLattice::new(dims, reduce).dims);
             let first = f64::from(reduce - 1) / 2.0;
             let last = field
@@ -301,7 +301,9 @@ fn cube_ripple(rho: u32, sampling: LayerSampling) -> f64 {
     let ill = TemplateIlluminator::new(dims, spacing, dir, rho, 1)
         .expect("a valid illuminator")
         .with_sampling(sampling);
-    let field = ill.illuminate(&g, 1.0, &Counters::default());
+    let field = ill
+        .illuminate(&g, 1.0, &Counters::default())
+        .expect("fits in memory");
     // Exact values on the plane only (back sampling every point would be O(n⁴)).
     let plane = plane_exact(&g, dir, 25);
     let mut sum = 0.0;
@@ -405,12 +407,14 @@ fn selective_reillumination_equals_full_bit_for_bit() {
                 .unwrap()
                 .with_sampling(sampling);
             let c_old = Counters::default();
-            let before = ill.illuminate(&g_old, 1.5, &c_old);
+            let before = ill.illuminate(&g_old, 1.5, &c_old).unwrap();
             let c_full = Counters::default();
-            let full = ill.illuminate(&g_new, 1.5, &c_full);
+            let full = ill.illuminate(&g_new, 1.5, &c_full).unwrap();
             let mut field = before.clone();
             let c_sel = Counters::default();
-            let changed = ill.reilluminate(&g_new, 1.5, &blocks, &mut field, &c_sel);
+            let changed = ill
+                .reilluminate(&g_new, 1.5, &blocks, &mut field, &c_sel)
+                .unwrap();
             assert!(bits(&field) == bits(&full), "{what}: not bit-identical");
             let (full_n, sel_n) = (c_full.snapshot(), c_sel.snapshot());
             assert!(
@@ -453,12 +457,12 @@ fn reillumination_edge_cases() {
     let g = grid(dims, [1.0; 3], &sigma);
     let ill = TemplateIlluminator::new(dims, [1.0; 3], DVec3::new(0.2, 0.4, 1.0), 2, 1).unwrap();
     let counters = Counters::default();
-    let full = ill.illuminate(&g, 1.0, &counters);
+    let full = ill.illuminate(&g, 1.0, &counters).unwrap();
     // No block, or a block outside the volume: nothing retraced, nothing changed.
     let mut field = full.clone();
     let c = Counters::default();
     let empty = IndexBox::new([20, 0, 0], [30, 5, 5]);
-    let changed = ill.reilluminate(&g, 1.0, &[empty], &mut field, &c);
+    let changed = ill.reilluminate(&g, 1.0, &[empty], &mut field, &c).unwrap();
     assert!(changed.is_empty() && changed.bounds.is_none());
     assert_eq!(c.snapshot().light_rays, 0);
     assert_eq!(field, full);
@@ -468,7 +472,9 @@ fn reillumination_edge_cases() {
         reduce: 1,
     };
     let mut wrong = LightField::quantised(lattice, 1.0, vec![0]);
-    let changed = ill.reilluminate(&g, 1.0, &[IndexBox::new([0; 3], [1; 3])], &mut wrong, &c);
+    let changed = ill
+        .reilluminate(&g, 1.0, &[IndexBox::new([0; 3], [1; 3])], &mut wrong, &c)
+        .unwrap();
     assert_eq!(bits(&wrong), bits(&full));
     assert_eq!(changed.points, full.values.len());
     // A block covering the whole volume retraces every ray: still identical.
@@ -476,7 +482,8 @@ fn reillumination_edge_cases() {
     for v in &mut field.values {
         *v = 7;
     }
-    ill.reilluminate(&g, 1.0, &[IndexBox::new([0; 3], dims)], &mut field, &c);
+    ill.reilluminate(&g, 1.0, &[IndexBox::new([0; 3], dims)], &mut field, &c)
+        .unwrap();
     assert_eq!(bits(&field), bits(&full));
 }
 
@@ -597,8 +604,8 @@ fn layer_interpolation_blurs_a_shadow_edge_more_than_template_rays() {
     let dir = DVec3::new(0.3, 0.2, 1.0);
     let counters = Counters::default();
     let ill = TemplateIlluminator::new(dims, [1.0; 3], dir, 1, 1).unwrap();
-    let template = ill.illuminate(&g, 1.0, &counters);
-    let layer = layer_illuminate(&g, dir, 1.0, &counters);
+    let template = ill.illuminate(&g, 1.0, &counters).unwrap();
+    let layer = layer_illuminate(&g, dir, 1.0, &counters).unwrap();
     let (y, z) = (24, 36);
     let profile = |f: &dyn Fn(usize) -> f32| -> Vec<(f64, f32)> {
         (20..56).map(|x| (x as f64, f(x))).collect()
@@ -640,10 +647,10 @@ fn results_do_not_depend_on_thread_count() {
             .unwrap();
         pool.install(|| {
             let c = Counters::default();
-            let full = ill.illuminate(&g, 1.0, &c);
+            let full = ill.illuminate(&g, 1.0, &c).unwrap();
             let mut re = full.clone();
-            ill.reilluminate(&g2, 1.0, &[block], &mut re, &c);
-            let layer = layer_illuminate(&g, dir, 1.0, &c);
+            ill.reilluminate(&g2, 1.0, &[block], &mut re, &c).unwrap();
+            let layer = layer_illuminate(&g, dir, 1.0, &c).unwrap();
             (bits(&full), bits(&re), bits(&layer))
         })
     };
@@ -660,7 +667,7 @@ fn counters_count_fields_rays_and_samples() {
         let ill = TemplateIlluminator::new(dims, [1.0; 3], DVec3::new(0.5, -0.3, 1.0), rho, reduce)
             .unwrap();
         let c = Counters::default();
-        let field = ill.illuminate(&g, 1.0, &c);
+        let field = ill.illuminate(&g, 1.0, &c).unwrap();
         let snap = c.snapshot();
         let hits: u64 = ill
             .templates()
@@ -678,7 +685,7 @@ fn counters_count_fields_rays_and_samples() {
         assert_eq!(snap.view_rays, 0);
     }
     let c = Counters::default();
-    layer_illuminate(&g, DVec3::new(0.5, -0.3, 1.0), 1.0, &c);
+    layer_illuminate(&g, DVec3::new(0.5, -0.3, 1.0), 1.0, &c).unwrap();
     let snap = c.snapshot();
     assert_eq!(
         (snap.light_fields_built, snap.light_rays, snap.samples),
@@ -694,7 +701,7 @@ fn spent_light_and_bad_input_never_panic() {
     let g = grid(dims, [1.0; 3], &sigma);
     let c = Counters::default();
     let ill = TemplateIlluminator::new(dims, [1.0; 3], DVec3::new(0.1, 0.1, 1.0), 2, 1).unwrap();
-    let field = ill.illuminate(&g, 1.0, &c);
+    let field = ill.illuminate(&g, 1.0, &c).unwrap();
     assert_eq!(field.values[field.values.len() - 1], 0);
     assert!(c.snapshot().samples < 2 * field.values.len() as u64);
     // A σ slice too short for its grid is read as 0 there, not a panic.
@@ -704,15 +711,15 @@ fn spent_light_and_bad_input_never_panic() {
         sigma_per_um: &sigma[..10],
     };
     assert!(ill.check(&short).is_err());
-    let f = ill.illuminate(&short, 1.0, &c);
+    let f = ill.illuminate(&short, 1.0, &c).unwrap();
     assert_eq!(f.values.len(), field.values.len());
-    let f = layer_illuminate(&short, DVec3::new(0.1, 0.1, 1.0), 1.0, &c);
+    let f = layer_illuminate(&short, DVec3::new(0.1, 0.1, 1.0), 1.0, &c).unwrap();
     assert_eq!(f.values.len(), field.values.len());
     // A zero direction: layer gives L ≡ L0, the illuminator refuses.
-    let f = layer_illuminate(&g, DVec3::ZERO, 0.5, &c);
+    let f = layer_illuminate(&g, DVec3::ZERO, 0.5, &c).unwrap();
     assert!(f.l0 == 0.5 && f.values.iter().all(|&v| v == LightField::FULL));
     // L0 = 0: every value 0.
-    let f = ill.illuminate(&g, 0.0, &c);
+    let f = ill.illuminate(&g, 0.0, &c).unwrap();
     assert!(f.values.iter().all(|&v| v == 0));
     assert!(
         TemplateIlluminator::new(dims, [1.0; 3], DVec3::new(f64::INFINITY, 0.0, 1.0), 1, 1)
@@ -723,7 +730,7 @@ fn spent_light_and_bad_input_never_panic() {
     let g1 = grid([1, 1, 1], [1.0; 3], &one);
     for dir in directions() {
         let ill = TemplateIlluminator::new([1, 1, 1], [1.0; 3], dir, 4, 1).unwrap();
-        let f = ill.illuminate(&g1, 1.0, &c);
+        let f = ill.illuminate(&g1, 1.0, &c).unwrap();
         let p_axis = ill.frame().principal_axis();
         let (depth, _) = depth_um(
             [0.0; 3],

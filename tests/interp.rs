@@ -95,17 +95,20 @@ fn measure(name: &str, volume: Volume, scene: Scene, cams: &[Camera]) -> Errors 
         let reference = Renderer::new(Arc::clone(&model), cam, Interp::Reference)
             .expect("reference renderer")
             .render_image()
+            .expect("fits in memory")
             .to_rgb8();
         let errs = MODES.map(|interp| {
             let img = Renderer::new(Arc::clone(&model), cam, interp)
                 .expect("renderer")
-                .render_image();
+                .render_image()
+                .expect("fits in memory");
             eq1_percent(&img.to_rgb8(), &reference)
         });
         rows.push((*cam, errs));
         let default_img = Renderer::new(Arc::clone(&templated), cam, Interp::Bilinear)
             .expect("renderer")
-            .render_image();
+            .render_image()
+            .expect("fits in memory");
         defaults.push(eq1_percent(&default_img.to_rgb8(), &reference));
     }
     let errors = Errors {
@@ -431,7 +434,7 @@ fn pixel_subsets_equal_the_full_render_bit_for_bit_in_every_mode() {
         );
         for interp in Interp::ALL {
             let r = Renderer::new(Arc::clone(&model), &scene.camera, interp).unwrap();
-            let full = r.render_image();
+            let full = r.render_image().unwrap();
             let (w, h) = r.size();
             let mut state = 0x9E37_79B9_7F4A_7C15u64 ^ u64::from(light_reduce);
             let mut pixels: Vec<[u32; 2]> = (0..300)
@@ -505,7 +508,7 @@ fn modes_on_planes_take_one_sample_per_plane_like_trilinear() {
         .unwrap();
         let r = Renderer::new(Arc::new(model), &scene.camera, interp).unwrap();
         let before = counters.snapshot();
-        r.render_image();
+        r.render_image().unwrap();
         let after = counters.snapshot();
         assert_eq!(after.view_rays - before.view_rays, 64, "{interp:?}: rays");
         let per_plane = if interp == Interp::Trilinear { 3 } else { 1 };

@@ -58,7 +58,7 @@ fn model(v: &Volume, s: &Scene, method: IllumMethod) -> Model {
         Arc::new(Counters::default()),
     )
     .expect("model");
-    m.light();
+    m.light().expect("fits in memory");
     m
 }
 
@@ -66,6 +66,7 @@ fn image(m: Model, s: &Scene) -> Vec<[f32; 3]> {
     Renderer::new(Arc::new(m), &s.camera, Interp::Trilinear)
         .expect("renderer")
         .render_image()
+        .expect("fits in memory")
         .rgb
 }
 
@@ -93,14 +94,21 @@ fn a_field_without_excitation_absorption_gets_no_illumination_pass() {
     for method in [IllumMethod::Template, IllumMethod::Layer, IllumMethod::Back] {
         let m = model(&v, &s, method);
         let n = m.counters().snapshot();
-        assert_eq!(m.light().fields.len(), 2, "{method:?}: two light groups");
+        assert_eq!(
+            m.light().unwrap().fields.len(),
+            2,
+            "{method:?}: two light groups"
+        );
         assert_eq!(
             n.light_fields_built, 1,
             "{method:?}: only the absorbed field"
         );
         // The unabsorbed field is L0 everywhere, exactly.
         assert!(
-            m.light().fields[1].values.iter().all(|&v| v == u16::MAX),
+            m.light().unwrap().fields[1]
+                .values
+                .iter()
+                .all(|&v| v == u16::MAX),
             "{method:?}: L ≡ L0"
         );
         // As much tracing as a scene with one absorbed field: the other costs no ray.
@@ -141,13 +149,13 @@ fn a_window_edit_relights_only_the_fields_whose_sigma_it_changes() {
         let (m, rebuilt) = base
             .update(edited.clone(), options(method))
             .expect("update");
-        m.light();
+        m.light().unwrap();
         let d = base.counters().snapshot() - before;
         assert!(rebuilt.light && rebuilt.grid, "{method:?}: {rebuilt:?}");
         assert_eq!(d.light_fields_built, 1, "{method:?}: one field relit");
         assert_eq!(
-            m.light().fields[0].values,
-            base.light().fields[0].values,
+            m.light().unwrap().fields[0].values,
+            base.light().unwrap().fields[0].values,
             "{method:?}: field 0 kept"
         );
         // The pass is one field's: half the rays of relighting both with layer
@@ -159,8 +167,8 @@ fn a_window_edit_relights_only_the_fields_whose_sigma_it_changes() {
         assert_eq!(passes * d.light_rays, full.light_rays, "{method:?}: rays");
         // The result is the fresh model's.
         assert_eq!(
-            m.light().fields[1].values,
-            fresh.light().fields[1].values,
+            m.light().unwrap().fields[1].values,
+            fresh.light().unwrap().fields[1].values,
             "{method:?}: field 1 as built anew"
         );
         assert_eq!(image(m, &edited), image(fresh, &edited), "{method:?}");
@@ -174,7 +182,7 @@ fn a_window_edit_relights_only_the_fields_whose_sigma_it_changes() {
         let mut edited = dark.clone();
         edited.channels[0].window = [0.2, 0.9];
         let (m, rebuilt) = base.update(edited, options(method)).expect("update");
-        m.light();
+        m.light().unwrap();
         let d = base.counters().snapshot() - before;
         assert!(rebuilt.grid, "{method:?}");
         assert_eq!(

@@ -204,7 +204,7 @@ fn from_scratch_converges_exactly_for_every_budget_tracing_each_pixel_once() {
             let mut orders = Vec::new();
             for budget in budgets() {
                 let tracer = Synth::new(45, 31, Pattern::default());
-                let mut r = Refiner::with_options(&tracer, fixed(spacing, blur));
+                let mut r = Refiner::with_options(&tracer, fixed(spacing, blur)).unwrap();
                 let steps = converge(&mut r, &tracer, budget);
                 let what = format!("d={spacing} blur={blur} {budget:?}");
                 assert_exact(&r, &tracer, &what);
@@ -238,7 +238,7 @@ fn timed_budgets_and_the_timed_schedule_converge_exactly() {
             },
             ..RefinerOptions::default()
         };
-        let mut r = Refiner::with_options(&tracer, options);
+        let mut r = Refiner::with_options(&tracer, options).unwrap();
         converge(&mut r, &tracer, budget);
         assert_exact(&r, &tracer, &format!("{budget:?}"));
         assert_eq!(tracer.rays(), 64 * 48);
@@ -248,7 +248,7 @@ fn timed_budgets_and_the_timed_schedule_converge_exactly() {
 #[test]
 fn rays_zero_traces_the_minimal_batch_of_one() {
     let tracer = Synth::new(9, 5, Pattern::default());
-    let mut r = Refiner::with_options(&tracer, fixed(4, true));
+    let mut r = Refiner::with_options(&tracer, fixed(4, true)).unwrap();
     let p = r.step(&tracer, Budget::Rays(0));
     assert_eq!(p.rays, 1);
     converge(&mut r, &tracer, Budget::Rays(0));
@@ -259,7 +259,7 @@ fn rays_zero_traces_the_minimal_batch_of_one() {
 fn first_response_skips_the_thin_line_and_the_final_image_has_it() {
     let (w, h) = (40, 32);
     let tracer = Synth::new(w, h, Pattern::default());
-    let mut r = Refiner::with_options(&tracer, fixed(4, true));
+    let mut r = Refiner::with_options(&tracer, fixed(4, true)).unwrap();
     // Refine until the first response (iteration 0) is complete.
     let mut first_response_rays = 0;
     loop {
@@ -291,7 +291,7 @@ fn first_response_skips_the_thin_line_and_the_final_image_has_it() {
 fn dirty_rectangles_cover_every_changed_pixel_and_untraced_falls_to_zero() {
     let (w, h) = (33, 21);
     let tracer = Synth::new(w, h, Pattern::default());
-    let mut r = Refiner::with_options(&tracer, fixed(8, true));
+    let mut r = Refiner::with_options(&tracer, fixed(8, true)).unwrap();
     let mut before = r.display().to_vec();
     let mut untraced = r.untraced();
     assert_eq!(untraced, (w * h) as usize);
@@ -340,7 +340,7 @@ fn interpolated_pixels_always_match_their_neighbours_when_every_change_broadcast
     // pixel's colour and variation are those of its current neighbours.
     let (w, h) = (35, 26);
     let tracer = Synth::new(w, h, Pattern::default());
-    let mut r = Refiner::with_options(&tracer, fixed(8, false));
+    let mut r = Refiner::with_options(&tracer, fixed(8, false)).unwrap();
     let mut checked = 0;
     loop {
         let p = r.step(&tracer, Budget::Rays(6));
@@ -375,7 +375,7 @@ fn interpolated_pixels_always_match_their_neighbours_when_every_change_broadcast
 fn degenerate_views_converge() {
     for (w, h) in [(0, 5), (5, 0), (1, 1), (1, 17), (17, 1), (2, 3)] {
         let tracer = Synth::new(w, h, Pattern::default());
-        let mut r = Refiner::with_options(&tracer, fixed(8, true));
+        let mut r = Refiner::with_options(&tracer, fixed(8, true)).unwrap();
         converge(&mut r, &tracer, Budget::Rays(3));
         assert_exact(&r, &tracer, &format!("{w}x{h}"));
         assert_eq!(tracer.rays(), u64::from(w * h));
@@ -395,7 +395,7 @@ fn restart_after_partial_work_converges_to_the_new_image() {
     };
     for budget in budgets() {
         let b = Synth::new(37, 29, b_pattern.clone());
-        let mut r = Refiner::with_options(&a, fixed(4, true));
+        let mut r = Refiner::with_options(&a, fixed(4, true)).unwrap();
         for _ in 0..3 {
             r.step(&a, Budget::Rays(50));
         }
@@ -411,7 +411,7 @@ fn restart_after_partial_work_converges_to_the_new_image() {
     }
     // A view of another size restarts too, also through `step`.
     let c = Synth::new(12, 40, Pattern::default());
-    let mut r = Refiner::with_options(&a, fixed(4, true));
+    let mut r = Refiner::with_options(&a, fixed(4, true)).unwrap();
     converge(&mut r, &a, Budget::Rays(100));
     converge(&mut r, &c, Budget::Rays(100));
     assert_eq!(r.size(), (12, 40));
@@ -423,7 +423,7 @@ fn recolour_with_an_identical_tracer_traces_every_pixel_exactly_once_more() {
     for blur in [true, false] {
         let (w, h) = (41, 27);
         let tracer = Synth::new(w, h, Pattern::default());
-        let mut r = Refiner::with_options(&tracer, fixed(8, blur));
+        let mut r = Refiner::with_options(&tracer, fixed(8, blur)).unwrap();
         converge(&mut r, &tracer, Budget::Rays(100));
         tracer.take_log();
         r.recolour(&tracer);
@@ -449,7 +449,7 @@ fn recolour_with_a_new_tracer_converges_exactly_for_every_budget() {
     for blur in [true, false] {
         for budget in budgets() {
             let new = Synth::new(w, h, pattern.clone());
-            let mut r = Refiner::with_options(&old, fixed(4, blur));
+            let mut r = Refiner::with_options(&old, fixed(4, blur)).unwrap();
             converge(&mut r, &old, Budget::Rays(64));
             r.recolour(&new);
             converge(&mut r, &new, budget);
@@ -473,7 +473,7 @@ fn blur_prevention_changes_the_order_of_work_never_the_final_image() {
     let mut first_errors = Vec::new();
     for blur in [true, false] {
         let new = Synth::new(w, h, new_pattern.clone());
-        let mut r = Refiner::with_options(&old, fixed(8, blur));
+        let mut r = Refiner::with_options(&old, fixed(8, blur)).unwrap();
         converge(&mut r, &old, Budget::Rays(u64::MAX));
         r.recolour(&new);
         // The first response: iteration 0 after the edit.
@@ -529,7 +529,7 @@ fn invalidate_traces_only_inside_the_mask() {
     ];
     let mask = PixelMask::from_rects(w, h, &rects);
     for budget in budgets() {
-        let mut r = Refiner::with_options(&a, fixed(4, true));
+        let mut r = Refiner::with_options(&a, fixed(4, true)).unwrap();
         converge(&mut r, &a, Budget::Rays(u64::MAX));
         r.invalidate(&b, &mask);
         assert_eq!(r.untraced(), mask.count());
@@ -549,7 +549,7 @@ fn invalidate_traces_only_inside_the_mask() {
     }
     // During refinement: the unmasked pixels keep their state, all converges to B.
     let a2 = Synth::new(w, h, a.pattern.clone());
-    let mut r = Refiner::with_options(&a2, fixed(8, true));
+    let mut r = Refiner::with_options(&a2, fixed(8, true)).unwrap();
     for _ in 0..4 {
         r.step(&a2, Budget::Rays(40));
     }
@@ -579,7 +579,7 @@ fn translate_traces_exactly_the_uncovered_pixels() {
     ] {
         for budget in [Budget::Rays(1), Budget::Rays(1000)] {
             let a = Synth::new(w, h, Pattern::default());
-            let mut r = Refiner::with_options(&a, fixed(8, true));
+            let mut r = Refiner::with_options(&a, fixed(8, true)).unwrap();
             converge(&mut r, &a, Budget::Rays(u64::MAX));
             let b = Synth::new(
                 w,
@@ -610,7 +610,7 @@ fn translate_traces_exactly_the_uncovered_pixels() {
 fn translate_during_refinement_converges_exactly() {
     let (w, h) = (39, 25);
     let a = Synth::new(w, h, Pattern::default());
-    let mut r = Refiner::with_options(&a, fixed(4, true));
+    let mut r = Refiner::with_options(&a, fixed(4, true)).unwrap();
     for _ in 0..5 {
         r.step(&a, Budget::Rays(30));
     }
@@ -664,7 +664,7 @@ fn random_edit_sequences_converge_to_the_last_tracers_image() {
         };
         let mut pattern = Pattern::default();
         let mut tracer = Synth::new(w, h, pattern.clone());
-        let mut r = Refiner::with_options(&tracer, options);
+        let mut r = Refiner::with_options(&tracer, options).unwrap();
         let mut history = Vec::new();
         for _ in 0..rng.below(12) {
             let op = rng.below(6);
@@ -785,7 +785,8 @@ fn measured_interactions_converge_exactly_and_the_accelerated_ones_trace_less() 
                 mode,
                 fixed(8, true),
                 Budget::Rays(50),
-            );
+            )
+            .unwrap();
             assert!(run.exact, "{name} {mode:?}");
             let last = run.rows.last().unwrap();
             assert_eq!(last.error_pct, 0.0, "{name} {mode:?}");
@@ -835,7 +836,7 @@ fn stored_variations_do_not_depend_on_the_budget() {
         let mut surfaces = Vec::new();
         for budget in [Budget::Rays(1), Budget::Rays(u64::MAX)] {
             let old = Synth::new(47, 33, Pattern::default());
-            let mut r = Refiner::with_options(&old, fixed(8, blur));
+            let mut r = Refiner::with_options(&old, fixed(8, blur)).unwrap();
             converge(&mut r, &old, budget);
             let scratch = r.surface().refresh.clone();
             r.recolour(&new);
@@ -859,7 +860,7 @@ fn the_last_iteration_traces_every_pass_in_one_call() {
         schedule: Schedule::Fixed { a0: 1, da: 2 },
         blur_prevention: true,
     };
-    let mut r = Refiner::with_options(&tracer, options);
+    let mut r = Refiner::with_options(&tracer, options).unwrap();
     while r.step(&tracer, Budget::Rays(1)).iteration == 0 {}
     assert_eq!(r.step(&tracer, Budget::Rays(0)).threshold, -1);
     let (before_calls, before_rays) = (calls(&tracer), tracer.rays());
@@ -904,7 +905,7 @@ fn a_timed_schedule_answers_a_cheap_invalidation_exactly_in_one_call() {
             },
             ..RefinerOptions::default()
         };
-        let mut r = Refiner::with_options(&a, options);
+        let mut r = Refiner::with_options(&a, options).unwrap();
         converge(&mut r, &a, Budget::Rays(u64::MAX));
         r.invalidate(&b, &mask);
         let calls_before = calls(&b);
@@ -932,7 +933,7 @@ fn a_timed_schedule_answers_a_cheap_invalidation_exactly_in_one_call() {
 fn translate_recomputes_the_interpolated_pixels_near_the_border_only() {
     let (w, h) = (41, 29);
     let tracer = Synth::new(w, h, Pattern::default());
-    let mut r = Refiner::with_options(&tracer, fixed(8, true));
+    let mut r = Refiner::with_options(&tracer, fixed(8, true)).unwrap();
     // The first response: many pixels interpolated.
     while r.step(&tracer, Budget::Rays(5)).iteration == 0 {}
     let (dx, dy) = (3i64, -2i64);

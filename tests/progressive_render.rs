@@ -94,6 +94,7 @@ fn full_render(vol: &Volume, sc: &Scene, method: IllumMethod, interp: Interp) ->
     Renderer::new(model(vol, sc, method), &sc.camera, interp)
         .expect("test renderer")
         .render_image()
+        .expect("fits in memory")
 }
 
 fn fixed(spacing_px: u32, blur_prevention: bool) -> RefinerOptions {

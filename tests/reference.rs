@@ -65,7 +65,9 @@ fn an_absorbing_slab_lit_obliquely_matches_its_closed_form_pixel_by_pixel() {
         assert!(compared > 400, "{compared} pixels compared");
         worst
     };
-    let reference = renderer(&vol, &sc, IllumMethod::Back, Interp::Reference).render_image();
+    let reference = renderer(&vol, &sc, IllumMethod::Back, Interp::Reference)
+        .render_image()
+        .unwrap();
     let err = worst(&reference);
     assert!(
         err < 1e-5,
@@ -100,7 +102,9 @@ fn an_absorbing_slab_seen_through_its_lit_face_matches_its_closed_form() {
     let depth = dims[2] as f64;
     let want = eta * (1.0 - (-k * depth).exp()) / k;
     let bias = (k_ex * 0.1).powi(2) / 24.0;
-    let img = renderer(&vol, &sc, IllumMethod::Back, Interp::Reference).render_image();
+    let img = renderer(&vol, &sc, IllumMethod::Back, Interp::Reference)
+        .render_image()
+        .unwrap();
     let mut compared = 0;
     for py in 0..img.height {
         for px in 0..img.width {
@@ -154,7 +158,7 @@ fn the_reference_on_an_absorbing_cube_is_the_per_point_integral() {
     sc.exposure = 4.0;
     let independent = per_point_image(&vol, &sc).to_rgb8();
     let reference_view = renderer(&vol, &sc, IllumMethod::Back, Interp::Reference);
-    let reference = reference_view.render_image();
+    let reference = reference_view.render_image().unwrap();
     // The reference reads no light field (nor does picking a depth on it): none was built.
     let pick = reference_view
         .pick_depth(24.0, 24.0)
@@ -203,7 +207,7 @@ fn render_reading_fields(renderer: &Renderer) -> Image {
     let ctx = ViewContext {
         grid: model.grid(),
         coeffs: &coeffs,
-        light: model.light(),
+        light: model.light().expect("fits in memory"),
         per_point_light: false,
         clear: None,
         volume_box: model.volume_box(),

@@ -90,7 +90,7 @@ fn light_fields_are_counted_per_distinct_excitation_column() {
     let m = model(&vol, &sc, IllumMethod::Back);
     // Back sampling's fields are built when first read (the reference reads none).
     assert_eq!(m.counters().snapshot().light_fields_built, 0);
-    assert_eq!(m.light().fields.len(), 1);
+    assert_eq!(m.light().unwrap().fields.len(), 1);
     let n = m.counters().snapshot();
     assert_eq!(n.light_fields_built, 1, "scalar absorption: fields");
     assert_eq!(n.light_rays, 216, "one back ray per light-field point");
@@ -99,7 +99,7 @@ fn light_fields_are_counted_per_distinct_excitation_column() {
     sc2.channels[0].material.absorb_ex = Absorb::PerMaterial(vec![0.1, 0.3]);
     sc2.channels[1].material.absorb_ex = Absorb::PerMaterial(vec![0.2, 0.05]);
     let m2 = model(&vol, &sc2, IllumMethod::Back);
-    assert_eq!(m2.light().fields.len(), 2);
+    assert_eq!(m2.light().unwrap().fields.len(), 2);
     assert_eq!(
         m2.counters().snapshot().light_fields_built,
         2,
@@ -110,7 +110,7 @@ fn light_fields_are_counted_per_distinct_excitation_column() {
     sc3.channels[0].material.absorb_ex = Absorb::PerMaterial(vec![0.1, 0.3]);
     sc3.channels[1].material.absorb_ex = Absorb::PerMaterial(vec![0.1, 0.3]);
     let m3 = model(&vol, &sc3, IllumMethod::Back);
-    assert_eq!(m3.light().fields.len(), 2);
+    assert_eq!(m3.light().unwrap().fields.len(), 2);
     assert_eq!(
         m3.counters().snapshot().light_fields_built,
         2,
@@ -124,7 +124,7 @@ fn light_fields_are_counted_per_distinct_excitation_column() {
         (0, 0, 0),
         "--illum none"
     );
-    assert!(m4.light().fields.is_empty());
+    assert!(m4.light().unwrap().fields.is_empty());
 }
 
 #[test]
@@ -157,8 +157,8 @@ fn invisible_materials_cost_nothing() {
     let r2 = Renderer::new(Arc::new(m2), &sc2.camera, Interp::Trilinear).unwrap();
     let r1 = Renderer::new(Arc::new(m1), &sc1.camera, Interp::Trilinear).unwrap();
     assert_eq!(
-        r2.render_image(),
-        r1.render_image(),
+        r2.render_image().unwrap(),
+        r1.render_image().unwrap(),
         "hidden channel = absent channel"
     );
     assert_eq!(
@@ -172,8 +172,12 @@ fn invisible_materials_cost_nothing() {
 fn trilinear_is_within_one_percent_of_reference() {
     let vol = blobby(24);
     let sc = blobby_scene();
-    let reference = renderer(&vol, &sc, IllumMethod::Back, Interp::Reference).render_image();
-    let tri = renderer(&vol, &sc, IllumMethod::Back, Interp::Trilinear).render_image();
+    let reference = renderer(&vol, &sc, IllumMethod::Back, Interp::Reference)
+        .render_image()
+        .unwrap();
+    let tri = renderer(&vol, &sc, IllumMethod::Back, Interp::Trilinear)
+        .render_image()
+        .unwrap();
     let err = eq1_percent(&reference.to_rgb8(), &tri.to_rgb8());
     let lit = reference.to_rgb8().iter().filter(|&&v| v > 10).count();
     assert!(
@@ -197,7 +201,7 @@ fn any_subset_of_pixels_equals_the_full_render_bit_for_bit() {
     let sc = blobby_scene();
     for interp in [Interp::Trilinear, Interp::Reference] {
         let r = renderer(&vol, &sc, IllumMethod::Back, interp);
-        let full = r.render_image();
+        let full = r.render_image().unwrap();
         let mut seed = 0x9E37_79B9_7F4A_7C15;
         let pixels: Vec<[u32; 2]> = (0..300)
             .map(|_| {
@@ -251,7 +255,7 @@ fn edits_rebuild_only_what_depends_on_them() {
     let base = Arc::new(model(&vol, &sc, IllumMethod::Back));
     // Back sampling's fields are built when first read (the reference reads none).
     assert!(base.light_built().is_none());
-    assert_eq!(base.light().fields.len(), 1);
+    assert_eq!(base.light().unwrap().fields.len(), 1);
     let fields0 = base.counters().snapshot().light_fields_built;
     assert_eq!(fields0, 1);
     let fresh = |s: &sfpview::scene::Scene| {
@@ -262,11 +266,12 @@ fn edits_rebuild_only_what_depends_on_them() {
         )
         .unwrap()
         .render_image()
+        .unwrap()
     };
     let check_equal = |edited: &Model, s: &sfpview::scene::Scene, what: &str| {
         let r = Renderer::new(Arc::new(edited.clone()), &s.camera, Interp::Trilinear).unwrap();
         assert_eq!(
-            r.render_image(),
+            r.render_image().unwrap(),
             fresh(s),
             "{what}: edited model = fresh model"
         );
@@ -282,7 +287,10 @@ fn edits_rebuild_only_what_depends_on_them() {
         !rebuilt.light && !rebuilt.grid && rebuilt.look,
         "colour edit: {rebuilt:?}"
     );
-    assert!(Arc::ptr_eq(m.light(), base.light()) && Arc::ptr_eq(m.grid(), base.grid()));
+    assert!(
+        Arc::ptr_eq(m.light().unwrap(), base.light().unwrap())
+            && Arc::ptr_eq(m.grid(), base.grid())
+    );
     assert_eq!(
         base.counters().snapshot().light_fields_built,
         fields0,
@@ -363,7 +371,7 @@ fn screen_mask_covers_every_pixel_a_changed_block_can_reach() {
     });
     let r0 = renderer(&vol0, &sc, IllumMethod::None, Interp::Trilinear);
     let r1 = renderer(&vol1, &sc, IllumMethod::None, Interp::Trilinear);
-    let (a, b) = (r0.render_image(), r1.render_image());
+    let (a, b) = (r0.render_image().unwrap(), r1.render_image().unwrap());
     let block = IndexBox {
         lo: voxel,
         hi: [voxel[0] + 1, voxel[1] + 1, voxel[2] + 1],
@@ -476,7 +484,9 @@ fn cli_writes_png_and_float_tiff() {
         (sc.camera.width, sc.camera.height, sc.camera.yaw_deg),
         (24, 20, -30.0)
     );
-    let want = renderer(&vol, &sc, IllumMethod::Back, Interp::Trilinear).render_image();
+    let want = renderer(&vol, &sc, IllumMethod::Back, Interp::Trilinear)
+        .render_image()
+        .unwrap();
 
     let decoded = image::open(&png).unwrap().to_rgb8();
     assert_eq!(decoded.dimensions(), (24, 20));

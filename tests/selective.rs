@@ -53,8 +53,17 @@ fn probe_move_relights_selectively_and_exactly() {
 
         let fresh = Model::new(Arc::clone(&volume), moved.clone(), illum, Arc::default())
             .expect("fresh model");
-        assert_eq!(edited.light().fields.len(), fresh.light().fields.len());
-        for (a, b) in edited.light().fields.iter().zip(&fresh.light().fields) {
+        assert_eq!(
+            edited.light().unwrap().fields.len(),
+            fresh.light().unwrap().fields.len()
+        );
+        for (a, b) in edited
+            .light()
+            .unwrap()
+            .fields
+            .iter()
+            .zip(&fresh.light().unwrap().fields)
+        {
             assert!(
                 a.values == b.values,
                 "rho {rho} R {light_reduce}: selective light differs from a full rebuild"
@@ -69,10 +78,12 @@ fn probe_move_relights_selectively_and_exactly() {
         };
         let img_edit = Renderer::new(Arc::new(edited), &camera, Interp::Trilinear)
             .expect("renderer")
-            .render_image();
+            .render_image()
+            .unwrap();
         let img_fresh = Renderer::new(Arc::new(fresh), &camera, Interp::Trilinear)
             .expect("renderer")
-            .render_image();
+            .render_image()
+            .unwrap();
         assert!(img_edit.rgb == img_fresh.rgb, "rho {rho} R {light_reduce}");
     }
 }
@@ -104,7 +115,7 @@ fn a_chain_of_probe_moves_stays_exact() {
             };
             let mut model = Model::new(Arc::clone(&volume), scene.clone(), illum, Arc::default())
                 .expect("model");
-            assert_eq!(model.light().fields.len(), fields, "{name}");
+            assert_eq!(model.light().unwrap().fields.len(), fields, "{name}");
             for (step, (a_um, b_um)) in path.into_iter().enumerate() {
                 let mut moved = model.scene().clone();
                 moved.probe = Some(probe_at(a_um, b_um));
@@ -112,7 +123,13 @@ fn a_chain_of_probe_moves_stays_exact() {
                 assert!(rebuilt.light && !rebuilt.changed_blocks.is_empty());
                 let fresh = Model::new(Arc::clone(&volume), moved, illum, Arc::default())
                     .expect("fresh model");
-                for (a, b) in edited.light().fields.iter().zip(&fresh.light().fields) {
+                for (a, b) in edited
+                    .light()
+                    .unwrap()
+                    .fields
+                    .iter()
+                    .zip(&fresh.light().unwrap().fields)
+                {
                     assert!(
                         a.values == b.values,
                         "{name}, rho {rho} R {light_reduce}, step {step}: differs from a rebuild"
@@ -145,7 +162,13 @@ fn a_light_edit_after_probe_moves_equals_a_rebuild() {
             Arc::default(),
         )
         .expect("fresh model");
-        for (a, b) in model.light().fields.iter().zip(&fresh.light().fields) {
+        for (a, b) in model
+            .light()
+            .unwrap()
+            .fields
+            .iter()
+            .zip(&fresh.light().unwrap().fields)
+        {
             assert!(a.values == b.values, "{what}: light differs from a rebuild");
         }
     };
@@ -213,7 +236,7 @@ fn template_and_layer_light_are_close_to_back_sampling_on_the_sample() {
             Arc::default(),
         )
         .expect("model");
-        m.light().fields[0].to_f32()
+        m.light().unwrap().fields[0].to_f32()
     };
     let back = field(IllumMethod::Back);
     for (method, budget) in [(IllumMethod::Template, 0.01), (IllumMethod::Layer, 0.03)] {

@@ -64,6 +64,7 @@ fn render(v: &Volume, s: &Scene, method: IllumMethod, interp: Interp) -> Image {
     Renderer::new(Arc::new(model), &s.camera, interp)
         .expect("renderer")
         .render_image()
+        .expect("fits in memory")
 }
 
 /// The red values of the pixels whose rays meet the box at volume x within `xs` (µm).

@@ -619,7 +619,8 @@ mod tests {
         .expect("model");
         let plain = Renderer::new(Arc::new(model), &s.scene.camera, s.interp)
             .expect("renderer")
-            .render_image();
+            .render_image()
+            .expect("image");
         assert_eq!(exact.image, plain);
         let renderer = worker.renderer().expect("renderer");
         assert_eq!(renderer.size(), (24, 16));
@@ -735,7 +736,7 @@ mod tests {
             panic!("a 100-byte limit must refuse the model");
         };
         assert!(
-            message.contains("the render model of this stack needs")
+            message.contains("the stack with its render model needs")
                 && message.contains("the window's memory limit"),
             "{message}"
         );

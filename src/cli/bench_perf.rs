@@ -518,7 +518,7 @@ fn refine_timed(
 /// The plain render of `scene`'s view of `model`, 8-bit.
 fn exact_image(model: &Arc<Model>, scene: &Scene, interp: Interp) -> anyhow::Result<Vec<u8>> {
     Ok(Renderer::new(Arc::clone(model), &scene.camera, interp)?
-        .render_image()
+        .render_image()?
         .to_rgb8())
 }
 
@@ -710,7 +710,7 @@ fn renders(
         for _ in 0..ctx.runs {
             let renderer = Renderer::new(Arc::clone(model), &rotated.camera, ctx.interp)?;
             let t = Instant::now();
-            std::hint::black_box(renderer.render_image());
+            std::hint::black_box(renderer.render_image()?);
             times.push(ms(t.elapsed()));
         }
         Ok(median(times))

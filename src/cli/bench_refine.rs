@@ -352,7 +352,7 @@ pub fn bench(
         });
         let scratch_prepare_ms = scratch_prepare_ms(before.model(), &after, settings)
             .with_context(|| format!("{interaction}: cannot prepare the new view from scratch"))?;
-        let (mut scratch, mut accelerated) = fastest_runs(&before, &plan, settings);
+        let (mut scratch, mut accelerated) = fastest_runs(&before, &plan, settings)?;
         for (run, offset) in [
             (&mut scratch, scratch_prepare_ms),
             (&mut accelerated, prepare_ms),
@@ -408,11 +408,11 @@ fn scratch_prepare_ms(
 /// `settings.repeat` runs of `plan` from scratch and accelerated, alternating so both meet
 /// the same machine load; the fastest to converge of each mode, marked exact only when every
 /// run of that mode was.
-fn fastest_runs(before: &Session, plan: &Plan, settings: &Settings) -> (Run, Run) {
+fn fastest_runs(before: &Session, plan: &Plan, settings: &Settings) -> anyhow::Result<(Run, Run)> {
     let mut best: [Option<Run>; 2] = [None, None];
     for _ in 0..settings.repeat.max(1) {
         for (slot, mode) in best.iter_mut().zip([Mode::Scratch, Mode::Accelerated]) {
-            let mut run = measure::run_plan(before, plan, mode, settings.step);
+            let mut run = measure::run_plan(before, plan, mode, settings.step)?;
             if let Some(old) = slot.take() {
                 let exact = old.exact && run.exact;
                 if old.converged_ms() <= run.converged_ms() {
@@ -429,10 +429,10 @@ fn fastest_runs(before: &Session, plan: &Plan, settings: &Settings) -> (Run, Run
         rows: Vec::new(),
         exact: false,
     };
-    (
+    Ok((
         scratch.unwrap_or_else(|| empty(Mode::Scratch)),
         accelerated.unwrap_or_else(|| empty(Mode::Accelerated)),
-    )
+    ))
 }
 
 /// Writes `refine.csv` and `refine.png` into `dir`, each atomically.

@@ -1,6 +1,7 @@
 //! `sfpview render`.
 
 use super::VolumeSource;
+use crate::error::RenderError;
 use crate::illumination::{IllumMethod, IllumOptions};
 use crate::refine::{Budget, Refiner};
 use crate::render::{Counters, Image, Model, Renderer};
@@ -222,7 +223,8 @@ pub fn render_volume(args: &RenderArgs, volume: Volume) -> anyhow::Result<()> {
         render_progressive(&renderer)
     } else {
         renderer.render_image()
-    };
+    }
+    .with_context(|| format!("{}: cannot render", out.display()))?;
     write_image(&image, out, format).with_context(|| out.display().to_string())
 }
 
@@ -235,14 +237,20 @@ pub fn memory_budget_bytes() -> u64 {
 
 /// The most bytes the image buffers of one `render` of `camera` hold at once: per pixel,
 /// the larger of
-/// * rendering — the pixel list (8 B) and the linear RGB image (12 B); progressively, the
+/// * rendering — the pixel list (8 B), the linear RGB image (12 B) and, while its rays are
+///   traced, their Morton order (4 B), the pixels in that order (8 B) and their values
+///   (12 B); progressively, the
 ///   refiner's surface (refresh 2 B, linear 12 B, display 3 B; batches are bounded) and the
 ///   image copied out of it (12 B);
 /// * writing — the image (12 B) and its encoding: for PNG the 8-bit copy (3 B) and the
 ///   encoded bytes (at most 3 B, up to twice that while their buffer grows); for TIFF the
 ///   flat f32 copy (12 B) and the encoded bytes (12 B, up to twice while growing).
 pub fn image_bytes(camera: &Camera, format: OutputFormat, progressive: bool) -> u64 {
-    let render_px: u64 = if progressive { 2 + 12 + 3 + 12 } else { 8 + 12 };
+    let render_px: u64 = if progressive {
+        2 + 12 + 3 + 12
+    } else {
+        8 + 12 + 4 + 8 + 12
+    };
     let write_px: u64 = match format {
         OutputFormat::Png => 12 + 3 + 2 * 3,
         OutputFormat::Tiff => 12 + 12 + 2 * 12,
@@ -275,15 +283,16 @@ pub fn check_image_memory(
 
 /// The image of `renderer` through the adaptive refiner, stepped to convergence: every pixel
 /// traced once, so it equals [`Renderer::render_image`] bit for bit.
-pub fn render_progressive(renderer: &Renderer) -> Image {
-    let mut refiner = Refiner::new(renderer);
+pub fn render_progressive(renderer: &Renderer) -> Result<Image, RenderError> {
+    let mut refiner = Refiner::new(renderer)?;
     while !refiner.step(renderer, Budget::Rays(u64::MAX)).done {}
     let (width, height) = refiner.size();
-    Image {
+    let linear = refiner.linear();
+    Ok(Image {
         width,
         height,
-        rgb: refiner.linear().to_vec(),
-    }
+        rgb: crate::memory::try_collect(linear.len(), linear.iter().copied(), "the image")?,
+    })
 }
 
 /// Write `image` to `path` as `format`, atomically.

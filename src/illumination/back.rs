@@ -4,6 +4,7 @@
 //! sample serves every field).
 
 use super::{LightField, LightLattice};
+use crate::memory::{MemoryError, try_collect, try_zeroed_vec};
 use crate::model::coeffs::optical_depth;
 use crate::model::grid::reference_step_um;
 use crate::model::{Coeffs, Counters, DensityGrid, DensitySample};
@@ -21,16 +22,16 @@ pub fn build(
     l0: f64,
     lattice: &LightLattice,
     counters: &Counters,
-) -> Vec<LightField> {
+) -> Result<Vec<LightField>, MemoryError> {
     let f_n = coeffs.fields;
     if f_n == 0 {
-        return Vec::new();
+        return Ok(Vec::new());
     }
     let [nx, ny, _] = lattice.dims;
     let volume_box = grid.volume_box();
     let step_um = reference_step_um(grid.spacing_um);
     let towards_light = -direction;
-    let mut interleaved = vec![0f32; lattice.len() * f_n];
+    let mut interleaved = try_zeroed_vec::<f32>(lattice.len() * f_n, "the reference light")?;
     let samples: u64 = interleaved
         .par_chunks_mut(nx * ny * f_n)
         .enumerate()
@@ -77,7 +78,8 @@ pub fn build(
     Counters::add(&counters.light_fields_built, f_n as u64);
     (0..f_n)
         .map(|f| {
-            let light = interleaved.iter().skip(f).step_by(f_n).copied().collect();
+            let one = interleaved.iter().skip(f).step_by(f_n).copied();
+            let light = try_collect(lattice.len(), one, "the reference light")?;
             LightField::exact(*lattice, l0 as f32, light)
         })
         .collect()

@@ -4,6 +4,7 @@
 
 use crate::illumination::lattice::{LightFrame, SigmaGrid};
 use crate::illumination::{LightField, LightLattice, quantise};
+use crate::memory::{MemoryError, try_zeroed_vec};
 use crate::model::Counters;
 use glam::DVec3;
 use rayon::prelude::*;
@@ -27,7 +28,7 @@ pub fn layer_illuminate(
     light_dir: DVec3,
     l0: f32,
     counters: &Counters,
-) -> LightField {
+) -> Result<LightField, MemoryError> {
     let frame = match LightFrame::new(sigma.dims, sigma.spacing_um, light_dir, 1) {
         Ok(f) => f,
         Err(_) => {
@@ -53,7 +54,7 @@ pub fn layer_illuminate(
         }
         out
     };
-    let mut values = vec![0u16; frame.len()];
+    let mut values = try_zeroed_vec::<u16>(frame.len(), "a light field")?;
     let mut prev_sigma = layer_sigma(0);
     // The light as the ratio L/L0 (what the field stores).
     let mut prev_light: Vec<f64> = prev_sigma.iter().map(|s| (-s * 0.5 * ds).exp()).collect();
@@ -101,7 +102,7 @@ pub fn layer_illuminate(
         dims: frame.dims,
         reduce: 1,
     };
-    LightField::quantised(lattice, l0, values)
+    Ok(LightField::quantised(lattice, l0, values))
 }
 
 /// Write canonical layer `t` (ratios `L/L0`) into the field, quantised with `unit`

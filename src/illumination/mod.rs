@@ -14,6 +14,7 @@ pub mod sigma;
 pub mod template;
 
 use crate::error::IllumError;
+use crate::memory::{MemoryError, try_collect, try_zeroed_vec};
 use crate::model::{Coeffs, Counters, DensityGrid, IndexBox};
 use crate::volume::grid;
 use glam::DVec3;
@@ -222,8 +223,9 @@ impl LightField {
     }
 
     /// A field of `L ≡ 0` on `lattice`.
-    pub fn dark(lattice: LightLattice, l0: f32) -> Self {
-        Self::quantised(lattice, l0, vec![0; lattice.len()])
+    pub fn dark(lattice: LightLattice, l0: f32) -> Result<Self, MemoryError> {
+        let values = try_zeroed_vec(lattice.len(), "a light field")?;
+        Ok(Self::quantised(lattice, l0, values))
     }
 
     /// The field of the stored values `values` (x fastest), no `f32` copy.
@@ -238,25 +240,23 @@ impl LightField {
 
     /// The field of `L` = `light` (x fastest), kept in `f32` beside its stored values (what
     /// back sampling makes, see [`Self::exact`]).
-    pub fn exact(lattice: LightLattice, l0: f32, light: Vec<f32>) -> Self {
+    pub fn exact(lattice: LightLattice, l0: f32, light: Vec<f32>) -> Result<Self, MemoryError> {
         let unit = Self::unit(l0);
         let l0_f64 = f64::from(l0);
-        let values = light
-            .iter()
-            .map(|&l| {
-                if unit > 0.0 {
-                    quantise(f64::from(l) / l0_f64, unit)
-                } else {
-                    0
-                }
-            })
-            .collect();
-        Self {
+        let stored = light.iter().map(|&l| {
+            if unit > 0.0 {
+                quantise(f64::from(l) / l0_f64, unit)
+            } else {
+                0
+            }
+        });
+        let values = try_collect(light.len(), stored, "a light field")?;
+        Ok(Self {
             lattice,
             l0,
             values,
             exact: Some(light),
-        }
+        })
     }
 
     /// The field of the ratios `L/L0` (x fastest), quantised.
@@ -264,13 +264,26 @@ impl LightField {
         lattice: LightLattice,
         l0: f32,
         ratios: impl IntoIterator<Item = f64>,
-    ) -> Self {
+    ) -> Result<Self, MemoryError> {
         let unit = Self::unit(l0);
-        Self::quantised(
-            lattice,
-            l0,
-            ratios.into_iter().map(|r| quantise(r, unit)).collect(),
-        )
+        let stored = ratios.into_iter().map(|r| quantise(r, unit));
+        let values = try_collect(lattice.len(), stored, "a light field")?;
+        Ok(Self::quantised(lattice, l0, values))
+    }
+
+    /// A copy, or an error instead of an abort when the memory is not there.
+    pub fn try_clone(&self) -> Result<Self, MemoryError> {
+        let what = "a copy of a light field";
+        let exact = match &self.exact {
+            Some(e) => Some(try_collect(e.len(), e.iter().copied(), what)?),
+            None => None,
+        };
+        Ok(Self {
+            lattice: self.lattice,
+            l0: self.l0,
+            values: try_collect(self.values.len(), self.values.iter().copied(), what)?,
+            exact,
+        })
     }
 
     /// `L0/65535`: `L` of a stored value `v` is `v` times this.
@@ -395,6 +408,7 @@ impl Drop for LightField {
 /// 11 vs 35 ms for a 67 MB field of `f32`). At most [`spare::MAX_SPARE`] buffers, all of the size of
 /// the last one asked for, are kept.
 mod spare {
+    use crate::memory::{MemoryError, try_collect};
     use std::sync::{Mutex, PoisonError};
 
     /// Buffers smaller than this (in values) are freed as usual: faulting them is cheap.
@@ -413,21 +427,22 @@ mod spare {
 
     /// A copy of `src`, in a spare buffer of its size when there is one. Spares of another
     /// size (a lattice of another shape: a new volume or reduction) are dropped.
-    pub(super) fn copy_of(src: &[u16]) -> Vec<u16> {
-        if src.len() < MIN_VALUES {
-            return src.to_vec();
-        }
-        let reused = take_fitting(
-            &mut SPARE.lock().unwrap_or_else(PoisonError::into_inner),
-            src.len(),
-        );
+    pub(super) fn copy_of(src: &[u16]) -> Result<Vec<u16>, MemoryError> {
+        let reused = (src.len() >= MIN_VALUES)
+            .then(|| {
+                take_fitting(
+                    &mut SPARE.lock().unwrap_or_else(PoisonError::into_inner),
+                    src.len(),
+                )
+            })
+            .flatten();
         match reused {
             Some(mut v) => {
                 v.clear();
                 v.extend_from_slice(src);
-                v
+                Ok(v)
             }
-            None => src.to_vec(),
+            None => try_collect(src.len(), src.iter().copied(), "a copy of a light field"),
         }
     }
 
@@ -466,8 +481,8 @@ mod spare {
             );
             assert!(take_fitting(&mut spare, 10).is_none());
             let src: Vec<u16> = (0..MIN_VALUES + 5).map(|i| i as u16).collect();
-            assert_eq!(copy_of(&src), src);
-            assert_eq!(copy_of(&src[..10]), src[..10]);
+            assert_eq!(copy_of(&src).unwrap(), src);
+            assert_eq!(copy_of(&src[..10]).unwrap(), src[..10]);
         }
     }
 }
@@ -508,9 +523,9 @@ struct TemplateRays<'a> {
 }
 
 impl GridSigmaFn for TemplateRays<'_> {
-    type Output = Vec<LightField>;
+    type Output = Result<Vec<LightField>, MemoryError>;
 
-    fn call<S: SigmaSource>(self, sigma: &S) -> Vec<LightField> {
+    fn call<S: SigmaSource>(self, sigma: &S) -> Self::Output {
         self.illuminator
             .illuminate_fields(sigma, self.l0, self.counters)
     }
@@ -526,16 +541,12 @@ struct Retrace<'a> {
 }
 
 impl GridSigmaFn for Retrace<'_> {
-    type Output = ();
+    type Output = Result<(), MemoryError>;
 
-    fn call<S: SigmaSource>(self, sigma: &S) {
-        self.illuminator.reilluminate_fields(
-            sigma,
-            self.l0,
-            self.blocks,
-            self.fields,
-            self.counters,
-        );
+    fn call<S: SigmaSource>(self, sigma: &S) -> Self::Output {
+        self.illuminator
+            .reilluminate_fields(sigma, self.l0, self.blocks, self.fields, self.counters)
+            .map(|_| ())
     }
 }
 
@@ -543,9 +554,9 @@ impl GridSigmaFn for Retrace<'_> {
 struct SigmaGrids;
 
 impl GridSigmaFn for SigmaGrids {
-    type Output = Vec<Vec<f32>>;
+    type Output = Result<Vec<Vec<f32>>, MemoryError>;
 
-    fn call<S: SigmaSource>(self, sigma: &S) -> Vec<Vec<f32>> {
+    fn call<S: SigmaSource>(self, sigma: &S) -> Self::Output {
         sigma_grids(sigma)
     }
 }
@@ -566,12 +577,14 @@ impl LightFields {
         let mut template_state = None;
         let fields = match options.method {
             IllumMethod::None => Vec::new(),
-            IllumMethod::Back => back::build(grid, coeffs, direction, l0, &lattice, counters),
-            IllumMethod::Layer => with_grid_sigma(grid, coeffs, SigmaGrids)
+            IllumMethod::Back => back::build(grid, coeffs, direction, l0, &lattice, counters)?,
+            IllumMethod::Layer => with_grid_sigma(grid, coeffs, SigmaGrids)?
                 .iter()
                 .map(|sigma| {
                     let sg = SigmaGrid::new(grid.dims, grid.spacing_um, sigma)?;
-                    Ok(layer::layer_illuminate(&sg, direction, l0 as f32, counters))
+                    Ok(layer::layer_illuminate(
+                        &sg, direction, l0 as f32, counters,
+                    )?)
                 })
                 .collect::<Result<Vec<_>, IllumError>>()?,
             IllumMethod::Template => {
@@ -587,7 +600,7 @@ impl LightFields {
                     l0: l0 as f32,
                     counters,
                 };
-                let fields = with_grid_sigma(grid, coeffs, rays);
+                let fields = with_grid_sigma(grid, coeffs, rays)?;
                 template_state = Some(Arc::new(TemplateState {
                     illuminator: Arc::new(illuminator),
                 }));
@@ -609,33 +622,38 @@ impl LightFields {
     /// `blocks` (the probe's old and new blocks) of `grid`; retrace only the template rays
     /// through them, reusing their entry/exit indices and reading σ from `grid`. Equal bit
     /// for bit to [`Self::build`] on the new grid. `None` when these fields were not made by
-    /// template rays (then the caller rebuilds them).
+    /// template rays (then the caller rebuilds them); an error when the copies do not fit
+    /// in memory.
     pub fn reilluminate(
         &self,
         grid: &DensityGrid,
         coeffs: &Coeffs,
         blocks: &[IndexBox],
         counters: &Counters,
-    ) -> Option<Self> {
-        let state = self.template.as_ref()?;
+    ) -> Result<Option<Self>, MemoryError> {
+        let Some(state) = self.template.as_ref() else {
+            return Ok(None);
+        };
         if self.method != IllumMethod::Template || coeffs.fields != self.fields.len() {
-            return None;
+            return Ok(None);
         }
         if state.illuminator.volume() != (grid.dims, grid.spacing_um) {
-            return None;
+            return Ok(None);
         }
         let boxes: Vec<IndexBox> = blocks.iter().filter(|b| !b.is_empty()).copied().collect();
         // Copies of the fields (into spare buffers), retraced through the blocks.
         let mut fields: Vec<LightField> = self
             .fields
             .iter()
-            .map(|old| LightField {
-                lattice: old.lattice,
-                l0: old.l0,
-                values: spare::copy_of(&old.values),
-                exact: old.exact.clone(),
+            .map(|old| {
+                Ok(LightField {
+                    lattice: old.lattice,
+                    l0: old.l0,
+                    values: spare::copy_of(&old.values)?,
+                    exact: old.exact.clone(),
+                })
             })
-            .collect();
+            .collect::<Result<_, MemoryError>>()?;
         let retrace = Retrace {
             illuminator: &state.illuminator,
             l0: self.l0 as f32,
@@ -643,8 +661,8 @@ impl LightFields {
             fields: &mut fields,
             counters,
         };
-        with_grid_sigma(grid, coeffs, retrace);
-        Some(Self {
+        with_grid_sigma(grid, coeffs, retrace)?;
+        Ok(Some(Self {
             method: self.method,
             lattice: self.lattice,
             fields,
@@ -652,7 +670,7 @@ impl LightFields {
             groups: self.groups,
             direction: self.direction,
             template: Some(Arc::clone(state)),
-        })
+        }))
     }
 
     /// `L_f` at voxel index coordinates `q` for every field `f`, into `out` (trilinear on
@@ -684,14 +702,16 @@ impl LightFields {
 
 /// `σ^ex_f` at every voxel centre for every light field `f` of `sigma` (SPEC §3.1), one grid
 /// per field, z-slices in parallel.
-fn sigma_grids<S: SigmaSource>(sigma: &S) -> Vec<Vec<f32>> {
+fn sigma_grids<S: SigmaSource>(sigma: &S) -> Result<Vec<Vec<f32>>, MemoryError> {
     use rayon::prelude::*;
     let [nx, ny, nz] = sigma.dims();
     let fields = sigma.fields();
     let slice = nx * ny;
-    let mut grids: Vec<Vec<f32>> = (0..fields).map(|_| vec![0.0_f32; slice * nz]).collect();
+    let mut grids: Vec<Vec<f32>> = (0..fields)
+        .map(|_| try_zeroed_vec(slice * nz, "a σ grid"))
+        .collect::<Result<_, _>>()?;
     if slice == 0 {
-        return grids;
+        return Ok(grids);
     }
     // Slice k of every field's grid, filled in parallel straight in place (no temporary).
     let mut slices: Vec<Vec<&mut [f32]>> = (0..nz).map(|_| Vec::with_capacity(fields)).collect();
@@ -712,7 +732,7 @@ fn sigma_grids<S: SigmaSource>(sigma: &S) -> Vec<Vec<f32>> {
             }
         }
     });
-    grids
+    Ok(grids)
 }
 
 #[cfg(test)]
@@ -737,13 +757,13 @@ mod tests {
     #[test]
     fn values_are_quantised_to_the_nearest_step() {
         let lattice = LightLattice::new([4, 1, 1], 1);
-        let field = LightField::from_ratios(lattice, 2.0, [1.0, 0.5, 1e-9, 0.0]);
+        let field = LightField::from_ratios(lattice, 2.0, [1.0, 0.5, 1e-9, 0.0]).unwrap();
         assert_eq!(field.values, vec![65535, 32768, 0, 0]);
         assert_eq!(field.get(0), 2.0);
         assert!((field.get(1) - 1.0).abs() < 2.0 / 65535.0);
         assert_eq!(field.get(9), 0.0);
         // L0 = 0: all 0.
-        let dark = LightField::from_ratios(lattice, 0.0, [1.0, 0.5, 0.2, 0.1]);
+        let dark = LightField::from_ratios(lattice, 0.0, [1.0, 0.5, 0.2, 0.1]).unwrap();
         assert!(dark.values.iter().all(|&v| v == 0));
     }
 }

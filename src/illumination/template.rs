@@ -50,6 +50,7 @@ use crate::error::IllumError;
 use crate::illumination::lattice::{LatticeRead, LatticeSigma, LightFrame, OnVoxels, SigmaGrid};
 use crate::illumination::sigma::SigmaSource;
 use crate::illumination::{IllumOptions, LightField, LightLattice, quantise};
+use crate::memory::{MemoryError, try_collect, try_vec_with};
 use crate::model::{Counters, IndexBox};
 use glam::DVec3;
 pub use paths::{EntryExit, TemplatePath, hit_offsets};
@@ -187,11 +188,16 @@ impl TemplateIlluminator {
 
     /// The light field of the σ grid `sigma` with `L0 = l0`: [`Self::illuminate_fields`] of
     /// its one field.
-    pub fn illuminate(&self, sigma: &SigmaGrid<'_>, l0: f32, counters: &Counters) -> LightField {
-        let mut fields = self.illuminate_fields(sigma, l0, counters);
-        fields
-            .pop()
-            .unwrap_or_else(|| LightField::dark(self.lattice(), l0))
+    pub fn illuminate(
+        &self,
+        sigma: &SigmaGrid<'_>,
+        l0: f32,
+        counters: &Counters,
+    ) -> Result<LightField, MemoryError> {
+        match self.illuminate_fields(sigma, l0, counters)?.pop() {
+            Some(field) => Ok(field),
+            None => LightField::dark(self.lattice(), l0),
+        }
     }
 
     /// The light field of every field of `sigma` with `L0 = l0` (SPEC §3.1:
@@ -202,13 +208,14 @@ impl TemplateIlluminator {
     /// `exp(−τ)` with τ the trapezoid sum of σ along the ray from its entry point, the field
     /// stores the mean over templates (quantised, see [`LightField`]). With one template each
     /// point is written once, straight into the field; more templates are summed in `f32`
-    /// first. Counts the light fields, the rays traced and the σ samples taken.
+    /// first. Counts the light fields, the rays traced and the σ samples taken. The fields'
+    /// buffers are allocated fallibly: a lattice the memory does not hold is an error.
     pub fn illuminate_fields<S: SigmaSource>(
         &self,
         sigma: &S,
         l0: f32,
         counters: &Counters,
-    ) -> Vec<LightField> {
+    ) -> Result<Vec<LightField>, MemoryError> {
         if self.reduce <= 1 {
             self.illuminate_on(&OnVoxels(sigma), l0, counters)
         } else {
@@ -224,10 +231,10 @@ impl TemplateIlluminator {
         sig: &L,
         l0: f32,
         counters: &Counters,
-    ) -> Vec<LightField> {
+    ) -> Result<Vec<LightField>, MemoryError> {
         let f_n = sig.fields();
         if f_n == 0 {
-            return Vec::new();
+            return Ok(Vec::new());
         }
         let n = self.frame.len();
         let unit = LightField::unit(l0);
@@ -235,12 +242,10 @@ impl TemplateIlluminator {
         let field = |values| LightField::quantised(lattice, l0, values);
         let (fields, rays, samples) = if let [tm] = self.templates.as_slice() {
             // One template: every point written once, quantised in place.
-            let sink = Quantised {
-                out: (0..f_n)
-                    .map(|_| (0..n).map(|_| AtomicU16::new(0)).collect())
-                    .collect(),
-                unit,
-            };
+            let out = (0..f_n)
+                .map(|_| try_vec_with(n, "a light field", |_| AtomicU16::new(0)))
+                .collect::<Result<_, _>>()?;
+            let sink = Quantised { out, unit };
             let (rays, samples) = self.trace_template(tm, sig, &sink);
             let fields = sink
                 .out
@@ -250,11 +255,10 @@ impl TemplateIlluminator {
             (fields, rays, samples)
         } else {
             // The sum over templates in f32, then the mean quantised.
-            let sink = Summed {
-                acc: (0..f_n)
-                    .map(|_| (0..n).map(|_| AtomicU32::new(0)).collect())
-                    .collect(),
-            };
+            let acc = (0..f_n)
+                .map(|_| try_vec_with(n, "the light's sum over templates", |_| AtomicU32::new(0)))
+                .collect::<Result<_, _>>()?;
+            let sink = Summed { acc };
             let mut rays = 0u64;
             let mut samples = 0u64;
             for tm in &self.templates {
@@ -267,21 +271,18 @@ impl TemplateIlluminator {
                 .acc
                 .into_iter()
                 .map(|a| {
-                    field(
-                        a.into_iter()
-                            .map(|x| {
-                                mean_quantised(f32::from_bits(x.into_inner()), templates, unit)
-                            })
-                            .collect(),
-                    )
+                    let mean = a
+                        .into_iter()
+                        .map(|x| mean_quantised(f32::from_bits(x.into_inner()), templates, unit));
+                    try_collect(n, mean, "a light field").map(field)
                 })
-                .collect();
+                .collect::<Result<_, _>>()?;
             (fields, rays, samples)
         };
         Counters::add(&counters.light_fields_built, f_n as u64);
         Counters::add(&counters.light_rays, rays);
         Counters::add(&counters.samples, samples);
-        fields
+        Ok(fields)
     }
 
     /// Trace every ray of template `tm` that meets the volume, base-plane rows in parallel,

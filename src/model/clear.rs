@@ -9,6 +9,7 @@
 //! empty for the materials that absorb excitation light ([`DensityGrid::empty_voxels`]).
 
 use super::{Coeffs, DensityGrid};
+use crate::memory::{MemoryError, try_zeroed_vec};
 use crate::volume::grid;
 use rayon::prelude::*;
 
@@ -20,8 +21,9 @@ pub struct ClearCells {
 }
 
 impl ClearCells {
-    /// The clear cells of `grid` for the excitation coefficients of `coeffs`.
-    pub fn new(grid: &DensityGrid, coeffs: &Coeffs) -> Self {
+    /// The clear cells of `grid` for the excitation coefficients of `coeffs`. The maps are
+    /// allocated fallibly (an error, not an abort, when the memory is not there).
+    pub fn new(grid: &DensityGrid, coeffs: &Coeffs) -> Result<Self, MemoryError> {
         let f_n = coeffs.fields;
         let absorbs = |k: usize| {
             coeffs
@@ -29,34 +31,44 @@ impl ClearCells {
                 .get(k * f_n..(k + 1) * f_n)
                 .is_some_and(|row| row.iter().any(|&a| a != 0.0))
         };
-        let empty = grid.empty_voxels(absorbs);
+        let empty = grid.empty_voxels(absorbs)?;
         let dims = grid.dims;
         let [nx, ny, nz] = dims;
         let at = |i: usize, j: usize, k: usize| empty[(k * ny + j) * nx + i];
-        // Per z-slice of cells, their bits (x fastest), then packed.
-        let clear: Vec<bool> = (0..nz)
-            .into_par_iter()
-            .flat_map_iter(|k| {
-                let k1 = (k + 1).min(nz - 1);
-                let at = &at;
-                (0..ny).flat_map(move |j| {
-                    let j1 = (j + 1).min(ny - 1);
-                    (0..nx).map(move |i| {
-                        let i1 = (i + 1).min(nx - 1);
-                        [i, i1].iter().all(|&x| {
-                            [j, j1]
-                                .iter()
-                                .all(|&y| [k, k1].iter().all(|&z| at(x, y, z)))
-                        })
-                    })
-                })
+        let clear_cell = |[i, j, k]: [usize; 3]| {
+            let (i1, j1, k1) = (
+                (i + 1).min(nx - 1),
+                (j + 1).min(ny - 1),
+                (k + 1).min(nz - 1),
+            );
+            [i, i1].iter().all(|&x| {
+                [j, j1]
+                    .iter()
+                    .all(|&y| [k, k1].iter().all(|&z| at(x, y, z)))
             })
-            .collect();
-        let mut bits = vec![0u64; clear.len().div_ceil(64)];
-        for (c, _) in clear.iter().enumerate().filter(|(_, c)| **c) {
-            bits[c / 64] |= 1 << (c % 64);
-        }
-        Self { dims, bits }
+        };
+        // Each word's 64 cells (x fastest), words in parallel.
+        let n = empty.len();
+        let mut bits = try_zeroed_vec::<u64>(n.div_ceil(64), "the clear-cell map")?;
+        bits.par_iter_mut().enumerate().for_each(|(w, word)| {
+            let first = w * 64;
+            let mut cell = [first % nx, (first / nx) % ny, first / (nx * ny)];
+            for bit in 0..(n - first).min(64) {
+                if clear_cell(cell) {
+                    *word |= 1 << bit;
+                }
+                cell[0] += 1;
+                if cell[0] == nx {
+                    cell[0] = 0;
+                    cell[1] += 1;
+                    if cell[1] == ny {
+                        cell[1] = 0;
+                        cell[2] += 1;
+                    }
+                }
+            }
+        });
+        Ok(Self { dims, bits })
     }
 
     /// Is the cell of a sample at index coordinates `q` (inside the box) clear?
@@ -122,7 +134,7 @@ mod tests {
     #[test]
     fn clear_cells_give_density_zero_and_the_skipping_march_is_bit_identical() {
         let (grid, coeffs) = grid(0.7);
-        let clear = ClearCells::new(&grid, &coeffs);
+        let clear = ClearCells::new(&grid, &coeffs).unwrap();
         assert!(clear.count() > 1000, "{} clear cells", clear.count());
         // Every sample in a clear cell has no density at all.
         let mut sample = DensitySample::for_grid(&grid);

@@ -12,6 +12,7 @@
 
 use super::{IndexBox, VolumeBox};
 use crate::error::RenderError;
+use crate::memory::{MemoryError, try_collect, try_filled, try_zeroed_vec};
 use crate::scene::material::{MaterialList, MaterialSource, label_of};
 use crate::scene::{Probe, Scene};
 use crate::volume::{ChannelData, Volume, grid};
@@ -354,7 +355,7 @@ impl DensityGrid {
                 }
             }
         }
-        let kind = read_as(volume, &mut grey);
+        let kind = read_as(volume, &mut grey)?;
         let mut grid = Self {
             dims: volume.dims,
             spacing_um: volume.spacing_um(),
@@ -371,7 +372,7 @@ impl DensityGrid {
             && !label_index.is_empty()
             && let Some(ch) = volume.channels.get(c)
         {
-            let mut labels = vec![0u16; volume.voxel_count()];
+            let mut labels = try_zeroed_vec::<u16>(volume.voxel_count(), "the label grid")?;
             ch.data.for_each_f64(|i, v| {
                 if let Some(&k) = label_index.get(&label_of(v)) {
                     labels[i] = (k + 1) as u16;
@@ -528,9 +529,12 @@ impl DensityGrid {
     ///   and `clamp((x − lo′)/(hi − lo), 0, 1)` is not `> 0`;
     /// * its label (the nearest voxel of a sample is one of its corners) is not counted;
     /// * the probe block is 0 there, when the probe's material is counted.
-    pub fn empty_voxels(&self, counts: impl Fn(usize) -> bool + Sync) -> Vec<bool> {
+    pub fn empty_voxels(
+        &self,
+        counts: impl Fn(usize) -> bool + Sync,
+    ) -> Result<Vec<bool>, MemoryError> {
         let n = self.dims.iter().product::<usize>();
-        let mut empty = vec![true; n];
+        let mut empty = try_filled(n, true, "the empty-voxel map")?;
         for s in 0..self.grey.len() {
             if !counts(self.grey[s].material) {
                 continue;
@@ -563,7 +567,7 @@ impl DensityGrid {
                 }
             }
         }
-        empty
+        Ok(empty)
     }
 
     /// Clears `empty` where grey slot `s` can give a density > 0 (see [`Self::empty_voxels`]).
@@ -641,8 +645,8 @@ impl DensityGrid {
 /// The type the slots of `grey` are read in, converting (into owned copies, with their
 /// shift) those the volume does not store in it: all `u8` or all `u16` or all `f32` are read
 /// as they are; `i8` and `i16` are shifted into `u8` and `u16` (exact); any other type, or a
-/// mix, is read as `f32`.
-fn read_as(volume: &Volume, grey: &mut [GreySlot]) -> RawKind {
+/// mix, is read as `f32`. The copies are allocated fallibly.
+fn read_as(volume: &Volume, grey: &mut [GreySlot]) -> Result<RawKind, MemoryError> {
     use crate::volume::SampleType as S;
     let types: Vec<S> = grey
         .iter()
@@ -667,16 +671,19 @@ fn read_as(volume: &Volume, grey: &mut [GreySlot]) -> RawKind {
             (RawKind::U8, ChannelData::U8(_))
             | (RawKind::U16, ChannelData::U16(_))
             | (RawKind::F32, ChannelData::F32(_)) => continue,
-            (RawKind::U8, ChannelData::I8(v)) => (
-                OwnedValues::U8(v.iter().map(|&x| (i16::from(x) + 128) as u8).collect()),
-                128.0,
-            ),
-            (RawKind::U16, ChannelData::I16(v)) => (
-                OwnedValues::U16(v.iter().map(|&x| (i32::from(x) + 32768) as u16).collect()),
-                32768.0,
-            ),
+            (RawKind::U8, ChannelData::I8(v)) => {
+                let shifted = v.iter().map(|&x| (i16::from(x) + 128) as u8);
+                (OwnedValues::U8(try_collect(v.len(), shifted, COPY)?), 128.0)
+            }
+            (RawKind::U16, ChannelData::I16(v)) => {
+                let shifted = v.iter().map(|&x| (i32::from(x) + 32768) as u16);
+                (
+                    OwnedValues::U16(try_collect(v.len(), shifted, COPY)?),
+                    32768.0,
+                )
+            }
             (_, data) => {
-                let mut out = vec![0f32; data.len()];
+                let mut out = try_zeroed_vec::<f32>(data.len(), COPY)?;
                 data.for_each_f64(|i, x| out[i] = x as f32);
                 (OwnedValues::F32(out), 0.0)
             }
@@ -684,8 +691,11 @@ fn read_as(volume: &Volume, grey: &mut [GreySlot]) -> RawKind {
         slot.values = Values::Owned(Arc::new(values));
         slot.shift = shift;
     }
-    kind
+    Ok(kind)
 }
+
+/// What a grid's converted copy of a channel is called in an out-of-memory message.
+const COPY: &str = "the grid's copy of a channel";
 
 /// The raw value range of a channel (the window of a grey channel the scene does not list).
 fn data_range(volume: &Volume, channel: usize) -> [f64; 2] {

@@ -3,7 +3,9 @@
 //! the command runs it on the renderer and the tests on synthetic pictures.
 
 use super::{Budget, Plan, Redraw, Refiner, RefinerOptions, Session, Tracer};
+use crate::error::RenderError;
 use crate::image_error::eq1_percent;
+use crate::memory::MemoryError;
 use crate::render::display_u8;
 use std::time::{Duration, Instant};
 
@@ -110,7 +112,7 @@ pub fn run_interaction<B: Tracer + ?Sized, A: Tracer + ?Sized>(
     mode: Mode,
     options: RefinerOptions,
     budget: Budget,
-) -> Run {
+) -> Result<Run, MemoryError> {
     let final_image = trace_all(after);
     let final_display: Vec<u8> = final_image
         .iter()
@@ -120,7 +122,7 @@ pub fn run_interaction<B: Tracer + ?Sized, A: Tracer + ?Sized>(
         let shown: Vec<u8> = r.display().iter().flatten().copied().collect();
         eq1_percent(&shown, &final_display)
     };
-    let mut refiner = Refiner::with_options(before, options);
+    let mut refiner = Refiner::with_options(before, options)?;
     while !refiner.step(before, Budget::Rays(u64::MAX)).done {}
     let rays_before = refiner.rays_total();
 
@@ -157,7 +159,7 @@ pub fn run_interaction<B: Tracer + ?Sized, A: Tracer + ?Sized>(
             .iter()
             .zip(&final_image)
             .all(|(a, b)| a.map(f32::to_bits) == b.map(f32::to_bits));
-    Run { mode, rows, exact }
+    Ok(Run { mode, rows, exact })
 }
 
 fn ms(d: Duration) -> f64 {
@@ -169,8 +171,13 @@ fn ms(d: Duration) -> f64 {
 /// stepping with `budget` until converged, and records the error of each step against the
 /// plan's full render ([`crate::render::Renderer::render_image`]). The model update is in the
 /// plan already and not timed here (both modes need it).
-pub fn run_plan(before: &Session, plan: &Plan, mode: Mode, budget: Budget) -> Run {
-    let final_image = plan.renderer.render_image();
+pub fn run_plan(
+    before: &Session,
+    plan: &Plan,
+    mode: Mode,
+    budget: Budget,
+) -> Result<Run, RenderError> {
+    let final_image = plan.renderer.render_image()?;
     let final_display = final_image.to_rgb8();
     let error = |s: &Session| {
         let shown: Vec<u8> = s.refiner().display().iter().flatten().copied().collect();
@@ -179,7 +186,7 @@ pub fn run_plan(before: &Session, plan: &Plan, mode: Mode, budget: Budget) -> Ru
     let mut session = before.clone();
     let t0 = Instant::now();
     match mode {
-        Mode::Scratch => session.commit_from_scratch(plan.clone()),
+        Mode::Scratch => session.commit_from_scratch(plan.clone())?,
         Mode::Accelerated => session.commit(plan.clone()),
     }
     // A fresh refiner (scratch) counts from 0; the committed one goes on counting.
@@ -216,5 +223,5 @@ pub fn run_plan(before: &Session, plan: &Plan, mode: Mode, budget: Budget) -> Ru
             .iter()
             .zip(&final_image.rgb)
             .all(|(a, b)| a.map(f32::to_bits) == b.map(f32::to_bits));
-    Run { mode, rows, exact }
+    Ok(Run { mode, rows, exact })
 }

@@ -4,6 +4,7 @@ use super::control::{Control, Schedule};
 use super::passes::PassGeometry;
 use super::refresh_surface::{Refresh, RefreshSurface, VARIATION_MAX};
 use super::{Budget, PixelMask, Rect, Redraw, StepProgress, Tracer, differs_noticeably};
+use crate::memory::MemoryError;
 use std::time::{Duration, Instant};
 
 /// The largest batch handed to [`Tracer::trace`] at once.
@@ -86,16 +87,20 @@ pub struct Refiner {
 
 impl Refiner {
     /// A refiner for `tracer`'s view with default options; nothing traced yet.
-    pub fn new<T: Tracer + ?Sized>(tracer: &T) -> Self {
+    pub fn new<T: Tracer + ?Sized>(tracer: &T) -> Result<Self, MemoryError> {
         Self::with_options(tracer, RefinerOptions::default())
     }
 
-    /// A refiner for `tracer`'s view; nothing traced yet.
-    pub fn with_options<T: Tracer + ?Sized>(tracer: &T, options: RefinerOptions) -> Self {
+    /// A refiner for `tracer`'s view; nothing traced yet. Its surface is allocated fallibly
+    /// (an image the memory does not hold is an error).
+    pub fn with_options<T: Tracer + ?Sized>(
+        tracer: &T,
+        options: RefinerOptions,
+    ) -> Result<Self, MemoryError> {
         let (width, height) = tracer.size();
         let mut refiner = Self {
             options,
-            surface: RefreshSurface::new(width, height),
+            surface: RefreshSurface::try_new(width, height)?,
             geometry: PassGeometry::new(options.spacing_px, 0, 0),
             control: Control::new(options.schedule),
             cursor: Cursor::start_of(0),
@@ -109,7 +114,7 @@ impl Refiner {
             traced: Vec::new(),
         };
         refiner.begin_redraw();
-        refiner
+        Ok(refiner)
     }
 
     // -----------------------------------------------------------------------------------

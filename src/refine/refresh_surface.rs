@@ -1,5 +1,6 @@
 //! The refresh surface: one refresh value per pixel beside the current colours.
 
+use crate::memory::{MemoryError, try_filled, try_zeroed_vec};
 use crate::render::display_u8;
 
 /// The largest variation: also the variation of a pixel that has no known neighbour (or lies on
@@ -54,6 +55,21 @@ impl RefreshSurface {
             linear: vec![[0.0; 3]; n],
             display: vec![[0; 3]; n],
         }
+    }
+
+    /// [`Self::new`], or an error instead of an abort when the memory is not there (what a
+    /// refiner of an image of any size is made with; a restart at a new window size uses
+    /// [`Self::new`]: the window bounds it).
+    pub fn try_new(width: u32, height: u32) -> Result<Self, MemoryError> {
+        let n = width as usize * height as usize;
+        let what = "the refresh surface";
+        Ok(Self {
+            width,
+            height,
+            refresh: try_filled(n, Refresh::Empty, what)?,
+            linear: try_zeroed_vec(n, what)?,
+            display: try_zeroed_vec(n, what)?,
+        })
     }
 
     /// `(width, height)` in pixels.

@@ -8,6 +8,7 @@
 use super::{Budget, PixelMask, Redraw, Refiner, RefinerOptions, StepProgress, Tracer};
 use crate::error::RenderError;
 use crate::illumination::IllumOptions;
+use crate::memory::MemoryError;
 use crate::render::{Image, Model, Rebuilt, Renderer};
 use crate::scene::camera::split_pan_px;
 use crate::scene::{Camera, Change, Scene};
@@ -60,7 +61,7 @@ impl Session {
         options: RefinerOptions,
     ) -> Result<Self, RenderError> {
         let renderer = Renderer::new(Arc::clone(&model), camera, interp)?;
-        let refiner = Refiner::with_options(&renderer, options);
+        let refiner = Refiner::with_options(&renderer, options)?;
         Ok(Self {
             model,
             renderer,
@@ -166,11 +167,13 @@ impl Session {
     }
 
     /// Shows `plan`'s model and view rendered from scratch, for comparison: a fresh refiner
-    /// with the same options, nothing on screen (black) and nothing traced.
-    pub fn commit_from_scratch(&mut self, plan: Plan) {
-        self.refiner = Refiner::with_options(&plan.renderer, self.refiner.options());
+    /// with the same options, nothing on screen (black) and nothing traced; an error (the
+    /// session unchanged) when the new refiner's surface does not fit in memory.
+    pub fn commit_from_scratch(&mut self, plan: Plan) -> Result<(), MemoryError> {
+        self.refiner = Refiner::with_options(&plan.renderer, self.refiner.options())?;
         self.model = plan.model;
         self.renderer = plan.renderer;
+        Ok(())
     }
 
     /// [`Self::plan`] then [`Self::commit`]; returns the redraws committed.

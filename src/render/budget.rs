@@ -8,10 +8,12 @@
 //! when their types differ; the material index of a label channel, u16 a voxel) and per light
 //! field its values (u16 a lattice point), with what its method allocates while it builds
 //! (template with ρ > 1: an f32 sum per lattice point; layer: an f32 σ^ex grid per voxel; back
-//! sampling: the f32 light the reference reads).
+//! sampling: the f32 light the reference reads, and while it is marched the f32 light of
+//! every field interleaved). The reference's clear-cell map (a byte per voxel while it is
+//! made) is less than back sampling's fields, which it replaces.
 
 use crate::illumination::{IllumMethod, IllumOptions, LightLattice};
-use crate::memory::{Budget, MemoryError, check_within};
+use crate::memory::{Budget, Limit, MemoryError, check_within};
 use crate::scene::material::MaterialList;
 use crate::volume::{SampleType, Volume};
 
@@ -37,7 +39,7 @@ pub fn model_bytes(volume: &Volume, materials: &MaterialList, illum: IllumOption
     let lattice = LightLattice::new(volume.dims, illum.light_reduce).len() as u64;
     let per_field = match illum.method {
         IllumMethod::None => 0,
-        IllumMethod::Back => lattice.saturating_mul(2 + 4),
+        IllumMethod::Back => lattice.saturating_mul(2 + 4 + 4),
         IllumMethod::Layer => voxels
             .saturating_mul(4)
             .saturating_add(lattice.saturating_mul(2)),
@@ -70,18 +72,34 @@ fn grid_copy_bytes(t: SampleType, types: &[SampleType]) -> u64 {
     }
 }
 
-/// Refuses the model when [`model_bytes`] exceeds `budget`.
+/// Refuses the model when [`model_bytes`] exceeds `budget`. A measured budget is what is
+/// still free, with the volume already loaded; a set one (`--memory-limit`, the window's
+/// limit) is what the program may hold in all, so the volume counts against it too.
 pub fn check_model(
     volume: &Volume,
     materials: &MaterialList,
     illum: IllumOptions,
     budget: Budget,
 ) -> Result<(), MemoryError> {
-    check_within(
-        budget,
-        model_bytes(volume, materials, illum),
-        "the render model of this stack",
-    )
+    let model = model_bytes(volume, materials, illum);
+    match budget.limit {
+        Limit::Override | Limit::Window => check_within(
+            budget,
+            model.saturating_add(volume_bytes(volume)),
+            "the stack with its render model",
+        ),
+        _ => check_within(budget, model, "the render model of this stack"),
+    }
+}
+
+/// The bytes of the volume's samples.
+fn volume_bytes(volume: &Volume) -> u64 {
+    let voxels = volume.voxel_count() as u64;
+    volume
+        .channels
+        .iter()
+        .map(|c| voxels.saturating_mul(c.data.sample_type().bytes() as u64))
+        .sum()
 }
 
 #[cfg(test)]

@@ -6,6 +6,7 @@
 
 use crate::error::RenderError;
 use crate::illumination::{IllumMethod, IllumOptions, LightField, LightFields};
+use crate::memory::{MemoryError, try_filled};
 use crate::model::{Coeffs, Counters, DensityGrid};
 use glam::DVec3;
 use std::sync::Arc;
@@ -71,18 +72,24 @@ pub(super) fn build(
                 && t == f
             {
                 let (_, field) = traced_fields.pop().expect("the field just seen");
-                return field;
+                return Ok(field);
             }
-            match &reuse {
-                Reuse::Fields(old, _) if kept(f) => old.fields[f].clone(),
+            let what = "a light field";
+            Ok(match &reuse {
+                Reuse::Fields(old, _) if kept(f) => old.fields[f].try_clone()?,
                 // L ≡ L0; back sampling keeps its f32 light for the reference too.
                 _ if illum.method == IllumMethod::Back => {
-                    LightField::exact(lattice, l0 as f32, vec![l0 as f32; points])
+                    let light = try_filled(points, l0 as f32, what)?;
+                    LightField::exact(lattice, l0 as f32, light)?
                 }
-                _ => LightField::quantised(lattice, l0 as f32, vec![LightField::FULL; points]),
-            }
+                _ => LightField::quantised(
+                    lattice,
+                    l0 as f32,
+                    try_filled(points, LightField::FULL, what)?,
+                ),
+            })
         })
-        .collect();
+        .collect::<Result<_, MemoryError>>()?;
     Ok(LightFields {
         method: illum.method,
         lattice,

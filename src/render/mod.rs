@@ -17,8 +17,9 @@ pub mod update;
 
 pub use crate::model::{CounterSnapshot, Counters};
 
-use crate::error::RenderError;
+use crate::error::{IllumError, RenderError};
 use crate::illumination::{IllumMethod, IllumOptions, LightFields, back};
+use crate::memory::{try_collect, try_vec_with, try_zeroed_vec};
 use crate::model::grid::RawKind;
 use crate::model::{ClearCells, Coeffs, DensityGrid, IndexBox, ProbeBlock, VolumeBox};
 use crate::scene::material::{self, MaterialList};
@@ -29,7 +30,7 @@ use crate::viewing::{Interp, RayResult, TerminationBounds, ViewContext, terminat
 use crate::volume::Volume;
 use glam::DVec3;
 use rayon::prelude::*;
-use std::sync::{Arc, OnceLock};
+use std::sync::{Arc, Mutex, OnceLock, PoisonError};
 
 /// SPEC §3.3: the displayed 8-bit value of one linear component `x = exposure·I`:
 /// `round(255 · clamp(x, 0, 1))`, half away from zero (NaN → 0). Everybody uses this one.
@@ -152,6 +153,8 @@ struct ModelLight {
     /// For back sampling's fields, built when first read: the options and what the update
     /// that made this model hands on (see [`light::build`]).
     pending: Option<(IllumOptions, light::Reuse)>,
+    /// Held while `fields` or `clear` is being made.
+    building: Mutex<()>,
 }
 
 impl ModelLight {
@@ -176,6 +179,7 @@ impl ModelLight {
                 bare,
                 clear: OnceLock::new(),
                 pending: Some((key.options, reuse)),
+                building: Mutex::new(()),
             });
         }
         let built = light::build(
@@ -192,6 +196,7 @@ impl ModelLight {
             bare,
             clear: OnceLock::new(),
             pending: None,
+            building: Mutex::new(()),
         })
     }
 
@@ -208,25 +213,49 @@ impl ModelLight {
             bare,
             clear: OnceLock::new(),
             pending: None,
+            building: Mutex::new(()),
         }
     }
 
-    /// The clear cells of `grid` for `coeffs` (see [`ClearCells`]), made now when not yet.
-    fn clear(&self, grid: &DensityGrid, coeffs: &Coeffs) -> &ClearCells {
-        self.clear.get_or_init(|| ClearCells::new(grid, coeffs))
+    /// The clear cells of `grid` for `coeffs` (see [`ClearCells`]), made now when not yet;
+    /// an error when their bits do not fit in memory.
+    fn clear(&self, grid: &DensityGrid, coeffs: &Coeffs) -> Result<&ClearCells, RenderError> {
+        let _one = self.building.lock().unwrap_or_else(PoisonError::into_inner);
+        if let Some(clear) = self.clear.get() {
+            return Ok(clear);
+        }
+        let made = ClearCells::new(grid, coeffs)?;
+        Ok(self.clear.get_or_init(|| made))
     }
 
-    /// The fields, back sampling's built now on `grid` when they were not yet (the options
-    /// were validated when `self` was made, and back sampling cannot fail otherwise).
+    /// The fields, back sampling's built now on `grid` when they were not yet (one build at
+    /// a time: the others wait for it); an error when their buffers do not fit in memory
+    /// (the options were validated when `self` was made).
     fn fields(
         &self,
         grid: &DensityGrid,
         coeffs: &Coeffs,
         counters: &Counters,
-    ) -> &Arc<LightFields> {
-        self.fields.get_or_init(|| {
-            let bare = &self.bare;
-            let every_field = || LightFields {
+    ) -> Result<&Arc<LightFields>, RenderError> {
+        if let Some(fields) = self.fields.get() {
+            return Ok(fields);
+        }
+        let _one = self.building.lock().unwrap_or_else(PoisonError::into_inner);
+        if let Some(fields) = self.fields.get() {
+            return Ok(fields);
+        }
+        let bare = &self.bare;
+        let built = match &self.pending {
+            Some((options, reuse)) => light::build(
+                grid,
+                coeffs,
+                bare.direction,
+                bare.l0,
+                options,
+                counters,
+                reuse.clone(),
+            )?,
+            None => LightFields {
                 method: IllumMethod::Back,
                 fields: back::build(
                     grid,
@@ -235,25 +264,12 @@ impl ModelLight {
                     bare.l0,
                     &bare.lattice,
                     counters,
-                ),
-                ..bare.clone()
-            };
-            let built = match &self.pending {
-                Some((options, reuse)) => light::build(
-                    grid,
-                    coeffs,
-                    bare.direction,
-                    bare.l0,
-                    options,
-                    counters,
-                    reuse.clone(),
                 )
-                .ok(),
-                None => None,
-            };
-            debug_assert!(built.is_some(), "back sampling's options were validated");
-            Arc::new(built.unwrap_or_else(every_field))
-        })
+                .map_err(IllumError::from)?,
+                ..bare.clone()
+            },
+        };
+        Ok(self.fields.get_or_init(|| Arc::new(built)))
     }
 }
 
@@ -434,8 +450,9 @@ impl Model {
         &self.grid
     }
 
-    /// The light fields (back sampling's are built here when first asked for).
-    pub fn light(&self) -> &Arc<LightFields> {
+    /// The light fields (back sampling's are built here when first asked for: an error
+    /// when they do not fit in memory).
+    pub fn light(&self) -> Result<&Arc<LightFields>, RenderError> {
         self.light.fields(&self.grid, &self.coeffs, &self.counters)
     }
 
@@ -531,14 +548,18 @@ impl Renderer {
             return Err(RenderError::Zoom { zoom: camera.zoom });
         }
         let geometry = ViewGeometry::new(camera, model.volume.extent_um());
-        Ok(Self {
+        let renderer = Self {
             model,
             view: View {
                 geometry,
                 interp,
                 terminate: true,
             },
-        })
+        };
+        // What the view reads is made now (back sampling's fields, the reference's clear
+        // cells), so a lack of memory for it is this call's error, not a failed trace.
+        renderer.context()?;
+        Ok(renderer)
     }
 
     /// The same model through another camera or interpolation (touches nothing but the view).
@@ -551,14 +572,6 @@ impl Renderer {
     pub fn without_termination(mut self) -> Self {
         self.view.terminate = false;
         self
-    }
-
-    /// The same view on another model (after [`Model::update`]).
-    pub fn with_model(&self, model: Arc<Model>) -> Self {
-        Self {
-            model,
-            view: self.view,
-        }
     }
 
     /// The model.
@@ -578,20 +591,24 @@ impl Renderer {
     }
 
     /// What the view's rays read. A view that reads light fields has them built here, on
-    /// the calling thread, before any ray is traced.
-    fn context(&self) -> ViewContext<'_> {
+    /// the calling thread, before any ray is traced (an error when they do not fit).
+    fn context(&self) -> Result<ViewContext<'_>, RenderError> {
         let m = &*self.model;
         let per_point_light = m.light_per_point(self.view.interp);
-        ViewContext {
+        Ok(ViewContext {
             grid: &m.grid,
             coeffs: &m.coeffs,
             light: if per_point_light {
                 &m.light.bare
             } else {
-                m.light()
+                m.light()?
             },
             per_point_light,
-            clear: per_point_light.then(|| m.light.clear(&m.grid, &m.coeffs)),
+            clear: if per_point_light {
+                Some(m.light.clear(&m.grid, &m.coeffs)?)
+            } else {
+                None
+            },
             volume_box: m.volume_box(),
             table: m.scene.table.as_ref(),
             background: m.scene.background,
@@ -602,7 +619,7 @@ impl Renderer {
             } else {
                 &crate::viewing::NEVER_TERMINATE
             },
-        }
+        })
     }
 
     /// Render the pixels `pixels` (`[px, py]`, any order, any subset) into `out` (one linear
@@ -620,14 +637,17 @@ impl Renderer {
                 slots: out.len(),
             });
         }
-        self.render_pixels_into(pixels, out);
-        Ok(())
+        self.render_pixels_into(pixels, out)
     }
 
     /// [`Self::render_pixels`] without the length check: renders `pixels[k]` into `out[k]`
     /// for every `k` both slices have.
-    fn render_pixels_into(&self, pixels: &[[u32; 2]], out: &mut [[f32; 3]]) {
-        let ctx = self.context();
+    fn render_pixels_into(
+        &self,
+        pixels: &[[u32; 2]],
+        out: &mut [[f32; 3]],
+    ) -> Result<(), RenderError> {
+        let ctx = self.context()?;
         // The fast kernels for every mode but the reference, one per raw type.
         macro_rules! fast {
             ($t:ty) => {
@@ -648,33 +668,37 @@ impl Renderer {
                 RawKind::F32 => fast!(f32),
             }
         }
-        self.trace_all(&ctx, pixels, out, |ray, scratch, _| ctx.trace(ray, scratch));
+        self.trace_all(&ctx, pixels, out, |ray, scratch, _| ctx.trace(ray, scratch))
     }
 
     /// Traces `pixels[k]` into `out[k]` with `trace`, in parallel chunks, counting rays and
     /// samples. The pixels are traced in Morton (Z) order, whatever order they come in:
     /// neighbouring rays read neighbouring voxels, so a chunk's rays share the cache lines
     /// they load (tracing in that order took a third of the time of row order on a
-    /// 512×512×64 stack). Each value still depends only on its pixel.
+    /// 512×512×64 stack). Each value still depends only on its pixel. The order and the
+    /// traced values (24 bytes a pixel) are allocated fallibly.
     fn trace_all(
         &self,
         ctx: &ViewContext<'_>,
         pixels: &[[u32; 2]],
         out: &mut [[f32; 3]],
         trace: impl Fn(&Ray, &mut Scratch, &mut FastState) -> RayResult + Sync,
-    ) {
-        let mut order: Vec<u32> = (0..pixels.len() as u32).collect();
+    ) -> Result<(), RenderError> {
+        let n = pixels.len();
+        let mut order: Vec<u32> = try_vec_with(n, "the render's pixel order", |i| i as u32)?;
         if pixels.len() < PARALLEL_SORT_PX {
             order.sort_unstable_by_key(|&i| morton(pixels[i as usize]));
         } else {
             order.par_sort_unstable_by_key(|&i| morton(pixels[i as usize]));
         }
-        let sorted: Vec<[u32; 2]> = order.iter().map(|&i| pixels[i as usize]).collect();
-        let mut traced = vec![[0f32; 3]; sorted.len()];
+        let in_order = order.iter().map(|&i| pixels[i as usize]);
+        let sorted = try_collect(n, in_order, "the render's pixel order")?;
+        let mut traced = try_zeroed_vec::<[f32; 3]>(n, "the rendered pixels")?;
         self.trace_in_order(ctx, &sorted, &mut traced, trace);
         for (&i, rgb) in order.iter().zip(traced) {
             out[i as usize] = rgb;
         }
+        Ok(())
     }
 
     /// [`Self::trace_all`] in the order given.
@@ -711,17 +735,20 @@ impl Renderer {
             );
     }
 
-    /// Render every pixel of the view.
-    pub fn render_image(&self) -> Image {
+    /// Render every pixel of the view. Its buffers are allocated fallibly: an image the
+    /// memory does not hold is an error, not an abort.
+    pub fn render_image(&self) -> Result<Image, RenderError> {
         let (w, h) = self.size();
-        let pixels: Vec<[u32; 2]> = (0..h).flat_map(|y| (0..w).map(move |x| [x, y])).collect();
-        let mut rgb = vec![[0f32; 3]; pixels.len()];
-        self.render_pixels_into(&pixels, &mut rgb);
-        Image {
+        let n = w as usize * h as usize;
+        let raster = (0..h).flat_map(|y| (0..w).map(move |x| [x, y]));
+        let pixels = try_collect(n, raster, "the image's pixel list")?;
+        let mut rgb = try_zeroed_vec::<[f32; 3]>(n, "the image")?;
+        self.render_pixels_into(&pixels, &mut rgb)?;
+        Ok(Image {
             width: w,
             height: h,
             rgb,
-        }
+        })
     }
 }
 

@@ -53,7 +53,9 @@ impl Renderer {
         if !(x_px.is_finite() && y_px.is_finite()) {
             return None;
         }
-        let ctx = self.context();
+        // A view whose light does not fit in memory shows nothing to pick (its render says
+        // why).
+        let ctx = self.context().ok()?;
         let ray = self.ray_at(x_px, y_px);
         let (t_in, t_out) = box_interval(&ray, ctx.volume_box.half_extent_um)?;
         let length = t_out - t_in;

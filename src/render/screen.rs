@@ -52,7 +52,12 @@ impl Renderer {
         let light_regions = if new.light_per_point(self.view.interp) {
             Some(Vec::new())
         } else {
-            changed_light_regions(old.light(), new.light())
+            // Fields that could not be made (no memory): nothing is known, all is redrawn
+            // (and the render that reads them says why).
+            match (old.light(), new.light()) {
+                (Ok(old), Ok(new)) => changed_light_regions(old, new),
+                _ => None,
+            }
         };
         let Some(light_regions) = light_regions else {
             return vec![true; w as usize * h as usize];

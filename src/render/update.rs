@@ -56,7 +56,7 @@ impl Model {
             &change,
             new_grid.as_ref(),
             &changed_blocks,
-        );
+        )?;
         let rebuilt = Rebuilt {
             grid: new_grid.is_some(),
             light: !matches!(light, Light::Kept),
@@ -154,25 +154,25 @@ impl Model {
         change: &Change,
         new_grid: Option<&DensityGrid>,
         changed_blocks: &[IndexBox],
-    ) -> Light {
+    ) -> Result<Light, RenderError> {
         let same_key = *key == *self.light_key;
         let Some(grid) = new_grid else {
-            return if same_key {
+            return Ok(if same_key {
                 Light::Kept
             } else {
                 Light::Build(Reuse::Nothing)
-            };
+            });
         };
         if same_key && self.only_visibilities_changed(materials, change) {
-            return Light::Kept;
+            return Ok(Light::Kept);
         }
         if same_key && !changed_blocks.is_empty() && change.is_probe_move() {
             let coeffs = Coeffs::new(materials);
-            if let Some(fields) = self
-                .light_built()
-                .and_then(|l| l.reilluminate(grid, &coeffs, changed_blocks, &self.counters))
+            if let Some(light) = self.light_built()
+                && let Some(fields) =
+                    light.reilluminate(grid, &coeffs, changed_blocks, &self.counters)?
             {
-                return Light::Retraced(fields);
+                return Ok(Light::Retraced(fields));
             }
         }
         if same_key && change.windows && !change.materials && !change.probe_geometry {
@@ -188,12 +188,12 @@ impl Model {
                 })
                 .collect();
             // Back sampling's fields may not be built yet: then nothing is handed on.
-            return Light::Build(
+            return Ok(Light::Build(
                 self.light_built()
                     .map_or(Reuse::Nothing, |l| Reuse::Fields(Arc::clone(l), holds)),
-            );
+            ));
         }
-        Light::Build(Reuse::Nothing)
+        Ok(Light::Build(Reuse::Nothing))
     }
 
     /// The materials whose grey slot in `grid` has another window than in this model's.

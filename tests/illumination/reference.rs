@@ -28,7 +28,7 @@ pub fn back_sample_sigma(
             back_sample_at(sigma, light_dir, l0, lattice.index_coords_of(p))
         })
         .collect();
-    LightField::exact(lattice, l0, values)
+    LightField::exact(lattice, l0, values).expect("fits in memory")
 }
 
 /// Back sampling at one voxel centre `p`.

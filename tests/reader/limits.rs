@@ -271,12 +271,13 @@ fn info_on_every_corpus_file_under_address_space_limits_never_dies() {
 
 /// How `sfpview render PATH -o OUT` ended under an address-space limit of `as_bytes`, and
 /// whether `OUT` exists afterwards.
-fn render_under(as_bytes: u64, path: &Path, out: &Path) -> (Run, bool) {
+fn render_under(as_bytes: u64, path: &Path, out: &Path, options: &[&str]) -> (Run, bool) {
     let out_run = Command::new("prlimit")
         .arg(format!("--as={as_bytes}"))
         .arg(env!("CARGO_BIN_EXE_sfpview"))
         .arg("render")
         .arg(path)
+        .args(options)
         .args(["--width", "48", "--height", "48", "-o"])
         .arg(out)
         .output()
@@ -306,7 +307,7 @@ fn render_of_every_corpus_file_and_a_large_stack_under_address_space_limits_neve
         for f in &files {
             let out = d.path().join("out.png");
             let _ = std::fs::remove_file(&out);
-            let (run, written) = render_under(limit, f, &out);
+            let (run, written) = render_under(limit, f, &out, &[]);
             let what = format!("render {} under {limit} bytes", f.display());
             let Some(code) = run.code else {
                 panic!("{what}: killed by a signal; stderr {:?}", run.stderr);
@@ -335,9 +336,9 @@ fn render_of_every_corpus_file_and_a_large_stack_under_address_space_limits_neve
         Some(0),
         "P2 under 8 GiB: {outcomes:?}"
     );
-    // Under a budget that holds the volume (67 MB) but not its model (back sampling keeps
-    // 6 bytes of light a voxel: 101 MB) it is refused before the model is built, with what
-    // it needs, and nothing is written.
+    // Under a budget that holds the volume (67 MB) but not its model (back sampling holds
+    // up to 10 bytes of light a voxel while it builds: 168 MB) it is refused before the
+    // model is built, with what it needs, and nothing is written.
     let out = d.path().join("refused.png");
     let run = Command::new(env!("CARGO_BIN_EXE_sfpview"))
         .arg("render")
@@ -365,4 +366,52 @@ fn render_of_every_corpus_file_and_a_large_stack_under_address_space_limits_neve
         "{stderr}"
     );
     assert!(!out.exists());
+}
+
+/// What the estimates miss is an error too. With `--memory-limit` far above what the address
+/// space allows, every check passes and the allocations themselves fail: each failure must be
+/// one `error:` line (the buffer the system refused, never a signal or a panic), and nothing
+/// is written.
+#[test]
+fn allocations_a_too_generous_budget_lets_through_fail_with_an_error_not_an_abort() {
+    let d = tmp();
+    let big = d.path().join("P2.tif");
+    let volume = sfpview::synth::stack([512, 512, 64], 2);
+    sfpview::cli::bench_perf::write_imagej(&volume, &big).expect("write the stack");
+    drop(volume);
+    let mut refused = Vec::new();
+    for limit in [300u64 << 20, 450 << 20, 600 << 20] {
+        for illum in ["back", "template", "layer"] {
+            let out = d.path().join("out.png");
+            let _ = std::fs::remove_file(&out);
+            let options = ["--memory-limit", "64G", "--illum", illum];
+            let (run, written) = render_under(limit, &big, &out, &options);
+            let what = format!("render --illum {illum} under {limit} bytes");
+            let Some(code) = run.code else {
+                panic!("{what}: killed by a signal; stderr {:?}", run.stderr);
+            };
+            assert!(!run.stderr.contains("panicked"), "{what}: {}", run.stderr);
+            if code == 0 {
+                assert!(written, "{what}: exit 0 but no image");
+                continue;
+            }
+            let lines: Vec<&str> = run.stderr.lines().collect();
+            assert!(
+                lines.len() == 1 && lines[0].starts_with("error: "),
+                "{what}: exit {code}, stderr {:?}",
+                run.stderr
+            );
+            assert!(!written, "{what}: failed but left {}", out.display());
+            refused.push(lines[0].to_owned());
+        }
+    }
+    // Some of these ran out while building the light (the volume alone is 67 MB, back
+    // sampling's light 168 MB more): refused by the system, named, with the budget that let
+    // it through.
+    assert!(
+        refused.iter().any(|l| l.contains("light")
+            && l.contains("the system refused it")
+            && l.contains("--memory-limit")),
+        "{refused:?}"
+    );
 }

@@ -226,15 +226,15 @@ fn images_over_the_memory_budget_are_refused_before_allocating() {
     };
     let largest = side(MAX_IMAGE_SIDE_PX);
     let px = u64::from(MAX_IMAGE_SIDE_PX).pow(2);
-    // Per pixel: rendering holds 20 B (29 B progressively), writing a PNG 21 B, a TIFF 48 B.
-    assert_eq!(image_bytes(&largest, OutputFormat::Png, false), 21 * px);
+    // Per pixel: rendering holds 44 B (29 B progressively), writing a PNG 21 B, a TIFF 48 B.
+    assert_eq!(image_bytes(&largest, OutputFormat::Png, false), 44 * px);
     assert_eq!(image_bytes(&largest, OutputFormat::Png, true), 29 * px);
     assert_eq!(image_bytes(&largest, OutputFormat::Tiff, true), 48 * px);
     let budget = 4_000_000_000;
     let err = check_image_memory(&largest, OutputFormat::Png, false, budget).unwrap_err();
     let msg = format!("{err:#}");
     assert!(
-        msg.contains("16384×16384") && msg.contains("5.64 GB") && msg.contains("4.00 GB"),
+        msg.contains("16384×16384") && msg.contains("11.81 GB") && msg.contains("4.00 GB"),
         "{msg}"
     );
     assert!(check_image_memory(&side(8192), OutputFormat::Png, false, budget).is_ok());

@@ -31,6 +31,7 @@ fn render(v: &Volume, s: &Scene, method: IllumMethod, interp: Interp) -> Image {
     Renderer::new(Arc::new(model), &s.camera, interp)
         .expect("renderer")
         .render_image()
+        .expect("fits in memory")
 }
 
 /// A uniform volume of density 1.
@@ -196,7 +197,8 @@ fn zoom_0_05_and_50_trace_the_same_centre_ray_and_only_rays_that_meet_the_box() 
                 let before = model.counters().snapshot();
                 let image = Renderer::new(Arc::clone(&model), &cam, interp)
                     .expect("renderer")
-                    .render_image();
+                    .render_image()
+                    .unwrap();
                 let rays = model.counters().snapshot().view_rays - before.view_rays;
                 let meeting = rays_meeting_box(&cam, v.extent_um())
                     .iter()

@@ -24,7 +24,7 @@ fn plate(i: usize, _j: usize, k: usize) -> f32 {
 /// The 20–80 % width (voxels) of the plate's shadow edge in the light buffer at depth `z`
 /// (voxel index), along x through the middle row, sampled every tenth of a voxel.
 fn width_at(model: &Model, z: f64) -> f64 {
-    let light = model.light();
+    let light = model.light().expect("fits in memory");
     let mut l = vec![0.0; light.groups];
     let profile: Vec<(f64, f64)> = (0..=DIMS[0] * 10 - 10)
         .map(|t| {
@@ -102,7 +102,8 @@ fn table_width_um(model: &Arc<Model>) -> f64 {
     };
     let image = Renderer::new(Arc::clone(model), &camera, Interp::Bilinear)
         .expect("renderer")
-        .render_image();
+        .render_image()
+        .expect("fits in memory");
     let g = ViewGeometry::new(&camera, model.volume().extent_um());
     let half_x = model.volume().extent_um()[0] / 2.0;
     let profile: Vec<(f64, f64)> = (0..camera.width)

@@ -67,7 +67,8 @@ fn face_ripple(v: &Volume, s: &Scene, options: IllumOptions) -> f64 {
     .expect("model");
     let image = Renderer::new(Arc::new(model), &s.camera, Interp::Bilinear)
         .expect("renderer")
-        .render_image();
+        .render_image()
+        .expect("fits in memory");
     let face = face_pixels(&image, s, v);
     assert!(face.len() > 300, "the face covers {} pixels", face.len());
     ripple(&face)

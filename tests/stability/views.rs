@@ -98,6 +98,7 @@ fn check(v: &Arc<Volume>, s: &Scene, illum: IllumMethod, what: &str, failures: &
     let reference = Renderer::new(back, &s.camera, Interp::Reference)
         .expect("renderer")
         .render_image()
+        .expect("fits in memory")
         .to_rgb8();
     let expected = rays_meeting_box(&s.camera, v.extent_um());
     let meeting = expected.iter().filter(|(_, m)| *m).count() as u64;
@@ -111,7 +112,8 @@ fn check(v: &Arc<Volume>, s: &Scene, illum: IllumMethod, what: &str, failures: &
         let before = counters.snapshot();
         let image = Renderer::new(Arc::clone(&lit), &s.camera, interp)
             .expect("renderer")
-            .render_image();
+            .render_image()
+            .expect("fits in memory");
         let rays = counters.snapshot().view_rays - before.view_rays;
         let rgb8 = image.to_rgb8();
         let e = eq1_stats(&rgb8, &reference);

@@ -24,6 +24,7 @@ fn errors_at(model: &Arc<Model>, zoom: f64) -> [ErrorStats; 3] {
         Renderer::new(Arc::clone(model), &camera, interp)
             .expect("renderer")
             .render_image()
+            .expect("fits in memory")
             .to_rgb8()
     };
     let reference = render(Interp::Reference);

@@ -51,9 +51,9 @@ pub fn variants(rhos: &[u32], reduces: &[u32]) -> Vec<IllumOptions> {
 }
 
 /// `L_f` of every light field of `model` at every voxel centre (field-major, x fastest).
-fn light_at_voxel_centres(model: &Model) -> Vec<Vec<f64>> {
+fn light_at_voxel_centres(model: &Model) -> anyhow::Result<Vec<Vec<f64>>> {
     let [nx, ny, nz] = model.volume().dims;
-    let light = model.light();
+    let light = model.light()?;
     let fields = light.groups;
     let per_slice: Vec<Vec<f64>> = (0..nz)
         .into_par_iter()
@@ -77,7 +77,7 @@ fn light_at_voxel_centres(model: &Model) -> Vec<Vec<f64>> {
             }
         }
     }
-    by_field
+    Ok(by_field)
 }
 
 /// `(rms, max)` of `(a − b)/l0` over every value of every field.
@@ -104,9 +104,9 @@ pub fn measure(bench: &Bench) -> anyhow::Result<Vec<Row>> {
         sweep.view_px,
     );
     let reference = Renderer::new(Arc::clone(&bench.back), &cam, Interp::Reference)?
-        .render_image()
+        .render_image()?
         .to_rgb8();
-    let exact = light_at_voxel_centres(&bench.back);
+    let exact = light_at_voxel_centres(&bench.back)?;
     let l0 = bench.scene.light.intensity.abs().max(f64::MIN_POSITIVE);
     let mut rows = Vec::new();
     for options in variants(&sweep.rhos, &sweep.reduces) {
@@ -118,8 +118,8 @@ pub fn measure(bench: &Bench) -> anyhow::Result<Vec<Row>> {
             (ms, Arc::new(m))
         };
         let (light_rms_rel, light_max_rel) =
-            light_error(&light_at_voxel_centres(&model), &exact, l0);
-        let image = Renderer::new(model, &cam, Interp::Bilinear)?.render_image();
+            light_error(&light_at_voxel_centres(&model)?, &exact, l0);
+        let image = Renderer::new(model, &cam, Interp::Bilinear)?.render_image()?;
         rows.push(Row {
             scene: bench.name.clone(),
             options,

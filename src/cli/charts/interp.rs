@@ -58,7 +58,7 @@ pub fn measure(bench: &Bench) -> anyhow::Result<Vec<Row>> {
         for &zoom in &sweep.zooms {
             let cam = camera(yaw, pitch, zoom, sweep.view_px);
             let reference = Renderer::new(Arc::clone(&bench.back), &cam, Interp::Reference)?;
-            let (took, image) = best_of(sweep.runs, || Ok(reference.render_image()))?;
+            let (took, image) = best_of(sweep.runs, || Ok(reference.render_image()?))?;
             let reference_rgb = image.to_rgb8();
             rows.push(Row {
                 scene: bench.name.clone(),
@@ -69,7 +69,7 @@ pub fn measure(bench: &Bench) -> anyhow::Result<Vec<Row>> {
             });
             for method in Interp::ALL.into_iter().filter(|&m| m != Interp::Reference) {
                 let r = Renderer::new(Arc::clone(&bench.back), &cam, method)?;
-                let (took, image) = best_of(sweep.runs, || Ok(r.render_image()))?;
+                let (took, image) = best_of(sweep.runs, || Ok(r.render_image()?))?;
                 rows.push(Row {
                     scene: bench.name.clone(),
                     method,

@@ -196,7 +196,7 @@ pub fn model(volume: &Arc<Volume>, scene: &Scene, options: IllumOptions) -> anyh
             options.light_reduce
         )
     })?;
-    m.light();
+    m.light()?;
     Ok(m)
 }
 

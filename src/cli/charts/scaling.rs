@@ -128,7 +128,7 @@ fn first_response_ms(
 /// The full view's time (bilinear), ms.
 fn full_view_ms(model: &Arc<crate::render::Model>, cam: &Camera, runs: u32) -> anyhow::Result<f64> {
     let r = Renderer::new(Arc::clone(model), cam, Interp::Bilinear)?;
-    let (took, _) = best_of(runs, || Ok(r.render_image()))?;
+    let (took, _) = best_of(runs, || Ok(r.render_image()?))?;
     Ok(ms(took))
 }
 

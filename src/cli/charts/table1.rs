@@ -80,7 +80,7 @@ fn view(
     if !terminate {
         r = r.without_termination();
     }
-    let (took, image) = best_of(runs, || Ok(r.render_image()))?;
+    let (took, image) = best_of(runs, || Ok(r.render_image()?))?;
     Ok((ms(took), image))
 }
 

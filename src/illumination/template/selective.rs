@@ -6,6 +6,7 @@ use super::{LayerSampling, RayState, Template, TemplateIlluminator, mean_quantis
 use crate::illumination::lattice::{LatticeRead, LatticeSigma, LightFrame, OnVoxels, SigmaGrid};
 use crate::illumination::sigma::SigmaSource;
 use crate::illumination::{LightField, LightLattice, quantise};
+use crate::memory::MemoryError;
 use crate::model::{Counters, IndexBox};
 use rayon::prelude::*;
 
@@ -115,7 +116,7 @@ impl TemplateIlluminator {
         blocks: &[IndexBox],
         field: &mut LightField,
         counters: &Counters,
-    ) -> ChangedLight {
+    ) -> Result<ChangedLight, MemoryError> {
         self.reilluminate_fields(sigma, l0, blocks, std::slice::from_mut(field), counters)
     }
 
@@ -127,7 +128,8 @@ impl TemplateIlluminator {
     ///
     /// `blocks` are voxel index boxes of the volume (clamped to it) outside which σ is what
     /// `fields` were computed with. Fields of another shape, number or `L0` are recomputed in
-    /// full (and everything is reported changed).
+    /// full (and everything is reported changed): that alone allocates whole fields, and can
+    /// fail for want of memory.
     pub fn reilluminate_fields<S: SigmaSource>(
         &self,
         sigma: &S,
@@ -135,7 +137,7 @@ impl TemplateIlluminator {
         blocks: &[IndexBox],
         fields: &mut [LightField],
         counters: &Counters,
-    ) -> ChangedLight {
+    ) -> Result<ChangedLight, MemoryError> {
         let tcount = self.templates.len();
         let n = self.frame.len();
         if fields.len() != sigma.fields()
@@ -148,7 +150,7 @@ impl TemplateIlluminator {
         // 1. The changed blocks on the lattice, and the points of the rays that meet them.
         let boxes = self.canonical_blocks(blocks);
         if boxes.is_empty() {
-            return ChangedLight::none(self.lattice(), tcount);
+            return Ok(ChangedLight::none(self.lattice(), tcount));
         }
         let (mask, refresh) = self.mark_changed_points(&boxes);
         // 2. Every template's rays through a marked point (what a marked point's mean is made
@@ -167,14 +169,14 @@ impl TemplateIlluminator {
         }
         Counters::add(&counters.light_rays, rays_total);
         Counters::add(&counters.samples, samples);
-        ChangedLight {
+        Ok(ChangedLight {
             lattice: self.lattice(),
             bounds: mask.bounds(&self.frame),
             points: mask.count(),
             rays_retraced: rays_total,
             refresh,
             mask,
-        }
+        })
     }
 
     /// Fields of another shape than this illuminator's: recomputed in full on `sigma`, every
@@ -185,8 +187,8 @@ impl TemplateIlluminator {
         l0: f32,
         fields: &mut [LightField],
         counters: &Counters,
-    ) -> ChangedLight {
-        let whole = self.illuminate_fields(sigma, l0, counters);
+    ) -> Result<ChangedLight, MemoryError> {
+        let whole = self.illuminate_fields(sigma, l0, counters)?;
         for (field, new) in fields.iter_mut().zip(whole) {
             *field = new;
         }
@@ -199,7 +201,11 @@ impl TemplateIlluminator {
                     .count() as u64
             })
             .sum();
-        ChangedLight::all(self.lattice(), rays, self.templates.len())
+        Ok(ChangedLight::all(
+            self.lattice(),
+            rays,
+            self.templates.len(),
+        ))
     }
 
     /// How many points bilinear σ sampling reads beyond a ray's own in `u` and `v`.
