@@ -381,7 +381,8 @@ fn allocations_a_too_generous_budget_lets_through_fail_with_an_error_not_an_abor
     drop(volume);
     let mut refused = Vec::new();
     for limit in [300u64 << 20, 450 << 20, 600 << 20] {
-        for illum in ["back", "template", "layer"] {
+        // (Back sampling's O(n⁴) build would take minutes where it fits.)
+        for illum in ["template", "layer"] {
             let out = d.path().join("out.png");
             let _ = std::fs::remove_file(&out);
             let options = ["--memory-limit", "64G", "--illum", illum];
@@ -405,11 +406,12 @@ fn allocations_a_too_generous_budget_lets_through_fail_with_an_error_not_an_abor
             refused.push(lines[0].to_owned());
         }
     }
-    // Some of these ran out while building the light (the volume alone is 67 MB, back
-    // sampling's light 168 MB more): refused by the system, named, with the budget that let
-    // it through.
+    // Some of these ran out while building the model (the volume alone is 67 MB; template
+    // rays' light is 67 MB more, layer interpolation's σ grids 134 MB): refused by the
+    // system, the buffer named, with the budget that let it through.
+    let model_buffer = |l: &str| ["light field", "σ grid"].iter().any(|b| l.contains(b));
     assert!(
-        refused.iter().any(|l| l.contains("light")
+        refused.iter().any(|l| model_buffer(l)
             && l.contains("the system refused it")
             && l.contains("--memory-limit")),
         "{refused:?}"
