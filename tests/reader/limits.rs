@@ -380,7 +380,7 @@ fn allocations_a_too_generous_budget_lets_through_fail_with_an_error_not_an_abor
     sfpview::cli::bench_perf::write_imagej(&volume, &big).expect("write the stack");
     drop(volume);
     let mut refused = Vec::new();
-    for limit in [300u64 << 20, 450 << 20, 600 << 20] {
+    for limit in [260u64 << 20, 300 << 20, 340 << 20, 450 << 20, 600 << 20] {
         // (Back sampling's O(n⁴) build would take minutes where it fits.)
         for illum in ["template", "layer"] {
             let out = d.path().join("out.png");
