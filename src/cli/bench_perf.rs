@@ -10,7 +10,8 @@
 //! yaw 20°, pitch −55°, zoom 1; no table and no probe unless a stage says so.
 //!
 //! Stages (each the median of `--runs` runs, at least 3): `load`, `model`, `open_usable`,
-//! `full_render`, `table_full_render`, `rotate_usable`, `rotate_converged`, `light_usable`,
+//! `full_render`, `full_render_rate` (M channel-samples/s per thread in that render),
+//! `table_full_render`, `rotate_usable`, `rotate_converged`, `light_usable`,
 //! `light_converged`, `window_usable`, `window_converged`, `probe_converged`, `peak_rss_mb`.
 //! `peak_rss_mb` is measured apart, over a window-like sequence of edits ([`window_peak_mb`]).
 //! "Usable" is the first moment the shown image is within [`USABLE_PCT`] (Eq. 1) of the
@@ -179,6 +180,7 @@ impl Row {
         let unit = match it.next()? {
             "ms" => "ms",
             "MB" => "MB",
+            RATE_UNIT => RATE_UNIT,
             _ => return None,
         };
         Some(Self {
@@ -191,11 +193,12 @@ impl Row {
 }
 
 /// Every stage, in the CSV's order.
-pub const STAGES: [&str; 13] = [
+pub const STAGES: [&str; 14] = [
     "load",
     "model",
     "open_usable",
     "full_render",
+    "full_render_rate",
     "table_full_render",
     "rotate_usable",
     "rotate_converged",
@@ -207,7 +210,17 @@ pub const STAGES: [&str; 13] = [
     "peak_rss_mb",
 ];
 
-/// Issue 9's targets: `(scene, stage, at most)` in ms or MB; `table_full_render`'s is a
+/// The unit of `full_render_rate`: millions of channel-samples (a density sample of one
+/// channel) per second per rayon thread, in the plain render of a new view.
+const RATE_UNIT: &str = "M/s/core";
+
+/// Is `stage` a rate, whose target is a least value (the others' are a most)?
+fn is_rate(stage: &str) -> bool {
+    stage.ends_with("_rate")
+}
+
+/// Issue 9's targets: `(scene, stage, at most)` in ms or MB, or at least for a rate
+/// ([`is_rate`]); `table_full_render`'s is a
 /// factor of the scene's `full_render`, peak memory a factor of the stack's bytes (both
 /// resolved in [`target_of`]).
 const TARGETS: &[(&str, &str, f64)] = &[
@@ -219,6 +232,7 @@ const TARGETS: &[(&str, &str, f64)] = &[
     ("P2", "rotate_usable", 60.0),
     ("P2", "rotate_converged", 190.0),
     ("P2", "full_render", 150.0),
+    ("P2", "full_render_rate", 150.0),
     ("P2", "table_full_render", 1.25),
     ("P2", "light_usable", 100.0),
     ("P2", "light_converged", 500.0),
@@ -371,21 +385,23 @@ pub fn table(rows: &[Row], stack_mb: &[(String, f64)]) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "{:<8} {:<20} {:>12} {:>12}  ",
+        "{:<8} {:<20} {:>18} {:>20}  ",
         "scene", "stage", "value", "target"
     );
     for row in rows {
         let mb = stack_mb.iter().find(|(s, _)| *s == row.scene).map(|s| s.1);
         let target = target_of(row, rows, mb);
+        let rate = is_rate(row.stage);
         let verdict = match target {
-            Some(t) if row.value <= t => "met",
+            Some(t) if (rate && row.value >= t) || (!rate && row.value <= t) => "met",
             Some(_) => "MISSED",
             None => "",
         };
-        let target = target.map_or_else(String::new, |t| format!("≤ {t:.1} {}", row.unit));
+        let sign = if rate { "≥" } else { "≤" };
+        let target = target.map_or_else(String::new, |t| format!("{sign} {t:.1} {}", row.unit));
         let _ = writeln!(
             out,
-            "{:<8} {:<20} {:>9.1} {:<2} {:>12}  {verdict}",
+            "{:<8} {:<20} {:>9.1} {:<8} {:>20}  {verdict}",
             row.scene, row.stage, row.value, row.unit, target
         );
     }
@@ -705,24 +721,34 @@ fn renders(
 ) -> anyhow::Result<()> {
     let mut rotated = scene.clone();
     rotated.camera.yaw_deg += 10.0;
-    let full = |model: &Arc<Model>| -> anyhow::Result<f64> {
+    // The median time of a render, and the density samples one render takes.
+    let full = |model: &Arc<Model>| -> anyhow::Result<(f64, u64)> {
         let mut times = Vec::new();
+        let mut samples = 0;
         for _ in 0..ctx.runs {
             let renderer = Renderer::new(Arc::clone(model), &rotated.camera, ctx.interp)?;
+            let before = model.counters().snapshot().samples;
             let t = Instant::now();
             std::hint::black_box(renderer.render_image()?);
             times.push(ms(t.elapsed()));
+            samples = model.counters().snapshot().samples - before;
         }
-        Ok(median(times))
+        Ok((median(times), samples))
     };
-    if st.want(&["full_render"]) {
-        st.push("full_render", full(model)?, "ms");
+    if st.want(&["full_render", "full_render_rate"]) {
+        let (took_ms, samples) = full(model)?;
+        st.push("full_render", took_ms, "ms");
+        // Every view sample reads every channel; the work is spread over rayon's threads.
+        let channels = model.volume().channels.len().max(1) as f64;
+        let cores = rayon::current_num_threads().max(1) as f64;
+        let rate = samples as f64 * channels / (took_ms * 1e-3) / cores / 1e6;
+        st.push("full_render_rate", rate, RATE_UNIT);
     }
     if st.want(&["table_full_render"]) {
         let mut with_table = scene.clone();
         with_table.table = Some(defaults::default_table(model.volume().extent_um()));
         let table_model = Arc::new(build(model.volume(), &with_table, ctx)?);
-        st.push("table_full_render", full(&table_model)?, "ms");
+        st.push("table_full_render", full(&table_model)?.0, "ms");
     }
     Ok(())
 }
@@ -877,6 +903,17 @@ mod tests {
         assert_eq!(target_of(&full, &rows, None), Some(150.0));
         let text = table_text(&rows);
         assert!(text.contains("MISSED"), "{text}");
+        // A rate's target is a least value: 160 meets ≥ 150, 140 misses it.
+        let rate = |value| Row {
+            stage: "full_render_rate",
+            value,
+            unit: RATE_UNIT,
+            ..full.clone()
+        };
+        assert_eq!(Row::parse(&rate(160.0).csv()), Some(rate(160.0)));
+        let met = table_text(&[rate(160.0)]);
+        assert!(met.contains("≥ 150.0") && met.contains("met"), "{met}");
+        assert!(table_text(&[rate(140.0)]).contains("MISSED"));
     }
 
     fn table_text(rows: &[Row]) -> String {
