@@ -462,25 +462,33 @@ fn a_dropped_file_is_opened() {
 }
 
 #[test]
-fn a_label_image_is_offered_as_labels_and_shown_as_materials() {
+fn a_label_image_opens_as_labels_and_can_be_shown_grey() {
     let Some(path) = crate::util::require_shared_file("data/platynereis_tp7_nuclei_gt_labels.tif")
     else {
         return;
     };
     let mut h = harness(Some(path));
-    step_until(&mut h, "the label image shown", |app| {
-        app.volume().is_some() && app.texture_updates() > 0
+    // The label test accepts it (36 labels): it opens as labels, a material per label.
+    step_until(&mut h, "the label image shown as labels", |app| {
+        app.worker_status().shown.is_some_and(|s| {
+            s.scene
+                .labels
+                .as_ref()
+                .is_some_and(|l| l.channel == 0 && l.materials.len() == 36)
+                && s.scene.channels.is_empty()
+        })
     });
     // No voxel size in the file: the UI says "pixels".
+    h.run_steps(1);
     assert!(h.query_by_label_contains("(pixels)").is_some());
     let applied = h.state().worker_status().edits_applied;
     h.get_by_label("Show Channel 1 as labels").click();
-    step_until(&mut h, "channel 1 shown as labels", |app| {
+    step_until(&mut h, "channel 1 shown as a grey channel", |app| {
         let st = app.worker_status();
         st.edits_applied > applied
-            && st.shown.is_some_and(|s| {
-                s.scene.labels.as_ref().map(|l| l.channel) == Some(0) && s.scene.channels.is_empty()
-            })
+            && st
+                .shown
+                .is_some_and(|s| s.scene.labels.is_none() && s.scene.channels.len() == 1)
     });
 }
 
@@ -733,15 +741,68 @@ fn an_edit_that_cannot_be_rendered_keeps_the_last_good_view() {
     });
 }
 
+/// The brightest channel of each pixel of the exact picture.
+fn exact_brightness(app: &SfpApp) -> Vec<f32> {
+    let exact = app.exact_image().expect("an exact picture");
+    exact
+        .image
+        .rgb
+        .iter()
+        .map(|p| p[0].max(p[1]).max(p[2]))
+        .collect()
+}
+
+/// The value with a fraction `q` of `values` below it.
+fn quantile(values: &[f32], q: f64) -> f32 {
+    let mut v = values.to_vec();
+    v.sort_by(f32::total_cmp);
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+#[test]
+fn the_table_starts_darker_than_the_specimen_yet_visible() {
+    let mut h = sample_harness();
+    let before = exact_brightness(h.state());
+    key(&mut h, egui::Key::T, egui::Modifiers::NONE);
+    step_until(&mut h, "the table in the exact picture", |app| {
+        exact(app) && app.view_state().is_some_and(|s| s.scene.table.is_some())
+    });
+    let after = exact_brightness(h.state());
+    // The specimen: what the picture showed without the table; the table: what shows now
+    // where the picture was black.
+    let lit = 1.0 / 255.0;
+    let specimen: Vec<f32> = before.iter().copied().filter(|&b| b > lit).collect();
+    let table: Vec<f32> = before
+        .iter()
+        .zip(&after)
+        .filter(|&(&b, &a)| b <= lit && a > lit)
+        .map(|(_, &a)| a)
+        .collect();
+    assert!(
+        table.len() > before.len() / 10,
+        "the table covers the background"
+    );
+    let table_median = quantile(&table, 0.5);
+    let specimen_median = quantile(&specimen, 0.5);
+    // Visible (above 20 of 255), and darker than most of the specimen, not a white sheet.
+    assert!(table_median > 20.0 / 255.0, "table {table_median}");
+    assert!(
+        table_median < 0.75 * specimen_median,
+        "table {table_median} vs specimen median {specimen_median}"
+    );
+}
+
 #[test]
 fn shortcuts_reset_the_view_toggle_the_table_and_open_the_help() {
     let mut h = sample_harness();
     h.state_mut().push_edit(Edit::Zoom { factor: 2.0 });
     h.run_steps(2);
     key(&mut h, egui::Key::R, egui::Modifiers::NONE);
+    // Back to the stack's default zoom: its x-y face fills 95 % of the picture's shorter side.
+    let extent = h.state().volume().expect("volume").extent_um();
     assert_eq!(
         h.state().view_state().expect("state").scene.camera.zoom,
-        1.0
+        sfpview::scene::defaults::default_zoom(extent)
     );
     key(&mut h, egui::Key::T, egui::Modifiers::NONE);
     let table = h
@@ -975,7 +1036,7 @@ fn the_label_table_counts_picks_and_shows_only_the_selected_label() {
     });
     h.get_by_label("Keep pixels").click();
     h.run_steps(1);
-    h.get_by_label("Show Channel 1 as labels").click();
+    // Two labels that pass the label test: the stack opens as labels.
     step_until(&mut h, "the labels shown", |app| {
         exact(app)
             && app.view_state().is_some_and(|s| s.scene.labels.is_some())

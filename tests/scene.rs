@@ -478,6 +478,45 @@ fn list_after(help: &str, phrase: &str) -> Vec<f64> {
         .unwrap_or_else(|_| panic!("`{phrase}` is followed by `{}`, not a list", &rest[..end]))
 }
 
+/// Per channel of `volume` through `windows`: its columns `∫ρ dz` (µm) over the x-y grid, and
+/// `front[a][b]`, the mean over channel `b`'s density of channel `a`'s column in front of it
+/// (the viewer at z = 0, a voxel's own half counted), voxel by voxel.
+fn columns_and_fronts(volume: &Volume, windows: &[[f64; 2]]) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
+    let [nx, ny, nz] = volume.dims;
+    let dz = volume.spacing_um()[2];
+    let n = windows.len();
+    let rho = |c: usize, i: usize, j: usize, k: usize| {
+        let [lo, hi] = windows[c];
+        let v = volume.channels[c].data.get_f64(volume.index(i, j, k));
+        ((v - lo) / (hi - lo)).clamp(0.0, 1.0)
+    };
+    let mut columns = vec![vec![0.0; nx * ny]; n];
+    let mut weighted = vec![vec![0.0; n]; n];
+    let mut mass = vec![0.0; n];
+    for j in 0..ny {
+        for i in 0..nx {
+            for k in 0..nz {
+                for b in 0..n {
+                    mass[b] += rho(b, i, j, k);
+                    for a in 0..n {
+                        let before: f64 = (0..k).map(|kk| rho(a, i, j, kk) * dz).sum();
+                        let in_front = before + 0.5 * rho(a, i, j, k) * dz;
+                        weighted[a][b] += rho(b, i, j, k) * in_front;
+                    }
+                }
+                for a in 0..n {
+                    columns[a][j * nx + i] += rho(a, i, j, k) * dz;
+                }
+            }
+        }
+    }
+    let front = weighted
+        .iter()
+        .map(|row| row.iter().zip(&mass).map(|(w, m)| w / m).collect())
+        .collect();
+    (columns, front)
+}
+
 /// The defaults as `sfpview render --help` documents them, read from the binary's help text,
 /// against the scene an empty file gives the sample (and `{"table": {}, "probe": {}}`); the
 /// window against its documented rule computed independently, from the raw values sorted and
@@ -505,7 +544,14 @@ fn documented_defaults_hold_on_the_sample() {
     let cam = scene.camera;
     assert_eq!(cam.yaw_deg, number_after(camera, "yaw"));
     assert_eq!(cam.pitch_deg, number_after(camera, "pitch"));
-    assert_eq!(cam.zoom, number_after(camera, "zoom"));
+    // "zoom = F * D / max(X, Y)": the box's x-y face spans F of the shorter image side.
+    let diagonal = extent.iter().map(|e| e * e).sum::<f64>().sqrt();
+    let zoom = number_after(camera, "zoom =") * diagonal / extent[0].max(extent[1]);
+    assert!(
+        (cam.zoom - zoom).abs() < 1e-12 * zoom,
+        "zoom {} vs {zoom}",
+        cam.zoom
+    );
     assert_eq!(cam.pan_x_px, number_after(camera, "pan_x"));
     assert_eq!(cam.pan_y_px, number_after(camera, "pan_y"));
     assert_eq!(f64::from(cam.width), number_after(camera, "width"));
@@ -522,8 +568,9 @@ fn documented_defaults_hold_on_the_sample() {
     // No label channel in the sample: none in the scene; no table, no probe.
     assert!(scene.labels.is_none() && scene.table.is_none() && scene.probe.is_none());
 
-    // Materials: "two magenta [1,0,1] and green [0,1,0]"; "alpha = A / (F * Lc)" with Lc
-    // the geometric mean of the extents; "scatter S * alpha".
+    // Materials: "two magenta [1,0,1] and green [0,1,0]"; "alpha = min(T / C, O / F)" with
+    // C the largest column (density summed along z), F the largest column in front of
+    // another channel's signal; "scatter S * alpha / (1 - exp(-S * tau))".
     let channels = section("channels[i]");
     assert_eq!(scene.channels.len(), 2);
     assert_eq!(
@@ -534,18 +581,37 @@ fn documented_defaults_hold_on_the_sample() {
         scene.channels[1].material.color.to_vec(),
         list_after(channels, "and green")
     );
-    let l_c = (extent[0] * extent[1] * extent[2]).cbrt();
-    let alpha = number_after(channels, "alpha =") / (number_after(channels, "/ (") * l_c);
-    let scatter = number_after(channels, "\n    scatter") * alpha;
-    for ch in &scene.channels {
+    let tau_dense = number_after(channels, "alpha = min(");
+    let tau_overlap = number_after(channels, "/ C,");
+    assert!(
+        after(channels, "C = the")
+            .trim_start()
+            .starts_with("largest of")
+    );
+    let scatter_factor = number_after(channels, "\n    scatter");
+    let windows: Vec<[f64; 2]> = scene.channels.iter().map(|c| c.window).collect();
+    let (columns, front) = columns_and_fronts(volume, &windows);
+    for (a, ch) in scene.channels.iter().enumerate() {
+        let dense = columns[a].iter().copied().fold(0.0, f64::max);
+        let overlap = (0..2)
+            .filter(|&b| b != a)
+            .map(|b| front[a][b])
+            .fold(0.0, f64::max);
+        let alpha = (tau_dense / dense).min(tau_overlap / overlap);
+        let tau = alpha * dense;
+        let scatter = scatter_factor * alpha / (1.0 - (-scatter_factor * tau).exp());
         let m = &ch.material;
         for a in [&m.absorb_ex, &m.absorb_em] {
             let Absorb::Scalar(a) = a else {
                 panic!("per-material default absorption {a:?}")
             };
-            assert!((a - alpha).abs() < 1e-12 * alpha, "alpha {a} vs {alpha}");
+            assert!((a - alpha).abs() < 1e-9 * alpha, "alpha {a} vs {alpha}");
         }
-        assert!((m.scatter - scatter).abs() < 1e-12 * scatter);
+        assert!(
+            (m.scatter - scatter).abs() < 1e-9 * scatter,
+            "{} vs {scatter}",
+            m.scatter
+        );
         let visible = after(channels, "\n    visible").trim_start();
         assert!(m.visible && visible.starts_with("true"), "{visible}");
     }
@@ -635,7 +701,11 @@ fn channel_entries_may_be_partial() {
         &v,
     )
     .unwrap();
-    assert_eq!(scene.channels[0], defaults.channels[0]);
+    assert_eq!(scene.channels[0].window, defaults.channels[0].window);
+    assert_eq!(
+        scene.channels[0].material.color,
+        defaults.channels[0].material.color
+    );
     assert_eq!(scene.channels[1].window, [0.0, 10.0]);
     assert!(!scene.channels[1].material.visible);
     assert_eq!(
@@ -646,10 +716,30 @@ fn channel_entries_may_be_partial() {
         scene.channels[1].material.color,
         defaults.channels[1].material.color
     );
+    // The absent keys' absorption and scatter read the channels through the windows the
+    // scene gives them: channel 1 through [0, 10], not its histogram window.
+    let windows = [defaults.channels[0].window, [0.0, 10.0]];
+    let optics = defaults::default_grey_optics(&v, &[0, 1], &windows, &[true, false]);
     assert_eq!(
+        scene.channels[1].material.absorb_em,
+        Absorb::Scalar(optics[1].absorb)
+    );
+    assert_eq!(scene.channels[1].material.scatter, optics[1].scatter);
+    assert_ne!(
         scene.channels[1].material.absorb_em,
         defaults.channels[1].material.absorb_em
     );
+    // Channel 1 is hidden: channel 0 no longer makes way for its signal (the two ramps
+    // overlap everywhere, so with both shown channel 0 is held to depth 0.2 in front of it).
+    assert_eq!(
+        scene.channels[0].material.absorb_ex,
+        Absorb::Scalar(optics[0].absorb)
+    );
+    assert_eq!(scene.channels[0].material.scatter, optics[0].scatter);
+    let Absorb::Scalar(shown) = defaults.channels[0].material.absorb_ex else {
+        panic!("a scalar default");
+    };
+    assert!(optics[0].absorb > shown, "{} vs {shown}", optics[0].absorb);
 }
 
 #[test]
@@ -716,15 +806,17 @@ fn labels_follow_the_volume_and_the_scene() {
     let labels = scene.labels.unwrap();
     assert_eq!(labels.channel, 0);
     assert_eq!(scene.channels.len(), 1);
-    let extent = g.extent_um();
-    let default7 = defaults::default_label_material(7, extent);
+    // Label 7 is not in the data: its default is a one-voxel label's.
+    let counts = sfpview::scene::material::label_counts(&g, 0);
+    assert!(!counts.contains_key(&7));
+    let default7 = defaults::default_label_material(&g, 7, 0);
     assert_eq!(labels.materials[&7].color, [0.1, 0.2, 0.3]);
     assert_eq!(labels.materials[&7].scatter, default7.scatter);
     assert_eq!(labels.materials[&7].absorb_ex, default7.absorb_ex);
     assert!(!labels.materials[&-2].visible);
     assert_eq!(
         labels.materials[&-2].color,
-        defaults::default_label_material(-2, extent).color
+        defaults::default_label_material(&g, -2, 0).color
     );
     // Channel 1 is now the only grey channel and keeps its own histogram window.
     assert_eq!(
@@ -734,17 +826,24 @@ fn labels_follow_the_volume_and_the_scene() {
 }
 
 #[test]
-fn default_label_materials_are_distinct_and_like_grey_channels() {
+fn default_label_materials_are_distinct_and_equally_opaque_across() {
     let v = grey2();
-    let grey = defaults::default_scene(&v).channels[0].material.clone();
-    let extent = v.extent_um();
+    let [sx, sy, sz] = v.spacing_um();
+    // Labels of 1 to 37 000 voxels: each gets optical depth 2 across the diameter of the
+    // sphere of its volume, so a small label is as opaque and bright as a large one.
     let mats: Vec<_> = (1..=37)
-        .map(|l| defaults::default_label_material(l, extent))
+        .map(|l| defaults::default_label_material(&v, l, 1000 * l as u64))
         .collect();
     for (i, m) in mats.iter().enumerate() {
-        assert_eq!(m.scatter, grey.scatter);
-        assert_eq!(m.absorb_ex, grey.absorb_ex);
-        assert_eq!(m.absorb_em, grey.absorb_em);
+        let volume_um3 = 1000.0 * (i + 1) as f64 * sx * sy * sz;
+        let diameter_um = (6.0 * volume_um3 / std::f64::consts::PI).cbrt();
+        let Absorb::Scalar(alpha) = m.absorb_ex else {
+            panic!("a scalar absorption: {:?}", m.absorb_ex);
+        };
+        assert!((alpha * diameter_um - 2.0).abs() < 1e-9, "label {}", i + 1);
+        assert_eq!(m.absorb_em, m.absorb_ex);
+        // η = 2α: however thick, a label in full light stays below radiance 1 (η/(2α)).
+        assert!((m.scatter - 2.0 * alpha).abs() < 1e-12, "label {}", i + 1);
         assert!(m.visible);
         for n in &mats[i + 1..] {
             assert_ne!(

@@ -51,5 +51,9 @@ mod windowed;
 // Stability where each method fails: ripples, zoom, degenerate views, layer blur, extremes.
 mod stability;
 
+// The default look on the real stacks and the sample: no channel hidden, bright, labels in
+// distinct colours, the box filling the view (issue 11 part 6).
+mod looks;
+
 // The GUI, headless with egui_kittest: sample on screen, widgets to edits, errors, probe, drags.
 mod gui;

@@ -5,12 +5,10 @@
 
 use crate::illumination::IllumOptions;
 use crate::scene::defaults::{
-    default_grey_material, default_label_material, default_probe, grey_channel_indices,
+    default_camera, default_channel_styles, default_label_material_in, default_label_style,
+    default_probe, grey_channel_indices,
 };
-use crate::scene::window::default_window;
-use crate::scene::{
-    Camera, ChannelStyle, LabelStyle, MaterialStyle, Probe, Scene, Table, ViewGeometry,
-};
+use crate::scene::{Camera, ChannelStyle, MaterialStyle, Probe, Scene, Table, ViewGeometry};
 use crate::viewing::Interp;
 use crate::volume::Volume;
 use glam::DVec3;
@@ -203,7 +201,7 @@ pub fn apply(state: &mut ViewState, edit: &Edit, volume: &Volume) -> bool {
             *camera = Camera {
                 width: camera.width,
                 height: camera.height,
-                ..Camera::default()
+                ..default_camera(volume)
             };
         }
         Edit::Resize {
@@ -278,13 +276,13 @@ pub fn apply(state: &mut ViewState, edit: &Edit, volume: &Volume) -> bool {
             }
         }
         Edit::LabelsVisible(values) => {
-            let extent = volume.extent_um();
             if let Some(labels) = state.scene.labels.as_mut() {
+                let channel = labels.channel;
                 for &(value, visible) in values.iter().filter(|(v, _)| *v != 0) {
                     labels
                         .materials
                         .entry(value)
-                        .or_insert_with(|| default_label_material(value, extent))
+                        .or_insert_with(|| default_label_material_in(volume, channel, value))
                         .visible = visible;
                 }
             }
@@ -388,7 +386,7 @@ fn set_label_channel(scene: &mut Scene, channel: Option<usize>, volume: &Volume)
     // Defaults as the volume would get them with this label choice.
     let defaults = grey_channel_indices(volume, channel)
         .into_iter()
-        .zip(default_grey_styles(volume, channel));
+        .zip(default_channel_styles(volume, channel));
     let defaults: BTreeMap<usize, ChannelStyle> = defaults.collect();
     let kept: BTreeMap<usize, ChannelStyle> = old_grey
         .into_iter()
@@ -398,26 +396,7 @@ fn set_label_channel(scene: &mut Scene, channel: Option<usize>, volume: &Volume)
         .iter()
         .filter_map(|c| kept.get(c).or_else(|| defaults.get(c)).cloned())
         .collect();
-    scene.labels = channel.map(|channel| LabelStyle {
-        channel,
-        materials: BTreeMap::new(),
-    });
-}
-
-/// The default styles of the grey channels when `label` is the label channel, by file
-/// channel index (the histogram window and the default material, as a fresh scene has them).
-fn default_grey_styles(volume: &Volume, label: Option<usize>) -> Vec<ChannelStyle> {
-    let grey = grey_channel_indices(volume, label);
-    grey.iter()
-        .enumerate()
-        .map(|(i, &c)| ChannelStyle {
-            window: volume
-                .channels
-                .get(c)
-                .map_or([0.0, 1.0], |ch| default_window(&ch.data)),
-            material: default_grey_material(i, grey.len(), volume.extent_um()),
-        })
-        .collect()
+    scene.labels = channel.map(|channel| default_label_style(volume, channel));
 }
 
 #[cfg(test)]
@@ -492,10 +471,13 @@ mod tests {
             (3.0, -2.0)
         );
         assert!(!apply(&mut s, &Edit::Zoom { factor: -1.0 }, &v));
+        let zoom = s.scene.camera.zoom;
         assert!(apply(&mut s, &Edit::Zoom { factor: 2.0 }, &v));
-        assert_eq!(s.scene.camera.zoom, 2.0);
+        assert_eq!(s.scene.camera.zoom, 2.0 * zoom);
         assert!(apply(&mut s, &Edit::ResetView, &v));
-        assert_eq!(s.scene.camera, Camera::default());
+        // Back to the volume's default view (its default zoom, not zoom 1).
+        assert_eq!(s.scene.camera, default_camera(&v));
+        assert_ne!(s.scene.camera.zoom, 1.0);
     }
 
     #[test]

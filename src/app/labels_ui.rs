@@ -7,9 +7,8 @@ use super::{Document, SfpApp};
 use crate::scene::Absorb;
 use crate::scene::MaterialStyle;
 use crate::scene::defaults::default_label_material;
-use crate::scene::material::label_of;
+use crate::scene::material::{label_counts, label_of};
 use crate::volume::Volume;
-use std::collections::BTreeMap;
 
 /// Height of one row of the table, points.
 const ROW_HEIGHT: f32 = 22.0;
@@ -29,29 +28,21 @@ pub struct LabelTable {
 /// Counts the voxels of every non-zero label of `channel` (SPEC §1: values round to the
 /// nearest integer, NaN is empty).
 pub fn count_labels(volume: &Volume, channel: usize) -> LabelTable {
-    let mut counts: BTreeMap<i64, u64> = BTreeMap::new();
-    if let Some(c) = volume.channels.get(channel) {
-        c.data.for_each_f64(|_, v| {
-            let m = label_of(v);
-            if m != 0 {
-                *counts.entry(m).or_insert(0) += 1;
-            }
-        });
-    }
     LabelTable {
         channel,
-        rows: counts.into_iter().collect(),
+        rows: label_counts(volume, channel).into_iter().collect(),
     }
 }
 
-/// The material label `value` is shown with: the scene's, or the default.
-pub fn label_material(doc: &Document, value: i64) -> MaterialStyle {
+/// The material label `value` (of `voxels` voxels) is shown with: the scene's, or the
+/// default.
+pub fn label_material(doc: &Document, value: i64, voxels: u64) -> MaterialStyle {
     doc.state
         .scene
         .labels
         .as_ref()
         .and_then(|l| l.materials.get(&value).cloned())
-        .unwrap_or_else(|| default_label_material(value, doc.volume.extent_um()))
+        .unwrap_or_else(|| default_label_material(&doc.volume, value, voxels))
 }
 
 /// Keeps the app's label table in step with the scene's label channel.
@@ -138,7 +129,7 @@ pub fn labels_ui(app: &mut SfpApp, ui: &mut egui::Ui) {
         .max_height(ROW_HEIGHT * VISIBLE_ROWS)
         .show_rows(ui, ROW_HEIGHT, table.rows.len(), |ui, range| {
             for &(value, voxels) in &table.rows[range] {
-                let style = label_material(doc, value);
+                let style = label_material(doc, value, voxels);
                 let mut s = style.clone();
                 ui.push_id(("label row", value), |ui| {
                     ui.horizontal(|ui| {

@@ -28,10 +28,15 @@ pub fn palette() -> Vec<(&'static str, [f64; 3])> {
     colours
 }
 
-/// The table a user turns on: the default geometry, with an albedo as bright as the
-/// specimen looks in the exact picture (the 90th percentile of the brightest channel over the
-/// pixels that show something), so the table does not outshine the specimen; 0.3 before the
-/// first exact picture.
+/// The table's albedo as a share of the specimen's brightness ([`specimen_brightness`]): the
+/// table is clearly darker than the specimen's bright parts, so the specimen stands out
+/// against it, and bright enough for the shadow on it to show.
+pub const TABLE_SHARE_OF_SPECIMEN: f64 = 0.5;
+
+/// The table a user turns on: the default geometry, with an albedo of
+/// [`TABLE_SHARE_OF_SPECIMEN`] of the specimen's brightness in the exact picture (the 90th
+/// percentile of the brightest channel over the pixels that show something), so the table
+/// does not outshine the specimen; 0.3 before the first exact picture.
 pub fn default_table_for(app: &SfpApp) -> Table {
     let Some(doc) = &app.doc else {
         return default_table([1.0; 3]);
@@ -41,7 +46,7 @@ pub fn default_table_for(app: &SfpApp) -> Table {
         .worker
         .exact()
         .and_then(|e| specimen_brightness(&e.image.rgb, doc.state.scene.background))
-        .unwrap_or(0.3);
+        .map_or(0.3, |b| TABLE_SHARE_OF_SPECIMEN * b);
     table.albedo = [grey.clamp(0.05, 0.8); 3];
     table
 }

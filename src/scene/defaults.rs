@@ -1,11 +1,14 @@
 //! The program's documented defaults for every scene key (SPEC §7: "absent keys take the
 //! defaults the program documents"): what [`default_scene`] gives a volume, the sections a
 //! file opens with `{}` ([`default_table`], [`default_probe`]), and the text `sfpview render
-//! --help` shows users ([`SCENE_DEFAULTS_HELP`]).
+//! --help` shows users ([`SCENE_DEFAULTS_HELP`]). Windows come from each channel's histogram
+//! (`window`), scatter and absorption from its density (`optics`).
 
+use super::material::label_counts;
+use super::optics::{Optics, density_stats, grey_optics, label_optics};
 use super::window::default_window;
 use super::{Absorb, Camera, ChannelStyle, LabelStyle, Light, MaterialStyle, Probe, Scene, Table};
-use crate::volume::{ChannelKind, Volume};
+use crate::volume::{ChannelKind, Volume, stats::label_candidates};
 use glam::DVec3;
 use std::collections::BTreeMap;
 
@@ -13,26 +16,30 @@ use std::collections::BTreeMap;
 /// (travelling +x right, +y down, +z away from the viewer).
 pub const DEFAULT_LIGHT_DIRECTION: [f64; 3] = [0.3, 0.5, 1.0];
 
-/// Optical depth the default absorption gives a dense region (density 1) that spans
-/// [`DENSE_FRACTION`] of the box's characteristic length.
-pub const DENSE_OPTICAL_DEPTH: f64 = 2.0;
+/// Optical depth the fallback absorption ([`default_absorb_per_um`]) gives a dense region
+/// (density 1) that spans [`DENSE_FRACTION`] of the box's characteristic length.
+pub const FALLBACK_OPTICAL_DEPTH: f64 = 2.0;
 
-/// The size of a "dense region" (a nucleus, a vessel) as a fraction of the box's
+/// The size of a "dense region" for the fallback absorption, as a fraction of the box's
 /// characteristic length (the geometric mean of its extents).
 pub const DENSE_FRACTION: f64 = 0.25;
 
-/// Default scatter efficiency η as a multiple of the default absorption α. A uniform region of
-/// optical depth τ seen in full light has radiance `η/α · (1 − e^{−τ})`, so with η = 2α a
-/// region of τ ≈ 0.7 reaches 1 and only thicker, denser ones saturate; on the bundled sample
-/// the brightest 1 % of pixels come to about 0.9 (the vessel wall seen through both of its
-/// sides, τ ≈ 0.6), and thin fibres still show clearly.
-pub const SCATTER_PER_ABSORB: f64 = 2.0;
+/// The fallback scatter efficiency η as a multiple of the fallback absorption α.
+pub const FALLBACK_SCATTER_PER_ABSORB: f64 = 2.0;
 
 /// Default table gap as a fraction of the box depth `nz·sz`.
 pub const DEFAULT_TABLE_GAP_FRACTION: f64 = 0.25;
 
 /// Default probe radius as a multiple of the smallest voxel side `w = min(sx, sy, sz)`.
 pub const DEFAULT_PROBE_RADIUS_VOXELS: f64 = 2.0;
+
+/// The share of the shorter image side the box's `x`–`y` face spans at the default zoom.
+pub const DEFAULT_FILL: f64 = 0.95;
+
+/// An integer channel the label test accepts is shown as labels by default only with at
+/// least this many distinct labels: one label is a mask, shown as a grey channel loses
+/// nothing.
+pub const MIN_DEFAULT_LABELS: usize = 2;
 
 /// What `sfpview render --help` says about scene files and the defaults (SPEC §7).
 pub const SCENE_DEFAULTS_HELP: &str = "\
@@ -43,25 +50,44 @@ these defaults:
   channels[i]      one entry per grey-value channel in file order (the label channel
                    skipped); an entry may give only some of its keys.
     window         [lo, hi] raw units, from the channel's histogram: lo = the background
-                   level (the histogram's mode) + 3 noise sigmas, hi = the 99.9 % quantile
-                   (NaN skipped). Density = clamp((v - lo)/(hi - lo), 0, 1).
+                   level (the histogram's mode) + 3 noise sigmas, or, when the mode is the
+                   lowest value (a background clipped at 0), the triangle threshold from the
+                   mode to hi; hi = the 99.9 % quantile (NaN skipped).
+                   Density = clamp((v - lo)/(hi - lo), 0, 1).
     color          colour-blind safe: one channel white; two magenta [1,0,1] and green
                    [0,1,0]; more: the Okabe-Ito palette (orange, sky blue, bluish green,
                    yellow, blue, vermillion, reddish purple).
-    absorb_ex/em   alpha = 2 / (0.25 * Lc) 1/um per unit density, Lc = the geometric mean of
-                   the box's extents (um), so a dense region a quarter of the box across has
-                   optical depth 2. A number, or a list with one entry per material.
-    scatter        2 * alpha (1/um): well exposed at exposure 1.
+    absorb_ex/em   alpha = min(2 / C, 0.2 / F) (1/um per unit density), the same number for
+                   both, from the channel's density through its window: C = the largest of
+                   its columns (density summed along z, um) over the x-y grid, so no column
+                   is deeper than optical depth 2; F = the largest, over the
+                   other channels, of its column in front of their signal (averaged over
+                   their density, um; channels the scene hides do not count), so no channel
+                   puts more than optical depth 0.2 in front of another's signal (a
+                   widefield channel around a confocal one is nearly transparent).
+                   tau = alpha * C. A channel without density:
+                   2 / (0.25 * Lc), Lc = the geometric mean of the box's extents (um). A
+                   number, or a list with one entry per material.
+    scatter        2 * alpha / (1 - exp(-2 * tau)) (1/um): the densest column, lit from the
+                   front, reaches radiance 1 (at exposure 1 no column clips in front light).
     visible        true.
-  labels           the volume's label channel, if it has one (\"labels\": null treats every
-                   channel as grey). labels.channel: a 0-based channel index of integer data.
-    materials      {\"VALUE\": {color, scatter, absorb_ex, absorb_em, visible}}: values not
-                   listed get a distinct colour each (golden-angle hues) and the grey
-                   channels' scatter and absorption.
+  labels           the volume's label channel: the first channel the file marks as labels,
+                   else the first integer channel that looks like a label image
+                   (piecewise constant, at most 4096 values) with at least 2 labels
+                   (\"labels\": null treats every channel as grey). labels.channel: a 0-based
+                   channel index of integer data.
+    materials      {\"VALUE\": {color, scatter, absorb_ex, absorb_em, visible}}; every label
+                   not listed gets its own: a distinct saturated colour (golden-angle hues,
+                   saturation 0.85; a palette file's colour), absorption alpha = 2 / d with d
+                   = (6 V / pi)^(1/3) the diameter of the sphere of its volume V (um^3), so
+                   every label is as opaque across; scatter 2 * alpha (an opaque label lit along
+                   the view shows its colour at radiance 1 - exp(-4) = 0.98 through its
+                   diameter, at most 1 through any thickness).
   light            direction [0.3, 0.5, 1.0] normalised (from the upper left front: travelling
                    +x right, +y down, +z away from the viewer), intensity 1.
-  camera           yaw 0, pitch 0 (degrees), zoom 1, pan_x 0, pan_y 0 (pixels),
-                   width 512, height 512 (1..=16384).
+  camera           yaw 0, pitch 0 (degrees), zoom = 0.95 * D / max(X, Y) (D the box diagonal,
+                   X, Y its extents: the box's x-y face spans 95 % of the shorter image side),
+                   pan_x 0, pan_y 0 (pixels), width 512, height 512 (1..=16384).
   exposure         1.
   background       [0, 0, 0] (black).
   table            none. When given: gap = 0.25 * box depth (um), extent 1.5,
@@ -80,15 +106,46 @@ fn characteristic_length_um(extent_um: [f64; 3]) -> Option<f64> {
     (l_c.is_finite() && l_c > 0.0).then_some(l_c)
 }
 
-/// The default absorption α (1/µm per unit density) for a box of `extent_um`:
-/// `α = τ / (f · L_c)` with `τ` = [`DENSE_OPTICAL_DEPTH`], `f` = [`DENSE_FRACTION`] and `L_c`
-/// the geometric mean of the extents. A dense region (density 1) a quarter of the box
-/// across then has optical depth 2: it casts a clear shadow without hiding what lies behind
-/// thinner structures. Scaling by the box keeps the look independent of the units (µm or
-/// pixels) and of the magnification. An empty box gets 0.1.
+/// The fallback absorption α (1/µm per unit density) for a box of `extent_um`, for a channel
+/// without density to measure: `α = τ / (f · L_c)` with `τ` = [`FALLBACK_OPTICAL_DEPTH`],
+/// `f` = [`DENSE_FRACTION`] and `L_c` the geometric mean of the extents, so a dense region
+/// (density 1) a quarter of the box across has optical depth 2. An empty box gets 0.1.
 pub fn default_absorb_per_um(extent_um: [f64; 3]) -> f64 {
     characteristic_length_um(extent_um)
-        .map_or(0.1, |l_c| DENSE_OPTICAL_DEPTH / (DENSE_FRACTION * l_c))
+        .map_or(0.1, |l_c| FALLBACK_OPTICAL_DEPTH / (DENSE_FRACTION * l_c))
+}
+
+/// The fallback optics of a box of `extent_um`: [`default_absorb_per_um`] and
+/// [`FALLBACK_SCATTER_PER_ABSORB`] times that.
+pub fn fallback_optics(extent_um: [f64; 3]) -> Optics {
+    let absorb = default_absorb_per_um(extent_um);
+    Optics {
+        scatter: FALLBACK_SCATTER_PER_ABSORB * absorb,
+        absorb,
+    }
+}
+
+/// The default zoom for a box of `extent_um`: the box's `x`–`y` face (what the default view
+/// along `z` shows) spans [`DEFAULT_FILL`] of the shorter image side. SPEC §4's pixel size
+/// `p = D / (min(w, h) · zoom)` then makes `max(X, Y) = DEFAULT_FILL · min(w, h) · p`.
+pub fn default_zoom(extent_um: [f64; 3]) -> f64 {
+    let face_um = extent_um[0].max(extent_um[1]);
+    let diagonal_um = DVec3::from(extent_um).length();
+    let zoom = DEFAULT_FILL * diagonal_um / face_um;
+    if zoom.is_finite() && zoom > 0.0 {
+        zoom
+    } else {
+        1.0
+    }
+}
+
+/// The default camera of `volume`: [`Camera::default`] (yaw = pitch = 0, no pan, 512 × 512)
+/// at [`default_zoom`].
+pub fn default_camera(volume: &Volume) -> Camera {
+    Camera {
+        zoom: default_zoom(volume.extent_um()),
+        ..Camera::default()
+    }
 }
 
 /// The colour-blind-safe Okabe–Ito palette (without black), for three or more channels.
@@ -118,31 +175,43 @@ pub fn default_channel_color(grey_index: usize, grey_count: usize) -> [f64; 3] {
     }
 }
 
-/// Default material of grey channel `grey_index` of `grey_count` in a box of `extent_um`:
-/// [`default_channel_color`], absorption [`default_absorb_per_um`] for excitation and
-/// emission (a scalar, so all materials share one light field), scatter
-/// [`SCATTER_PER_ABSORB`] times that, visible.
+/// Default material of grey channel `grey_index` of `grey_count` with the optics `optics`
+/// (from [`default_grey_optics`]): [`default_channel_color`], the optics' absorption for
+/// excitation and emission (a scalar, so all materials share one light field) and scatter,
+/// visible.
 pub fn default_grey_material(
     grey_index: usize,
     grey_count: usize,
-    extent_um: [f64; 3],
+    optics: Optics,
 ) -> MaterialStyle {
-    let absorb = default_absorb_per_um(extent_um);
     MaterialStyle {
         color: default_channel_color(grey_index, grey_count),
-        scatter: SCATTER_PER_ABSORB * absorb,
-        absorb_ex: Absorb::Scalar(absorb),
-        absorb_em: Absorb::Scalar(absorb),
+        scatter: optics.scatter,
+        absorb_ex: Absorb::Scalar(optics.absorb),
+        absorb_em: Absorb::Scalar(optics.absorb),
         visible: true,
     }
 }
 
-/// A distinct colour for label `value`: hue `frac(value · φ⁻¹)` (golden-ratio steps, so
-/// neighbouring labels differ strongly), saturation 0.65, value 1.
+/// The default optics of the grey channels `grey` (file indices) of `volume` read through
+/// `windows` (one per channel), of which those `shown` are visible: [`grey_optics`] of their
+/// [`density_stats`], the box's [`fallback_optics`] for a channel without density.
+pub fn default_grey_optics(
+    volume: &Volume,
+    grey: &[usize],
+    windows: &[[f64; 2]],
+    shown: &[bool],
+) -> Vec<Optics> {
+    let stats = density_stats(volume, grey, windows);
+    grey_optics(&stats, shown, fallback_optics(volume.extent_um()))
+}
+
+/// A distinct saturated colour for label `value`: hue `frac(value · φ⁻¹)` (golden-ratio
+/// steps, so neighbouring labels differ strongly), saturation 0.85, value 1.
 pub fn default_label_color(value: i64) -> [f64; 3] {
     const GOLDEN: f64 = 0.618_033_988_749_894_9;
     let hue = (value as f64 * GOLDEN).rem_euclid(1.0);
-    hsv_to_rgb(hue, 0.65, 1.0)
+    hsv_to_rgb(hue, 0.85, 1.0)
 }
 
 /// HSV (each 0..1) to RGB (0..1).
@@ -163,27 +232,52 @@ fn hsv_to_rgb(hue: f64, saturation: f64, value: f64) -> [f64; 3] {
     }
 }
 
-/// The default material of label `value` in a box of `extent_um`: a distinct colour
-/// ([`default_label_color`]) with the grey channels' default scatter and absorption.
-pub fn default_label_material(value: i64, extent_um: [f64; 3]) -> MaterialStyle {
-    let absorb = default_absorb_per_um(extent_um);
+/// The default material of label `value` of `voxels` voxels in `volume`: the file's colour
+/// for `value` where it gives one (a palette page's), else [`default_label_color`]; the
+/// absorption and scatter of [`label_optics`] (the same optical depth across every label).
+pub fn default_label_material(volume: &Volume, value: i64, voxels: u64) -> MaterialStyle {
+    let s = volume.spacing_um();
+    let optics = label_optics(voxels, s[0] * s[1] * s[2]);
     MaterialStyle {
-        color: default_label_color(value),
-        scatter: SCATTER_PER_ABSORB * absorb,
-        absorb_ex: Absorb::Scalar(absorb),
-        absorb_em: Absorb::Scalar(absorb),
+        color: volume
+            .source
+            .stored
+            .label_color(value)
+            .unwrap_or_else(|| default_label_color(value)),
+        scatter: optics.scatter,
+        absorb_ex: Absorb::Scalar(optics.absorb),
+        absorb_em: Absorb::Scalar(optics.absorb),
         visible: true,
     }
 }
 
-/// [`default_label_material`] of `volume`: in the file's colour for `value` where it gives
-/// one (a palette page's), else the default colour.
-pub fn default_label_material_of(volume: &Volume, value: i64) -> MaterialStyle {
-    let mut m = default_label_material(value, volume.extent_um());
-    if let Some(color) = volume.source.stored.label_color(value) {
-        m.color = color;
+/// [`default_label_material`] of every label in `counts` (label → voxels).
+pub fn default_label_materials(
+    volume: &Volume,
+    counts: &BTreeMap<i64, u64>,
+) -> BTreeMap<i64, MaterialStyle> {
+    counts
+        .iter()
+        .map(|(&value, &voxels)| (value, default_label_material(volume, value, voxels)))
+        .collect()
+}
+
+/// [`default_label_material`] of label `value` of label channel `channel`, its voxels counted
+/// (one pass over the channel: for a label a scene does not list yet).
+pub fn default_label_material_in(volume: &Volume, channel: usize, value: i64) -> MaterialStyle {
+    let voxels = label_counts(volume, channel)
+        .get(&value)
+        .copied()
+        .unwrap_or(0);
+    default_label_material(volume, value, voxels)
+}
+
+/// The label channel `channel` with the default material of every label it holds.
+pub fn default_label_style(volume: &Volume, channel: usize) -> LabelStyle {
+    LabelStyle {
+        channel,
+        materials: default_label_materials(volume, &label_counts(volume, channel)),
     }
-    m
 }
 
 /// The probe's default material (SPEC §3.6): white, scatter 1, `absorb_ex = absorb_em = 0.1`.
@@ -230,13 +324,29 @@ pub fn default_light() -> Light {
     }
 }
 
-/// The channel the volume proposes as its label channel: the first of kind `Label` whose
-/// data is integer.
-pub fn default_label_channel(volume: &Volume) -> Option<usize> {
-    volume
+/// The volume's label channel and its labels' default materials: the first channel the file
+/// marks as labels (of integer data), else the first integer channel that looks like a label
+/// image ([`label_candidates`]) and holds at least [`MIN_DEFAULT_LABELS`] labels.
+pub fn default_labels(volume: &Volume) -> Option<LabelStyle> {
+    let marked = volume
         .channels
         .iter()
-        .position(|c| c.kind == ChannelKind::Label && c.data.sample_type().is_integer())
+        .position(|c| c.kind == ChannelKind::Label && c.data.sample_type().is_integer());
+    if let Some(channel) = marked {
+        return Some(default_label_style(volume, channel));
+    }
+    label_candidates(volume).into_iter().find_map(|channel| {
+        let counts = label_counts(volume, channel);
+        (counts.len() >= MIN_DEFAULT_LABELS).then(|| LabelStyle {
+            channel,
+            materials: default_label_materials(volume, &counts),
+        })
+    })
+}
+
+/// The channel [`default_labels`] takes as the label channel.
+pub fn default_label_channel(volume: &Volume) -> Option<usize> {
+    default_labels(volume).map(|l| l.channel)
 }
 
 /// The grey-value channels' file indices, in file order: every channel but the label one.
@@ -247,42 +357,36 @@ pub fn grey_channel_indices(volume: &Volume, label_channel: Option<usize>) -> Ve
         .collect()
 }
 
-/// The default style of file channel `channel`, the `grey_index`-th of `grey_count` grey
-/// channels: its histogram window and [`default_grey_material`].
-pub fn default_channel_style(
-    volume: &Volume,
-    channel: usize,
-    grey_index: usize,
-    grey_count: usize,
-) -> ChannelStyle {
-    let window = volume
-        .channels
-        .get(channel)
-        .map_or([0.0, 1.0], |c| default_window(&c.data));
-    ChannelStyle {
-        window,
-        material: default_grey_material(grey_index, grey_count, volume.extent_um()),
-    }
+/// The default styles of the grey channels when `label_channel` is the label channel, in
+/// file order: each channel's histogram window ([`default_window`]) and
+/// [`default_grey_material`] with the optics of those windows.
+pub fn default_channel_styles(volume: &Volume, label_channel: Option<usize>) -> Vec<ChannelStyle> {
+    let grey = grey_channel_indices(volume, label_channel);
+    let windows: Vec<[f64; 2]> = grey
+        .iter()
+        .map(|&c| default_window(&volume.channels[c].data))
+        .collect();
+    let optics = default_grey_optics(volume, &grey, &windows, &vec![true; grey.len()]);
+    windows
+        .into_iter()
+        .zip(optics)
+        .enumerate()
+        .map(|(i, (window, optics))| ChannelStyle {
+            window,
+            material: default_grey_material(i, grey.len(), optics),
+        })
+        .collect()
 }
 
 /// The scene the program shows for `volume` when no scene file is given (documented in
 /// [`SCENE_DEFAULTS_HELP`]).
 pub fn default_scene(volume: &Volume) -> Scene {
-    let label_channel = default_label_channel(volume);
-    let grey = grey_channel_indices(volume, label_channel);
-    let channels = grey
-        .iter()
-        .enumerate()
-        .map(|(i, &c)| default_channel_style(volume, c, i, grey.len()))
-        .collect();
+    let labels = default_labels(volume);
     Scene {
-        channels,
-        labels: label_channel.map(|channel| LabelStyle {
-            channel,
-            materials: BTreeMap::new(),
-        }),
+        channels: default_channel_styles(volume, labels.as_ref().map(|l| l.channel)),
+        labels,
         light: default_light(),
-        camera: Camera::default(),
+        camera: default_camera(volume),
         exposure: 1.0,
         background: [0.0; 3],
         table: None,
@@ -309,6 +413,32 @@ mod tests {
                 .iter()
                 .all(|c| (0.0..=1.0).contains(c))
         );
+    }
+
+    #[test]
+    fn label_colours_are_saturated() {
+        for value in 1..=40 {
+            let c = default_label_color(value);
+            let max = c[0].max(c[1]).max(c[2]);
+            let min = c[0].min(c[1]).min(c[2]);
+            assert!((max - 1.0).abs() < 1e-12 && ((max - min) / max - 0.85).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn the_default_zoom_fits_the_face_into_the_shorter_side() {
+        use crate::scene::ViewGeometry;
+        for extent in [[40.0, 20.0, 10.0], [5.0, 30.0, 60.0]] {
+            let camera = Camera {
+                zoom: default_zoom(extent),
+                width: 300,
+                height: 200,
+                ..Camera::default()
+            };
+            let pixel_um = ViewGeometry::new(&camera, extent).pixel_um;
+            let face_px = extent[0].max(extent[1]) / pixel_um;
+            assert!((face_px - DEFAULT_FILL * 200.0).abs() < 1e-9, "{face_px}");
+        }
     }
 
     #[test]

@@ -9,6 +9,7 @@
 use super::{Absorb, MaterialStyle, Scene, defaults};
 use crate::error::SceneError;
 use crate::volume::{ChannelKind, Volume};
+use rayon::prelude::*;
 use std::collections::{BTreeMap, BTreeSet};
 
 /// Where a material's density comes from.
@@ -127,6 +128,43 @@ pub fn label_values_in_data(volume: &Volume, channel: usize) -> Vec<i64> {
     set.into_iter().collect()
 }
 
+/// The voxels of every non-zero label of channel `channel` (SPEC §1: values round to the
+/// nearest integer, NaN is empty), in parallel over chunks; runs of one label (a label image
+/// is piecewise constant) are counted before they touch the map.
+pub fn label_counts(volume: &Volume, channel: usize) -> BTreeMap<i64, u64> {
+    const CHUNK: usize = 1 << 18;
+    let Some(data) = volume.channels.get(channel).map(|c| &c.data) else {
+        return BTreeMap::new();
+    };
+    let starts: Vec<usize> = (0..data.len()).step_by(CHUNK).collect();
+    starts
+        .into_par_iter()
+        .map(|start| {
+            let mut counts = BTreeMap::new();
+            let (mut run_label, mut run) = (0_i64, 0_u64);
+            data.for_each_f64_in(start..(start + CHUNK).min(data.len()), |_, v| {
+                let m = label_of(v);
+                if m != run_label {
+                    if run_label != 0 {
+                        *counts.entry(run_label).or_insert(0) += run;
+                    }
+                    (run_label, run) = (m, 0);
+                }
+                run += 1;
+            });
+            if run_label != 0 {
+                *counts.entry(run_label).or_insert(0) += run;
+            }
+            counts
+        })
+        .reduce(BTreeMap::new, |mut a, b| {
+            for (label, n) in b {
+                *a.entry(label).or_insert(0) += n;
+            }
+            a
+        })
+}
+
 /// SPEC §1: a label value rounds to the nearest integer; NaN is empty (0). Saturates.
 #[inline]
 pub fn label_of(v: f64) -> i64 {
@@ -177,15 +215,30 @@ pub fn build(
     // 1. Sources and styles in SPEC §3 order, with the key prefix for error messages.
     let mut entries: Vec<(MaterialSource, MaterialStyle, String)> = Vec::new();
     let grey_count = volume.channels.len() - usize::from(label_ch.is_some());
+    // A scene built in code may describe fewer channels than there are: the others get the
+    // defaults (computed only then: a pass over each channel).
+    let fallback = (scene.channels.len() < grey_count)
+        .then(|| defaults::default_channel_styles(volume, label_ch))
+        .unwrap_or_default();
     let mut grey_index = 0;
     for c in 0..volume.channels.len() {
         if Some(c) == label_ch {
             continue;
         }
-        let style = scene.channels.get(grey_index).map_or_else(
-            || defaults::default_grey_material(grey_index, grey_count, volume.extent_um()),
-            |s| s.material.clone(),
-        );
+        let style = scene
+            .channels
+            .get(grey_index)
+            .or_else(|| fallback.get(grey_index))
+            .map_or_else(
+                || {
+                    defaults::default_grey_material(
+                        grey_index,
+                        grey_count,
+                        defaults::fallback_optics(volume.extent_um()),
+                    )
+                },
+                |s| s.material.clone(),
+            );
         entries.push((
             MaterialSource::Grey { channel: c },
             style,
@@ -193,7 +246,7 @@ pub fn build(
         ));
         grey_index += 1;
     }
-    if label_ch.is_some() {
+    if let Some(channel) = label_ch {
         let listed: BTreeMap<i64, MaterialStyle> = scene
             .labels
             .as_ref()
@@ -201,11 +254,18 @@ pub fn build(
             .unwrap_or_default();
         let mut values: BTreeSet<i64> = listed.keys().copied().collect();
         values.extend(data_labels.iter().copied().filter(|&v| v != 0));
+        // The defaults of labels the scene does not list (a scene built in code: the scene
+        // file's and the default scene list every label) need their voxel counts.
+        let counts = values
+            .iter()
+            .any(|v| !listed.contains_key(v))
+            .then(|| label_counts(volume, channel))
+            .unwrap_or_default();
         for value in values {
-            let style = listed
-                .get(&value)
-                .cloned()
-                .unwrap_or_else(|| defaults::default_label_material_of(volume, value));
+            let style = listed.get(&value).cloned().unwrap_or_else(|| {
+                let voxels = counts.get(&value).copied().unwrap_or(0);
+                defaults::default_label_material(volume, value, voxels)
+            });
             entries.push((
                 MaterialSource::Label { value },
                 style,

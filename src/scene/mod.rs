@@ -5,7 +5,8 @@
 //! the text into the typed sections of `file` (serde derive: syntax, unknown keys, the kind
 //! of each value), then `validate` checks every value against its rule and fills in the
 //! defaults of `defaults`. `material` turns a scene and a volume into the numbered material
-//! list of SPEC §3; `window` computes a channel's default display window.
+//! list of SPEC §3; `window` computes a channel's default display window, `optics` its
+//! default scatter and absorption.
 
 pub mod camera;
 pub mod change;
@@ -13,6 +14,7 @@ pub mod defaults;
 pub mod file;
 pub mod json;
 pub mod material;
+pub mod optics;
 pub mod validate;
 pub mod window;
 pub mod write;

@@ -8,13 +8,15 @@
 //! names the option instead of the key), the others through [`Range::check`].
 
 use super::defaults::{
-    default_channel_style, default_grey_material, default_label_channel, default_label_material,
-    default_light, default_probe, default_table, grey_channel_indices,
+    default_camera, default_grey_material, default_grey_optics, default_label_channel,
+    default_label_material, default_label_materials, default_labels, default_light, default_probe,
+    default_table, grey_channel_indices,
 };
 use super::file::{
     AbsorbFile, Albedo, CameraFile, ChannelFile, Flag, Given, LabelsFile, LightFile, List,
     MaterialKeys, Nullable, Num, Nums, Object, ProbeFile, SceneFile, TableFile,
 };
+use super::material::label_counts;
 use super::window::default_window;
 use super::{Absorb, Camera, ChannelStyle, LabelStyle, Light, MaterialStyle, Probe, Scene, Table};
 use crate::error::SceneError;
@@ -120,9 +122,9 @@ pub fn scene(file: SceneFile, volume: &Volume) -> Result<Scene, SceneError> {
         None => default_light(),
     };
     let camera = match file.camera.0 {
-        Some(Object(camera_file)) => camera(Camera::default(), &camera_file)
+        Some(Object(camera_file)) => camera(default_camera(volume), &camera_file)
             .map_err(|e| invalid(&format!("camera.{}", e.key), e.message))?,
-        None => Camera::default(),
+        None => default_camera(volume),
     };
     let table = match file.table.0 {
         Some(Nullable::Value(Object(table_file))) => Some(table(volume, &table_file)?),
@@ -147,18 +149,15 @@ pub fn scene(file: SceneFile, volume: &Volume) -> Result<Scene, SceneError> {
 // ---------------------------------------------------------------------------------------
 // The sections.
 
-/// `labels`: absent → the volume's own label channel; `null` → none; an object → checked.
+/// `labels`: absent → the volume's own label channel ([`default_labels`]); `null` → none;
+/// an object → checked. Every label of the channel gets a material: the listed ones the
+/// file's keys over the label's default, the others their default.
 fn labels(
     volume: &Volume,
     given: Option<Nullable<Object<LabelsFile>>>,
 ) -> Result<Option<LabelStyle>, SceneError> {
     let labels_file = match given {
-        None => {
-            return Ok(default_label_channel(volume).map(|channel| LabelStyle {
-                channel,
-                materials: BTreeMap::new(),
-            }));
-        }
+        None => return Ok(default_labels(volume)),
         Some(Nullable::Null) => return Ok(None),
         Some(Nullable::Value(Object(labels_file))) => labels_file,
     };
@@ -167,11 +166,13 @@ fn labels(
         None => default_label_channel(volume).ok_or_else(|| {
             invalid(
                 "labels.channel",
-                "required: the volume has no channel marked as labels",
+                "required: the volume has no channel taken as labels by default",
             )
         })?,
     };
-    let mut materials = BTreeMap::new();
+    let counts = label_counts(volume, channel);
+    let mut materials = default_label_materials(volume, &counts);
+    let mut listed = BTreeMap::new();
     let entries = labels_file.materials.0.map(|m| m.0).unwrap_or_default();
     for (label, Object(material_file)) in &entries {
         let key = format!("labels.materials.{}", quoted(label));
@@ -182,12 +183,14 @@ fn labels(
         if value == 0 {
             return Err(invalid(&key, "label 0 is empty and has no material"));
         }
-        if materials.contains_key(&value) {
+        if listed.contains_key(&value) {
             return Err(invalid(&key, format!("label {value} is given twice")));
         }
-        let base = default_label_material(value, volume.extent_um());
-        materials.insert(value, material(&key, material_file.material(), base)?);
+        let voxels = counts.get(&value).copied().unwrap_or(0);
+        let base = default_label_material(volume, value, voxels);
+        listed.insert(value, material(&key, material_file.material(), base)?);
     }
+    materials.extend(listed);
     Ok(Some(LabelStyle { channel, materials }))
 }
 
@@ -233,28 +236,39 @@ fn channels(
             ),
         ));
     }
-    let mut out = Vec::with_capacity(grey.len());
+    // The windows first: the default optics read each channel through its window.
+    let mut windows = Vec::with_capacity(grey.len());
     for (i, &c) in grey.iter().enumerate() {
-        let Some(Object(entry)) = given.get(i) else {
-            out.push(default_channel_style(volume, c, i, grey.len()));
-            continue;
-        };
-        let path = format!("channels[{i}]");
-        let window = match entry.window.0 {
+        let window = match given.get(i).and_then(|Object(entry)| entry.window.0) {
             Some(Nums([lo, hi])) if lo >= hi => {
                 return Err(invalid(
-                    &format!("{path}.window"),
+                    &format!("channels[{i}].window"),
                     format!("needs lo < hi, got [{lo}, {hi}]"),
                 ));
             }
             Some(Nums(window)) => window,
             None => default_window(&volume.channels[c].data),
         };
-        let base = default_grey_material(i, grey.len(), volume.extent_um());
-        out.push(ChannelStyle {
-            window,
-            material: material(&path, entry.material(), base)?,
-        });
+        windows.push(window);
+    }
+    // A channel the scene hides hides nothing: the others' optics do not make way for it.
+    let shown: Vec<bool> = (0..grey.len())
+        .map(|i| {
+            given
+                .get(i)
+                .and_then(|Object(entry)| entry.visible.0)
+                .is_none_or(|Flag(v)| v)
+        })
+        .collect();
+    let optics = default_grey_optics(volume, grey, &windows, &shown);
+    let mut out = Vec::with_capacity(grey.len());
+    for (i, (window, optics)) in windows.into_iter().zip(optics).enumerate() {
+        let base = default_grey_material(i, grey.len(), optics);
+        let material = match given.get(i) {
+            Some(Object(entry)) => material(&format!("channels[{i}]"), entry.material(), base)?,
+            None => base,
+        };
+        out.push(ChannelStyle { window, material });
     }
     Ok(out)
 }

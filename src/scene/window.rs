@@ -1,6 +1,8 @@
 //! The default display window of a grey-value channel, from robust statistics of its
 //! histogram (issue 3 item 1: "each channel's window from robust percentiles of its
-//! histogram").
+//! histogram"): the low end above the background (its noise measured from the background
+//! peak, or the triangle threshold when the background is clipped at the lowest value), the
+//! high end at the 99.9 % quantile.
 //!
 //! 8- and 16-bit integers take one pass into one bin per possible value. Other types take
 //! two: one finds the finite range, a second fills a histogram of at most [`MAX_BINS`] bins
@@ -65,6 +67,56 @@ impl Histogram {
         self.max
     }
 
+    /// The bin that [`Self::quantile`]`(q)` returns the value of.
+    fn quantile_bin(&self, q: f64) -> usize {
+        let target = (q.clamp(0.0, 1.0) * self.total as f64).ceil().max(1.0) as u64;
+        let mut cumulative = 0_u64;
+        for (bin, &count) in self.counts.iter().enumerate() {
+            cumulative += count;
+            if cumulative >= target {
+                return bin;
+            }
+        }
+        self.counts.len() - 1
+    }
+
+    /// The fullest bin (the first of equals): the background level of a confocal stack.
+    fn mode_bin(&self) -> usize {
+        let mut mode = 0;
+        for (bin, &count) in self.counts.iter().enumerate() {
+            if count > self.counts[mode] {
+                mode = bin;
+            }
+        }
+        mode
+    }
+
+    /// The triangle threshold (Zack, Rogers & Latt 1977) between bins `peak < end`: the value
+    /// of the bin lying farthest below the straight line from `(peak, counts[peak])` to
+    /// `(end, counts[end])`, both axes scaled to `[0, 1]` (bins by `end − peak`, counts by the
+    /// peak's), so the answer does not depend on the bin width. Made for a histogram whose
+    /// background is a peak at one end with a long falling tail: the threshold sits where the
+    /// tail flattens out. `None` when no bin lies below the line.
+    pub fn triangle(&self, peak: usize, end: usize) -> Option<f64> {
+        let peak_count = self.counts.get(peak).copied().filter(|&c| c > 0)? as f64;
+        if end <= peak || end >= self.counts.len() {
+            return None;
+        }
+        let span = (end - peak) as f64;
+        let drop = self.counts[end] as f64 / peak_count - 1.0;
+        let norm = drop.hypot(1.0);
+        let mut best: Option<(usize, f64)> = None;
+        for bin in peak + 1..end {
+            let x = (bin - peak) as f64 / span;
+            let y = self.counts[bin] as f64 / peak_count;
+            let below = (1.0 + drop * x - y) / norm;
+            if below > best.map_or(0.0, |b| b.1) {
+                best = Some((bin, below));
+            }
+        }
+        best.map(|(bin, _)| self.bin_value(bin))
+    }
+
     /// The smallest bin value whose cumulative count reaches `target`.
     fn value_at_count(&self, target: f64) -> f64 {
         let mut cumulative = 0_u64;
@@ -87,12 +139,7 @@ impl Histogram {
     /// * bright side: the half width at half maximum, `σ = HWHM / √(2 ln 2)`, for a
     ///   background clipped at the lowest value (no dark side).
     pub fn background_and_noise(&self) -> (f64, f64) {
-        let mut mode = 0;
-        for (bin, &count) in self.counts.iter().enumerate() {
-            if count > self.counts[mode] {
-                mode = bin;
-            }
-        }
+        let mode = self.mode_bin();
         let mode_value = self.bin_value(mode);
 
         let below: u64 = self.counts[..mode].iter().sum();
@@ -242,8 +289,12 @@ pub fn histogram(data: &ChannelData) -> Option<Histogram> {
 /// The default display window `[lo, hi]` (raw units) of a grey-value channel.
 ///
 /// * `lo` = background + 3σ: the histogram's mode (the background of a confocal stack is its
-///   most common value) plus three times the noise estimated from the mode's bright-side
-///   half width, so background noise maps to density 0;
+///   most common value) plus three times the noise estimated from the mode's two sides
+///   ([`Histogram::background_and_noise`]), so background noise maps to density 0.
+///   When the mode is the lowest value (a background clipped at 0, as offset-subtracted or
+///   deconvolved stacks have it: a spike at the minimum and a long falling tail, no noise
+///   peak to measure) `lo` is instead the triangle threshold ([`Histogram::triangle`]) from
+///   the mode to the 99.9 % quantile, where that tail flattens out;
 /// * `hi` = the 99.9 % quantile, so the brightest 0.1 % saturate (as ImageJ's auto contrast
 ///   does) and single hot pixels do not set the scale.
 ///
@@ -255,8 +306,13 @@ pub fn default_window(data: &ChannelData) -> [f64; 2] {
         return [0.0, 1.0];
     };
     let (background, noise) = hist.background_and_noise();
-    let lo = background + LO_NOISE_SIGMAS * noise;
-    let mut hi = hist.quantile(HI_QUANTILE);
+    let hi_bin = hist.quantile_bin(HI_QUANTILE);
+    let clipped = hist.mode_bin() == 0;
+    let lo = clipped
+        .then(|| hist.triangle(0, hi_bin))
+        .flatten()
+        .unwrap_or(background + LO_NOISE_SIGMAS * noise);
+    let mut hi = hist.bin_value(hi_bin);
     if hi <= lo {
         hi = hist.max;
     }
@@ -328,6 +384,34 @@ mod tests {
             .collect();
         let [lo, _] = default_window(&ChannelData::U16(data));
         assert!(lo > 120.0, "lo {lo}");
+    }
+
+    #[test]
+    fn a_background_clipped_at_zero_is_cut_where_its_tail_flattens() {
+        // Offset-subtracted data: a fifth of the voxels at 0, the rest of the background an
+        // exponential tail of mean 30 (deterministic: value = −30·ln u), 3 % objects at
+        // 3000–4000.
+        let data: Vec<u16> = (0..100_000_u32)
+            .map(|i| {
+                let u = (f64::from(i.wrapping_mul(2_654_435_761) >> 8) + 0.5) / f64::from(1 << 24);
+                if i % 33 == 0 {
+                    3000 + (u * 1000.0) as u16
+                } else if i % 5 == 0 {
+                    0
+                } else {
+                    (-30.0 * u.ln()) as u16
+                }
+            })
+            .collect();
+        let [lo, hi] = default_window(&ChannelData::U16(data.clone()));
+        // Above nine in ten of the tail's voxels (its 90th percentile is 30·ln 10 ≈ 69), far
+        // below the objects.
+        assert!((69.0..1000.0).contains(&lo), "lo {lo}");
+        assert!((3000.0..=4000.0).contains(&hi), "hi {hi}");
+        // The noise-peak rule would put lo at 3 (the spike's half width is one value).
+        let h = histogram(&ChannelData::U16(data)).unwrap();
+        let (background, noise) = h.background_and_noise();
+        assert!(background + LO_NOISE_SIGMAS * noise < 5.0);
     }
 
     #[test]

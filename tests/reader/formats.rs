@@ -275,7 +275,7 @@ fn palette_indices_are_labels_in_the_palette_colours() {
                     Some(want),
                     "index {i}"
                 );
-                let material = sfpview::scene::defaults::default_label_material_of(&v, i as i64);
+                let material = sfpview::scene::defaults::default_label_material(&v, i as i64, 1);
                 assert_eq!(material.color, want, "label {i}'s default colour");
             }
             assert_eq!(v.source.stored.label_color(n as i64), None);
