@@ -124,33 +124,57 @@ fn lit_brightness(pixels: &[[u8; 3]]) -> Vec<u8> {
 
 #[test]
 fn every_stack_opens_bright_without_washing_out() {
-    let mut stacks: Vec<(&str, Volume)> = vec![("sample", crate::sample::bundled().clone())];
+    // Each stack with its default scene, and the nucleus stack's confocal channel alone (as
+    // README's second picture shows it: `{"channels": [{}, {"visible": false}]}`).
+    let mut views: Vec<(String, Arc<Volume>, Scene)> = Vec::new();
+    let mut add = |name: &str, volume: Volume, text: &str| {
+        let volume = Arc::new(volume);
+        let mut scene = sfpview::scene::json::parse(text, &volume).expect("scene");
+        scene.camera.width = VIEW_PX;
+        scene.camera.height = VIEW_PX;
+        views.push((name.to_owned(), volume, scene));
+    };
+    add("sample", crate::sample::bundled().clone(), "{}");
     for name in [
         "xyzc_16bit__dna_conf_wf.tif",
         "xyz_calibrated_16bit__golgi_bfa.tif",
         "xyzc_16bit__spots.tif",
     ] {
-        stacks.extend(shared_stack(name).map(|v| (name, v)));
+        if let Some(volume) = shared_stack(name) {
+            add(name, volume, "{}");
+        }
     }
-    for (name, volume) in stacks {
-        let volume = Arc::new(volume);
-        let pixels = display(&render(&volume, &scene_of(&volume)));
-        let mut lit = lit_brightness(&pixels);
-        lit.sort_unstable();
-        let p99 = lit[(lit.len() - 1) * 99 / 100];
-        let clipped = lit.iter().filter(|&&m| m == 255).count() as f64 / lit.len() as f64;
-        println!(
-            "{name}: brightest 1 % from {p99}, {:.1} % clipped",
-            100.0 * clipped
+    if let Some(volume) = shared_stack("xyzc_16bit__dna_conf_wf.tif") {
+        add(
+            "confocal channel alone",
+            volume,
+            r#"{"channels": [{}, {"visible": false}]}"#,
         );
-        // The brightest structures are bright (0.6 and more; where channels overlap, as on
-        // the nucleus stack, each is more transparent and dimmer than alone), and only a
-        // small part of the picture clips.
-        assert!(
-            p99 >= 153,
-            "{name}: the brightest 1 % of the picture start at {p99}"
-        );
-        assert!(clipped < 0.15, "{name}: {:.1} % clipped", 100.0 * clipped);
+    }
+    for (name, volume, scene) in views {
+        // As it opens, and turned (a flat specimen seen obliquely shows longer paths).
+        for (yaw_deg, pitch_deg) in [(0.0, 0.0), (35.0, -25.0)] {
+            let mut scene = scene.clone();
+            (scene.camera.yaw_deg, scene.camera.pitch_deg) = (yaw_deg, pitch_deg);
+            let pixels = display(&render(&volume, &scene));
+            let mut lit = lit_brightness(&pixels);
+            lit.sort_unstable();
+            let p99 = lit[(lit.len() - 1) * 99 / 100];
+            let clipped = lit.iter().filter(|&&m| m == 255).count() as f64 / lit.len() as f64;
+            let view = format!("{name} at yaw {yaw_deg} pitch {pitch_deg}");
+            println!(
+                "{view}: brightest 1 % from {p99}, {:.1} % clipped",
+                100.0 * clipped
+            );
+            // The brightest structures are bright (0.6 and more; where channels overlap, as
+            // on the nucleus stack, each is more transparent and dimmer than alone), and only
+            // a small part of the picture clips.
+            assert!(
+                p99 >= 153,
+                "{view}: the brightest 1 % of the picture start at {p99}"
+            );
+            assert!(clipped < 0.15, "{view}: {:.1} % clipped", 100.0 * clipped);
+        }
     }
 }
 

@@ -57,10 +57,11 @@ these defaults:
     color          colour-blind safe: one channel white; two magenta [1,0,1] and green
                    [0,1,0]; more: the Okabe-Ito palette (orange, sky blue, bluish green,
                    yellow, blue, vermillion, reddish purple).
-    absorb_ex/em   alpha = min(2 / C, 0.2 / F) (1/um per unit density), the same number for
+    absorb_ex/em   alpha = min(1 / C, 0.2 / F) (1/um per unit density), the same number for
                    both, from the channel's density through its window: C = the largest of
                    its columns (density summed along z, um) over the x-y grid, so no column
-                   is deeper than optical depth 2; F = the largest, over the
+                   is deeper than optical depth 1 (translucent: a structure's texture
+                   shows, and its shadow); F = the largest, over the
                    other channels, of its column in front of their signal (averaged over
                    their density, um; channels the scene hides do not count), so no channel
                    puts more than optical depth 0.2 in front of another's signal (a

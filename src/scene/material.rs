@@ -217,9 +217,11 @@ pub fn build(
     let grey_count = volume.channels.len() - usize::from(label_ch.is_some());
     // A scene built in code may describe fewer channels than there are: the others get the
     // defaults (computed only then: a pass over each channel).
-    let fallback = (scene.channels.len() < grey_count)
-        .then(|| defaults::default_channel_styles(volume, label_ch))
-        .unwrap_or_default();
+    let fallback = if scene.channels.len() < grey_count {
+        defaults::default_channel_styles(volume, label_ch)
+    } else {
+        Vec::new()
+    };
     let mut grey_index = 0;
     for c in 0..volume.channels.len() {
         if Some(c) == label_ch {
@@ -256,11 +258,11 @@ pub fn build(
         values.extend(data_labels.iter().copied().filter(|&v| v != 0));
         // The defaults of labels the scene does not list (a scene built in code: the scene
         // file's and the default scene list every label) need their voxel counts.
-        let counts = values
-            .iter()
-            .any(|v| !listed.contains_key(v))
-            .then(|| label_counts(volume, channel))
-            .unwrap_or_default();
+        let counts = if values.iter().any(|v| !listed.contains_key(v)) {
+            label_counts(volume, channel)
+        } else {
+            BTreeMap::new()
+        };
         for value in values {
             let style = listed.get(&value).cloned().unwrap_or_else(|| {
                 let voxels = counts.get(&value).copied().unwrap_or(0);

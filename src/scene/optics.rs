@@ -15,10 +15,14 @@
 use crate::volume::Volume;
 use rayon::prelude::*;
 
-/// Optical depth of a grey channel's densest column, and across a label: enough for clear
-/// shading and shadows, not so much that a structure is a flat silhouette (`e^{−2}` ≈ 14 %
-/// of the light passes).
-pub const DENSE_OPTICAL_DEPTH: f64 = 2.0;
+/// Optical depth of a grey channel's densest column: translucent (`e^{−1}` ≈ 37 % of the
+/// light passes it), so a structure's inner texture shows (chromatin in a nucleus) also when
+/// it is turned and seen through longer paths, while it still casts a clear shadow.
+pub const DENSE_OPTICAL_DEPTH: f64 = 1.0;
+
+/// Optical depth across a label: a label is a solid object with no inner texture to show,
+/// so it is nearly opaque (`e^{−2}` ≈ 14 % of the light passes), shaded like a surface.
+pub const LABEL_OPTICAL_DEPTH: f64 = 2.0;
 
 /// The most optical depth a grey channel may put, on average, in front of another channel's
 /// signal along the default view: at least `e^{−0.2}` ≈ 82 % of that signal's light passes.
@@ -173,7 +177,7 @@ pub fn grey_optics(stats: &[DensityStats], shown: &[bool], fallback: Optics) -> 
 }
 
 /// The default optics of a label of `voxels` voxels of `voxel_volume_um3` each: optical depth
-/// [`DENSE_OPTICAL_DEPTH`] across the diameter of the sphere of its volume,
+/// [`LABEL_OPTICAL_DEPTH`] across the diameter of the sphere of its volume,
 /// `d = (6·V/π)^{1/3}`, so a small label is as opaque as a large one, and scatter `η = 2α`:
 /// lit along the view, a label of any thickness shows at most `η/(2α)` = 1 (through its
 /// diameter `1 − e^{−4}` ≈ 0.98), so its colour shows at full strength without the whole
@@ -181,7 +185,7 @@ pub fn grey_optics(stats: &[DensityStats], shown: &[bool], fallback: Optics) -> 
 pub fn label_optics(voxels: u64, voxel_volume_um3: f64) -> Optics {
     let volume_um3 = voxels.max(1) as f64 * voxel_volume_um3;
     let diameter_um = (6.0 * volume_um3 / std::f64::consts::PI).cbrt();
-    let absorb = DENSE_OPTICAL_DEPTH / diameter_um;
+    let absorb = LABEL_OPTICAL_DEPTH / diameter_um;
     Optics {
         scatter: 2.0 * absorb,
         absorb,
@@ -208,7 +212,7 @@ mod tests {
 
     #[test]
     fn a_uniform_column_lit_from_the_front_reaches_one() {
-        for (tau, d) in [(2.0, 5.0), (0.3, 17.0), (1e-9, 2.0)] {
+        for (tau, d) in [(2.0, 5.0), (1.0, 4.0), (0.3, 17.0), (1e-9, 2.0)] {
             let o = Optics::for_column(tau, d);
             let alpha_d = o.absorb * d;
             let radiance = if alpha_d > 1e-6 {
@@ -286,8 +290,10 @@ mod tests {
             absorb: 0.1,
         };
         // Channel 0 (4 µm dense) lies 1 µm in front of channel 1's signal on average:
-        // depth 2 would put 0.5 there, so it gets 0.2 / 1 µm. Channel 1 lies 0.05 µm in
-        // front of channel 0's: 2 / 16 µm puts only 0.006 there, it keeps depth 2.
+        // depth 1 would put 0.25 there, so it gets 0.2 / 1 µm. Channel 1 lies 0.05 µm in
+        // front of channel 0's: 1 / 16 µm puts only 0.003 there, it keeps depth 1.
+        let tau = DENSE_OPTICAL_DEPTH;
+        assert_eq!(tau, 1.0);
         let three = [
             stats(4.0, vec![2.0, 1.0, 0.0]),
             stats(16.0, vec![0.05, 8.0, 0.0]),
@@ -295,14 +301,14 @@ mod tests {
         ];
         let o = grey_optics(&three, &[true; 3], fallback);
         assert!((o[0].absorb - 0.2).abs() < 1e-12, "{o:?}");
-        assert!((o[1].absorb * 16.0 - 2.0).abs() < 1e-12, "{o:?}");
+        assert!((o[1].absorb * 16.0 - tau).abs() < 1e-12, "{o:?}");
         assert_eq!(o[2], fallback);
         // With channel 1 hidden, nothing of what is shown lies behind channel 0.
         let o = grey_optics(&three, &[true, false, true], fallback);
-        assert!((o[0].absorb * 4.0 - 2.0).abs() < 1e-12, "{o:?}");
+        assert!((o[0].absorb * 4.0 - tau).abs() < 1e-12, "{o:?}");
         // Its own front (self-shadowing) sets no limit.
         let alone = grey_optics(&[stats(16.0, vec![8.0])], &[true], fallback);
-        assert!((alone[0].absorb * 16.0 - 2.0).abs() < 1e-12);
+        assert!((alone[0].absorb * 16.0 - tau).abs() < 1e-12);
     }
 
     #[test]
@@ -310,7 +316,7 @@ mod tests {
         for voxels in [1_u64, 30, 5000] {
             let o = label_optics(voxels, 0.5);
             let d = (6.0 * voxels as f64 * 0.5 / std::f64::consts::PI).cbrt();
-            assert!((o.absorb * d - DENSE_OPTICAL_DEPTH).abs() < 1e-12);
+            assert!((o.absorb * d - LABEL_OPTICAL_DEPTH).abs() < 1e-12);
             // Front-lit through its diameter: 1 − e⁻⁴ ≈ 0.98, below 1.
             let centre = o.scatter / (2.0 * o.absorb) * -(-2.0 * o.absorb * d).exp_m1();
             assert!((0.95..1.0).contains(&centre), "{centre}");
