@@ -496,16 +496,16 @@ fn columns_and_fronts(volume: &Volume, windows: &[[f64; 2]]) -> (Vec<Vec<f64>>, 
     for j in 0..ny {
         for i in 0..nx {
             for k in 0..nz {
-                for b in 0..n {
-                    mass[b] += rho(b, i, j, k);
-                    for a in 0..n {
-                        let before: f64 = (0..k).map(|kk| rho(a, i, j, kk) * dz).sum();
-                        let in_front = before + 0.5 * rho(a, i, j, k) * dz;
-                        weighted[a][b] += rho(b, i, j, k) * in_front;
-                    }
+                for (b, mass) in mass.iter_mut().enumerate() {
+                    *mass += rho(b, i, j, k);
                 }
-                for a in 0..n {
-                    columns[a][j * nx + i] += rho(a, i, j, k) * dz;
+                for (a, (row, column)) in weighted.iter_mut().zip(&mut columns).enumerate() {
+                    let before: f64 = (0..k).map(|kk| rho(a, i, j, kk) * dz).sum();
+                    let in_front = before + 0.5 * rho(a, i, j, k) * dz;
+                    for (b, w) in row.iter_mut().enumerate() {
+                        *w += rho(b, i, j, k) * in_front;
+                    }
+                    column[j * nx + i] += rho(a, i, j, k) * dz;
                 }
             }
         }

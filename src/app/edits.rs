@@ -51,7 +51,8 @@ pub enum Edit {
         /// The factor.
         factor: f64,
     },
-    /// Back to yaw = pitch = 0, zoom 1, no pan (the image size is kept).
+    /// Back to yaw = pitch = 0, the stack's default zoom (`defaults::default_zoom`), no pan
+    /// (the image size is kept).
     ResetView,
     /// The render size follows the central panel.
     Resize {

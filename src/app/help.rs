@@ -16,7 +16,7 @@ pub enum Command {
     SaveImage,
     /// File → Save scene….
     SaveScene,
-    /// Back to yaw = pitch = 0, zoom 1, no pan.
+    /// Back to yaw = pitch = 0, the stack's default zoom, no pan.
     ResetView,
     /// Place a new probe (click end a, then end b), or stop placing.
     ToggleProbe,
