@@ -1,12 +1,14 @@
 //! Successive adaptive refinement with synthetic tracers: exact convergence for every edit and
 //! budget, budgets respected, the work each edit causes counted. See: issue 4.
 
+use sfpview::refine::refiner::MIN_TIMED_BATCH;
 use sfpview::refine::{
-    Budget, PixelMask, Rect, Refiner, RefinerOptions, Refresh, Schedule, StepProgress, Tracer,
+    Budget, Clock, ManualClock, PixelMask, Rect, Refiner, RefinerOptions, Refresh, Schedule,
+    StepProgress, Tracer,
 };
 use sfpview::render::display_u8;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Mutex, PoisonError};
+use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Duration;
 
 // ---------------------------------------------------------------------------------------
@@ -61,13 +63,16 @@ impl Pattern {
     }
 }
 
-/// A tracer of a [`Pattern`] that counts its calls and rays and logs every traced pixel.
+/// A tracer of a [`Pattern`] that counts its calls and rays and logs every traced pixel; a
+/// clocked one also moves a [`ManualClock`] on by a fixed cost per ray, so that the refiner's
+/// timed budgets and schedule see the same times on every run.
 struct Synth {
     size: (u32, u32),
     pattern: Pattern,
     calls: AtomicU64,
     rays: AtomicU64,
     log: Mutex<Vec<(u32, u32)>>,
+    clock: Option<(Arc<ManualClock>, Duration)>,
 }
 
 impl Synth {
@@ -78,7 +83,14 @@ impl Synth {
             calls: AtomicU64::new(0),
             rays: AtomicU64::new(0),
             log: Mutex::new(Vec::new()),
+            clock: None,
         }
+    }
+
+    /// This tracer, moving `clock` on by `per_ray` for every ray it traces.
+    fn charging(mut self, clock: &Arc<ManualClock>, per_ray: Duration) -> Self {
+        self.clock = Some((Arc::clone(clock), per_ray));
+        self
     }
 
     fn rays(&self) -> u64 {
@@ -108,6 +120,9 @@ impl Tracer for Synth {
         assert_eq!(pixels.len(), out.len());
         self.calls.fetch_add(1, Ordering::Relaxed);
         self.rays.fetch_add(pixels.len() as u64, Ordering::Relaxed);
+        if let Some((clock, per_ray)) = &self.clock {
+            clock.advance(*per_ray * u32::try_from(pixels.len()).expect("a batch fits u32"));
+        }
         self.log
             .lock()
             .unwrap_or_else(PoisonError::into_inner)
@@ -137,6 +152,25 @@ impl Rng {
 
 // ---------------------------------------------------------------------------------------
 // Helpers.
+
+/// A timed schedule from `a₀ = 24`, `Δa = 8`, aiming at `target` per iteration.
+fn timed(target: Duration) -> RefinerOptions {
+    RefinerOptions {
+        schedule: Schedule::Timed {
+            a0: 24,
+            da: 8,
+            target,
+        },
+        ..RefinerOptions::default()
+    }
+}
+
+/// A clock that only the tracers move, as a refiner's clock.
+fn manual_clock() -> (Arc<ManualClock>, Arc<dyn Clock>) {
+    let clock = Arc::new(ManualClock::new());
+    let dynamic: Arc<dyn Clock> = Arc::clone(&clock) as Arc<dyn Clock>;
+    (clock, dynamic)
+}
 
 fn fixed(spacing_px: u32, blur_prevention: bool) -> RefinerOptions {
     RefinerOptions {
@@ -222,26 +256,81 @@ fn from_scratch_converges_exactly_for_every_budget_tracing_each_pixel_once() {
     }
 }
 
+/// `(rays, pass, iteration, threshold)` of each step: the path a refinement took.
+fn path(steps: &[StepProgress]) -> Vec<(u64, u32, u32, i16)> {
+    steps
+        .iter()
+        .map(|p| (p.rays, p.pass, p.iteration, p.threshold))
+        .collect()
+}
+
 #[test]
-fn timed_budgets_and_the_timed_schedule_converge_exactly() {
-    for budget in [
-        Budget::Micros(0),
-        Budget::Micros(50),
-        Budget::Micros(20_000),
-    ] {
-        let tracer = Synth::new(64, 48, Pattern::default());
-        let options = RefinerOptions {
-            schedule: Schedule::Timed {
-                a0: 24,
-                da: 8,
-                target: Duration::from_micros(200),
-            },
-            ..RefinerOptions::default()
-        };
-        let mut r = Refiner::with_options(&tracer, options);
-        converge(&mut r, &tracer, budget);
-        assert_exact(&r, &tracer, &format!("{budget:?}"));
-        assert_eq!(tracer.rays(), 64 * 48);
+fn timed_budgets_and_the_timed_schedule_converge_exactly_on_an_injected_clock() {
+    // Every ray costs 1 µs of the injected clock, so each step's deadline and every decision
+    // of the timed schedule are the same on every run.
+    let per_ray = Duration::from_micros(1);
+    for us in [0, 50, 20_000] {
+        let budget = Budget::Micros(us);
+        let mut paths = Vec::new();
+        for _ in 0..2 {
+            let (clock, dynamic) = manual_clock();
+            let tracer = Synth::new(64, 48, Pattern::default()).charging(&clock, per_ray);
+            let mut r = Refiner::with_clock(&tracer, timed(Duration::from_micros(200)), dynamic);
+            let mut steps = Vec::new();
+            while steps.last().is_none_or(|p: &StepProgress| !p.done) {
+                let before = clock.now();
+                let p = r.step(&tracer, budget);
+                // A step stops within one minimal batch of its deadline.
+                assert!(
+                    p.rays <= us + MIN_TIMED_BATCH as u64,
+                    "{budget:?}: {} rays in one step",
+                    p.rays
+                );
+                assert_eq!(
+                    clock.now().saturating_sub(before),
+                    per_ray * p.rays as u32,
+                    "{budget:?}"
+                );
+                assert!(steps.len() < 64 * 48, "{budget:?}: no convergence");
+                steps.push(p);
+            }
+            assert_exact(&r, &tracer, &format!("{budget:?}"));
+            assert_eq!(tracer.rays(), 64 * 48);
+            paths.push(path(&steps));
+        }
+        assert_eq!(paths[0], paths[1], "{budget:?}: the same path on every run");
+        if us == 50 {
+            assert!(
+                paths[0].len() >= 64 * 48 / (50 + MIN_TIMED_BATCH),
+                "{budget:?}: the budget splits the work: {} steps",
+                paths[0].len()
+            );
+        }
+    }
+}
+
+#[test]
+fn the_timed_schedule_raises_a0_for_a_slow_tracer_and_lowers_it_for_a_fast_one() {
+    // Target 200 µs per iteration. At 100 µs a ray the first response (the 48 rays of the
+    // raster and more) takes over 5/4 of it: a₀ rises by a₀/4, from 24 to 30, and each later
+    // iteration is slow too, so Δa falls. At no cost at all every iteration is fast: a₀ falls
+    // to 18.
+    for (per_ray, a0) in [(Duration::from_micros(100), 30), (Duration::ZERO, 18)] {
+        let (clock, dynamic) = manual_clock();
+        let tracer = Synth::new(64, 48, Pattern::default()).charging(&clock, per_ray);
+        let mut r = Refiner::with_clock(&tracer, timed(Duration::from_micros(200)), dynamic);
+        converge(&mut r, &tracer, Budget::Rays(u64::MAX));
+        assert_exact(&r, &tracer, &format!("{per_ray:?} a ray"));
+        let (tuned_a0, tuned_da) = r.a0_da();
+        assert_eq!(tuned_a0, a0, "{per_ray:?} a ray");
+        if per_ray.is_zero() {
+            assert!(tuned_da > 8, "fast iterations raise Δa: {tuned_da}");
+        } else {
+            assert!(tuned_da < 8, "slow iterations lower Δa: {tuned_da}");
+            // The next edit starts from the tuned a₀.
+            r.restart(&tracer);
+            assert_eq!(r.step(&tracer, Budget::Rays(1)).threshold, 30);
+        }
     }
 }
 
@@ -636,6 +725,12 @@ fn translate_during_refinement_converges_exactly() {
 fn random_edit_sequences_converge_to_the_last_tracers_image() {
     let mut rng = Rng(sfpview::sample::SplitMix64(0x5F9_2024));
     for case in 0..60 {
+        // Each ray costs 1 µs of an injected clock: the timed cases take the same path on
+        // every run, so a failure can be replayed.
+        let (clock, dynamic) = manual_clock();
+        let per_ray = Duration::from_micros(1);
+        let synth =
+            |w, h, pattern: &Pattern| Synth::new(w, h, pattern.clone()).charging(&clock, per_ray);
         let w = match case % 6 {
             0 => 1,
             1 => 1 + rng.below(30) as u32,
@@ -663,8 +758,8 @@ fn random_edit_sequences_converge_to_the_last_tracers_image() {
             blur_prevention: rng.below(2) == 0,
         };
         let mut pattern = Pattern::default();
-        let mut tracer = Synth::new(w, h, pattern.clone());
-        let mut r = Refiner::with_options(&tracer, options);
+        let mut tracer = synth(w, h, &pattern);
+        let mut r = Refiner::with_clock(&tracer, options, Arc::clone(&dynamic));
         let mut history = Vec::new();
         for _ in 0..rng.below(12) {
             let op = rng.below(6);
@@ -680,12 +775,12 @@ fn random_edit_sequences_converge_to_the_last_tracers_image() {
                 }
                 2 => {
                     pattern.freq = 0.05 + rng.below(100) as f32 / 200.0;
-                    tracer = Synth::new(w, h, pattern.clone());
+                    tracer = synth(w, h, &pattern);
                     r.restart(&tracer);
                 }
                 3 => {
                     pattern.gain = 0.5 + rng.below(100) as f32 / 100.0;
-                    tracer = Synth::new(w, h, pattern.clone());
+                    tracer = synth(w, h, &pattern);
                     r.recolour(&tracer);
                 }
                 4 => {
@@ -705,14 +800,14 @@ fn random_edit_sequences_converge_to_the_last_tracers_image() {
                             }
                         }
                     }
-                    tracer = Synth::new(w, h, pattern.clone());
+                    tracer = synth(w, h, &pattern);
                     r.invalidate(&tracer, &mask);
                 }
                 _ => {
                     let dx = rng.range_i64(-12, 12);
                     let dy = rng.range_i64(-12, 12);
                     pattern.pan = (pattern.pan.0 + dx, pattern.pan.1 + dy);
-                    tracer = Synth::new(w, h, pattern.clone());
+                    tracer = synth(w, h, &pattern);
                     r.translate(dx, dy, &tracer);
                 }
             }
@@ -879,7 +974,10 @@ fn the_last_iteration_traces_every_pass_in_one_call() {
 #[test]
 fn a_timed_schedule_answers_a_cheap_invalidation_exactly_in_one_call() {
     let (w, h) = (50, 36);
-    let a = Synth::new(w, h, Pattern::default());
+    // Every ray costs 1 µs of the injected clock: the 30 marked pixels take 30 µs.
+    let (clock, dynamic) = manual_clock();
+    let per_ray = Duration::from_micros(1);
+    let a = Synth::new(w, h, Pattern::default()).charging(&clock, per_ray);
     let b = Synth::new(
         w,
         h,
@@ -887,7 +985,8 @@ fn a_timed_schedule_answers_a_cheap_invalidation_exactly_in_one_call() {
             overlays: vec![([30, 20, 35, 26], [1.0, 0.0, 1.0])],
             ..Pattern::default()
         },
-    );
+    )
+    .charging(&clock, per_ray);
     let rect = Rect {
         x: 30,
         y: 20,
@@ -895,16 +994,9 @@ fn a_timed_schedule_answers_a_cheap_invalidation_exactly_in_one_call() {
         height: 6,
     };
     let mask = PixelMask::from_rects(w, h, &[rect]);
-    for (target, one_call) in [(Duration::from_secs(3600), true), (Duration::ZERO, false)] {
-        let options = RefinerOptions {
-            schedule: Schedule::Timed {
-                a0: 24,
-                da: 8,
-                target,
-            },
-            ..RefinerOptions::default()
-        };
-        let mut r = Refiner::with_options(&a, options);
+    for (target_us, one_call) in [(30, true), (29, false)] {
+        let target = Duration::from_micros(target_us);
+        let mut r = Refiner::with_clock(&a, timed(target), Arc::clone(&dynamic));
         converge(&mut r, &a, Budget::Rays(u64::MAX));
         r.invalidate(&b, &mask);
         let calls_before = calls(&b);
@@ -912,6 +1004,7 @@ fn a_timed_schedule_answers_a_cheap_invalidation_exactly_in_one_call() {
         let what = format!("target {target:?}");
         if one_call {
             // Tracing the 30 marked pixels fits the target: a = −1 from the first response.
+            // (1 µs less, and the same edit is refined in iterations, below.)
             assert!(p.done && p.threshold == -1, "{what}: {p:?}");
             assert_eq!(calls(&b) - calls_before, 1, "{what}");
         } else {

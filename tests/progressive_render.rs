@@ -6,13 +6,14 @@ use crate::util::synthetic::{material, scene, volume};
 use clap::Parser as _;
 use glam::DVec3;
 use sfpview::illumination::{IllumMethod, IllumOptions};
-use sfpview::refine::{Budget, Redraw, RefinerOptions, Schedule, Session};
+use sfpview::refine::{Budget, ManualClock, Redraw, RefinerOptions, Schedule, Session};
 use sfpview::render::{CounterSnapshot, Counters, Image, Model, Renderer};
 use sfpview::scene::camera::box_interval;
 use sfpview::scene::{Probe, Scene, Table};
 use sfpview::viewing::Interp;
 use sfpview::volume::Volume;
 use std::sync::Arc;
+use std::time::Duration;
 
 // ---------------------------------------------------------------------------------------
 // Scenes.
@@ -104,13 +105,20 @@ fn fixed(spacing_px: u32, blur_prevention: bool) -> RefinerOptions {
     }
 }
 
-/// A converged session of `sc` on `vol`.
+/// A clock that moves 10 µs at every reading, for a refiner: a timed budget then ends after
+/// the same number of readings, and so at the same pixel, on every run whatever the load.
+fn ticking_clock() -> Arc<ManualClock> {
+    Arc::new(ManualClock::ticking(Duration::from_micros(10)))
+}
+
+/// A converged session of `sc` on `vol`, on a [`ticking_clock`].
 fn session(vol: &Volume, sc: &Scene, method: IllumMethod, options: RefinerOptions) -> Session {
-    let mut s = Session::new(
+    let mut s = Session::with_clock(
         model(vol, sc, method),
         &sc.camera,
         Interp::Trilinear,
         options,
+        ticking_clock(),
     )
     .expect("test session");
     s.converge();
@@ -712,6 +720,7 @@ fn bench_refine_writes_csv_and_chart_and_every_run_converges_exactly() {
         step: Budget::Rays(200),
         options: fixed(8, true),
         repeat: 2,
+        clock: ticking_clock(),
     };
     let report = bench(vol.clone(), sc.clone(), &settings).expect("bench");
     write_outputs(&report, &out_dir).expect("outputs");
@@ -859,8 +868,10 @@ fn interactions_are_exact_on(vol: Volume, what: &str, method: IllumMethod, inter
             light_reduce: 2,
         },
         step: Budget::Rays(300),
+        // The default, timed schedule, on a clock that only the refiner's readings move.
         options: RefinerOptions::default(),
         repeat: 1,
+        clock: ticking_clock(),
     };
     let report = bench(vol, sc, &settings).expect("bench");
     for r in &report.results {

@@ -5,7 +5,7 @@ use super::VolumeSource;
 use super::render::{IllumArg, InterpArg};
 use crate::illumination::IllumOptions;
 use crate::refine::measure::{self, CSV_HEADER, Mode, Run};
-use crate::refine::{Budget, Plan, Redraw, RefinerOptions, Session};
+use crate::refine::{Budget, Clock, Plan, Redraw, RefinerOptions, Session, SystemClock};
 use crate::render::{Counters, Model};
 use crate::scene::file::CameraFile;
 use crate::scene::{Camera, Scene, defaults, json};
@@ -96,6 +96,7 @@ pub fn run(args: &RefineBenchArgs) -> anyhow::Result<()> {
         step: Budget::Micros(args.step_ms.saturating_mul(1000)),
         options: RefinerOptions::default(),
         repeat: args.repeat,
+        clock: Arc::new(SystemClock::new()),
     };
     let report = bench(volume, scene, &settings)?;
     write_outputs(&report, &args.out_dir)?;
@@ -104,7 +105,7 @@ pub fn run(args: &RefineBenchArgs) -> anyhow::Result<()> {
 }
 
 /// How the bench runs.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 pub struct Settings {
     /// Image width, pixels.
     pub width: u32,
@@ -120,6 +121,10 @@ pub struct Settings {
     pub options: RefinerOptions,
     /// Runs per interaction and mode (at least 1); the fastest to converge is reported.
     pub repeat: u32,
+    /// The refiners' clock: the real one ([`SystemClock`]), or a test's
+    /// [`crate::refine::ManualClock`] so that a timed schedule takes the same path every run.
+    /// (The times the bench reports are always read from the real clock.)
+    pub clock: Arc<dyn Clock>,
 }
 
 /// One interaction measured both ways.
@@ -325,11 +330,12 @@ pub fn bench(
         Arc::new(Counters::default()),
     )
     .context("cannot prepare the scene")?;
-    let mut before = Session::new(
+    let mut before = Session::with_clock(
         Arc::new(model),
         &scene.camera,
         settings.interp,
         settings.options,
+        Arc::clone(&settings.clock),
     )
     .context("cannot prepare the view")?;
     before.converge();

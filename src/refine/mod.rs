@@ -43,6 +43,7 @@
 //! [`Session::commit`]), reading the scene's [`Change`](crate::scene::Change) (the table is
 //! ARCHITECTURE.md's "What invalidates what").
 
+pub mod clock;
 pub mod control;
 pub mod measure;
 pub mod passes;
@@ -50,6 +51,7 @@ pub mod refiner;
 pub mod refresh_surface;
 pub mod session;
 
+pub use clock::{Clock, ManualClock, SystemClock};
 pub use control::Schedule;
 pub use passes::PassGeometry;
 pub use refiner::{Refiner, RefinerOptions};

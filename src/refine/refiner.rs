@@ -1,10 +1,12 @@
 //! The refiner: budgeted passes over the refresh surface, and the four edits.
 
+use super::clock::{Clock, SystemClock};
 use super::control::{Control, Schedule};
 use super::passes::PassGeometry;
 use super::refresh_surface::{Refresh, RefreshSurface, VARIATION_MAX};
 use super::{Budget, PixelMask, Rect, Redraw, StepProgress, Tracer, differs_noticeably};
-use std::time::{Duration, Instant};
+use std::sync::Arc;
+use std::time::Duration;
 
 /// The largest batch handed to [`Tracer::trace`] at once.
 pub const MAX_BATCH: usize = 1 << 14;
@@ -82,6 +84,8 @@ pub struct Refiner {
     /// The pixels queued for the next [`Tracer::trace`] call, in visiting order.
     batch: Vec<[u32; 2]>,
     traced: Vec<[f32; 3]>,
+    /// Where timed budgets, the timed schedule and the ray cost read the time.
+    clock: Arc<dyn Clock>,
 }
 
 impl Refiner {
@@ -90,8 +94,19 @@ impl Refiner {
         Self::with_options(tracer, RefinerOptions::default())
     }
 
-    /// A refiner for `tracer`'s view; nothing traced yet.
+    /// A refiner for `tracer`'s view on the real clock; nothing traced yet.
     pub fn with_options<T: Tracer + ?Sized>(tracer: &T, options: RefinerOptions) -> Self {
+        Self::with_clock(tracer, options, Arc::new(SystemClock::new()))
+    }
+
+    /// A refiner for `tracer`'s view that reads the time from `clock` (a test's
+    /// [`super::clock::ManualClock`]: a timed step is then the same on every run); nothing
+    /// traced yet.
+    pub fn with_clock<T: Tracer + ?Sized>(
+        tracer: &T,
+        options: RefinerOptions,
+        clock: Arc<dyn Clock>,
+    ) -> Self {
         let (width, height) = tracer.size();
         let mut refiner = Self {
             options,
@@ -107,6 +122,7 @@ impl Refiner {
             trace_ns_total: 0,
             batch: Vec::new(),
             traced: Vec::new(),
+            clock,
         };
         refiner.begin_redraw();
         refiner
@@ -178,6 +194,11 @@ impl Refiner {
     /// `(a₀, Δa)` of the control loop as tuned so far.
     pub fn a0_da(&self) -> (u8, u8) {
         self.control.a0_da()
+    }
+
+    /// The clock the refiner reads.
+    pub fn clock(&self) -> &Arc<dyn Clock> {
+        &self.clock
     }
 
     // -----------------------------------------------------------------------------------
@@ -354,7 +375,7 @@ impl Refiner {
         if tracer.size() != self.size() {
             self.restart(tracer);
         }
-        let start = Instant::now();
+        let start = self.clock.now();
         let deadline = match budget {
             Budget::Micros(us) => Some(start + Duration::from_micros(us)),
             Budget::Rays(_) => None,
@@ -390,11 +411,12 @@ impl Refiner {
                 ScanEnd::BatchFull => {}
                 ScanEnd::Deadline => break,
             }
-            if deadline.is_some_and(|d| Instant::now() >= d) {
+            if deadline.is_some_and(|d| self.clock.now() >= d) {
                 break;
             }
         }
-        self.control.add_time(iteration_clock.elapsed());
+        let now = self.clock.now();
+        self.control.add_time(now.saturating_sub(iteration_clock));
         StepProgress {
             rays,
             pass: self.cursor.pass,
@@ -407,8 +429,9 @@ impl Refiner {
     }
 
     /// The batch size that fits the time left of a `us` µs budget at the measured ray cost.
-    fn timed_batch(&self, us: u64, start: Instant) -> usize {
-        let left_ns = (us as f64 * 1e3 - start.elapsed().as_nanos() as f64).max(0.0);
+    fn timed_batch(&self, us: u64, start: Duration) -> usize {
+        let spent = self.clock.now().saturating_sub(start);
+        let left_ns = (us as f64 * 1e3 - spent.as_nanos() as f64).max(0.0);
         let fits = self
             .ns_per_ray
             .map_or(MIN_TIMED_BATCH as f64, |ns| left_ns / ns.max(1.0));
@@ -417,14 +440,14 @@ impl Refiner {
 
     /// Moves the cursor to the next pass; after the last pass the iteration ends, the control
     /// loop lowers `a`, and the next iteration starts at pass 1 (the raster is traced by then).
-    fn next_pass(&mut self, iteration_clock: &mut Instant) {
+    fn next_pass(&mut self, iteration_clock: &mut Duration) {
         let next = self.cursor.pass + 1;
         if next < self.geometry.pass_count() {
             self.cursor = Cursor::start_of(next);
             return;
         }
-        let now = Instant::now();
-        self.control.add_time(now.duration_since(*iteration_clock));
+        let now = self.clock.now();
+        self.control.add_time(now.saturating_sub(*iteration_clock));
         *iteration_clock = now;
         let (w, h) = self.size();
         self.control
@@ -439,7 +462,7 @@ impl Refiner {
     /// Visits the pixels of the current pass from the cursor: interpolates or keeps those at or
     /// below the threshold and collects those above it, until `max_rays` are collected, the
     /// pass ends, or `deadline` passes.
-    fn scan(&mut self, max_rays: usize, deadline: Option<Instant>) -> ScanEnd {
+    fn scan(&mut self, max_rays: usize, deadline: Option<Duration>) -> ScanEnd {
         let pass = self.cursor.pass;
         let (ox, oy) = self.geometry.offsets_px();
         let (row_phase, row_step) = self.geometry.row_phase_step(pass);
@@ -461,7 +484,7 @@ impl Refiner {
                 while x < x_end {
                     if let Some(d) = deadline {
                         visits = visits.wrapping_add(1);
-                        if visits.is_multiple_of(DEADLINE_CHECK_VISITS) && Instant::now() >= d {
+                        if visits.is_multiple_of(DEADLINE_CHECK_VISITS) && self.clock.now() >= d {
                             self.cursor = Cursor { pass, y, x };
                             return ScanEnd::Deadline;
                         }
@@ -548,9 +571,9 @@ impl Refiner {
         let mut traced = std::mem::take(&mut self.traced);
         traced.clear();
         traced.resize(n, [0.0; 3]);
-        let t0 = Instant::now();
+        let t0 = self.clock.now();
         tracer.trace(&batch, &mut traced);
-        let spent = t0.elapsed();
+        let spent = self.clock.now().saturating_sub(t0);
         self.trace_ns_total += spent.as_nanos();
         let ns = spent.as_nanos() as f64 / n as f64;
         self.ns_per_ray = Some(self.ns_per_ray.map_or(ns, |old| 0.75 * old + 0.25 * ns));

@@ -5,6 +5,7 @@
 //! ([`Model::update`]) and picks the refiner's [`Redraw`]s. The GUI worker and
 //! `sfpview bench refine` both drive it.
 
+use super::clock::{Clock, SystemClock};
 use super::{Budget, PixelMask, Redraw, Refiner, RefinerOptions, StepProgress, Tracer};
 use crate::error::RenderError;
 use crate::illumination::IllumOptions;
@@ -52,15 +53,28 @@ pub struct Session {
 }
 
 impl Session {
-    /// A session showing `model` through `camera` with `interp`; nothing traced yet.
+    /// A session showing `model` through `camera` with `interp`, on the real clock; nothing
+    /// traced yet.
     pub fn new(
         model: Arc<Model>,
         camera: &Camera,
         interp: Interp,
         options: RefinerOptions,
     ) -> Result<Self, RenderError> {
+        Self::with_clock(model, camera, interp, options, Arc::new(SystemClock::new()))
+    }
+
+    /// [`Self::new`] with a refiner that reads the time from `clock` (see
+    /// [`Refiner::with_clock`]); a refiner made from scratch later reads the same clock.
+    pub fn with_clock(
+        model: Arc<Model>,
+        camera: &Camera,
+        interp: Interp,
+        options: RefinerOptions,
+        clock: Arc<dyn Clock>,
+    ) -> Result<Self, RenderError> {
         let renderer = Renderer::new(Arc::clone(&model), camera, interp)?;
-        let refiner = Refiner::with_options(&renderer, options);
+        let refiner = Refiner::with_clock(&renderer, options, clock);
         Ok(Self {
             model,
             renderer,
@@ -166,9 +180,13 @@ impl Session {
     }
 
     /// Shows `plan`'s model and view rendered from scratch, for comparison: a fresh refiner
-    /// with the same options, nothing on screen (black) and nothing traced.
+    /// with the same options and clock, nothing on screen (black) and nothing traced.
     pub fn commit_from_scratch(&mut self, plan: Plan) {
-        self.refiner = Refiner::with_options(&plan.renderer, self.refiner.options());
+        self.refiner = Refiner::with_clock(
+            &plan.renderer,
+            self.refiner.options(),
+            Arc::clone(self.refiner.clock()),
+        );
         self.model = plan.model;
         self.renderer = plan.renderer;
     }

@@ -5,7 +5,7 @@
 use super::Bench;
 use crate::cli::bench_refine::{self, Report, Settings};
 use crate::illumination::IllumOptions;
-use crate::refine::{Budget, RefinerOptions};
+use crate::refine::{Budget, RefinerOptions, SystemClock};
 use crate::viewing::Interp;
 
 /// The budget of one refinement step (one GUI frame), µs.
@@ -21,6 +21,7 @@ pub fn settings(bench: &Bench) -> Settings {
         step: Budget::Micros(STEP_US),
         options: RefinerOptions::default(),
         repeat: bench.sweep.refine_repeat,
+        clock: std::sync::Arc::new(SystemClock::new()),
     }
 }
 
