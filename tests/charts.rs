@@ -9,6 +9,7 @@ use std::collections::BTreeSet;
 fn tiny_sweep() -> Sweep {
     Sweep {
         view_px: 24,
+        interp_px: 20,
         zooms: vec![1.0, 16.0],
         runs: 1,
         rhos: vec![1, 4],
@@ -107,7 +108,7 @@ fn every_file_is_written_with_its_columns_and_sweeps() {
     assert_eq!(keys.len(), rows.len(), "each method × zoom × view once");
     for f in &rows {
         assert_eq!(f[0], "specimen");
-        assert_eq!((f[5].as_str(), f[6].as_str()), ("24", "24"));
+        assert_eq!((f[5].as_str(), f[6].as_str()), ("20", "20"));
         if f[1] == "reference" {
             assert_eq!((num(&f[8]), num(&f[9])), (0.0, 0.0), "{f:?}");
         }

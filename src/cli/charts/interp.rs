@@ -56,7 +56,7 @@ pub fn measure(bench: &Bench) -> anyhow::Result<Vec<Row>> {
     let mut rows = Vec::new();
     for &(_, yaw, pitch) in &VIEWS {
         for &zoom in &sweep.zooms {
-            let cam = camera(yaw, pitch, zoom, sweep.view_px);
+            let cam = camera(yaw, pitch, zoom, sweep.interp_px);
             let reference = Renderer::new(Arc::clone(&bench.back), &cam, Interp::Reference)?;
             let (took, image) = best_of(sweep.runs, || Ok(reference.render_image()))?;
             let reference_rgb = image.to_rgb8();
@@ -139,7 +139,7 @@ pub fn chart(rows: &[Row], what: &str, bench: &Bench) -> anyhow::Result<Vec<u8>>
         .collect();
     let title = format!(
         "Viewing methods on {what}, {0}×{0} views, back light: error against time per zoom",
-        bench.sweep.view_px
+        bench.sweep.interp_px
     );
     scatter_png(&title, &series, &panels, (2, 2), (1500, 1100))
 }

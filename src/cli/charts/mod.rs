@@ -49,8 +49,13 @@ pub struct ChartsArgs {
 /// What one run measures: view sizes, the sweeps and the repetitions.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Sweep {
-    /// View side of the interp, illum and Table 1 views, pixels.
+    /// View side of the illum and Table 1 views, pixels.
     pub view_px: u32,
+    /// View side of the interp sweep, pixels: smaller than `view_px` in the full run, since
+    /// each of its 20 views needs its own reference image, and the reference integrates the
+    /// light back from every sample point (at zoom 16 a pixel's ray meets the volume along
+    /// its whole length).
+    pub interp_px: u32,
     /// The zooms of interp.csv.
     pub zooms: Vec<f64>,
     /// Timed runs per measurement (the best is kept; fewer once one takes 5 s).
@@ -78,6 +83,7 @@ impl Sweep {
     pub fn full() -> Self {
         Self {
             view_px: 256,
+            interp_px: 128,
             zooms: vec![1.0, 2.0, 4.0, 8.0, 16.0],
             runs: 3,
             rhos: vec![1, 2, 4, 8],
@@ -95,6 +101,7 @@ impl Sweep {
     pub fn quick() -> Self {
         Self {
             view_px: 64,
+            interp_px: 64,
             runs: 1,
             refine_px: 128,
             refine_repeat: 1,
@@ -268,32 +275,49 @@ pub fn run(args: &ChartsArgs) -> anyhow::Result<()> {
 
 /// Measure everything on `bench` and write the files into `dir` (which exists), each
 /// atomically as soon as it is measured; `report` gets what is printed on the way (the
-/// refinement summary, the fitted exponents, Table 1).
+/// refinement summary, the fitted exponents, Table 1, and the wall time of each part).
 pub fn write_all(bench: &Bench, dir: &Path, mut report: impl FnMut(&str)) -> anyhow::Result<()> {
     let what = bench.what();
+    let mut part = Instant::now();
+    let mut took = || {
+        let s = part.elapsed().as_secs_f64();
+        part = Instant::now();
+        s
+    };
     let rows = interp::measure(bench)?;
     write(dir, "interp.csv", interp::csv(&rows).as_bytes())?;
     write(dir, "interp.png", &interp::chart(&rows, &what, bench)?)?;
-    report(&format!("interp.csv: {} rows\n", rows.len()));
+    report(&format!(
+        "interp.csv: {} rows, {:.0} s\n",
+        rows.len(),
+        took()
+    ));
 
     let rows = illum::measure(bench)?;
     write(dir, "illum.csv", illum::csv(&rows).as_bytes())?;
     write(dir, "illum.png", &illum::chart(&rows, &what, bench)?)?;
-    report(&format!("illum.csv: {} rows\n", rows.len()));
+    report(&format!(
+        "illum.csv: {} rows, {:.0} s\n",
+        rows.len(),
+        took()
+    ));
 
     let refined = refine::measure(bench)?;
     super::bench_refine::write_outputs(&refined, dir)?;
     report(&refined.summary());
+    report(&format!("refine.csv: {:.0} s\n", took()));
 
     let rows = scaling::measure(&bench.sweep, bench.sweep.runs)?;
     write(dir, "scaling.csv", scaling::csv(&rows).as_bytes())?;
     write(dir, "scaling.png", &scaling::chart(&rows, &bench.sweep)?)?;
     report(&scaling::exponents_text(&rows, &bench.sweep));
+    report(&format!("scaling.csv: {:.0} s\n", took()));
 
     let table = table1::measure(bench, &refined)?;
     write(dir, "table1.csv", table1::csv(&table).as_bytes())?;
     let markdown = table1::markdown(&table, &what, bench);
     write(dir, "table1.md", markdown.as_bytes())?;
     report(&markdown);
+    report(&format!("table1.csv: {:.0} s\n", took()));
     Ok(())
 }
