@@ -37,8 +37,9 @@ use std::time::Instant;
 pub struct ChartsArgs {
     #[command(flatten)]
     pub source: VolumeSource,
-    /// Small views, fewer zooms and sizes, one run per measurement: the whole set in about a
-    /// minute on the sample (for CI and a first look; the full run is what README shows).
+    /// Every sweep's dials on small views and volumes, one run per measurement: the whole set
+    /// in about two minutes on the sample on two quiet cores (for CI and a first look; the
+    /// full run, what README shows, takes about half an hour on two busy cores).
     #[arg(long)]
     pub quick: bool,
     /// Folder for the CSV files, the charts and table1.md (created when missing).
