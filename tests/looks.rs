@@ -46,6 +46,7 @@ fn render(volume: &Arc<Volume>, scene: &Scene) -> Image {
     Renderer::new(Arc::new(model), &scene.camera, Interp::Bilinear)
         .expect("renderer")
         .render_image()
+        .expect("image")
 }
 
 /// The 8-bit display pixels of `image`.
@@ -252,7 +253,8 @@ fn the_box_face_spans_the_default_share_of_the_view() {
     scene.camera.width = 200;
     scene.camera.height = 100;
     let image = synthetic::renderer(&volume, &scene, IllumMethod::Template, Interp::Bilinear)
-        .render_image();
+        .render_image()
+        .expect("image");
     let lit = |x: u32, y: u32| synthetic::pixel(&image, x, y)[0] > 1e-3;
     let row = (0..200).filter(|&x| lit(x, 50)).count() as f64;
     let column = (0..100).filter(|&y| lit(100, y)).count() as f64;
