@@ -148,6 +148,17 @@ fn nearest(q: f32, n: usize) -> usize {
     (q.round().max(0.0) as usize).min(n - 1)
 }
 
+/// Index coordinates `(x, y, z)` of plane coordinate `k` along axis `p` and in-plane
+/// coordinates `(u, v)` along the other two axes in ascending order.
+#[inline(always)]
+fn in_index_order(p: usize, k: f32, u: f32, v: f32) -> [f32; 3] {
+    match p {
+        0 => [k, u, v],
+        1 => [u, k, v],
+        _ => [u, v, k],
+    }
+}
+
 /// `(1 − e^{−σΔ})/σ` given `e = e^{−σΔ}`: exact for small `σΔ` by its series, `Δ` at σ = 0.
 #[inline(always)]
 fn weight(sigma: f32, delta: f32, e: f32) -> f32 {
@@ -464,13 +475,9 @@ impl<'a, T: Raw> Kernel<'a, T> {
             let k = (walk.k_first as isize + m as isize * walk.k_step) as usize;
             let u = u0 + m as f32 * du;
             let v = v0 + m as f32 * dv;
-            let q = {
-                let mut q = [0.0; 3];
-                q[p] = k as f32;
-                q[a] = u;
-                q[b] = v;
-                q
-            };
+            // The sample's index coordinates, built only where a reduced light lattice reads
+            // them (a write by a variable axis then a whole read stalls store forwarding).
+            let q = |u: f32, v: f32| in_index_order(p, k as f32, u, v);
             samples += 1;
             if m + PREFETCH_PLANES < walk.count {
                 // The voxels this ray reads a few planes on.
@@ -527,7 +534,9 @@ impl<'a, T: Raw> Kernel<'a, T> {
                 if !any && label.is_none() && probe == 0.0 {
                     continue;
                 }
-                self.segment(st, label, probe, delta, |out| self.light_at(&c, q, out))
+                self.segment(st, label, probe, delta, |out| {
+                    self.light_at(&c, q(u, v), out)
+                })
             } else {
                 let (ia, ib) = match offsets.get(m) {
                     Some(off) => (
@@ -555,10 +564,9 @@ impl<'a, T: Raw> Kernel<'a, T> {
                 if !any && label.is_none() && probe == 0.0 {
                     continue;
                 }
-                let mut qv = q;
-                qv[a] = ia as f32;
-                qv[b] = ib as f32;
-                self.segment(st, label, probe, delta, |out| self.light_at(&c, qv, out))
+                self.segment(st, label, probe, delta, |out| {
+                    self.light_at(&c, q(ia as f32, ib as f32), out)
+                })
             };
             if stop {
                 st.spent = true;
