@@ -238,7 +238,7 @@ pub fn memory_budget_bytes() -> u64 {
 /// The most bytes the image buffers of one `render` of `camera` hold at once: per pixel,
 /// the larger of
 /// * rendering — the pixel list (8 B), the linear RGB image (12 B) and, while its rays are
-///   traced, their Morton order (4 B), the pixels in that order (8 B) and their values
+///   traced, their Morton keys with their indices (8 B), the pixels in that order (8 B) and their values
 ///   (12 B); progressively, the
 ///   refiner's surface (refresh 2 B, linear 12 B, display 3 B; batches are bounded) and the
 ///   image copied out of it (12 B);
@@ -249,7 +249,7 @@ pub fn image_bytes(camera: &Camera, format: OutputFormat, progressive: bool) -> 
     let render_px: u64 = if progressive {
         2 + 12 + 3 + 12
     } else {
-        8 + 12 + 4 + 8 + 12
+        8 + 12 + 8 + 8 + 12
     };
     let write_px: u64 = match format {
         OutputFormat::Png => 12 + 3 + 2 * 3,

@@ -518,7 +518,8 @@ pub struct Renderer {
     view: View,
 }
 
-/// The Morton (Z-order) key of a pixel: the bits of `x` and `y` interleaved.
+/// The Morton (Z-order) key of a pixel: the bits of `x` and `y` interleaved (below 2³² for
+/// the image sides a camera may have, at most 16384, so it packs with a `u32` index).
 fn morton([x, y]: [u32; 2]) -> u64 {
     /// Spreads the 32 bits of `v` to the even bits of a `u64`.
     fn spread(v: u32) -> u64 {
@@ -685,18 +686,23 @@ impl Renderer {
         trace: impl Fn(&Ray, &mut Scratch, &mut FastState) -> RayResult + Sync,
     ) -> Result<(), RenderError> {
         let n = pixels.len();
-        let mut order: Vec<u32> = try_vec_with(n, "the render's pixel order", |i| i as u32)?;
+        // Each pixel's Morton key above its index, sorted as plain integers: the key is
+        // computed once a pixel, not at every comparison.
+        let mut order: Vec<u64> = try_vec_with(n, "the render's pixel order", |i| {
+            (morton(pixels[i]) << 32) | i as u64
+        })?;
         if pixels.len() < PARALLEL_SORT_PX {
-            order.sort_unstable_by_key(|&i| morton(pixels[i as usize]));
+            order.sort_unstable();
         } else {
-            order.par_sort_unstable_by_key(|&i| morton(pixels[i as usize]));
+            order.par_sort_unstable();
         }
-        let in_order = order.iter().map(|&i| pixels[i as usize]);
+        let index = |key: u64| (key & u64::from(u32::MAX)) as usize;
+        let in_order = order.iter().map(|&key| pixels[index(key)]);
         let sorted = try_collect(n, in_order, "the render's pixel order")?;
         let mut traced = try_zeroed_vec::<[f32; 3]>(n, "the rendered pixels")?;
         self.trace_in_order(ctx, &sorted, &mut traced, trace);
-        for (&i, rgb) in order.iter().zip(traced) {
-            out[i as usize] = rgb;
+        for (&key, rgb) in order.iter().zip(traced) {
+            out[index(key)] = rgb;
         }
         Ok(())
     }

@@ -106,6 +106,10 @@ pub fn density_stats(
                 }
             }
             for i in 0..nx {
+                // Nothing to add where no channel has density (most of a sparse stack).
+                if rho.iter().all(|r| r[i] == 0.0) {
+                    continue;
+                }
                 for a in 0..n {
                     let in_front = prefix[a][i] + 0.5 * rho[a][i] * dz_um;
                     for b in 0..n {

@@ -226,8 +226,8 @@ fn images_over_the_memory_budget_are_refused_before_allocating() {
     };
     let largest = side(MAX_IMAGE_SIDE_PX);
     let px = u64::from(MAX_IMAGE_SIDE_PX).pow(2);
-    // Per pixel: rendering holds 44 B (29 B progressively), writing a PNG 21 B, a TIFF 48 B.
-    assert_eq!(image_bytes(&largest, OutputFormat::Png, false), 44 * px);
+    // Per pixel: rendering holds 48 B (29 B progressively), writing a PNG 21 B, a TIFF 48 B.
+    assert_eq!(image_bytes(&largest, OutputFormat::Png, false), 48 * px);
     assert_eq!(image_bytes(&largest, OutputFormat::Png, true), 29 * px);
     assert_eq!(image_bytes(&largest, OutputFormat::Tiff, true), 48 * px);
     let budget = 4_000_000_000;
