@@ -9,7 +9,7 @@ use sfpview::illumination::{IllumMethod, IllumOptions};
 use sfpview::render::{CounterSnapshot, Counters, Model, Renderer};
 use sfpview::scene::{Absorb, Scene};
 use sfpview::viewing::Interp;
-use sfpview::volume::Volume;
+use sfpview::volume::{ChannelData, Volume};
 use std::sync::Arc;
 
 /// Two smooth 10³ channels (1 µm voxels).
@@ -226,4 +226,167 @@ fn cropped_away_material_costs_nothing() {
             f.samples
         );
     }
+}
+
+/// A sparse stack: a few blobs over dim noise, one-voxel lines, a bright corner voxel.
+fn sparse(i: usize, j: usize, k: usize, seed: usize) -> f32 {
+    let noise = ((i * 31 + j * 17 + k * 7 + seed * 13) % 11) as f32 / 10.0;
+    let (x, y, z) = (
+        i as f32 - 14.0,
+        j as f32 - 10.0,
+        k as f32 - 8.0 - seed as f32,
+    );
+    let blob = if x * x + y * y + z * z < 30.0 {
+        8.0
+    } else {
+        0.0
+    };
+    let line = if i == 3 + seed && j == 20 { 5.0 } else { 0.0 };
+    let corner = if (i, j, k) == (0, 0, 0) { 9.0 } else { 0.0 };
+    noise + blob + line + corner
+}
+
+/// Every fast mode on every view of `scene` (several views, axis and oblique) renders the
+/// same pixels with and without empty-space skipping.
+fn assert_skipping_changes_nothing(v: &Volume, s: &Scene, what: &str) {
+    let m = model(v, s, IllumMethod::Template);
+    let cells = m
+        .grid()
+        .view_cells()
+        .expect("a fresh model has its cell map");
+    assert!(cells.count() < cells.len(), "{what}: some cells are empty");
+    let plain = Arc::new(m.without_empty_space_skipping());
+    let m = Arc::new(m);
+    for (yaw, pitch) in [
+        (0.0, 0.0),
+        (90.0, 0.0),
+        (0.0, 90.0),
+        (37.0, -23.0),
+        (10.0, 89.99),
+    ] {
+        let mut camera = s.camera;
+        camera.yaw_deg = yaw;
+        camera.pitch_deg = pitch;
+        for interp in [
+            Interp::Template,
+            Interp::Nearest,
+            Interp::Bilinear,
+            Interp::Trilinear,
+        ] {
+            let render = |m: &Arc<Model>| {
+                Renderer::new(Arc::clone(m), &camera, interp)
+                    .expect("renderer")
+                    .render_image()
+                    .expect("fits in memory")
+                    .rgb
+            };
+            let (skipped, every) = (render(&m), render(&plain));
+            assert!(
+                every.iter().any(|p| p.iter().any(|&c| c > 0.0)),
+                "{what}: something is seen at yaw {yaw}, pitch {pitch}"
+            );
+            let differ: Vec<usize> = (0..every.len())
+                .filter(|&i| skipped[i] != every[i])
+                .collect();
+            assert!(
+                differ.is_empty(),
+                "{what}: {interp:?} at yaw {yaw}, pitch {pitch} differs with skipping at {} pixels, first {:?}: {:?} against {:?}",
+                differ.len(),
+                differ.first(),
+                differ.first().map(|&i| skipped[i]),
+                differ.first().map(|&i| every[i])
+            );
+        }
+    }
+}
+
+#[test]
+fn skipping_empty_space_changes_no_pixel() {
+    // Float channels with the window's low end above the noise, values at and just below it,
+    // NaN, ±∞ and negative values.
+    let mut v = volume(
+        [28, 24, 18],
+        [0.5, 0.5, 1.0],
+        &[
+            &|i, j, k| sparse(i, j, k, 0),
+            &|i, j, k| match (i + j + k) % 97 {
+                0 => f32::NAN,
+                1 => f32::NEG_INFINITY,
+                2 => -3.0,
+                3 => 2.0,
+                4 => 2.0 - 1e-6,
+                _ => sparse(i, j, k, 2),
+            },
+        ],
+    );
+    let mut s = scene(
+        vec![
+            material([1.0, 0.5, 0.2], 0.8, 0.2, 0.2),
+            material([0.2, 0.6, 1.0], 0.6, 0.1, 0.1),
+        ],
+        DVec3::new(0.4, -0.3, 1.0),
+    );
+    s.channels[0].window = [1.5, 9.0];
+    s.channels[1].window = [2.0, 9.0];
+    s.camera.width = 40;
+    s.camera.height = 36;
+    assert_skipping_changes_nothing(&v, &s, "f32");
+    // The same as u16 (read in place, the integer threshold), and with a probe through
+    // empty space and the blob (read apart from the cell map).
+    for ch in &mut v.channels {
+        let ChannelData::F32(values) = &ch.data else {
+            unreachable!("synthetic channels are f32")
+        };
+        let ints = values
+            .iter()
+            .map(|&x| {
+                if x.is_finite() {
+                    (x.max(0.0) * 1000.0) as u16
+                } else {
+                    0
+                }
+            })
+            .collect();
+        ch.data = ChannelData::U16(ints);
+    }
+    s.channels[0].window = [1500.0, 9000.0];
+    s.channels[1].window = [1999.0, 9000.0];
+    assert_skipping_changes_nothing(&v, &s, "u16");
+    s.probe = Some(sfpview::scene::defaults::default_probe(&v));
+    assert_skipping_changes_nothing(&v, &s, "u16 with a probe");
+}
+
+#[test]
+fn skipping_empty_space_changes_no_pixel_of_labels() {
+    // An integer channel of three labelled blobs, opened as labels by the defaults.
+    let mut v = volume(
+        [24, 20, 16],
+        [1.0; 3],
+        &[&|i, j, k| {
+            let d = |c: [f32; 3]| {
+                let (x, y, z) = (i as f32 - c[0], j as f32 - c[1], k as f32 - c[2]);
+                x * x + y * y + z * z
+            };
+            if d([6.0, 6.0, 5.0]) < 16.0 {
+                1.0
+            } else if d([16.0, 12.0, 9.0]) < 20.0 {
+                2.0
+            } else if d([8.0, 15.0, 11.0]) < 9.0 {
+                7.0
+            } else {
+                0.0
+            }
+        }],
+    );
+    for ch in &mut v.channels {
+        let ChannelData::F32(values) = &ch.data else {
+            unreachable!("synthetic channels are f32")
+        };
+        ch.data = ChannelData::U16(values.iter().map(|&x| x as u16).collect());
+    }
+    let mut s = sfpview::scene::defaults::default_scene(&v);
+    assert!(s.labels.is_some(), "the channel opens as labels");
+    s.camera.width = 40;
+    s.camera.height = 36;
+    assert_skipping_changes_nothing(&v, &s, "labels");
 }

@@ -10,6 +10,7 @@
 //!
 //! Invisible materials are not stored at all: they cost nothing.
 
+use super::view_cells::ViewCells;
 use super::{IndexBox, VolumeBox};
 use crate::error::RenderError;
 use crate::memory::{MemoryError, try_collect, try_filled, try_zeroed_vec};
@@ -300,6 +301,10 @@ pub struct DensityGrid {
     pub probe_material: Option<usize>,
     /// The probe's geometry block.
     pub probe: Option<ProbeBlock>,
+    /// The cells a view sample can meet something in (grey density or label; the probe
+    /// apart): `None` while stale after [`Self::rewindow`], until
+    /// [`Self::rebuild_view_cells`]. The kernels skip the others.
+    view_cells: Option<Arc<ViewCells>>,
 }
 
 /// Label material indices are stored as `u16`; more label materials than this are refused.
@@ -366,6 +371,7 @@ impl DensityGrid {
             labels: None,
             probe_material,
             probe: probe_material.and(probe),
+            view_cells: None,
         };
         // Labels: nearest neighbour, so one material index per voxel suffices.
         if let Some(c) = materials.label_channel
@@ -380,7 +386,31 @@ impl DensityGrid {
             });
             grid.labels = Some(Arc::new(labels));
         }
+        grid.rebuild_view_cells()?;
         Ok(grid)
+    }
+
+    /// Makes the map of occupied cells ([`ViewCells`]) anew for the grid's windows and
+    /// labels (fallibly).
+    pub fn rebuild_view_cells(&mut self) -> Result<(), MemoryError> {
+        self.view_cells = None;
+        self.view_cells = Some(Arc::new(ViewCells::new(self)?));
+        Ok(())
+    }
+
+    /// This grid without its map of occupied cells: read the same, nothing skipped (for
+    /// comparisons and benchmarks).
+    pub fn without_view_cells(&self) -> Self {
+        Self {
+            view_cells: None,
+            ..self.clone()
+        }
+    }
+
+    /// The map of occupied cells, when it is up to date (see [`Self::rebuild_view_cells`]).
+    #[inline]
+    pub fn view_cells(&self) -> Option<&ViewCells> {
+        self.view_cells.as_deref()
     }
 
     /// Change the window of file channel `channel` to `window` (the raw values stay as they
@@ -391,6 +421,7 @@ impl DensityGrid {
             return false;
         };
         slot.window = window;
+        self.view_cells = None;
         true
     }
 

@@ -9,6 +9,7 @@ pub mod coeffs;
 pub mod counters;
 pub mod grid;
 pub mod space;
+pub mod view_cells;
 
 pub use boxes::IndexBox;
 pub use clear::ClearCells;
@@ -16,3 +17,4 @@ pub use coeffs::Coeffs;
 pub use counters::{CounterSnapshot, Counters};
 pub use grid::{DensityGrid, DensitySample, ProbeBlock};
 pub use space::VolumeBox;
+pub use view_cells::ViewCells;

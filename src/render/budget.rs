@@ -5,8 +5,9 @@
 //! The estimate is an upper bound of the large buffers [`super::Model::new`] makes beyond the
 //! volume: the density grid's own values (none for grey channels stored as `u8`, `u16` or
 //! `f32`, which the grid reads in place; a converted copy of the others, and of every channel
-//! when their types differ; the material index of a label channel, u16 a voxel) and per light
-//! field its values (u16 a lattice point), with what its method allocates while it builds
+//! when their types differ; the material index of a label channel, u16 a voxel), the view
+//! kernels' occupied-cell map (two bits a voxel while it is made) and per light field its
+//! values (u16 a lattice point), with what its method allocates while it builds
 //! (template with ρ > 1: an f32 sum per lattice point; layer: an f32 σ^ex grid per voxel; back
 //! sampling: the f32 light the reference reads, and while it is marched the f32 light of
 //! every field interleaved). The reference's clear-cell map (a byte per voxel while it is
@@ -47,7 +48,11 @@ pub fn model_bytes(volume: &Volume, materials: &MaterialList, illum: IllumOption
         IllumMethod::Template => lattice.saturating_mul(2),
     };
     let fields = materials.light.columns.len() as u64;
+    // The occupied-cell map of the view kernels: a bit a voxel, and as much again while it
+    // is made.
+    let cells = voxels.div_ceil(64).saturating_mul(16);
     grey.saturating_add(labels)
+        .saturating_add(cells)
         .saturating_add(fields.saturating_mul(per_field))
 }
 

@@ -450,6 +450,16 @@ impl Model {
         &self.grid
     }
 
+    /// This model with its views read without empty-space skipping (the grid's map of
+    /// occupied cells left out, [`crate::model::ViewCells`]): the same images at the cost of
+    /// every sample, for comparisons and benchmarks.
+    pub fn without_empty_space_skipping(&self) -> Self {
+        Self {
+            grid: Arc::new(self.grid.without_view_cells()),
+            ..self.clone()
+        }
+    }
+
     /// The light fields (back sampling's are built here when first asked for: an error
     /// when they do not fit in memory).
     pub fn light(&self) -> Result<&Arc<LightFields>, RenderError> {

@@ -126,6 +126,11 @@ impl Model {
                     .rewindow(channel, window);
             }
         }
+        if let Some(grid) = new_grid.as_mut()
+            && grid.view_cells().is_none()
+        {
+            grid.rebuild_view_cells()?;
+        }
         let mut changed_blocks = Vec::new();
         if change.probe_geometry {
             let grid = new_grid.get_or_insert_with(|| (*self.grid).clone());

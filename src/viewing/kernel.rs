@@ -16,7 +16,7 @@ use super::planes::PlaneWalk;
 use super::template_cache::TemplateCache;
 use super::{Interp, RayResult, ViewContext, table};
 use crate::model::grid::{GreyView, Raw};
-use crate::model::{DensityGrid, ProbeBlock};
+use crate::model::{DensityGrid, ProbeBlock, ViewCells};
 use crate::prefetch::prefetch;
 use crate::scene::Ray;
 use crate::scene::camera::box_interval;
@@ -76,6 +76,8 @@ pub struct Kernel<'a, T: Raw> {
     shared: Option<Shared>,
     /// Linear strides of x, y, z.
     strides: [usize; 3],
+    /// The cells where a sample can meet a grey density or a label (see [`ViewCells`]).
+    cells: Option<&'a ViewCells>,
 }
 
 /// The scalar path's constants: per grey slot `(α^em, color·η)`.
@@ -228,7 +230,15 @@ impl<'a, T: Raw> Kernel<'a, T> {
             mean_group: c.mean_group,
             shared,
             strides: [1, nx, nx * ny],
+            cells: grid.view_cells(),
         })
+    }
+
+    /// Can a sample in the cell whose lower corner is voxel `index` (linear) meet a grey
+    /// density or a label? (Always, without a map.)
+    #[inline(always)]
+    fn occupied(&self, index: usize) -> bool {
+        self.cells.is_none_or(|c| c.occupied(index))
     }
 
     /// `T̄` of `st` (1 when the scene does not need it).
@@ -486,15 +496,17 @@ impl<'a, T: Raw> Kernel<'a, T> {
                 let (a0, da, _) = lerp_axis(u0 + ahead as f32 * du, na, sa);
                 let (b0, db, _) = lerp_axis(v0 + ahead as f32 * dv, nb, sb);
                 let i00 = kk * sp + a0 + b0;
-                for g in &self.grey {
-                    for i in [i00, i00 + da, i00 + db, i00 + da + db] {
-                        prefetch(g.values, i);
-                    }
-                }
-                if self.light_reduce == 1 {
-                    for field in &self.light {
+                if self.occupied(i00) {
+                    for g in &self.grey {
                         for i in [i00, i00 + da, i00 + db, i00 + da + db] {
-                            prefetch(field, i);
+                            prefetch(g.values, i);
+                        }
+                    }
+                    if self.light_reduce == 1 {
+                        for field in &self.light {
+                            for i in [i00, i00 + da, i00 + db, i00 + da + db] {
+                                prefetch(field, i);
+                            }
                         }
                     }
                 }
@@ -503,13 +515,23 @@ impl<'a, T: Raw> Kernel<'a, T> {
                 let (a0, da, fa) = lerp_axis(u, na, sa);
                 let (b0, db, fb) = lerp_axis(v, nb, sb);
                 let i00 = k * sp + a0 + b0;
-                let w11 = fa * fb;
+                let clear = !self.occupied(i00);
+                if clear && self.probe.is_none() {
+                    continue;
+                }
+                // Products of weights in [0, 1]: never negative (see `ViewCells`).
+                let (ga, gb) = (1.0 - fa, 1.0 - fb);
                 let c = Corners {
                     idx: [i00, i00 + da, i00 + db, i00 + da + db],
-                    w: [1.0 - fa - fb + w11, fa - w11, fb - w11, w11],
+                    w: [ga * gb, fa * gb, ga * fb, fa * fb],
                 };
-                let any = self.grey_at(&c, st);
-                let label = self.labels.and_then(|_| {
+                let any = if clear {
+                    st.rho.iter_mut().for_each(|r| *r = 0.0);
+                    false
+                } else {
+                    self.grey_at(&c, st)
+                };
+                let label = self.labels.filter(|_| !clear).and_then(|_| {
                     self.label_of(k * sp + nearest(u, na) * sa + nearest(v, nb) * sb)
                 });
                 let probe = if self.probe.is_some() {
@@ -546,12 +568,24 @@ impl<'a, T: Raw> Kernel<'a, T> {
                     None => (nearest(u, na), nearest(v, nb)),
                 };
                 let idx = k * sp + ia * sa + ib * sb;
+                let clear = !self.occupied(idx);
+                if clear && self.probe.is_none() {
+                    continue;
+                }
                 let c = Corners {
                     idx: [idx],
                     w: [1.0],
                 };
-                let any = self.grey_at(&c, st);
-                let label = self.labels.and_then(|_| self.label_of(idx));
+                let any = if clear {
+                    st.rho.iter_mut().for_each(|r| *r = 0.0);
+                    false
+                } else {
+                    self.grey_at(&c, st)
+                };
+                let label = self
+                    .labels
+                    .filter(|_| !clear)
+                    .and_then(|_| self.label_of(idx));
                 let probe = if self.probe.is_some() {
                     let mut o = [0; 3];
                     o[p] = k;
@@ -607,13 +641,14 @@ impl<'a, T: Raw> Kernel<'a, T> {
                 let (z0, dz, _) = lerp_axis(q0[2] + ahead * dq[2], nz, sz);
                 let i000 = x0 + y0 + z0;
                 let rows = [i000, i000 + dy, i000 + dz, i000 + dy + dz];
-                for g in &self.grey {
+                let seen = self.occupied(i000);
+                for g in self.grey.iter().filter(|_| seen) {
                     for &r in &rows {
                         prefetch(g.values, r);
                         prefetch(g.values, r + dx);
                     }
                 }
-                if self.light_reduce == 1 {
+                if self.light_reduce == 1 && seen {
                     for field in &self.light {
                         for &r in &rows {
                             prefetch(field, r);
@@ -626,6 +661,10 @@ impl<'a, T: Raw> Kernel<'a, T> {
             let (y0, dy, fy) = lerp_axis(q[1], ny, sy);
             let (z0, dz, fz) = lerp_axis(q[2], nz, sz);
             let i000 = x0 + y0 + z0;
+            let clear = !self.occupied(i000);
+            if clear && self.probe.is_none() {
+                continue;
+            }
             let (gx, gy, gz) = (1.0 - fx, 1.0 - fy, 1.0 - fz);
             let c = Corners {
                 idx: [
@@ -649,8 +688,13 @@ impl<'a, T: Raw> Kernel<'a, T> {
                     fx * fy * fz,
                 ],
             };
-            let any = self.grey_at(&c, st);
-            let label = self.labels.and_then(|_| {
+            let any = if clear {
+                st.rho.iter_mut().for_each(|r| *r = 0.0);
+                false
+            } else {
+                self.grey_at(&c, st)
+            };
+            let label = self.labels.filter(|_| !clear).and_then(|_| {
                 self.label_of(nearest(q[0], nx) + nearest(q[1], ny) * sy + nearest(q[2], nz) * sz)
             });
             let probe = if self.probe.is_some() {
