@@ -315,13 +315,14 @@ fn the_timed_schedule_raises_a0_for_a_slow_tracer_and_lowers_it_for_a_fast_one()
     // Target 200 µs per iteration. At 100 µs a ray the first response (the 48 rays of the
     // raster and more) takes over 5/4 of it: a₀ rises by a₀/4, from 24 to 30, and each later
     // iteration is slow too, so Δa falls. At no cost at all every iteration is fast: a₀ falls
-    // to 18.
+    // to 18. The steps have a time budget (10 s: all of it fits one step), as only such
+    // steps tune the schedule.
     for (per_ray, a0) in [(Duration::from_micros(100), 30), (Duration::ZERO, 18)] {
         let (clock, dynamic) = manual_clock();
         let tracer = Synth::new(64, 48, Pattern::default()).charging(&clock, per_ray);
         let mut r =
             Refiner::with_clock(&tracer, timed(Duration::from_micros(200)), dynamic).unwrap();
-        converge(&mut r, &tracer, Budget::Rays(u64::MAX));
+        converge(&mut r, &tracer, Budget::Micros(10_000_000));
         assert_exact(&r, &tracer, &format!("{per_ray:?} a ray"));
         let (tuned_a0, tuned_da) = r.a0_da();
         assert_eq!(tuned_a0, a0, "{per_ray:?} a ray");
@@ -333,6 +334,61 @@ fn the_timed_schedule_raises_a0_for_a_slow_tracer_and_lowers_it_for_a_fast_one()
             r.restart(&tracer);
             assert_eq!(r.step(&tracer, Budget::Rays(1)).threshold, 30);
         }
+    }
+}
+
+#[test]
+fn a_view_converged_in_one_unbounded_step_does_not_steer_the_next_views_refinement() {
+    // `Session::converge` (benches, tests) converges a view in one step without a time budget,
+    // on a quiet or a loaded machine: here its rays cost 1 µs or 100 µs of the injected clock.
+    // The next view, refined in 100 µs steps at 1 µs a ray, must then be refined exactly as by
+    // a fresh refiner — the same pixels traced in the same order, the same schedule after —
+    // whatever the old view cost: a step without a time budget tunes no a₀ or Δa, and the
+    // cost of the rays left is estimated from the new view's rays, not the old view's. (With
+    // a 1 ms target and Δa from 1 the fresh refiner ends an iteration at a ≥ 0 with at most
+    // 1000 pixels left, and then finishes at once, a = −1.)
+    let options = RefinerOptions {
+        schedule: Schedule::Timed {
+            a0: 24,
+            da: 1,
+            target: Duration::from_millis(1),
+        },
+        ..RefinerOptions::default()
+    };
+    let budget = Budget::Micros(100);
+    let per_ray = Duration::from_micros(1);
+    let turned = Pattern {
+        pan: (7, -3),
+        freq: 0.17,
+        ..Pattern::default()
+    };
+    let (clock, dynamic) = manual_clock();
+    let after = Synth::new(64, 48, turned.clone()).charging(&clock, per_ray);
+    let mut fresh = Refiner::with_clock(&after, options, dynamic).unwrap();
+    converge(&mut fresh, &after, budget);
+    assert_exact(&fresh, &after, "fresh");
+    let fresh_order = after.take_log();
+    assert_eq!(fresh_order.len(), 64 * 48);
+    for old_cost in [Duration::from_micros(1), Duration::from_micros(100)] {
+        let (clock, dynamic) = manual_clock();
+        let before = Synth::new(64, 48, Pattern::default()).charging(&clock, old_cost);
+        let after = Synth::new(64, 48, turned.clone()).charging(&clock, per_ray);
+        let mut r = Refiner::with_clock(&before, options, dynamic).unwrap();
+        converge(&mut r, &before, Budget::Rays(u64::MAX));
+        assert_eq!(
+            r.a0_da(),
+            (24, 1),
+            "{old_cost:?} a ray: tuned without a time budget"
+        );
+        r.restart(&after);
+        converge(&mut r, &after, budget);
+        let what = format!("after a view at {old_cost:?} a ray");
+        assert_exact(&r, &after, &what);
+        assert!(
+            after.take_log() == fresh_order,
+            "{what}: traced in another order than from scratch"
+        );
+        assert_eq!(r.a0_da(), fresh.a0_da(), "{what}");
     }
 }
 

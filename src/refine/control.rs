@@ -16,6 +16,10 @@
 //!   and applies from the next iteration on.
 //! * whenever tracing every pixel left is expected to take no longer than the target (see
 //!   [`Control::finish_if_within`]), the current iteration becomes the last (`a = −1`).
+//! * an iteration that ran, even in part, in a step without a time budget (a ray budget:
+//!   a test, a bench converging a view before timing an edit, a full render) tunes nothing:
+//!   its time is not paced by a frame, and it would leave the next edit a schedule tuned by
+//!   whatever the machine's load was then.
 //!
 //! The threshold only decides the order of work; the converged image never depends on it.
 
@@ -57,6 +61,8 @@ pub struct Control {
     iteration: u32,
     threshold: i16,
     elapsed: Duration,
+    /// True when part of the current iteration ran without a time budget.
+    unpaced: bool,
 }
 
 impl Control {
@@ -74,6 +80,7 @@ impl Control {
             iteration: 0,
             threshold: i16::from(a0),
             elapsed: Duration::ZERO,
+            unpaced: false,
         }
     }
 
@@ -82,6 +89,7 @@ impl Control {
         self.iteration = 0;
         self.threshold = i16::from(self.a0);
         self.elapsed = Duration::ZERO;
+        self.unpaced = false;
     }
 
     /// The threshold `a` of the current iteration: a pixel whose variation `v > a` is traced.
@@ -99,15 +107,20 @@ impl Control {
         (self.a0, self.da)
     }
 
-    /// Adds active time spent in the current iteration.
-    pub fn add_time(&mut self, dt: Duration) {
+    /// Adds active time spent in the current iteration, in a step with a time budget
+    /// (`paced`) or without one (then the iteration tunes nothing).
+    pub fn add_time(&mut self, dt: Duration, paced: bool) {
         self.elapsed += dt;
+        self.unpaced |= !paced;
     }
 
     /// Ends the current iteration: tunes `a₀` or `Δa` from its time (scaled by
-    /// `view_px / work_px`) and lowers the threshold.
+    /// `view_px / work_px`) unless part of it ran without a time budget, and lowers the
+    /// threshold.
     pub fn end_iteration(&mut self, view_px: usize, work_px: usize) {
-        if let Schedule::Timed { target, .. } = self.schedule {
+        if let Schedule::Timed { target, .. } = self.schedule
+            && !self.unpaced
+        {
             let scale = view_px.max(1) as f64 / work_px.max(1) as f64;
             let spent = self.elapsed.as_secs_f64() * scale;
             let target = target.as_secs_f64();
@@ -133,6 +146,7 @@ impl Control {
         self.threshold = if next < 0 { -1 } else { next };
         self.iteration += 1;
         self.elapsed = Duration::ZERO;
+        self.unpaced = false;
     }
 }
 
@@ -208,15 +222,15 @@ mod tests {
             target,
         });
         // First response 4× too slow on a quarter of the view: 16× too slow.
-        c.add_time(Duration::from_millis(10));
+        c.add_time(Duration::from_millis(10), true);
         c.end_iteration(400, 100);
         assert_eq!(c.a0_da(), (20, 8));
         // A later iteration far too fast: Δa grows.
-        c.add_time(Duration::from_micros(10));
+        c.add_time(Duration::from_micros(10), true);
         c.end_iteration(400, 400);
         assert_eq!(c.a0_da(), (20, 10));
         // Within the band: nothing changes.
-        c.add_time(Duration::from_millis(10));
+        c.add_time(Duration::from_millis(10), true);
         c.end_iteration(400, 400);
         assert_eq!(c.a0_da(), (20, 10));
         c.restart();
@@ -229,5 +243,30 @@ mod tests {
         });
         c.end_iteration(1, 1);
         assert_eq!(c.a0_da(), (1, 1));
+    }
+
+    #[test]
+    fn an_iteration_run_partly_without_a_time_budget_tunes_nothing() {
+        let target = Duration::from_millis(10);
+        let mut c = Control::new(Schedule::Timed {
+            a0: 16,
+            da: 8,
+            target,
+        });
+        // A slow first response, half of it in a step with a ray budget: a₀ stays.
+        c.add_time(Duration::from_millis(20), true);
+        c.add_time(Duration::from_millis(20), false);
+        c.end_iteration(100, 100);
+        assert_eq!(c.a0_da(), (16, 8));
+        // The next iteration, wholly paced and far too fast, tunes Δa again.
+        c.add_time(Duration::from_micros(10), true);
+        c.end_iteration(100, 100);
+        assert_eq!(c.a0_da(), (16, 10));
+        // After an edit the first response is paced again: slow, a₀ rises.
+        c.add_time(Duration::from_millis(5), false);
+        c.restart();
+        c.add_time(Duration::from_millis(20), true);
+        c.end_iteration(100, 100);
+        assert_eq!(c.a0_da(), (20, 10));
     }
 }

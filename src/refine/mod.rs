@@ -25,7 +25,8 @@
 //!   iteration share batches (the variation kept with a traced pixel is measured when its
 //!   batch is stored, in visiting order, so it is the same as with a batch per pass).
 //! * Under a timed schedule, when tracing every pixel left is expected to fit one iteration's
-//!   target (at the mean ray cost measured so far) the current iteration becomes the last: a
+//!   target (at the mean ray cost of the edit's rays so far, or of the last edit's before
+//!   the first ray) the current iteration becomes the last: a
 //!   small edit such as a probe move is answered exactly in one tracer call instead of a
 //!   call per pass and iteration.
 //!

@@ -80,8 +80,8 @@ pub struct Refiner {
     dirty: Rect,
     /// Measured cost of a ray, for sizing batches under a time budget.
     ns_per_ray: Option<f64>,
-    /// Time spent in [`Tracer::trace`] since the refiner was made, for the mean ray cost.
-    trace_ns_total: u128,
+    /// The mean ray cost of the current edit (else the last one), for the early finish.
+    edit_cost: EditCost,
     /// The pixels queued for the next [`Tracer::trace`] call, in visiting order.
     batch: Vec<[u32; 2]>,
     traced: Vec<[f32; 3]>,
@@ -124,7 +124,7 @@ impl Refiner {
             rays_total: 0,
             dirty: Rect::default(),
             ns_per_ray: None,
-            trace_ns_total: 0,
+            edit_cost: EditCost::default(),
             batch: Vec::new(),
             traced: Vec::new(),
             clock,
@@ -317,18 +317,16 @@ impl Refiner {
             .filter(|r| !r.is_traced())
             .count();
         self.work = self.untraced_bounds(Rect::full(w, h)).0;
+        self.edit_cost.next_edit();
         self.control.restart();
         self.finish_when_cheap();
         self.cursor = Cursor::start_of(0);
     }
 
-    /// The expected time to trace every pixel left, at the mean ray cost measured over the
-    /// refiner's life; `None` before the first ray.
+    /// The expected time to trace every pixel left, at the mean ray cost of the current
+    /// edit ([`EditCost`]); `None` before the first ray.
     fn estimated_rest(&self) -> Option<Duration> {
-        (self.rays_total > 0).then(|| {
-            let ns = self.trace_ns_total * self.untraced as u128 / u128::from(self.rays_total);
-            Duration::from_nanos(u64::try_from(ns).unwrap_or(u64::MAX))
-        })
+        self.edit_cost.time_of(self.untraced)
     }
 
     /// Under a timed schedule, when tracing every pixel left is expected to fit in one
@@ -385,6 +383,8 @@ impl Refiner {
             Budget::Micros(us) => Some(start + Duration::from_micros(us)),
             Budget::Rays(_) => None,
         };
+        // Only a step with a time budget tunes the timed schedule (see [`super::control`]).
+        let paced = deadline.is_some();
         let mut rays = 0u64;
         let mut iteration_clock = start;
         while self.untraced > 0 {
@@ -412,7 +412,7 @@ impl Refiner {
             }
             rays += self.flush(tracer);
             match end {
-                ScanEnd::PassEnd => self.next_pass(&mut iteration_clock),
+                ScanEnd::PassEnd => self.next_pass(&mut iteration_clock, paced),
                 ScanEnd::BatchFull => {}
                 ScanEnd::Deadline => break,
             }
@@ -421,7 +421,8 @@ impl Refiner {
             }
         }
         let now = self.clock.now();
-        self.control.add_time(now.saturating_sub(iteration_clock));
+        self.control
+            .add_time(now.saturating_sub(iteration_clock), paced);
         StepProgress {
             rays,
             pass: self.cursor.pass,
@@ -444,15 +445,18 @@ impl Refiner {
     }
 
     /// Moves the cursor to the next pass; after the last pass the iteration ends, the control
-    /// loop lowers `a`, and the next iteration starts at pass 1 (the raster is traced by then).
-    fn next_pass(&mut self, iteration_clock: &mut Duration) {
+    /// loop lowers `a` (tuned by the iteration's time if it ran only in `paced` steps, those
+    /// with a time budget), and the next iteration starts at pass 1 (the raster is traced by
+    /// then).
+    fn next_pass(&mut self, iteration_clock: &mut Duration, paced: bool) {
         let next = self.cursor.pass + 1;
         if next < self.geometry.pass_count() {
             self.cursor = Cursor::start_of(next);
             return;
         }
         let now = self.clock.now();
-        self.control.add_time(now.saturating_sub(*iteration_clock));
+        self.control
+            .add_time(now.saturating_sub(*iteration_clock), paced);
         *iteration_clock = now;
         let (w, h) = self.size();
         self.control
@@ -579,7 +583,7 @@ impl Refiner {
         let t0 = self.clock.now();
         tracer.trace(&batch, &mut traced);
         let spent = self.clock.now().saturating_sub(t0);
-        self.trace_ns_total += spent.as_nanos();
+        self.edit_cost.add(spent, n as u64);
         let ns = spent.as_nanos() as f64 / n as f64;
         self.ns_per_ray = Some(self.ns_per_ray.map_or(ns, |old| 0.75 * old + 0.25 * ns));
         // In visiting order: a pixel's neighbours are assigned (and have broadcast) before it.
@@ -628,5 +632,48 @@ impl Refiner {
                 }
             });
         }
+    }
+}
+
+/// The mean cost of a ray for the early finish ([`Refiner::estimated_rest`]): over the rays of
+/// the current edit, or of the last edit that traced any while the current one has traced
+/// none yet. Not over the refiner's life: a view converged on a loaded machine, or with rays
+/// of another cost (another zoom, another angle), would otherwise decide when a later view
+/// finishes — too late, in more iterations than from scratch, or too early.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+struct EditCost {
+    /// Time in [`Tracer::trace`] and rays traced since the current edit, ns.
+    ns: u128,
+    rays: u64,
+    /// The same over the last edit that traced rays.
+    last: (u128, u64),
+}
+
+impl EditCost {
+    /// A new edit starts: the current edit's totals become the last ones (if it traced any).
+    fn next_edit(&mut self) {
+        if self.rays > 0 {
+            self.last = (self.ns, self.rays);
+        }
+        (self.ns, self.rays) = (0, 0);
+    }
+
+    /// `rays` more rays took `spent` in the tracer.
+    fn add(&mut self, spent: Duration, rays: u64) {
+        self.ns += spent.as_nanos();
+        self.rays += rays;
+    }
+
+    /// The expected time of `rays` rays at the mean cost; `None` before the first ray.
+    fn time_of(&self, rays: usize) -> Option<Duration> {
+        let (ns, n) = if self.rays > 0 {
+            (self.ns, self.rays)
+        } else {
+            self.last
+        };
+        (n > 0).then(|| {
+            let total = ns * rays as u128 / u128::from(n);
+            Duration::from_nanos(u64::try_from(total).unwrap_or(u64::MAX))
+        })
     }
 }
