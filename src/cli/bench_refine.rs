@@ -16,7 +16,6 @@ use clap::Args;
 use glam::DVec3;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::time::Instant;
 
 /// Arguments of `sfpview bench refine`.
 #[derive(Debug, Args)]
@@ -44,9 +43,9 @@ pub struct RefineBenchArgs {
     /// Time budget of one refinement step (one GUI frame), ms (at least 1).
     #[arg(long, default_value_t = 20)]
     pub step_ms: u64,
-    /// Runs of each interaction in each mode (alternating; at least 1); the fastest to
-    /// converge of each mode is reported, so that a run slowed by other processes on a shared
-    /// machine does not decide the comparison.
+    /// Runs of each interaction in each mode (alternating; at least 1), and of each mode's
+    /// model update; the fastest of each is reported, so that a run slowed by other
+    /// processes on a shared machine does not decide the comparison.
     #[arg(long, default_value_t = 3)]
     pub repeat: u32,
 }
@@ -135,10 +134,12 @@ pub struct InteractionResult {
     /// The chart title.
     pub title: &'static str,
     /// Time to prepare the new model and renderer by editing the old model
-    /// ([`Session::plan`]), ms; counted in the accelerated run's times.
+    /// ([`Session::plan`]), ms, best of [`Settings::repeat`]; counted in the accelerated
+    /// run's times.
     pub prepare_ms: f64,
     /// Time to prepare them from nothing ([`Model::new`] when the interaction changes the
-    /// scene, else only the renderer), ms; counted in the scratch run's times.
+    /// scene, else only the renderer), ms, best of [`Settings::repeat`]; counted in the
+    /// scratch run's times.
     pub scratch_prepare_ms: f64,
     /// Pixels the accelerated redraw marks (the changed-pixel mask, or the uncovered part).
     pub marked_px: Option<usize>,
@@ -313,9 +314,9 @@ pub fn after_scene(interaction: &str, before: &Scene, volume: &Volume) -> Scene 
 }
 
 /// Measures every interaction on `volume` with `scene` (made ready by [`bench_scene`]). Each
-/// run's times start at the edit and include the model update of its mode: editing the old
-/// model (accelerated) or building the new one from nothing (scratch; nothing for a camera
-/// change, whose model is the old one).
+/// run's times start at the edit and include the model update of its mode, the best of
+/// `settings.repeat` like the runs: editing the old model (accelerated) or building the new
+/// one from nothing (scratch; nothing for a camera change, whose model is the old one).
 pub fn bench(
     volume: impl Into<Arc<Volume>>,
     scene: Scene,
@@ -342,11 +343,11 @@ pub fn bench(
     let mut results = Vec::new();
     for (interaction, title) in INTERACTIONS {
         let after = after_scene(interaction, &scene, &volume);
-        let t0 = Instant::now();
-        let plan = before
-            .plan(after.clone(), settings.illum, settings.interp)
-            .with_context(|| format!("{interaction}: cannot prepare the new view"))?;
-        let prepare_ms = t0.elapsed().as_secs_f64() * 1e3;
+        let (took, plan) = super::timing::best_of(settings.repeat, || {
+            Ok(before.plan(after.clone(), settings.illum, settings.interp)?)
+        })
+        .with_context(|| format!("{interaction}: cannot prepare the new view"))?;
+        let prepare_ms = super::timing::ms(took);
         let marked_px = plan.redraws.iter().find_map(|r| match r {
             Redraw::Invalidate(mask) => Some(mask.count()),
             Redraw::Translate { dx_px, dy_px } => {
