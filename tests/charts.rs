@@ -60,11 +60,52 @@ fn the_command_line_parses() {
             sfpview::cli::bench::BenchArgs::Charts(ref a)
         )) if a.quick && a.source.sample
     ));
+    let only = sfpview::cli::Cli::try_parse_from([
+        "sfpview",
+        "bench",
+        "charts",
+        "--sample",
+        "--only",
+        "refine,table1",
+        "--out-dir",
+        "out",
+    ])
+    .expect("parses");
+    assert!(matches!(
+        only.command,
+        Some(sfpview::cli::Command::Bench(
+            sfpview::cli::bench::BenchArgs::Charts(ref a)
+        )) if a.only == [charts::Part::Refine, charts::Part::Table1]
+    ));
     // `bench methods` is gone: `bench charts` replaces it.
     assert!(
         sfpview::cli::Cli::try_parse_from(["sfpview", "bench", "methods", "--out-dir", "o"])
             .is_err()
     );
+}
+
+#[test]
+fn only_the_parts_asked_for_are_written_and_table1_brings_the_refinement() {
+    let bench = Bench::new("specimen".into(), scaling::specimen(12), tiny_sweep()).unwrap();
+    for (parts, files) in [
+        (
+            &[charts::Part::Table1][..],
+            &["refine.csv", "refine.png", "table1.csv", "table1.md"][..],
+        ),
+        (
+            &[charts::Part::Scaling][..],
+            &["scaling.csv", "scaling.png"][..],
+        ),
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        charts::write_parts(&bench, dir.path(), parts, |_| {}).unwrap();
+        let mut names: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        assert_eq!(names, files, "{parts:?}");
+    }
 }
 
 #[test]

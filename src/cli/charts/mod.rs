@@ -1,4 +1,4 @@
-//! `sfpview bench charts [PATH | --sample] [--quick] --out-dir DIR`: every speed/accuracy CSV
+//! `sfpview bench charts [PATH | --sample] [--quick] [--only PART,…] --out-dir DIR`: every speed/accuracy CSV
 //! and chart in one run (issue 12 §2).
 //!
 //! | file | what |
@@ -45,6 +45,37 @@ pub struct ChartsArgs {
     /// Folder for the CSV files, the charts and table1.md (created when missing).
     #[arg(long)]
     pub out_dir: PathBuf,
+    /// Only these parts, comma-separated (every part when absent): the files of the others
+    /// are left as they are. `table1` reads the refinement's figures, so it runs `refine`
+    /// too.
+    #[arg(long, value_enum, value_delimiter = ',')]
+    pub only: Vec<Part>,
+}
+
+/// A part of the bench: the files it writes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Part {
+    /// `interp.csv` / `.png`.
+    Interp,
+    /// `illum.csv` / `.png`.
+    Illum,
+    /// `refine.csv` / `.png`.
+    Refine,
+    /// `scaling.csv` / `.png`.
+    Scaling,
+    /// `table1.csv` / `.md`.
+    Table1,
+}
+
+impl Part {
+    /// Every part, in the order they run.
+    pub const ALL: [Self; 5] = [
+        Self::Interp,
+        Self::Illum,
+        Self::Refine,
+        Self::Scaling,
+        Self::Table1,
+    ];
 }
 
 /// What one run measures: view sizes, the sweeps and the repetitions.
@@ -264,7 +295,12 @@ pub fn run(args: &ChartsArgs) -> anyhow::Result<()> {
     };
     let name = csv_field(&volume_name(&args.source));
     let bench = Bench::new(name, volume, sweep)?;
-    write_all(&bench, &args.out_dir, |text| print!("{text}"))?;
+    let parts = if args.only.is_empty() {
+        &Part::ALL[..]
+    } else {
+        &args.only[..]
+    };
+    write_parts(&bench, &args.out_dir, parts, |text| print!("{text}"))?;
     println!(
         "bench charts{} on {}: {:.1} s",
         if args.quick { " --quick" } else { "" },
@@ -277,7 +313,18 @@ pub fn run(args: &ChartsArgs) -> anyhow::Result<()> {
 /// Measure everything on `bench` and write the files into `dir` (which exists), each
 /// atomically as soon as it is measured; `report` gets what is printed on the way (the
 /// refinement summary, the fitted exponents, Table 1, and the wall time of each part).
-pub fn write_all(bench: &Bench, dir: &Path, mut report: impl FnMut(&str)) -> anyhow::Result<()> {
+pub fn write_all(bench: &Bench, dir: &Path, report: impl FnMut(&str)) -> anyhow::Result<()> {
+    write_parts(bench, dir, &Part::ALL, report)
+}
+
+/// [`write_all`] for `parts` only (and the refinement when Table 1 is asked for: it reads
+/// the refinement's figures).
+pub fn write_parts(
+    bench: &Bench,
+    dir: &Path,
+    parts: &[Part],
+    mut report: impl FnMut(&str),
+) -> anyhow::Result<()> {
     let what = bench.what();
     let mut part = Instant::now();
     let mut took = || {
@@ -285,35 +332,46 @@ pub fn write_all(bench: &Bench, dir: &Path, mut report: impl FnMut(&str)) -> any
         part = Instant::now();
         s
     };
-    let rows = interp::measure(bench)?;
-    write(dir, "interp.csv", interp::csv(&rows).as_bytes())?;
-    write(dir, "interp.png", &interp::chart(&rows, &what, bench)?)?;
-    report(&format!(
-        "interp.csv: {} rows, {:.0} s\n",
-        rows.len(),
-        took()
-    ));
-
-    let rows = illum::measure(bench)?;
-    write(dir, "illum.csv", illum::csv(&rows).as_bytes())?;
-    write(dir, "illum.png", &illum::chart(&rows, &what, bench)?)?;
-    report(&format!(
-        "illum.csv: {} rows, {:.0} s\n",
-        rows.len(),
-        took()
-    ));
-
-    let refined = refine::measure(bench)?;
-    super::bench_refine::write_outputs(&refined, dir)?;
-    report(&refined.summary());
-    report(&format!("refine.csv: {:.0} s\n", took()));
-
-    let rows = scaling::measure(&bench.sweep, bench.sweep.runs)?;
-    write(dir, "scaling.csv", scaling::csv(&rows).as_bytes())?;
-    write(dir, "scaling.png", &scaling::chart(&rows, &bench.sweep)?)?;
-    report(&scaling::exponents_text(&rows, &bench.sweep));
-    report(&format!("scaling.csv: {:.0} s\n", took()));
-
+    let wants = |part| parts.contains(&part);
+    if wants(Part::Interp) {
+        let rows = interp::measure(bench)?;
+        write(dir, "interp.csv", interp::csv(&rows).as_bytes())?;
+        write(dir, "interp.png", &interp::chart(&rows, &what, bench)?)?;
+        report(&format!(
+            "interp.csv: {} rows, {:.0} s\n",
+            rows.len(),
+            took()
+        ));
+    }
+    if wants(Part::Illum) {
+        let rows = illum::measure(bench)?;
+        write(dir, "illum.csv", illum::csv(&rows).as_bytes())?;
+        write(dir, "illum.png", &illum::chart(&rows, &what, bench)?)?;
+        report(&format!(
+            "illum.csv: {} rows, {:.0} s\n",
+            rows.len(),
+            took()
+        ));
+    }
+    let refined = if wants(Part::Refine) || wants(Part::Table1) {
+        let refined = refine::measure(bench)?;
+        super::bench_refine::write_outputs(&refined, dir)?;
+        report(&refined.summary());
+        report(&format!("refine.csv: {:.0} s\n", took()));
+        Some(refined)
+    } else {
+        None
+    };
+    if wants(Part::Scaling) {
+        let rows = scaling::measure(&bench.sweep, bench.sweep.runs)?;
+        write(dir, "scaling.csv", scaling::csv(&rows).as_bytes())?;
+        write(dir, "scaling.png", &scaling::chart(&rows, &bench.sweep)?)?;
+        report(&scaling::exponents_text(&rows, &bench.sweep));
+        report(&format!("scaling.csv: {:.0} s\n", took()));
+    }
+    let Some(refined) = refined.filter(|_| wants(Part::Table1)) else {
+        return Ok(());
+    };
     let table = table1::measure(bench, &refined)?;
     write(dir, "table1.csv", table1::csv(&table).as_bytes())?;
     let markdown = table1::markdown(&table, &what, bench);
