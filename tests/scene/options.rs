@@ -234,7 +234,7 @@ fn images_over_the_memory_budget_are_refused_before_allocating() {
     let err = check_image_memory(&largest, OutputFormat::Png, false, budget).unwrap_err();
     let msg = format!("{err:#}");
     assert!(
-        msg.contains("16384×16384") && msg.contains("11.81 GB") && msg.contains("4.00 GB"),
+        msg.contains("16384×16384") && msg.contains("12.88 GB") && msg.contains("4.00 GB"),
         "{msg}"
     );
     assert!(check_image_memory(&side(8192), OutputFormat::Png, false, budget).is_ok());
