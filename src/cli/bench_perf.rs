@@ -652,15 +652,17 @@ fn measure(
     }
     renders(&mut st, &model, &scene, &ctx)?;
     interactions(&mut st, &model, &scene, &ctx)?;
-    drop(model);
-    if st.want(&["peak_rss_mb"]) {
-        st.push("peak_rss_mb", window_peak_mb(path, size, &ctx)?, "MB");
-    }
     let stack_bytes = volume
         .channels
         .iter()
         .map(|c| c.data.sample_type().bytes() * volume.voxel_count())
         .sum();
+    // The window holds one stack: the measured sequence loads its own.
+    drop(model);
+    drop(volume);
+    if st.want(&["peak_rss_mb"]) {
+        st.push("peak_rss_mb", window_peak_mb(path, size, &ctx)?, "MB");
+    }
     Ok((st.rows, stack_bytes))
 }
 

@@ -202,11 +202,16 @@ impl ModelLight {
 
     /// `fields`, already built (selective re-illumination's).
     fn built(fields: LightFields) -> Self {
+        // Every part but the fields themselves (cloning those to drop them would hold a
+        // second copy of every field for a moment).
         let bare = LightFields {
             method: IllumMethod::None,
+            lattice: fields.lattice,
             fields: Vec::new(),
+            l0: fields.l0,
+            groups: fields.groups,
+            direction: fields.direction,
             template: None,
-            ..fields.clone()
         };
         Self {
             fields: OnceLock::from(Arc::new(fields)),
