@@ -491,10 +491,12 @@ fn load_as_window(path: &Path) -> anyhow::Result<Volume> {
     Ok(volume)
 }
 
-/// A session at `scene`'s view, converged.
+/// A session at `scene`'s view, converged in the window's steps (so its timed schedule is
+/// tuned as the window's is when the next edit comes).
 fn converged_session(model: Arc<Model>, scene: &Scene, interp: Interp) -> anyhow::Result<Session> {
     let mut s = Session::new(model, &scene.camera, interp, RefinerOptions::default())?;
-    s.converge();
+    let budget = Budget::Micros(WINDOW_STEP.as_micros() as u64);
+    while !s.step(budget).done {}
     Ok(s)
 }
 
