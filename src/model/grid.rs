@@ -10,7 +10,7 @@
 //!
 //! Invisible materials are not stored at all: they cost nothing.
 
-use super::view_cells::ViewCells;
+use super::view_cells::{self, ViewCells};
 use super::{IndexBox, VolumeBox};
 use crate::error::RenderError;
 use crate::memory::{MemoryError, try_collect, try_filled, try_zeroed_vec};
@@ -103,7 +103,7 @@ impl DensitySample {
 
 /// The sample types the fast viewing kernels read grey values in: every stored type is
 /// read as one of these ([`DensityGrid`] converts the others once, exactly where it can).
-pub trait Raw: Copy + Send + Sync + 'static {
+pub trait Raw: Copy + Send + Sync + PartialOrd + 'static {
     /// The value as `f32`; a NaN becomes `nan` (SPEC §2: a NaN raw value counts as `lo`;
     /// integers are never NaN), and ±∞ becomes ±[`BEYOND_WINDOW`].
     fn value(self, nan: f32) -> f32;
@@ -113,9 +113,17 @@ pub trait Raw: Copy + Send + Sync + 'static {
 
     /// The samples of `values` when they hold this type.
     fn of_owned(values: &OwnedValues) -> Option<&[Self]>;
+
+    /// For an integer type, the least value that can give a density above 0 through the
+    /// window `(lo, scale)` ([`view_cells::integer_threshold`]); `None` to test each value.
+    fn occupancy_threshold(lo: f32, scale: f32) -> Option<Self>;
 }
 
 impl Raw for u8 {
+    fn occupancy_threshold(lo: f32, scale: f32) -> Option<Self> {
+        view_cells::integer_threshold(255, lo, scale).and_then(|t| Self::try_from(t).ok())
+    }
+
     #[inline(always)]
     fn value(self, _nan: f32) -> f32 {
         f32::from(self)
@@ -137,6 +145,10 @@ impl Raw for u8 {
 }
 
 impl Raw for u16 {
+    fn occupancy_threshold(lo: f32, scale: f32) -> Option<Self> {
+        view_cells::integer_threshold(65535, lo, scale).and_then(|t| Self::try_from(t).ok())
+    }
+
     #[inline(always)]
     fn value(self, _nan: f32) -> f32 {
         f32::from(self)
@@ -158,6 +170,10 @@ impl Raw for u16 {
 }
 
 impl Raw for f32 {
+    fn occupancy_threshold(_: f32, _: f32) -> Option<Self> {
+        None
+    }
+
     #[inline(always)]
     fn value(self, nan: f32) -> f32 {
         if self.is_nan() {
@@ -394,8 +410,42 @@ impl DensityGrid {
     /// labels (fallibly).
     pub fn rebuild_view_cells(&mut self) -> Result<(), MemoryError> {
         self.view_cells = None;
-        self.view_cells = Some(Arc::new(ViewCells::new(self)?));
+        let cells = match self.kind {
+            RawKind::U8 => self.make_view_cells::<u8>(),
+            RawKind::U16 => self.make_view_cells::<u16>(),
+            RawKind::F32 => self.make_view_cells::<f32>(),
+        }?;
+        self.view_cells = Some(Arc::new(cells));
         Ok(())
+    }
+
+    /// The occupied cells of the grid read as `T`: a voxel is occupied where a grey slot can
+    /// give a density above 0 ([`view_cells::occupies`]; for an integer type one threshold a
+    /// slot) or a visible label is.
+    fn make_view_cells<T: Raw>(&self) -> Result<ViewCells, MemoryError> {
+        let Some(views) = self.grey_views::<T>() else {
+            debug_assert!(false, "the grid is not read as its own kind");
+            // Unknown values: every voxel occupied, so nothing is skipped.
+            return ViewCells::new(self.dims, |_, word| *word = u64::MAX);
+        };
+        let thresholds: Vec<Option<T>> = views
+            .iter()
+            .map(|v| T::occupancy_threshold(v.lo, v.scale))
+            .collect();
+        let labels = self.label_values();
+        ViewCells::new(self.dims, |w, word| {
+            for (view, threshold) in views.iter().zip(&thresholds) {
+                match threshold {
+                    Some(t) => view_cells::mark_at_least(view.values, *t, w * 64, word),
+                    None => view_cells::mark_each(view.values, w * 64, word, |raw: T| {
+                        view_cells::occupies(raw.value(view.lo), view.lo, view.scale)
+                    }),
+                }
+            }
+            if let Some(labels) = labels {
+                view_cells::mark_each(labels, w * 64, word, |m| m != 0);
+            }
+        })
     }
 
     /// This grid without its map of occupied cells: read the same, nothing skipped (for

@@ -23,8 +23,6 @@
 //! adds nothing, and skipping it changes no image. Two bits a voxel while it is made, one
 //! kept.
 
-use super::DensityGrid;
-use super::grid::{GreyView, Raw, RawKind};
 use crate::memory::{MemoryError, try_zeroed_vec};
 use rayon::prelude::*;
 
@@ -38,58 +36,101 @@ pub struct ViewCells {
 /// The relative margin below a window's low end that makes a value surely windowed to 0.
 const MARGIN: f32 = 1e-6;
 
-/// Can a kernel's interpolation of values read `v` give a density above 0 in `view`?
+/// Can a kernel's interpolation of values read like `v` (a NaN already read as `lo`) give a
+/// density above 0 through the window `(lo, scale)` of [`super::grid::GreyView`]?
 #[inline(always)]
-fn occupies<T: Raw>(view: &GreyView<'_, T>, raw: T) -> bool {
-    let lo = view.lo;
-    if view.scale == 0.0 {
+pub fn occupies(v: f32, lo: f32, scale: f32) -> bool {
+    if scale == 0.0 {
         return false;
     }
-    if view.scale < 0.0 || !view.scale.is_finite() {
+    if scale < 0.0 || !scale.is_finite() {
         return true;
     }
-    let v = raw.value(lo);
     let low = v < lo - MARGIN * v.abs().max(lo.abs()) || (v == 0.0 && lo >= 0.0);
     !low
 }
 
-/// Marks in `word` (voxels `start..start + 64`) the voxels where `view` occupies.
+/// The least integer `v` in `0..=max` that [`occupies`] (the test is monotone in `v ≥ 0`),
+/// found by bisection; `None` when none does.
+pub fn integer_threshold(max: u32, lo: f32, scale: f32) -> Option<u32> {
+    let (mut a, mut b) = (0u32, max + 1);
+    while a < b {
+        let mid = a + (b - a) / 2;
+        if occupies(mid as f32, lo, scale) {
+            b = mid;
+        } else {
+            a = mid + 1;
+        }
+    }
+    (a <= max).then_some(a)
+}
+
+/// Marks in `word` (voxels `start..start + 64`) those of `values` where `occupied` holds.
 #[inline]
-fn mark_slot<T: Raw>(view: &GreyView<'_, T>, start: usize, word: &mut u64) {
-    let end = (start + 64).min(view.values.len());
+pub fn mark_each<T: Copy>(
+    values: &[T],
+    start: usize,
+    word: &mut u64,
+    occupied: impl Fn(T) -> bool,
+) {
+    let end = (start + 64).min(values.len());
     if start >= end {
         return;
     }
-    for (b, &raw) in view.values[start..end].iter().enumerate() {
-        if occupies(view, raw) {
+    for (b, &v) in values[start..end].iter().enumerate() {
+        if occupied(v) {
             *word |= 1 << b;
         }
     }
 }
 
+/// Marks in `word` (voxels `start..start + 64`) the values `≥ t`.
+#[inline]
+pub fn mark_at_least<T: Copy + PartialOrd>(values: &[T], t: T, start: usize, word: &mut u64) {
+    let end = (start + 64).min(values.len());
+    if start >= end {
+        return;
+    }
+    let part = &values[start..end];
+    let mask = if let Ok(full) = <&[T; 64]>::try_from(part) {
+        // The flags as bytes (vector compares), then eight bytes of 0/1 packed into eight
+        // bits by one multiplication: byte b's 0 or 1 lands at bit 56 + b.
+        let mut flags = [0u8; 64];
+        for (f, &v) in flags.iter_mut().zip(full) {
+            *f = u8::from(v >= t);
+        }
+        let mut mask = 0u64;
+        for (g, group) in flags.chunks_exact(8).enumerate() {
+            let mut eight = [0u8; 8];
+            eight.copy_from_slice(group);
+            let packed = u64::from_le_bytes(eight).wrapping_mul(0x0102_0408_1020_4080) >> 56;
+            mask |= packed << (8 * g);
+        }
+        mask
+    } else {
+        part.iter()
+            .enumerate()
+            .fold(0u64, |m, (b, &v)| m | (u64::from(v >= t) << b))
+    };
+    *word |= mask;
+}
+
 impl ViewCells {
-    /// The occupied cells of `grid` (see the module notes). Its maps are allocated fallibly.
-    pub fn new(grid: &DensityGrid) -> Result<Self, MemoryError> {
-        let [nx, ny, nz] = grid.dims;
+    /// The occupied cells of a grid of `dims` voxels whose occupied voxels `mark` sets, a
+    /// word of 64 voxels (linear index `64·w …`) at a time (see the module notes). Its maps
+    /// are allocated fallibly.
+    pub fn new(
+        dims: [usize; 3],
+        mark: impl Fn(usize, &mut u64) + Sync,
+    ) -> Result<Self, MemoryError> {
+        let [nx, ny, nz] = dims;
         let voxels = nx * ny * nz;
         let words = voxels.div_ceil(64);
         let mut voxel_bits = try_zeroed_vec::<u64>(words, "the occupied-voxel map")?;
-        match grid.raw_kind() {
-            RawKind::U8 => mark_voxels::<u8>(grid, &mut voxel_bits),
-            RawKind::U16 => mark_voxels::<u16>(grid, &mut voxel_bits),
-            RawKind::F32 => mark_voxels::<f32>(grid, &mut voxel_bits),
-        }
-        if let Some(labels) = grid.label_values() {
-            voxel_bits.par_iter_mut().enumerate().for_each(|(w, word)| {
-                let start = w * 64;
-                let end = (start + 64).min(labels.len());
-                for (b, &m) in labels[start.min(end)..end].iter().enumerate() {
-                    if m != 0 {
-                        *word |= 1 << b;
-                    }
-                }
-            });
-        }
+        voxel_bits
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(w, word)| mark(w, word));
         // A cell is occupied when one of its eight voxels is: the voxel bits at the offsets
         // 0, 1, sy, sy + 1, sz, … from its corner, OR-ed a word at a time.
         let (sy, sz) = (nx, nx * ny);
@@ -147,149 +188,28 @@ impl ViewCells {
     }
 }
 
-/// Sets the bits of the voxels where a grey slot of `grid` (read as `T`) occupies.
-fn mark_voxels<T: Raw + Threshold + PartialOrd>(grid: &DensityGrid, voxel_bits: &mut [u64]) {
-    let Some(views) = grid.grey_views::<T>() else {
-        debug_assert!(false, "the grid is not read as its own kind");
-        // Unknown values: every voxel occupied, so nothing is skipped.
-        voxel_bits.iter_mut().for_each(|w| *w = u64::MAX);
-        return;
-    };
-    let thresholds: Vec<Option<T>> = views.iter().map(T::threshold).collect();
-    voxel_bits.par_iter_mut().enumerate().for_each(|(w, word)| {
-        for (view, threshold) in views.iter().zip(&thresholds) {
-            match threshold {
-                Some(t) => mark_at_least(view.values, *t, w * 64, word),
-                None => mark_slot(view, w * 64, word),
-            }
-        }
-    });
-}
-
-/// Marks in `word` (voxels `start..start + 64`) the values `≥ t`.
-#[inline]
-fn mark_at_least<T: Copy + PartialOrd>(values: &[T], t: T, start: usize, word: &mut u64) {
-    let end = (start + 64).min(values.len());
-    if start >= end {
-        return;
-    }
-    let part = &values[start..end];
-    let mask = if let Ok(full) = <&[T; 64]>::try_from(part) {
-        // The flags as bytes (vector compares), then eight bytes of 0/1 packed into eight
-        // bits by one multiplication: byte b's 0 or 1 lands at bit 56 + b.
-        let mut flags = [0u8; 64];
-        for (f, &v) in flags.iter_mut().zip(full) {
-            *f = u8::from(v >= t);
-        }
-        let mut mask = 0u64;
-        for (g, group) in flags.chunks_exact(8).enumerate() {
-            let mut eight = [0u8; 8];
-            eight.copy_from_slice(group);
-            let packed = u64::from_le_bytes(eight).wrapping_mul(0x0102_0408_1020_4080) >> 56;
-            mask |= packed << (8 * g);
-        }
-        mask
-    } else {
-        part.iter()
-            .enumerate()
-            .fold(0u64, |m, (b, &v)| m | (u64::from(v >= t) << b))
-    };
-    *word |= mask;
-}
-
-/// Raw types whose [`occupies`] is a least value: an integer `v` occupies exactly when
-/// `v ≥ t` (the test is monotone in `v ≥ 0`), found once by bisection.
-trait Threshold: Sized {
-    /// `Some(t)` when the slot's test is `v ≥ t` (`t` past the largest value: never),
-    /// `None` to test each value.
-    fn threshold(view: &GreyView<'_, Self>) -> Option<Self>;
-}
-
-/// The least `v` in `0..=max` with `occupies(v)` (`max + 1` when none; callers clamp).
-fn least_occupying(max: u32, occupies_at: impl Fn(u32) -> bool) -> u32 {
-    let (mut lo, mut hi) = (0u32, max + 1);
-    while lo < hi {
-        let mid = lo + (hi - lo) / 2;
-        if occupies_at(mid) {
-            hi = mid;
-        } else {
-            lo = mid + 1;
-        }
-    }
-    lo
-}
-
-impl Threshold for u8 {
-    fn threshold(view: &GreyView<'_, u8>) -> Option<u8> {
-        let t = least_occupying(255, |v| occupies(view, v as u8));
-        // None occupy: a threshold no value reaches is not representable; test each.
-        u8::try_from(t).ok()
-    }
-}
-
-impl Threshold for u16 {
-    fn threshold(view: &GreyView<'_, u16>) -> Option<u16> {
-        let t = least_occupying(65535, |v| occupies(view, v as u16));
-        u16::try_from(t).ok()
-    }
-}
-
-impl Threshold for f32 {
-    fn threshold(_: &GreyView<'_, f32>) -> Option<f32> {
-        None
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn view(values: &[u16], lo: f32) -> GreyView<'_, u16> {
-        GreyView {
-            values,
-            lo,
-            scale: 0.01,
-        }
-    }
-
     #[test]
     fn a_value_at_or_above_the_low_end_occupies_and_below_it_does_not() {
-        let v = view(&[], 100.0);
-        assert!(occupies(&v, 100u16));
-        assert!(occupies(&v, 101u16));
-        assert!(!occupies(&v, 99u16));
-        assert!(!occupies(&v, 0u16));
+        assert!(occupies(100.0, 100.0, 0.01));
+        assert!(occupies(101.0, 100.0, 0.01));
+        assert!(!occupies(99.0, 100.0, 0.01));
+        assert!(!occupies(0.0, 100.0, 0.01));
         // Zero with a zero low end: every interpolation of zeros is 0, windowed to 0.
-        assert!(!occupies(&view(&[], 0.0), 0u16));
-        assert!(occupies(&view(&[], 0.0), 1u16));
+        assert!(!occupies(0.0, 0.0, 0.01));
+        assert!(occupies(1.0, 0.0, 0.01));
+        // Far below: −∞ reads as −1e30.
+        assert!(!occupies(-1e30, 0.5, 1.0));
+        assert!(occupies(1e30, 0.5, 1.0));
     }
 
     #[test]
     fn inverted_and_empty_windows() {
-        let inverted = GreyView {
-            values: &[][..],
-            lo: 100.0,
-            scale: -0.01,
-        };
-        assert!(occupies(&inverted, 0u16));
-        let empty = GreyView {
-            values: &[][..],
-            lo: 100.0,
-            scale: 0.0,
-        };
-        assert!(!occupies(&empty, 60000u16));
-    }
-
-    #[test]
-    fn nan_reads_as_the_low_end_and_occupies() {
-        let v = GreyView {
-            values: &[][..],
-            lo: 0.5,
-            scale: 1.0,
-        };
-        assert!(occupies(&v, f32::NAN));
-        assert!(!occupies(&v, f32::NEG_INFINITY));
-        assert!(occupies(&v, f32::INFINITY));
+        assert!(occupies(0.0, 100.0, -0.01));
+        assert!(!occupies(60000.0, 100.0, 0.0));
     }
 
     #[test]
@@ -298,18 +218,11 @@ mod tests {
             0.0f32, 0.5, 1.0, 99.9, 100.0, 100.00001, 65534.5, 65535.0, 70000.0, -3.0,
         ] {
             for scale in [0.01f32, 0.0, -0.01] {
-                let v = GreyView {
-                    values: &[][..],
-                    lo,
-                    scale,
-                };
-                let t = u16::threshold(&v);
-                for x in 0..=u16::MAX {
-                    let by_threshold =
-                        t.is_some_and(|t| x >= t) || (t.is_none() && occupies(&v, x));
+                let t = integer_threshold(65535, lo, scale);
+                for x in 0..=65535u32 {
                     assert_eq!(
-                        by_threshold,
-                        occupies(&v, x),
+                        t.is_some_and(|t| x >= t),
+                        occupies(x as f32, lo, scale),
                         "lo {lo}, scale {scale}, v {x}"
                     );
                 }
@@ -324,26 +237,45 @@ mod tests {
             .map(|i| ((i / 64) >> (i % 8)) as u16 & 1)
             .collect();
         for w in 0..=256 {
-            let mut word = 0;
+            let (mut word, mut each) = (0, 0);
             mark_at_least(&values, 1, w * 64, &mut word);
+            mark_each(&values, w * 64, &mut each, |v| v >= 1);
             let expected = (0..64)
                 .filter(|&b| values.get(w * 64 + b).is_some_and(|&v| v >= 1))
                 .fold(0u64, |m, b| m | 1 << b);
             assert_eq!(word, expected, "word {w}");
+            assert_eq!(each, expected, "word {w}");
         }
     }
 
     #[test]
-    fn mark_slot_sets_the_bits_of_a_word() {
-        let values: Vec<u16> = (0..70).map(|i| if i % 3 == 0 { 200 } else { 0 }).collect();
-        let v = view(&values, 100.0);
-        let mut word = 0;
-        mark_slot(&v, 0, &mut word);
-        for b in 0..64 {
-            assert_eq!((word >> b) & 1 == 1, b % 3 == 0, "bit {b}");
+    fn a_cell_is_occupied_when_one_of_its_eight_voxels_is() {
+        // One occupied voxel at (2, 1, 1) of a 4 × 3 × 3 grid: the cells with lower corners
+        // (1..=2, 0..=1, 0..=1) hold it.
+        let dims = [4, 3, 3];
+        let at = |i: usize, j: usize, k: usize| i + 4 * (j + 3 * k);
+        let cells = ViewCells::new(dims, |w, word| {
+            let v = at(2, 1, 1);
+            if v / 64 == w {
+                *word |= 1 << (v % 64);
+            }
+        })
+        .expect("small");
+        for k in 0..3 {
+            for j in 0..3 {
+                for i in 0..4 {
+                    let holds = (1..=2).contains(&i) && j <= 1 && k <= 1;
+                    if holds {
+                        assert!(cells.occupied(at(i, j, k)), "({i}, {j}, {k})");
+                    }
+                }
+            }
         }
-        let mut tail = 0;
-        mark_slot(&v, 64, &mut tail);
-        assert_eq!(tail, 0b10_0100);
+        // Cells that do not reach it and are not on a face's wrap-around stay clear.
+        assert!(!cells.occupied(at(0, 0, 0)));
+        assert!(!cells.occupied(at(0, 2, 2)));
+        assert!(!cells.occupied(at(3, 2, 2)));
+        assert_eq!(cells.len(), 36);
+        assert!(cells.count() >= 8);
     }
 }

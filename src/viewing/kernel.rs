@@ -234,6 +234,27 @@ impl<'a, T: Raw> Kernel<'a, T> {
         })
     }
 
+    /// Prefetches the grey values and the light (on the voxel lattice) at `corners`, the
+    /// voxels a sample a few steps on reads, unless its cell (at `corners[0]`) is empty.
+    #[inline(always)]
+    fn prefetch_cell(&self, corners: &[usize]) {
+        if !corners.first().is_some_and(|&i| self.occupied(i)) {
+            return;
+        }
+        for g in &self.grey {
+            for &i in corners {
+                prefetch(g.values, i);
+            }
+        }
+        if self.light_reduce == 1 {
+            for field in &self.light {
+                for &i in corners {
+                    prefetch(field, i);
+                }
+            }
+        }
+    }
+
     /// Can a sample in the cell whose lower corner is voxel `index` (linear) meet a grey
     /// density or a label? (Always, without a map.)
     #[inline(always)]
@@ -496,20 +517,7 @@ impl<'a, T: Raw> Kernel<'a, T> {
                 let (a0, da, _) = lerp_axis(u0 + ahead as f32 * du, na, sa);
                 let (b0, db, _) = lerp_axis(v0 + ahead as f32 * dv, nb, sb);
                 let i00 = kk * sp + a0 + b0;
-                if self.occupied(i00) {
-                    for g in &self.grey {
-                        for i in [i00, i00 + da, i00 + db, i00 + da + db] {
-                            prefetch(g.values, i);
-                        }
-                    }
-                    if self.light_reduce == 1 {
-                        for field in &self.light {
-                            for i in [i00, i00 + da, i00 + db, i00 + da + db] {
-                                prefetch(field, i);
-                            }
-                        }
-                    }
-                }
+                self.prefetch_cell(&[i00, i00 + da, i00 + db, i00 + da + db]);
             }
             let stop = if interp == Interp::Bilinear {
                 let (a0, da, fa) = lerp_axis(u, na, sa);
@@ -640,22 +648,8 @@ impl<'a, T: Raw> Kernel<'a, T> {
                 let (y0, dy, _) = lerp_axis(q0[1] + ahead * dq[1], ny, sy);
                 let (z0, dz, _) = lerp_axis(q0[2] + ahead * dq[2], nz, sz);
                 let i000 = x0 + y0 + z0;
-                let rows = [i000, i000 + dy, i000 + dz, i000 + dy + dz];
-                let seen = self.occupied(i000);
-                for g in self.grey.iter().filter(|_| seen) {
-                    for &r in &rows {
-                        prefetch(g.values, r);
-                        prefetch(g.values, r + dx);
-                    }
-                }
-                if self.light_reduce == 1 && seen {
-                    for field in &self.light {
-                        for &r in &rows {
-                            prefetch(field, r);
-                            prefetch(field, r + dx);
-                        }
-                    }
-                }
+                let [r0, r1, r2, r3] = [i000, i000 + dy, i000 + dz, i000 + dy + dz];
+                self.prefetch_cell(&[r0, r0 + dx, r1, r1 + dx, r2, r2 + dx, r3, r3 + dx]);
             }
             let (x0, dx, fx) = lerp_axis(q[0], nx, 1);
             let (y0, dy, fy) = lerp_axis(q[1], ny, sy);
