@@ -3,6 +3,7 @@
 //! `../shared/data`, the paper's quality order on zoomed views, and pixel subsets equal to
 //! the full render bit for bit in every mode.
 
+use crate::util::shared_stack;
 use glam::DVec3;
 use sfpview::illumination::{IllumMethod, IllumOptions};
 use sfpview::image_error::eq1_percent;
@@ -11,7 +12,7 @@ use sfpview::scene::{
     Absorb, Camera, ChannelStyle, LabelStyle, Light, MaterialStyle, Probe, Scene, Table,
 };
 use sfpview::viewing::Interp;
-use sfpview::volume::{Channel, ChannelData, ChannelKind, LoadOptions, SourceInfo, Volume};
+use sfpview::volume::{Channel, ChannelData, ChannelKind, SourceInfo, Volume};
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
@@ -219,18 +220,6 @@ fn centre_crop(volume: &Volume, max: [usize; 3]) -> Volume {
         channels,
         source: SourceInfo::generated(),
     }
-}
-
-/// A stack of `../shared/data`, or `None` (printing why) when it is absent.
-fn shared_stack(name: &str) -> Option<Volume> {
-    let path = crate::util::require_shared_file(&format!("data/{name}"))?;
-    let options = LoadOptions {
-        memory_budget_bytes: 1 << 30,
-        time_point: 0,
-        progress: None,
-        cancel: None,
-    };
-    Some(sfpview::volume::load(&path, &options).unwrap_or_else(|e| panic!("{name}: {e}")))
 }
 
 fn default_scene(volume: &Volume) -> Scene {

@@ -2,29 +2,17 @@
 //! stacks of `../shared/data` and the bundled sample: no channel hidden by another, bright
 //! specimens, labels in distinct saturated colours, the box filling the view.
 
-use crate::util::synthetic;
+use crate::util::{shared_stack, synthetic};
 use sfpview::illumination::{IllumMethod, IllumOptions};
 use sfpview::render::{Counters, Image, Model, Renderer};
 use sfpview::scene::Scene;
 use sfpview::scene::defaults::{DEFAULT_FILL, default_scene};
 use sfpview::viewing::Interp;
-use sfpview::volume::{LoadOptions, Volume};
+use sfpview::volume::Volume;
 use std::sync::Arc;
 
 /// The view side of these renders, pixels.
 const VIEW_PX: u32 = 160;
-
-/// A stack of `../shared/data`, or `None` (printing why) when it is absent.
-fn shared_stack(name: &str) -> Option<Volume> {
-    let path = crate::util::require_shared_file(&format!("data/{name}"))?;
-    let options = LoadOptions {
-        memory_budget_bytes: 1 << 30,
-        time_point: 0,
-        progress: None,
-        cancel: None,
-    };
-    Some(sfpview::volume::load(&path, &options).unwrap_or_else(|e| panic!("{name}: {e}")))
-}
 
 /// The default scene of `volume` at `VIEW_PX`², as the program shows it.
 fn scene_of(volume: &Volume) -> Scene {

@@ -37,6 +37,11 @@ use std::time::{Duration, Instant};
 /// name): the bench steps the refiner exactly as the window does.
 pub const WINDOW_STEP: Duration = Duration::from_millis(6);
 
+/// The budget of one of the window's refiner steps.
+fn window_budget() -> Budget {
+    Budget::Micros(WINDOW_STEP.as_micros() as u64)
+}
+
 /// "Usable": the shown image within this Eq. 1 error of the converged one, %.
 pub const USABLE_PCT: f64 = 1.5;
 
@@ -495,7 +500,7 @@ fn load_as_window(path: &Path) -> anyhow::Result<Volume> {
 /// tuned as the window's is when the next edit comes).
 fn converged_session(model: Arc<Model>, scene: &Scene, interp: Interp) -> anyhow::Result<Session> {
     let mut s = Session::new(model, &scene.camera, interp, RefinerOptions::default())?;
-    let budget = Budget::Micros(WINDOW_STEP.as_micros() as u64);
+    let budget = window_budget();
     while !s.step(budget).done {}
     Ok(s)
 }
@@ -508,7 +513,7 @@ fn refine_timed(
     exact: &[u8],
     start_offset: Duration,
 ) -> (Duration, Duration) {
-    let budget = Budget::Micros(WINDOW_STEP.as_micros() as u64);
+    let budget = window_budget();
     let mut spent = start_offset;
     let mut usable = None;
     loop {

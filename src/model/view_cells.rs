@@ -87,32 +87,25 @@ pub fn mark_each<T: Copy>(
 /// Marks in `word` (voxels `start..start + 64`) the values `≥ t`.
 #[inline]
 pub fn mark_at_least<T: Copy + PartialOrd>(values: &[T], t: T, start: usize, word: &mut u64) {
-    let end = (start + 64).min(values.len());
-    if start >= end {
-        return;
-    }
-    let part = &values[start..end];
-    let mask = if let Ok(full) = <&[T; 64]>::try_from(part) {
-        // The flags as bytes (vector compares), then eight bytes of 0/1 packed into eight
-        // bits by one multiplication: byte b's 0 or 1 lands at bit 56 + b.
-        let mut flags = [0u8; 64];
-        for (f, &v) in flags.iter_mut().zip(full) {
-            *f = u8::from(v >= t);
-        }
-        let mut mask = 0u64;
-        for (g, group) in flags.chunks_exact(8).enumerate() {
-            let mut eight = [0u8; 8];
-            eight.copy_from_slice(group);
-            let packed = u64::from_le_bytes(eight).wrapping_mul(0x0102_0408_1020_4080) >> 56;
-            mask |= packed << (8 * g);
-        }
-        mask
-    } else {
-        part.iter()
-            .enumerate()
-            .fold(0u64, |m, (b, &v)| m | (u64::from(v >= t) << b))
+    let full = values
+        .get(start..start + 64)
+        .and_then(|part| <&[T; 64]>::try_from(part).ok());
+    let Some(full) = full else {
+        // A short last word.
+        return mark_each(values, start, word, |v| v >= t);
     };
-    *word |= mask;
+    // The flags as bytes (vector compares), then eight bytes of 0/1 packed into eight bits by
+    // one multiplication: byte b's 0 or 1 lands at bit 56 + b.
+    let mut flags = [0u8; 64];
+    for (f, &v) in flags.iter_mut().zip(full) {
+        *f = u8::from(v >= t);
+    }
+    for (g, group) in flags.chunks_exact(8).enumerate() {
+        let mut eight = [0u8; 8];
+        eight.copy_from_slice(group);
+        let packed = u64::from_le_bytes(eight).wrapping_mul(0x0102_0408_1020_4080) >> 56;
+        *word |= packed << (8 * g);
+    }
 }
 
 impl ViewCells {
@@ -180,11 +173,6 @@ impl ViewCells {
     /// True for a grid without voxels.
     pub fn is_empty(&self) -> bool {
         self.voxels == 0
-    }
-
-    /// The bytes this map holds.
-    pub fn bytes(&self) -> usize {
-        self.bits.len() * 8
     }
 }
 

@@ -330,6 +330,22 @@ impl<'a, T: Raw> Kernel<'a, T> {
         any
     }
 
+    /// [`Self::grey_at`], or densities 0 without reading them when the sample's cell is
+    /// `clear` (see [`ViewCells`]).
+    #[inline(always)]
+    fn grey_unless_clear<const N: usize>(
+        &self,
+        c: &Corners<N>,
+        clear: bool,
+        st: &mut FastState,
+    ) -> bool {
+        if clear {
+            st.rho.iter_mut().for_each(|r| *r = 0.0);
+            return false;
+        }
+        self.grey_at(c, st)
+    }
+
     /// One segment of length `delta` whose densities are `st.rho` (grey), `label` and
     /// `probe`; `light` fills the light fields when something emits. Returns true when the
     /// ray can stop.
@@ -533,12 +549,7 @@ impl<'a, T: Raw> Kernel<'a, T> {
                     idx: [i00, i00 + da, i00 + db, i00 + da + db],
                     w: [ga * gb, fa * gb, ga * fb, fa * fb],
                 };
-                let any = if clear {
-                    st.rho.iter_mut().for_each(|r| *r = 0.0);
-                    false
-                } else {
-                    self.grey_at(&c, st)
-                };
+                let any = self.grey_unless_clear(&c, clear, st);
                 let label = self.labels.filter(|_| !clear).and_then(|_| {
                     self.label_of(k * sp + nearest(u, na) * sa + nearest(v, nb) * sb)
                 });
@@ -584,12 +595,7 @@ impl<'a, T: Raw> Kernel<'a, T> {
                     idx: [idx],
                     w: [1.0],
                 };
-                let any = if clear {
-                    st.rho.iter_mut().for_each(|r| *r = 0.0);
-                    false
-                } else {
-                    self.grey_at(&c, st)
-                };
+                let any = self.grey_unless_clear(&c, clear, st);
                 let label = self
                     .labels
                     .filter(|_| !clear)
@@ -682,12 +688,7 @@ impl<'a, T: Raw> Kernel<'a, T> {
                     fx * fy * fz,
                 ],
             };
-            let any = if clear {
-                st.rho.iter_mut().for_each(|r| *r = 0.0);
-                false
-            } else {
-                self.grey_at(&c, st)
-            };
+            let any = self.grey_unless_clear(&c, clear, st);
             let label = self.labels.filter(|_| !clear).and_then(|_| {
                 self.label_of(nearest(q[0], nx) + nearest(q[1], ny) * sy + nearest(q[2], nz) * sz)
             });

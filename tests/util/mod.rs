@@ -1,6 +1,7 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
+use sfpview::volume::{LoadOptions, Volume};
 use std::path::PathBuf;
 
 pub mod measure;
@@ -44,4 +45,17 @@ pub fn require_shared_file(rel: &str) -> Option<PathBuf> {
         return None;
     }
     Some(path)
+}
+
+/// The stack `name` of `../shared/data`, loaded, like [`require_shared_file`]: `None` (saying
+/// why) when it is absent, unless `SFPVIEW_REQUIRE_SHARED=1`.
+pub fn shared_stack(name: &str) -> Option<Volume> {
+    let path = require_shared_file(&format!("data/{name}"))?;
+    let options = LoadOptions {
+        memory_budget_bytes: 1 << 30,
+        time_point: 0,
+        progress: None,
+        cancel: None,
+    };
+    Some(sfpview::volume::load(&path, &options).unwrap_or_else(|e| panic!("{name}: {e}")))
 }
