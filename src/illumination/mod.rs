@@ -406,10 +406,15 @@ impl Drop for LightField {
 /// buffers wait here for the next move's copy. Writing into memory that is already mapped
 /// takes a third of the time of a fresh allocation, whose every 4 KiB page faults (measured:
 /// 11 vs 35 ms for a 67 MB field of `f32`). At most [`spare::MAX_SPARE`] buffers, all of the size of
-/// the last one asked for, are kept.
+/// the last one asked for, are kept, and only once a copy has been asked for: a session
+/// that never moves a probe holds no spare (it would only raise its peak memory).
 mod spare {
     use crate::memory::{MemoryError, try_collect};
+    use std::sync::atomic::{AtomicBool, Ordering};
     use std::sync::{Mutex, PoisonError};
+
+    /// Set by the first [`copy_of`]: from then on dropped buffers are kept.
+    static WANTED: AtomicBool = AtomicBool::new(false);
 
     /// Buffers smaller than this (in values) are freed as usual: faulting them is cheap.
     const MIN_VALUES: usize = 1 << 20;
@@ -420,14 +425,20 @@ mod spare {
 
     /// Keep `v` for a later copy, if it is large.
     pub(super) fn give_back(v: Vec<u16>) {
-        if v.capacity() >= MIN_VALUES {
+        if worth_keeping(&v, WANTED.load(Ordering::Relaxed)) {
             keep(&mut SPARE.lock().unwrap_or_else(PoisonError::into_inner), v);
         }
+    }
+
+    /// Is the dropped buffer `v` kept, when a copy has (`wanted`) or has not been asked for?
+    fn worth_keeping(v: &[u16], wanted: bool) -> bool {
+        wanted && v.len() >= MIN_VALUES
     }
 
     /// A copy of `src`, in a spare buffer of its size when there is one. Spares of another
     /// size (a lattice of another shape: a new volume or reduction) are dropped.
     pub(super) fn copy_of(src: &[u16]) -> Result<Vec<u16>, MemoryError> {
+        WANTED.store(true, Ordering::Relaxed);
         let reused = (src.len() >= MIN_VALUES)
             .then(|| {
                 take_fitting(
@@ -463,7 +474,18 @@ mod spare {
 
     #[cfg(test)]
     mod tests {
-        use super::{MAX_SPARE, MIN_VALUES, copy_of, keep, take_fitting};
+        use super::{MAX_SPARE, MIN_VALUES, copy_of, keep, take_fitting, worth_keeping};
+
+        #[test]
+        fn only_large_buffers_are_kept_and_only_once_a_copy_was_asked_for() {
+            let large = vec![0u16; MIN_VALUES];
+            assert!(worth_keeping(&large, true));
+            assert!(!worth_keeping(&large, false), "no probe moved yet: freed");
+            assert!(
+                !worth_keeping(&large[..MIN_VALUES - 1], true),
+                "small: freed"
+            );
+        }
 
         #[test]
         fn spares_are_bounded_and_only_fitting_ones_are_reused() {

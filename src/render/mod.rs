@@ -664,10 +664,14 @@ impl Renderer {
         out: &mut [[f32; 3]],
     ) -> Result<(), RenderError> {
         let ctx = self.context()?;
+        // Prefetching ahead pays off only for sparse batches (see `Kernel::with_prefetch`):
+        // off when the pixels are at least half of the view.
+        let (w, h) = self.size();
+        let sparse = pixels.len().saturating_mul(2) < w as usize * h as usize;
         // The fast kernels for every mode but the reference, one per raw type.
         macro_rules! fast {
             ($t:ty) => {
-                match Kernel::<$t>::new(&ctx) {
+                match Kernel::<$t>::new(&ctx).map(|k| k.with_prefetch(sparse)) {
                     Some(kernel) => {
                         return self.trace_all(&ctx, pixels, out, |ray, scratch, fast| {
                             kernel.trace(ray, fast, scratch)

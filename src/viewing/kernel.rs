@@ -78,6 +78,8 @@ pub struct Kernel<'a, T: Raw> {
     strides: [usize; 3],
     /// The cells where a sample can meet a grey density or a label (see [`ViewCells`]).
     cells: Option<&'a ViewCells>,
+    /// Prefetch the voxels a ray reads a few samples on (see [`Self::with_prefetch`]).
+    prefetch: bool,
 }
 
 /// The scalar path's constants: per grey slot `(α^em, color·η)`.
@@ -231,7 +233,19 @@ impl<'a, T: Raw> Kernel<'a, T> {
             shared,
             strides: [1, nx, nx * ny],
             cells: grid.view_cells(),
+            prefetch: true,
         })
+    }
+
+    /// The kernel with the prefetch of the voxels a few samples ahead on (`true`, the
+    /// default) or off. It pays off for rays that are not neighbours (the refiner's sparse
+    /// batches: each sample would wait for memory) and costs for a whole image traced in
+    /// Morton order, whose neighbouring rays find the lines in the cache and whose strided
+    /// walk the hardware prefetcher follows (a full render of P2 took 0.8× the time without
+    /// it; a turn refined in the window's steps 1.0–1.04×).
+    pub fn with_prefetch(mut self, on: bool) -> Self {
+        self.prefetch = on;
+        self
     }
 
     /// Prefetches the grey values and the light (on the voxel lattice) at `corners`, the
@@ -526,7 +540,7 @@ impl<'a, T: Raw> Kernel<'a, T> {
             // them (a write by a variable axis then a whole read stalls store forwarding).
             let q = |u: f32, v: f32| in_index_order(p, k as f32, u, v);
             samples += 1;
-            if m + PREFETCH_PLANES < walk.count {
+            if self.prefetch && m + PREFETCH_PLANES < walk.count {
                 // The voxels this ray reads a few planes on.
                 let ahead = m + PREFETCH_PLANES;
                 let kk = (walk.k_first as isize + ahead as isize * walk.k_step) as usize;
@@ -647,7 +661,7 @@ impl<'a, T: Raw> Kernel<'a, T> {
         let delta = delta as f32;
         for i in 0..n {
             let q: [f32; 3] = std::array::from_fn(|a| q0[a] + i as f32 * dq[a]);
-            if i + (PREFETCH_PLANES as u64) < n {
+            if self.prefetch && i + (PREFETCH_PLANES as u64) < n {
                 // The cell this ray reads a few steps on.
                 let ahead = (i + PREFETCH_PLANES as u64) as f32;
                 let (x0, dx, _) = lerp_axis(q0[0] + ahead * dq[0], nx, 1);
