@@ -1,7 +1,7 @@
 //! Successive adaptive refinement with synthetic tracers: exact convergence for every edit and
 //! budget, budgets respected, the work each edit causes counted. See: issue 4.
 
-use sfpview::refine::refiner::MIN_TIMED_BATCH;
+use sfpview::refine::refiner::{MIN_TIMED_BATCH, PIPELINE_MIN_RAYS, PIPELINE_PARTS};
 use sfpview::refine::{
     Budget, Clock, ManualClock, PixelMask, Rect, Refiner, RefinerOptions, Refresh, Schedule,
     StepProgress, Tracer,
@@ -1020,10 +1020,22 @@ fn the_last_iteration_traces_every_pass_in_one_call() {
     assert!(!r.is_done(), "the pattern should leave pixels for a = −1");
     let p = r.step(&tracer, Budget::Rays(u64::MAX));
     assert!(p.done);
+    // One flush for every pass left: traced in parts when it is large (each part stored
+    // while the next is traced).
+    let parts = if p.rays as usize > PIPELINE_MIN_RAYS {
+        (p.rays as usize).div_ceil(
+            (p.rays as usize)
+                .div_ceil(PIPELINE_PARTS)
+                .max(PIPELINE_MIN_RAYS),
+        )
+    } else {
+        1
+    };
     assert_eq!(
         calls(&tracer) - before_calls,
-        1,
-        "one call for every pass left"
+        parts as u64,
+        "one flush for every pass left ({} rays)",
+        p.rays
     );
     assert_eq!(tracer.rays() - before_rays, p.rays);
     assert_exact(&r, &tracer, "a = −1");

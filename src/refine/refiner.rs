@@ -16,6 +16,12 @@ pub const MAX_BATCH: usize = 1 << 14;
 /// pass), so that a parallel tracer has enough work per call.
 pub const MIN_TIMED_BATCH: usize = 32;
 
+/// A flush is traced in this many parts, each stored while the next is traced...
+pub const PIPELINE_PARTS: usize = 4;
+
+/// ...of at least this many rays (a smaller batch is one part: tracing it is quick).
+pub const PIPELINE_MIN_RAYS: usize = 256;
+
 /// Under [`Budget::Micros`] the clock is read every this many visited pixels.
 pub const DEADLINE_CHECK_VISITS: u32 = 1024;
 
@@ -581,22 +587,49 @@ impl Refiner {
         traced.clear();
         traced.resize(n, [0.0; 3]);
         let t0 = self.clock.now();
-        tracer.trace(&batch, &mut traced);
+        // In parts: each part is traced while the one before it is stored (both cores busy:
+        // storing is serial). Tracing reads nothing of the surface, and the parts are stored
+        // in order, so this stores exactly what tracing all then storing all would.
+        let part = n.div_ceil(PIPELINE_PARTS).max(PIPELINE_MIN_RAYS);
+        // The part traced but not yet stored.
+        let mut pending: Option<std::ops::Range<usize>> = None;
+        let mut start = 0;
+        while start < n {
+            let end = (start + part).min(n);
+            let (done, rest) = traced.split_at_mut(start);
+            let (pixels, out) = (&batch[start..end], &mut rest[..end - start]);
+            match pending.take() {
+                None => tracer.trace(pixels, out),
+                Some(r) => {
+                    let (before, rgb) = (&batch[r.clone()], &done[r]);
+                    rayon::join(|| tracer.trace(pixels, out), || self.store(before, rgb));
+                }
+            }
+            pending = Some(start..end);
+            start = end;
+        }
+        if let Some(r) = pending {
+            self.store(&batch[r.clone()], &traced[r]);
+        }
         let spent = self.clock.now().saturating_sub(t0);
         self.edit_cost.add(spent, n as u64);
         let ns = spent.as_nanos() as f64 / n as f64;
         self.ns_per_ray = Some(self.ns_per_ray.map_or(ns, |old| 0.75 * old + 0.25 * ns));
-        // In visiting order: a pixel's neighbours are assigned (and have broadcast) before it.
-        for (&[x, y], &rgb) in batch.iter().zip(&traced) {
-            let v = self.queued_variation(x, y);
-            self.assign(x, y, rgb, Refresh::Traced(v));
-        }
         self.rays_total += n as u64;
         // Keep the buffers for the next batch.
         self.batch = batch;
         self.batch.clear();
         self.traced = traced;
         n as u64
+    }
+
+    /// Stores traced pixels in visiting order: a pixel's neighbours are assigned (and have
+    /// broadcast) before it.
+    fn store(&mut self, pixels: &[[u32; 2]], rgb: &[[f32; 3]]) {
+        for (&[x, y], &c) in pixels.iter().zip(rgb) {
+            let v = self.queued_variation(x, y);
+            self.assign(x, y, c, Refresh::Traced(v));
+        }
     }
 
     /// Gives pixel `(x, y)` a colour and refresh value, and broadcasts the change to the pixels
@@ -642,7 +675,8 @@ impl Refiner {
 /// finishes — too late, in more iterations than from scratch, or too early.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 struct EditCost {
-    /// Time in [`Tracer::trace`] and rays traced since the current edit, ns.
+    /// Time in flushes (tracing, and storing overlapped with it) and rays traced since the
+    /// current edit, ns.
     ns: u128,
     rays: u64,
     /// The same over the last edit that traced rays.

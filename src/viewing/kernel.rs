@@ -505,6 +505,19 @@ impl<'a, T: Raw> Kernel<'a, T> {
         let Some(walk) = PlaneWalk::new(&self.ctx.volume_box, ray, span) else {
             return 0;
         };
+        if self.ctx.interp == Interp::Bilinear {
+            // The common scene through the walk specialised for its number of channels.
+            let samples = match self.grey.len() {
+                1 => self.march_bilinear_plain::<1>(&walk, st),
+                2 => self.march_bilinear_plain::<2>(&walk, st),
+                3 => self.march_bilinear_plain::<3>(&walk, st),
+                4 => self.march_bilinear_plain::<4>(&walk, st),
+                _ => None,
+            };
+            if let Some(samples) = samples {
+                return samples;
+            }
+        }
         let [a, b] = walk.in_plane;
         let p = walk.axis;
         let (na, nb) = (g.dims[a], g.dims[b]);
@@ -637,6 +650,109 @@ impl<'a, T: Raw> Kernel<'a, T> {
         }
         st.template = template;
         samples
+    }
+
+    /// The bilinear walk of [`Self::march_planes`] for the common scene, `G` grey channels
+    /// sharing one light field on the voxels and one emission group, no labels and no probe:
+    /// the same samples and the same arithmetic in the same order (so the same bits), with the
+    /// channels in fixed-size arrays the compiler keeps in registers. `None` (nothing done)
+    /// for any other scene.
+    fn march_bilinear_plain<const G: usize>(
+        &self,
+        walk: &PlaneWalk,
+        st: &mut FastState,
+    ) -> Option<u64> {
+        let shared = self.shared.as_ref()?;
+        if self.labels.is_some() || self.probe.is_some() || self.light_reduce != 1 {
+            return None;
+        }
+        let ([field], [scale]) = (self.light.as_slice(), self.light_scale.as_slice()) else {
+            return None;
+        };
+        let grey: &[GreyView<'a, T>; G] = self.grey.as_slice().try_into().ok()?;
+        let coef: &[(f32, [f32; 3]); G] = shared.grey.as_slice().try_into().ok()?;
+        let g = self.grid;
+        let [a, b] = walk.in_plane;
+        let p = walk.axis;
+        let (na, nb) = (g.dims[a], g.dims[b]);
+        let (sa, sb, sp) = (self.strides[a], self.strides[b], self.strides[p]);
+        let [u0, v0] = walk.uv_first.map(|x| x as f32);
+        let [du, dv] = walk.duv.map(|x| x as f32);
+        let delta_full = walk.delta_um as f32;
+        let mut samples = 0;
+        for m in 0..walk.count {
+            let delta = if m == 0 || m + 1 == walk.count {
+                walk.segment_um(m) as f32
+            } else {
+                delta_full
+            };
+            if delta <= 0.0 {
+                continue;
+            }
+            let k = (walk.k_first as isize + m as isize * walk.k_step) as usize;
+            let u = u0 + m as f32 * du;
+            let v = v0 + m as f32 * dv;
+            samples += 1;
+            if self.prefetch && m + PREFETCH_PLANES < walk.count {
+                let ahead = m + PREFETCH_PLANES;
+                let kk = (walk.k_first as isize + ahead as isize * walk.k_step) as usize;
+                let (a0, da, _) = lerp_axis(u0 + ahead as f32 * du, na, sa);
+                let (b0, db, _) = lerp_axis(v0 + ahead as f32 * dv, nb, sb);
+                let i00 = kk * sp + a0 + b0;
+                self.prefetch_cell(&[i00, i00 + da, i00 + db, i00 + da + db]);
+            }
+            let (a0, da, fa) = lerp_axis(u, na, sa);
+            let (b0, db, fb) = lerp_axis(v, nb, sb);
+            let i00 = k * sp + a0 + b0;
+            if !self.occupied(i00) {
+                continue;
+            }
+            let (ga, gb) = (1.0 - fa, 1.0 - fb);
+            let idx = [i00, i00 + da, i00 + db, i00 + da + db];
+            let w = [ga * gb, fa * gb, ga * fb, fa * fb];
+            // As `grey_at`, then `segment`'s shared path.
+            let mut rho = [0.0f32; G];
+            let mut any = false;
+            for (r, gv) in rho.iter_mut().zip(grey) {
+                let mut x = 0.0;
+                for n in 0..4 {
+                    x += w[n] * gv.at(idx[n]);
+                }
+                *r = gv.density(x);
+                any |= *r > 0.0;
+            }
+            if !any {
+                continue;
+            }
+            let mut sigma = 0.0;
+            let mut em = [0.0f32; 3];
+            for (&r, &(alpha, rgb)) in rho.iter().zip(coef) {
+                sigma += alpha * r;
+                for (e, c) in em.iter_mut().zip(rgb) {
+                    *e += c * r;
+                }
+            }
+            let e = (-sigma * delta).exp();
+            if em != [0.0; 3] {
+                let mut x = 0.0;
+                for n in 0..4 {
+                    x += w[n] * f32::from(field[idx[n]]);
+                }
+                let l = x * scale;
+                let a = l * st.t[0] * weight(sigma, delta, e);
+                for (r, e) in st.rad.iter_mut().zip(em) {
+                    *r += e * a;
+                }
+            }
+            if sigma > 0.0 {
+                st.t[0] *= e;
+                if self.can_stop(st) {
+                    st.spent = true;
+                    break;
+                }
+            }
+        }
+        Some(samples)
     }
 
     /// March `ray` over `span` in equal DDA steps of one finest voxel, trilinear samples at
