@@ -390,3 +390,111 @@ fn skipping_empty_space_changes_no_pixel_of_labels() {
     s.camera.height = 36;
     assert_skipping_changes_nothing(&v, &s, "labels");
 }
+
+#[test]
+fn the_specialised_walks_change_no_pixel() {
+    // One to four channels, f32 (NaN, ±∞, negative values) and u16, sharing one light field
+    // and one emission group (absorption by material; 1/8, whose mean over any number of
+    // channels is exact, so T̄ needs no group of its own): the common scene the bilinear walk
+    // is specialised for; with termination and with a background.
+    let channel = |seed: usize| {
+        move |i: usize, j: usize, k: usize| match (i + 3 * j + k + seed) % 89 {
+            0 => f32::NAN,
+            1 => f32::INFINITY,
+            2 => -2.0,
+            _ => sparse(i, j, k, seed),
+        }
+    };
+    let (c0, c1, c2, c3) = (channel(0), channel(1), channel(2), channel(3));
+    let all: [&dyn Fn(usize, usize, usize) -> f32; 4] = [&c0, &c1, &c2, &c3];
+    let colours = [
+        [1.0, 0.5, 0.2],
+        [0.2, 0.6, 1.0],
+        [0.3, 1.0, 0.3],
+        [1.0, 1.0, 0.2],
+    ];
+    for n in 1..=4 {
+        let mut v = volume([26, 22, 17], [0.5, 0.5, 1.0], &all[..n]);
+        let mut s = scene(
+            (0..n)
+                .map(|c| material(colours[c], 0.7, 0.15 + 0.05 * c as f64, 0.125))
+                .collect(),
+            DVec3::new(0.4, -0.3, 1.0),
+        );
+        s.background = [0.1, 0.05, 0.0];
+        for ch in &mut s.channels {
+            ch.window = [1.0, 9.0];
+        }
+        s.camera.width = 34;
+        s.camera.height = 30;
+        for ints in [false, true] {
+            if ints {
+                for ch in &mut v.channels {
+                    let ChannelData::F32(values) = &ch.data else {
+                        unreachable!("converted once")
+                    };
+                    let u = values
+                        .iter()
+                        .map(|&x| {
+                            if x.is_finite() {
+                                (x.max(0.0) * 1000.0) as u16
+                            } else {
+                                0
+                            }
+                        })
+                        .collect();
+                    ch.data = ChannelData::U16(u);
+                }
+                for ch in &mut s.channels {
+                    ch.window = [1000.0, 9000.0];
+                }
+            }
+            let what = format!("{n} channel(s), {}", if ints { "u16" } else { "f32" });
+            let m = Arc::new(model(&v, &s, IllumMethod::Template));
+            assert_eq!(
+                m.light().expect("light").fields.len(),
+                1,
+                "{what}: one light field"
+            );
+            assert_eq!(
+                m.materials().emission.len(),
+                1,
+                "{what}: one emission group"
+            );
+            assert!(
+                m.materials().mean_group.is_none_or(|g| g == 0),
+                "{what}: T̄ of it"
+            );
+            for (yaw, pitch) in [
+                (0.0, 0.0),
+                (90.0, 0.0),
+                (0.0, 90.0),
+                (37.0, -23.0),
+                (10.0, 89.99),
+            ] {
+                let mut camera = s.camera;
+                camera.yaw_deg = yaw;
+                camera.pitch_deg = pitch;
+                let renderer =
+                    Renderer::new(Arc::clone(&m), &camera, Interp::Bilinear).expect("renderer");
+                let special = renderer.render_image().expect("fits").rgb;
+                let general = renderer
+                    .with_general_walks()
+                    .render_image()
+                    .expect("fits")
+                    .rgb;
+                assert!(
+                    general.iter().any(|p| p.iter().any(|&c| c > 0.2)),
+                    "{what}: something is seen at yaw {yaw}, pitch {pitch}"
+                );
+                let differ = (0..general.len())
+                    .filter(|&i| special[i] != general[i])
+                    .count();
+                assert_eq!(
+                    differ, 0,
+                    "{what}: pixels differ at yaw {yaw}, pitch {pitch}"
+                );
+            }
+        }
+    }
+}

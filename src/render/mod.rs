@@ -524,6 +524,9 @@ pub struct View {
     /// Adaptive ray termination (on unless [`Renderer::without_termination`]): a ray stops
     /// once what it can still add is below a quarter of an 8-bit step.
     pub terminate: bool,
+    /// The common scene's walks specialised for its number of channels (on unless
+    /// [`Renderer::with_general_walks`]: the same pixels either way).
+    pub specialised: bool,
 }
 
 /// A model seen through a view: renders any set of pixels.
@@ -570,6 +573,7 @@ impl Renderer {
                 geometry,
                 interp,
                 terminate: true,
+                specialised: true,
             },
         };
         // What the view reads is made now (back sampling's fields, the reference's clear
@@ -587,6 +591,13 @@ impl Renderer {
     /// volume (what `bench charts` compares termination with; `reference` never terminates).
     pub fn without_termination(mut self) -> Self {
         self.view.terminate = false;
+        self
+    }
+
+    /// The same renderer tracing every scene with the general walks (what the tests compare
+    /// the specialised ones with).
+    pub fn with_general_walks(mut self) -> Self {
+        self.view.specialised = false;
         self
     }
 
@@ -671,7 +682,10 @@ impl Renderer {
         // The fast kernels for every mode but the reference, one per raw type.
         macro_rules! fast {
             ($t:ty) => {
-                match Kernel::<$t>::new(&ctx).map(|k| k.with_prefetch(sparse)) {
+                match Kernel::<$t>::new(&ctx).map(|k| {
+                    k.with_prefetch(sparse)
+                        .with_specialised(self.view.specialised)
+                }) {
                     Some(kernel) => {
                         return self.trace_all(&ctx, pixels, out, |ray, scratch, fast| {
                             kernel.trace(ray, fast, scratch)

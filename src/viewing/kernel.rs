@@ -80,6 +80,8 @@ pub struct Kernel<'a, T: Raw> {
     cells: Option<&'a ViewCells>,
     /// Prefetch the voxels a ray reads a few samples on (see [`Self::with_prefetch`]).
     prefetch: bool,
+    /// Trace the common scene with its specialised walk (see [`Self::march_plain`]).
+    specialised: bool,
 }
 
 /// The scalar path's constants: per grey slot `(α^em, color·η)`.
@@ -234,7 +236,15 @@ impl<'a, T: Raw> Kernel<'a, T> {
             strides: [1, nx, nx * ny],
             cells: grid.view_cells(),
             prefetch: true,
+            specialised: true,
         })
+    }
+
+    /// The kernel with the common scene's specialised walk on (`true`, the default) or off
+    /// (every scene through the general walks: the same pixels).
+    pub fn with_specialised(mut self, on: bool) -> Self {
+        self.specialised = on;
+        self
     }
 
     /// The kernel with the prefetch of the voxels a few samples ahead on (`true`, the
@@ -505,18 +515,8 @@ impl<'a, T: Raw> Kernel<'a, T> {
         let Some(walk) = PlaneWalk::new(&self.ctx.volume_box, ray, span) else {
             return 0;
         };
-        if self.ctx.interp == Interp::Bilinear {
-            // The common scene through the walk specialised for its number of channels.
-            let samples = match self.grey.len() {
-                1 => self.march_bilinear_plain::<1>(&walk, st),
-                2 => self.march_bilinear_plain::<2>(&walk, st),
-                3 => self.march_bilinear_plain::<3>(&walk, st),
-                4 => self.march_bilinear_plain::<4>(&walk, st),
-                _ => None,
-            };
-            if let Some(samples) = samples {
-                return samples;
-            }
+        if let Some(samples) = self.march_plain(&walk, st) {
+            return samples;
         }
         let [a, b] = walk.in_plane;
         let p = walk.axis;
@@ -650,6 +650,21 @@ impl<'a, T: Raw> Kernel<'a, T> {
         }
         st.template = template;
         samples
+    }
+
+    /// The common scene's bilinear walk, specialised for its number of channels (see
+    /// [`Self::march_bilinear_plain`]); `None` for another mode or scene.
+    fn march_plain(&self, walk: &PlaneWalk, st: &mut FastState) -> Option<u64> {
+        if !self.specialised || self.ctx.interp != Interp::Bilinear {
+            return None;
+        }
+        match self.grey.len() {
+            1 => self.march_bilinear_plain::<1>(walk, st),
+            2 => self.march_bilinear_plain::<2>(walk, st),
+            3 => self.march_bilinear_plain::<3>(walk, st),
+            4 => self.march_bilinear_plain::<4>(walk, st),
+            _ => None,
+        }
     }
 
     /// The bilinear walk of [`Self::march_planes`] for the common scene, `G` grey channels
