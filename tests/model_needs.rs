@@ -394,9 +394,9 @@ fn skipping_empty_space_changes_no_pixel_of_labels() {
 #[test]
 fn the_specialised_walks_change_no_pixel() {
     // One to four channels, f32 (NaN, ±∞, negative values) and u16, sharing one light field
-    // and one emission group (absorption by material; 1/8, whose mean over any number of
-    // channels is exact, so T̄ needs no group of its own): the common scene the bilinear walk
-    // is specialised for; with termination and with a background.
+    // and one emission group (absorption by material; alike for emission, so T̄ of the
+    // background shares that group too): the common scene the bilinear walk is specialised
+    // for; with termination and with a background.
     let channel = |seed: usize| {
         move |i: usize, j: usize, k: usize| match (i + 3 * j + k + seed) % 89 {
             0 => f32::NAN,
@@ -417,7 +417,7 @@ fn the_specialised_walks_change_no_pixel() {
         let mut v = volume([26, 22, 17], [0.5, 0.5, 1.0], &all[..n]);
         let mut s = scene(
             (0..n)
-                .map(|c| material(colours[c], 0.7, 0.15 + 0.05 * c as f64, 0.125))
+                .map(|c| material(colours[c], 0.7, 0.15 + 0.05 * c as f64, 0.1))
                 .collect(),
             DVec3::new(0.4, -0.3, 1.0),
         );

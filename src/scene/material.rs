@@ -354,10 +354,18 @@ fn group(
                 if !visible[k] {
                     return 0.0;
                 }
-                let sum: f64 = (0..n)
-                    .filter(|&j| visible[j])
-                    .map(|j| materials[k].absorb_em[j])
-                    .sum();
+                let of_visible = || {
+                    (0..n)
+                        .filter(|&j| visible[j])
+                        .map(|j| materials[k].absorb_em[j])
+                };
+                let first = of_visible().next().unwrap_or(0.0);
+                if of_visible().all(|a| a == first) {
+                    // The mean of equal values is that value: summing then dividing could
+                    // miss it by an ulp and give `T̄` a group of its own.
+                    return first;
+                }
+                let sum: f64 = of_visible().sum();
                 sum / visible_count as f64
             })
             .collect();
@@ -447,6 +455,25 @@ mod tests {
             matches!(&err, SceneError::Invalid { key, .. } if key == "channels[1].absorb_ex"),
             "{err}"
         );
+    }
+
+    #[test]
+    fn equal_emission_columns_give_the_mean_no_group_of_its_own() {
+        // Three materials absorbing emission alike at 0.1: (0.1 + 0.1 + 0.1) / 3 is not 0.1
+        // in f64, the mean column must still be the one group's.
+        let materials: Vec<Material> = (0..3)
+            .map(|c| Material {
+                source: MaterialSource::Grey { channel: c },
+                color: [1.0; 3],
+                scatter: 1.0,
+                absorb_ex: vec![0.2; 3],
+                absorb_em: vec![0.1; 3],
+                visible: true,
+            })
+            .collect();
+        let m = group(materials, None, false, true);
+        assert_eq!(m.emission.len(), 1);
+        assert_eq!(m.mean_group, Some(0));
     }
 
     #[test]
