@@ -407,7 +407,8 @@ impl Drop for LightField {
 /// takes a third of the time of a fresh allocation, whose every 4 KiB page faults (measured:
 /// 11 vs 35 ms for a 67 MB field of `f32`). At most [`spare::MAX_SPARE`] buffers, all of the size of
 /// the last one asked for, are kept, and only once a copy has been asked for: a session
-/// that never moves a probe holds no spare (it would only raise its peak memory).
+/// that never moves a probe holds no spare. A fresh build of light fields frees them first:
+/// beside the fields on screen and the new ones they would only raise the peak memory.
 mod spare {
     use crate::memory::{MemoryError, try_collect};
     use std::sync::atomic::{AtomicBool, Ordering};
@@ -428,6 +429,12 @@ mod spare {
         if worth_keeping(&v, WANTED.load(Ordering::Relaxed)) {
             keep(&mut SPARE.lock().unwrap_or_else(PoisonError::into_inner), v);
         }
+    }
+
+    /// Frees every spare (a fresh build of light fields is under way).
+    pub(super) fn release() {
+        let freed = std::mem::take(&mut *SPARE.lock().unwrap_or_else(PoisonError::into_inner));
+        drop(freed);
     }
 
     /// Is the dropped buffer `v` kept, when a copy has (`wanted`) or has not been asked for?
@@ -595,6 +602,11 @@ impl LightFields {
         counters: &Counters,
     ) -> Result<Self, IllumError> {
         options.validate()?;
+        // Fresh fields are about to be allocated beside the ones on screen: the spares would
+        // only add to the peak (the next probe move finds the fields this build replaces).
+        if options.method != IllumMethod::None {
+            spare::release();
+        }
         let lattice = LightLattice::new(grid.dims, options.light_reduce);
         let mut template_state = None;
         let fields = match options.method {
