@@ -246,6 +246,26 @@ fn sparse(i: usize, j: usize, k: usize, seed: usize) -> f32 {
     noise + blob + line + corner
 }
 
+/// The synthetic f32 channels of `v` as u16: `1000·max(x, 0)`, non-finite values 0.
+fn to_u16_times_1000(v: &mut Volume) {
+    for ch in &mut v.channels {
+        let ChannelData::F32(values) = &ch.data else {
+            unreachable!("synthetic channels are f32")
+        };
+        let ints = values
+            .iter()
+            .map(|&x| {
+                if x.is_finite() {
+                    (x.max(0.0) * 1000.0) as u16
+                } else {
+                    0
+                }
+            })
+            .collect();
+        ch.data = ChannelData::U16(ints);
+    }
+}
+
 /// Every fast mode on every view of `scene` (several views, axis and oblique) renders the
 /// same pixels with and without empty-space skipping.
 fn assert_skipping_changes_nothing(v: &Volume, s: &Scene, what: &str) {
@@ -333,22 +353,7 @@ fn skipping_empty_space_changes_no_pixel() {
     assert_skipping_changes_nothing(&v, &s, "f32");
     // The same as u16 (read in place, the integer threshold), and with a probe through
     // empty space and the blob (read apart from the cell map).
-    for ch in &mut v.channels {
-        let ChannelData::F32(values) = &ch.data else {
-            unreachable!("synthetic channels are f32")
-        };
-        let ints = values
-            .iter()
-            .map(|&x| {
-                if x.is_finite() {
-                    (x.max(0.0) * 1000.0) as u16
-                } else {
-                    0
-                }
-            })
-            .collect();
-        ch.data = ChannelData::U16(ints);
-    }
+    to_u16_times_1000(&mut v);
     s.channels[0].window = [1500.0, 9000.0];
     s.channels[1].window = [1999.0, 9000.0];
     assert_skipping_changes_nothing(&v, &s, "u16");
@@ -429,22 +434,7 @@ fn the_specialised_walks_change_no_pixel() {
         s.camera.height = 30;
         for ints in [false, true] {
             if ints {
-                for ch in &mut v.channels {
-                    let ChannelData::F32(values) = &ch.data else {
-                        unreachable!("converted once")
-                    };
-                    let u = values
-                        .iter()
-                        .map(|&x| {
-                            if x.is_finite() {
-                                (x.max(0.0) * 1000.0) as u16
-                            } else {
-                                0
-                            }
-                        })
-                        .collect();
-                    ch.data = ChannelData::U16(u);
-                }
+                to_u16_times_1000(&mut v);
                 for ch in &mut s.channels {
                     ch.window = [1000.0, 9000.0];
                 }

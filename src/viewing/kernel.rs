@@ -176,6 +176,80 @@ fn weight(sigma: f32, delta: f32, e: f32) -> f32 {
     }
 }
 
+/// A plane walk in the kernel's terms, shared by the general and the specialised walks: the
+/// in-plane axes' sizes and strides, the plane axis' stride, `(u, v)` in `f32`.
+struct PlaneSteps<'w> {
+    walk: &'w PlaneWalk,
+    /// Sizes of the in-plane axes `a`, `b`.
+    n: [usize; 2],
+    /// Linear strides of `a`, `b` and the plane axis `p`.
+    s: [usize; 3],
+    uv0: [f32; 2],
+    duv: [f32; 2],
+    delta_full: f32,
+}
+
+impl<'w> PlaneSteps<'w> {
+    fn new(walk: &'w PlaneWalk, dims: [usize; 3], strides: [usize; 3]) -> Self {
+        let [a, b] = walk.in_plane;
+        let p = walk.axis;
+        Self {
+            walk,
+            n: [dims[a], dims[b]],
+            s: [strides[a], strides[b], strides[p]],
+            uv0: walk.uv_first.map(|x| x as f32),
+            duv: walk.duv.map(|x| x as f32),
+            delta_full: walk.delta_um as f32,
+        }
+    }
+
+    /// The length of sample `m`'s segment (none when not above 0).
+    #[inline(always)]
+    fn delta(&self, m: usize) -> f32 {
+        if m == 0 || m + 1 == self.walk.count {
+            self.walk.segment_um(m) as f32
+        } else {
+            self.delta_full
+        }
+    }
+
+    /// The plane index of sample `m`.
+    #[inline(always)]
+    fn plane(&self, m: usize) -> usize {
+        (self.walk.k_first as isize + m as isize * self.walk.k_step) as usize
+    }
+
+    /// The in-plane coordinates `(u, v)` of sample `m`.
+    #[inline(always)]
+    fn uv(&self, m: usize) -> (f32, f32) {
+        let [u0, v0] = self.uv0;
+        let [du, dv] = self.duv;
+        (u0 + m as f32 * du, v0 + m as f32 * dv)
+    }
+
+    /// The bilinear cell of plane `k` at `(u, v)`: [`lerp_axis`] along `a` and `b`, and the
+    /// linear index of its lower corner.
+    #[inline(always)]
+    fn bilinear(&self, k: usize, u: f32, v: f32) -> ([(usize, usize, f32); 2], usize) {
+        let [na, nb] = self.n;
+        let [sa, sb, sp] = self.s;
+        let (a0, da, fa) = lerp_axis(u, na, sa);
+        let (b0, db, fb) = lerp_axis(v, nb, sb);
+        ([(a0, da, fa), (b0, db, fb)], k * sp + a0 + b0)
+    }
+}
+
+/// The four corners of a bilinear cell from its lower corner `i00`, steps and upper weights:
+/// products of weights in [0, 1], never negative (see [`ViewCells`]).
+#[inline(always)]
+fn bilinear_corners(i00: usize, (da, fa): (usize, f32), (db, fb): (usize, f32)) -> Corners<4> {
+    let (ga, gb) = (1.0 - fa, 1.0 - fb);
+    Corners {
+        idx: [i00, i00 + da, i00 + db, i00 + da + db],
+        w: [ga * gb, fa * gb, ga * fb, fa * fb],
+    }
+}
+
 impl<'a, T: Raw> Kernel<'a, T> {
     /// The kernel of `ctx`; `None` when the grid is not read as `T`.
     pub fn new(ctx: &'a ViewContext<'a>) -> Option<Self> {
@@ -276,6 +350,18 @@ impl<'a, T: Raw> Kernel<'a, T> {
                     prefetch(field, i);
                 }
             }
+        }
+    }
+
+    /// Prefetches the cell sample `m + PREFETCH_PLANES` of a plane walk reads (when the
+    /// kernel prefetches and the walk goes that far).
+    #[inline(always)]
+    fn prefetch_ahead(&self, steps: &PlaneSteps<'_>, m: usize) {
+        if self.prefetch && m + PREFETCH_PLANES < steps.walk.count {
+            let ahead = m + PREFETCH_PLANES;
+            let (u, v) = steps.uv(ahead);
+            let ([(_, da, _), (_, db, _)], i00) = steps.bilinear(steps.plane(ahead), u, v);
+            self.prefetch_cell(&[i00, i00 + da, i00 + db, i00 + da + db]);
         }
     }
 
@@ -520,11 +606,9 @@ impl<'a, T: Raw> Kernel<'a, T> {
         }
         let [a, b] = walk.in_plane;
         let p = walk.axis;
-        let (na, nb) = (g.dims[a], g.dims[b]);
-        let (sa, sb, sp) = (self.strides[a], self.strides[b], self.strides[p]);
-        let [u0, v0] = walk.uv_first.map(|x| x as f32);
-        let [du, dv] = walk.duv.map(|x| x as f32);
-        let delta_full = walk.delta_um as f32;
+        let steps = PlaneSteps::new(&walk, g.dims, self.strides);
+        let [na, nb] = steps.n;
+        let [sa, sb, sp] = steps.s;
         let interp = self.ctx.interp;
         let mut template = std::mem::take(&mut st.template);
         let offsets: &[[isize; 2]] = if interp == Interp::Template {
@@ -538,44 +622,24 @@ impl<'a, T: Raw> Kernel<'a, T> {
         ];
         let mut samples = 0;
         for m in 0..walk.count {
-            let delta = if m == 0 || m + 1 == walk.count {
-                walk.segment_um(m) as f32
-            } else {
-                delta_full
-            };
+            let delta = steps.delta(m);
             if delta <= 0.0 {
                 continue;
             }
-            let k = (walk.k_first as isize + m as isize * walk.k_step) as usize;
-            let u = u0 + m as f32 * du;
-            let v = v0 + m as f32 * dv;
+            let k = steps.plane(m);
+            let (u, v) = steps.uv(m);
             // The sample's index coordinates, built only where a reduced light lattice reads
             // them (a write by a variable axis then a whole read stalls store forwarding).
             let q = |u: f32, v: f32| in_index_order(p, k as f32, u, v);
             samples += 1;
-            if self.prefetch && m + PREFETCH_PLANES < walk.count {
-                // The voxels this ray reads a few planes on.
-                let ahead = m + PREFETCH_PLANES;
-                let kk = (walk.k_first as isize + ahead as isize * walk.k_step) as usize;
-                let (a0, da, _) = lerp_axis(u0 + ahead as f32 * du, na, sa);
-                let (b0, db, _) = lerp_axis(v0 + ahead as f32 * dv, nb, sb);
-                let i00 = kk * sp + a0 + b0;
-                self.prefetch_cell(&[i00, i00 + da, i00 + db, i00 + da + db]);
-            }
+            self.prefetch_ahead(&steps, m);
             let stop = if interp == Interp::Bilinear {
-                let (a0, da, fa) = lerp_axis(u, na, sa);
-                let (b0, db, fb) = lerp_axis(v, nb, sb);
-                let i00 = k * sp + a0 + b0;
+                let ([(a0, da, fa), (b0, db, fb)], i00) = steps.bilinear(k, u, v);
                 let clear = !self.occupied(i00);
                 if clear && self.probe.is_none() {
                     continue;
                 }
-                // Products of weights in [0, 1]: never negative (see `ViewCells`).
-                let (ga, gb) = (1.0 - fa, 1.0 - fb);
-                let c = Corners {
-                    idx: [i00, i00 + da, i00 + db, i00 + da + db],
-                    w: [ga * gb, fa * gb, ga * fb, fa * fb],
-                };
+                let c = bilinear_corners(i00, (da, fa), (db, fb));
                 let any = self.grey_unless_clear(&c, clear, st);
                 let label = self.labels.filter(|_| !clear).and_then(|_| {
                     self.label_of(k * sp + nearest(u, na) * sa + nearest(v, nb) * sb)
@@ -686,45 +750,21 @@ impl<'a, T: Raw> Kernel<'a, T> {
         };
         let grey: &[GreyView<'a, T>; G] = self.grey.as_slice().try_into().ok()?;
         let coef: &[(f32, [f32; 3]); G] = shared.grey.as_slice().try_into().ok()?;
-        let g = self.grid;
-        let [a, b] = walk.in_plane;
-        let p = walk.axis;
-        let (na, nb) = (g.dims[a], g.dims[b]);
-        let (sa, sb, sp) = (self.strides[a], self.strides[b], self.strides[p]);
-        let [u0, v0] = walk.uv_first.map(|x| x as f32);
-        let [du, dv] = walk.duv.map(|x| x as f32);
-        let delta_full = walk.delta_um as f32;
+        let steps = PlaneSteps::new(walk, self.grid.dims, self.strides);
         let mut samples = 0;
         for m in 0..walk.count {
-            let delta = if m == 0 || m + 1 == walk.count {
-                walk.segment_um(m) as f32
-            } else {
-                delta_full
-            };
+            let delta = steps.delta(m);
             if delta <= 0.0 {
                 continue;
             }
-            let k = (walk.k_first as isize + m as isize * walk.k_step) as usize;
-            let u = u0 + m as f32 * du;
-            let v = v0 + m as f32 * dv;
+            let (u, v) = steps.uv(m);
             samples += 1;
-            if self.prefetch && m + PREFETCH_PLANES < walk.count {
-                let ahead = m + PREFETCH_PLANES;
-                let kk = (walk.k_first as isize + ahead as isize * walk.k_step) as usize;
-                let (a0, da, _) = lerp_axis(u0 + ahead as f32 * du, na, sa);
-                let (b0, db, _) = lerp_axis(v0 + ahead as f32 * dv, nb, sb);
-                let i00 = kk * sp + a0 + b0;
-                self.prefetch_cell(&[i00, i00 + da, i00 + db, i00 + da + db]);
-            }
-            let (a0, da, fa) = lerp_axis(u, na, sa);
-            let (b0, db, fb) = lerp_axis(v, nb, sb);
-            let i00 = k * sp + a0 + b0;
+            self.prefetch_ahead(&steps, m);
+            let ([(_, da, fa), (_, db, fb)], i00) = steps.bilinear(steps.plane(m), u, v);
             if !self.occupied(i00) {
                 continue;
             }
-            let (ga, gb) = (1.0 - fa, 1.0 - fb);
-            let idx = [i00, i00 + da, i00 + db, i00 + da + db];
-            let w = [ga * gb, fa * gb, ga * fb, fa * fb];
+            let Corners { idx, w } = bilinear_corners(i00, (da, fa), (db, fb));
             // As `grey_at`, then `segment`'s shared path.
             let mut rho = [0.0f32; G];
             let mut any = false;
