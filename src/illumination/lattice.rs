@@ -427,11 +427,13 @@ impl LatticeSigma {
                 .enumerate()
                 .for_each(|(kz, out)| {
                     let mut sums = vec![0f64; dims[0] * f_n];
-                    let mut s = vec![0f64; f_n];
-                    let z_lattice = window.lo[2] + kz;
-                    let zs = z_lattice * r..((z_lattice + 1) * r).min(vdims[2]);
                     let x0 = window.lo[0] * r;
                     let x1 = (window.hi[0] * r).min(vdims[0]);
+                    let len = x1.saturating_sub(x0);
+                    // One voxel row's σ, field-major (`sigma_run`: bit for bit `sigma`).
+                    let mut run = vec![0f64; len * f_n];
+                    let z_lattice = window.lo[2] + kz;
+                    let zs = z_lattice * r..((z_lattice + 1) * r).min(vdims[2]);
                     for jy in 0..dims[1] {
                         let y_lattice = window.lo[1] + jy;
                         let ys = y_lattice * r..((y_lattice + 1) * r).min(vdims[1]);
@@ -441,11 +443,13 @@ impl LatticeSigma {
                         for z in zs.clone() {
                             for y in ys.clone() {
                                 let row = (z * vdims[1] + y) * vdims[0];
-                                for x in x0..x1 {
-                                    sigma.sigma(row + x, || [x, y, z], &mut s);
-                                    let base = (x / r - window.lo[0]) * f_n;
-                                    for (sum, &v) in sums[base..base + f_n].iter_mut().zip(&s) {
-                                        *sum += v;
+                                sigma.sigma_run(row + x0, len, [x0, y, z], &mut run);
+                                for (f, field) in run.chunks_exact(len.max(1)).enumerate() {
+                                    // Each block's voxels of the row in x order, the sum held
+                                    // in a register (the same additions in the same order).
+                                    for (ix, block) in field.chunks(r).enumerate() {
+                                        let sum = &mut sums[ix * f_n + f];
+                                        *sum = block.iter().fold(*sum, |acc, &v| acc + v);
                                     }
                                 }
                             }

@@ -51,6 +51,43 @@ struct GreySigma<'a, T> {
     width: f64,
     /// `α^ex[k][f]` of the slot's material `k`, per field.
     alpha: Vec<f64>,
+    /// For an integer raw type, the density of every raw value (index [`Raw::level`]),
+    /// computed as [`Self::rho`] computes it: a lookup instead of a division per voxel.
+    /// Empty for a float type.
+    rho_of: Vec<f64>,
+}
+
+impl<T: Raw> GreySigma<'_, T> {
+    /// The density of the raw value `x` (as `f64`): `clamp((x − lo′) / (hi − lo), 0, 1)`.
+    #[inline(always)]
+    fn rho_of_value(&self, x: f64) -> f64 {
+        if self.width == 0.0 {
+            0.0
+        } else {
+            ((x - self.lo) / self.width).clamp(0.0, 1.0)
+        }
+    }
+
+    /// The density of `raw`: from the table for an integer type, else computed.
+    #[inline(always)]
+    fn rho(&self, raw: T) -> f64 {
+        match self.rho_of.get(raw.level()) {
+            Some(&rho) if T::LEVELS > 0 => rho,
+            _ => self.rho_of_value(f64::from(raw.value(self.nan))),
+        }
+    }
+
+    /// The table of [`Self::rho_of`] for an integer type that has no more values than the
+    /// slot has voxels (else the table would cost more than it saves).
+    fn with_table(mut self) -> Self {
+        if T::LEVELS > 0 && T::LEVELS <= self.values.len() {
+            // An integer's `value` is its level as `f32`, exactly.
+            self.rho_of = (0..T::LEVELS)
+                .map(|level| self.rho_of_value(level as f64))
+                .collect();
+        }
+        self
+    }
 }
 
 /// σ^ex of every light field computed from the density grid's raw values of type `T` as the
@@ -102,7 +139,9 @@ impl<'a, T: Raw> GridSigma<'a, T> {
                         0.0
                     },
                     alpha: row(slot.material),
+                    rho_of: Vec::new(),
                 }
+                .with_table()
             })
             .collect();
         let materials = coeffs.ex.len() / f_n.max(1);
@@ -138,12 +177,7 @@ impl<T: Raw> SigmaSource for GridSigma<'_, T> {
             let Some(&raw) = g.values.get(idx) else {
                 continue;
             };
-            let x = f64::from(raw.value(g.nan));
-            let rho = if g.width == 0.0 {
-                0.0
-            } else {
-                ((x - g.lo) / g.width).clamp(0.0, 1.0)
-            };
+            let rho = g.rho(raw);
             for (s, &a) in out.iter_mut().zip(&g.alpha) {
                 *s += a * rho;
             }
@@ -190,9 +224,7 @@ impl<T: Raw> SigmaSource for GridSigma<'_, T> {
             };
             for (row, &a) in out.chunks_exact_mut(len).zip(&g.alpha) {
                 for (s, &raw) in row.iter_mut().zip(values) {
-                    let x = f64::from(raw.value(g.nan));
-                    let rho = ((x - g.lo) / g.width).clamp(0.0, 1.0);
-                    *s += a * rho;
+                    *s += a * g.rho(raw);
                 }
             }
         }
@@ -298,5 +330,55 @@ mod tests {
             }
         }
         assert!(nonzero > 1000);
+        // The u16 slots read their densities from a table; a row at once gives each
+        // voxel's bits.
+        assert!(src.grey.iter().all(|g| g.rho_of.len() == 65536));
+        let mut run = vec![0.0; 2 * nx];
+        for k in 0..nz {
+            for j in 0..ny {
+                let start = (k * ny + j) * nx;
+                src.sigma_run(start, nx, [0, j, k], &mut run);
+                for i in 0..nx {
+                    src.sigma(start + i, || [i, j, k], &mut got);
+                    for f in 0..2 {
+                        assert_eq!(run[f * nx + i], got[f], "({i}, {j}, {k}) f {f}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_density_table_gives_the_computed_density_of_every_value() {
+        let values = vec![0u16; 70_000];
+        for (lo, width) in [(100.0, 2900.0), (-3.5, 1e-3), (65535.0, 1.0), (0.0, 0.0)] {
+            let g = GreySigma {
+                values: &values,
+                nan: 0.0,
+                lo,
+                width,
+                alpha: vec![1.0],
+                rho_of: Vec::new(),
+            }
+            .with_table();
+            assert_eq!(g.rho_of.len(), 65536);
+            for v in 0..=u16::MAX {
+                let want = g.rho_of_value(f64::from(v.value(0.0)));
+                assert_eq!(g.rho(v).to_bits(), want.to_bits(), "{v} in ({lo}, {width})");
+            }
+        }
+        // Fewer voxels than values: no table, the same densities.
+        let few = [7u8, 200];
+        let g = GreySigma {
+            values: &few,
+            nan: 0.0,
+            lo: 10.0,
+            width: 100.0,
+            alpha: vec![1.0],
+            rho_of: Vec::new(),
+        }
+        .with_table();
+        assert!(g.rho_of.is_empty());
+        assert_eq!((g.rho(7), g.rho(200)), (0.0, 1.0));
     }
 }

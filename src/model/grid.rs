@@ -117,9 +117,24 @@ pub trait Raw: Copy + Send + Sync + PartialOrd + 'static {
     /// For an integer type, the least value that can give a density above 0 through the
     /// window `(lo, scale)` ([`view_cells::integer_threshold`]); `None` to test each value.
     fn occupancy_threshold(lo: f32, scale: f32) -> Option<Self>;
+
+    /// For an integer type, how many values it has (a table indexed by [`Self::level`] has
+    /// this many entries); 0 for a float type, whose values index no table.
+    const LEVELS: usize;
+
+    /// For an integer type, the value as an index (`value` is then exactly this index as
+    /// `f32`); 0 for a float type.
+    fn level(self) -> usize;
 }
 
 impl Raw for u8 {
+    const LEVELS: usize = 256;
+
+    #[inline(always)]
+    fn level(self) -> usize {
+        usize::from(self)
+    }
+
     fn occupancy_threshold(lo: f32, scale: f32) -> Option<Self> {
         view_cells::integer_threshold(255, lo, scale).and_then(|t| Self::try_from(t).ok())
     }
@@ -145,6 +160,13 @@ impl Raw for u8 {
 }
 
 impl Raw for u16 {
+    const LEVELS: usize = 65536;
+
+    #[inline(always)]
+    fn level(self) -> usize {
+        usize::from(self)
+    }
+
     fn occupancy_threshold(lo: f32, scale: f32) -> Option<Self> {
         view_cells::integer_threshold(65535, lo, scale).and_then(|t| Self::try_from(t).ok())
     }
@@ -170,6 +192,12 @@ impl Raw for u16 {
 }
 
 impl Raw for f32 {
+    const LEVELS: usize = 0;
+
+    fn level(self) -> usize {
+        0
+    }
+
     fn occupancy_threshold(_: f32, _: f32) -> Option<Self> {
         None
     }
