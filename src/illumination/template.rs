@@ -899,10 +899,12 @@ impl Sink for Summed {
     }
 }
 
-/// `e^{−x}` for `x ≥ 0` (`+∞` gives 0), to about 10⁻¹³ relative: `2^{−x·log₂e}` split into
-/// `2^n` (the exponent bits) and `2^r`, `|r| ≤ ½`, a degree-11 Taylor polynomial of `e^{r·ln 2}`.
-/// Branch-free, so a row of them vectorises; the light's only `exp`, so every path that
-/// lights a point gets the same bits.
+/// `e^{−x}` for `x ≥ 0` (`+∞` and `x > 700` give `e^{−700}`, 0 to the light fields), to 10⁻⁸
+/// relative: `2^{−x·log₂e}` split into `2^n` (the exponent bits) and `2^r`, `|r| ≤ ½`, a
+/// degree-7 Taylor polynomial of `e^{r·ln 2}` (its remainder `(ln 2 / 2)⁸ / 8!` ≈ 5·10⁻⁹: 1 500 times below the light fields' step of
+/// 1/65535, so a stored value changes only where the exact one lies that close to a rounding
+/// boundary). Branch-free, so a row of them vectorises; the light's only `exp`, so every path
+/// that lights a point gets the same bits.
 #[inline(always)]
 pub(super) fn exp_neg(x: f64) -> f64 {
     // 1.5·2⁵²: adding it rounds to an integer, held in the low mantissa bits.
@@ -913,12 +915,8 @@ pub(super) fn exp_neg(x: f64) -> f64 {
     let n = (y + ROUND) - ROUND;
     let z = (y - n) * std::f64::consts::LN_2;
     // e^z, |z| ≤ ln 2 / 2.
-    let mut p = 1.0 / 39_916_800.0;
+    let mut p = 1.0 / 5_040.0;
     for c in [
-        1.0 / 3_628_800.0,
-        1.0 / 362_880.0,
-        1.0 / 40_320.0,
-        1.0 / 5_040.0,
         1.0 / 720.0,
         1.0 / 120.0,
         1.0 / 24.0,
@@ -944,6 +942,20 @@ pub(super) fn mean_quantised(sum: f32, templates: f32, unit: f64) -> u16 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn exp_neg_is_exp_to_its_stated_precision() {
+        let mut worst = 0f64;
+        for i in 0..=700_000 {
+            let x = f64::from(i) * 1e-3;
+            let want = (-x).exp();
+            worst = worst.max((exp_neg(x) - want).abs() / want);
+        }
+        assert!(worst < 1e-8, "relative error {worst:e}");
+        assert_eq!(exp_neg(0.0), 1.0);
+        // Beyond 700 the argument is clamped: a value that quantises to 0.
+        assert!(exp_neg(f64::INFINITY) < 1e-300 && exp_neg(800.0) < 1e-300);
+    }
 
     #[test]
     fn rejects_bad_options() {
