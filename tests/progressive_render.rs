@@ -6,8 +6,12 @@ use crate::util::synthetic::{material, scene, volume};
 use clap::Parser as _;
 use glam::DVec3;
 use sfpview::illumination::{IllumMethod, IllumOptions};
-use sfpview::refine::{Budget, ManualClock, Redraw, RefinerOptions, Schedule, Session};
-use sfpview::render::{CounterSnapshot, Counters, Image, Model, Renderer};
+use sfpview::refine::{
+    Budget, FINER_LIGHT_AFTER_STEPS, ManualClock, Redraw, RefinerOptions, Schedule, Session,
+};
+use sfpview::render::{
+    BuildLimits, CounterSnapshot, Counters, Image, Model, Renderer, coarse_first,
+};
 use sfpview::scene::camera::box_interval;
 use sfpview::scene::{Probe, Scene, Table};
 use sfpview::viewing::Interp;
@@ -249,6 +253,83 @@ fn every_interaction_converges_to_the_full_render_for_several_budgets() {
             assert_bits_equal(&s.image(), &want, &format!("{name}, {budget:?}"));
         }
     }
+}
+
+#[test]
+fn a_large_light_is_shown_coarse_first_and_every_edit_converges_to_the_full_render() {
+    // 208 × 208 × 104 voxels: a lattice above COARSE_FIRST_MIN_POINTS.
+    let vol = blobs(208);
+    let mut sc = blob_scene(0.3);
+    let asked = illum(IllumMethod::Template);
+    let coarse = coarse_first(asked, vol.dims).expect("a large lattice is lit coarse first");
+    assert_eq!((coarse.light_reduce, coarse.rho), (4, 1));
+    let interp = Interp::Bilinear;
+    let full = |sc: &Scene| full_render(&vol, sc, IllumMethod::Template, interp);
+    let few_rays = Budget::Rays(16);
+
+    // Opening: the stand-in first, then the light asked for; done only then.
+    let mut s = Session::open(
+        Arc::new(vol.clone()),
+        sc.clone(),
+        asked,
+        interp,
+        fixed(8, true),
+        BuildLimits::program(),
+    )
+    .expect("test session");
+    assert!(s.shows_coarse_light());
+    assert_eq!(s.model().illum(), coarse);
+    s.converge();
+    assert!(s.is_done() && !s.shows_coarse_light());
+    assert_eq!(s.model().illum(), asked);
+    assert_bits_equal(&s.image(), &full(&sc), "opened");
+
+    // A light edit: lit coarse, what it converges to known from the plan.
+    sc.light.direction = DVec3::new(-0.3, 0.5, 1.0);
+    let plan = s.plan(sc.clone(), asked, interp).expect("plan");
+    assert!(plan.rebuilt.light);
+    assert_eq!(plan.finer_light, Some(asked));
+    assert_eq!(plan.model.illum(), coarse);
+    let final_image = plan.final_renderer().expect("renderer").render_image();
+    assert_bits_equal(
+        &final_image.expect("fits"),
+        &full(&sc),
+        "the plan's final renderer",
+    );
+    s.commit(plan);
+    assert!(!s.step(few_rays).done);
+
+    // A turn while the stand-in shows keeps it (no light traced) and its count of steps.
+    sc.camera.yaw_deg += 10.0;
+    let plan = s.plan(sc.clone(), asked, interp).expect("plan");
+    assert!(!plan.rebuilt.light);
+    assert_eq!(plan.finer_light, Some(asked));
+    s.commit(plan);
+    for step in 1..FINER_LIGHT_AFTER_STEPS {
+        assert!(!s.step(few_rays).done);
+        assert!(s.shows_coarse_light(), "step {step}");
+    }
+    // The next step builds the light asked for and refines every pixel again.
+    assert!(!s.step(few_rays).done);
+    assert!(!s.shows_coarse_light());
+    assert_eq!(s.model().illum(), asked);
+    s.converge();
+    assert_bits_equal(&s.image(), &full(&sc), "relit and turned");
+
+    // A window edit traces the one light field again: coarse first too.
+    let [lo, hi] = sc.channels[0].window;
+    sc.channels[0].window = [lo, lo + 0.8 * (hi - lo)];
+    let plan = s.plan(sc.clone(), asked, interp).expect("plan");
+    assert_eq!(plan.finer_light, Some(asked));
+    s.commit(plan);
+    s.converge();
+    assert_bits_equal(&s.image(), &full(&sc), "rewindowed");
+
+    // The other methods, and small lattices, are lit at once.
+    for method in [IllumMethod::Layer, IllumMethod::Back, IllumMethod::None] {
+        assert_eq!(coarse_first(illum(method), vol.dims), None, "{method:?}");
+    }
+    assert_eq!(coarse_first(asked, blobs(24).dims), None);
 }
 
 #[test]

@@ -115,7 +115,11 @@ fn status_ui(app: &SfpApp, ui: &mut egui::Ui) {
     // One line (long text is cut): a taller bar would shrink the picture and re-render it.
     ui.horizontal(|ui| {
         if let Some(doc) = &app.doc {
-            let state = if st.done { "exact" } else { "refining" };
+            let state = match (st.done, st.coarse_light) {
+                (true, _) => "exact",
+                (false, true) => "refining (coarse light first)",
+                (false, false) => "refining",
+            };
             ui.label(format!(
                 "{state} · pass {} · {} rays · {:.0} % traced",
                 st.pass,

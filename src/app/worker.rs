@@ -15,7 +15,7 @@
 use super::edits::ViewState;
 use crate::memory::{self, Limit};
 use crate::refine::{Budget, Rect, RefinerOptions, Session};
-use crate::render::{BuildLimits, Counters, Image, Model, Renderer};
+use crate::render::{BuildLimits, Image, Renderer};
 use crate::volume::{CancelToken, Volume};
 use std::sync::mpsc::{Receiver, Sender, TryRecvError};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
@@ -97,6 +97,9 @@ pub struct WorkerStatus {
     pub traced_fraction: f64,
     /// Every pixel traced: the picture is exact.
     pub done: bool,
+    /// The light shown is a coarse stand-in for the one asked for, which is built next
+    /// ([`Session`]'s coarse light first).
+    pub coarse_light: bool,
     /// From receiving the last request to the end of the first step after it.
     pub first_response: Option<Duration>,
     /// From receiving the last request to the exact picture.
@@ -284,7 +287,7 @@ fn run(
     let mut send_whole_image = false;
     loop {
         // Wait when there is nothing to refine or retry; else only look.
-        let idle = retry.is_none() && session.as_ref().is_none_or(|s| s.refiner().is_done());
+        let idle = retry.is_none() && session.as_ref().is_none_or(Session::is_done);
         let mut pending = retry.take();
         let mut received = false;
         if idle {
@@ -346,10 +349,11 @@ fn run(
         let Some(s) = session.as_mut() else {
             continue;
         };
-        if s.refiner().is_done() {
+        if s.is_done() {
             continue;
         }
         let progress = s.step(options.budget);
+        let failure = s.take_failure();
         let (w, h) = s.refiner().size();
         let exact = progress.done.then(|| s.image());
         {
@@ -379,6 +383,7 @@ fn run(
             let pixels = (w as usize * h as usize).max(1);
             st.traced_fraction = 1.0 - progress.untraced as f64 / pixels as f64;
             st.done = progress.done;
+            st.coarse_light = s.shows_coarse_light();
             if first_response_pending {
                 st.first_response = Some(edit_started.elapsed());
                 first_response_pending = false;
@@ -386,6 +391,13 @@ fn run(
             }
             if progress.done {
                 st.converged = Some(edit_started.elapsed());
+            }
+            if let Some(message) = failure {
+                // The light asked for could not be built: its coarse stand-in stays.
+                st.failed = Some(Failure {
+                    seq: st.applied_seq,
+                    message,
+                });
             }
         }
         wake();
@@ -444,13 +456,13 @@ fn apply(
         _ => None,
     };
     if let Some(volume) = volume {
-        let camera = scene.camera;
         let limits = BuildLimits {
             budget: budget_of(request.memory_limit),
             cancel: cancel.clone(),
         };
-        let model = Model::new_within(volume, scene, illum, Arc::new(Counters::default()), limits)?;
-        *session = Some(Session::new(Arc::new(model), &camera, interp, refiner)?);
+        *session = Some(Session::open(
+            volume, scene, illum, interp, refiner, limits,
+        )?);
         return Ok(());
     }
     let Some(s) = session.as_mut() else {
@@ -466,6 +478,7 @@ mod tests {
     use super::*;
     use crate::illumination::IllumOptions;
     use crate::refine::Schedule;
+    use crate::render::{Counters, Model};
     use crate::viewing::Interp;
     use crate::volume::{Channel, ChannelData, ChannelKind, SourceInfo};
 

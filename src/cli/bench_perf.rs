@@ -21,7 +21,7 @@ use super::render::{IllumArg, InterpArg};
 use crate::illumination::IllumOptions;
 use crate::image_error::eq1_percent;
 use crate::refine::{Budget, RefinerOptions, Session};
-use crate::render::{Counters, Model, Renderer, display_u8};
+use crate::render::{BuildLimits, Counters, Model, Renderer, display_u8};
 use crate::scene::{Camera, Scene, defaults};
 use crate::viewing::Interp;
 use crate::volume::{self, LoadOptions, Volume};
@@ -708,12 +708,13 @@ fn open_usable(
         let t = Instant::now();
         let v = Arc::new(load_as_window(path)?);
         let s = base_scene(&v, size);
-        let m = build(&v, &s, ctx)?;
-        let mut session = Session::new(
-            Arc::new(m),
-            &s.camera,
+        let mut session = Session::open(
+            v,
+            s,
+            ctx.illum,
             ctx.interp,
             RefinerOptions::default(),
+            BuildLimits::program(),
         )?;
         let (usable, _) = refine_timed(&mut session, &exact, t.elapsed());
         times.push(ms(usable));

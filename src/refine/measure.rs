@@ -177,7 +177,7 @@ pub fn run_plan(
     mode: Mode,
     budget: Budget,
 ) -> Result<Run, RenderError> {
-    let final_image = plan.renderer.render_image()?;
+    let final_image = plan.final_renderer()?.render_image()?;
     let final_display = final_image.to_rgb8();
     let error = |s: &Session| {
         let shown: Vec<u8> = s.refiner().display().iter().flatten().copied().collect();
@@ -203,7 +203,7 @@ pub fn run_plan(
         iteration: 0,
     }];
     let mut step = 0;
-    while !session.refiner().is_done() {
+    while !session.is_done() {
         let t = Instant::now();
         let progress = session.step(budget);
         active += t.elapsed();

@@ -57,7 +57,7 @@ pub use control::Schedule;
 pub use passes::PassGeometry;
 pub use refiner::{Refiner, RefinerOptions};
 pub use refresh_surface::{Refresh, RefreshSurface};
-pub use session::{Plan, Session};
+pub use session::{FINER_LIGHT_AFTER_STEPS, Plan, Session};
 
 /// Something that can trace any set of pixels of a `width × height` view. Each pixel's value
 /// depends only on the pixel (deterministic, independent of batching). Values are linear RGB

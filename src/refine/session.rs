@@ -10,10 +10,11 @@ use super::{Budget, PixelMask, Redraw, Refiner, RefinerOptions, StepProgress, Tr
 use crate::error::RenderError;
 use crate::illumination::IllumOptions;
 use crate::memory::MemoryError;
-use crate::render::{Image, Model, Rebuilt, Renderer};
+use crate::render::{BuildLimits, Counters, Image, Model, Rebuilt, Renderer};
 use crate::scene::camera::split_pan_px;
 use crate::scene::{Camera, Change, Scene};
 use crate::viewing::Interp;
+use crate::volume::Volume;
 use std::sync::Arc;
 
 /// The renderer as the refiner's [`Tracer`]: the refiner asks for any set of pixels and gets
@@ -43,14 +44,64 @@ pub struct Plan {
     pub rebuilt: Rebuilt,
     /// The refiner's redraws, in this order (none: nothing changed).
     pub redraws: Vec<Redraw>,
+    /// The illumination asked for, when the model's light is a coarser stand-in for it
+    /// ([`Model::update_coarse_first`]): the session builds it once the stand-in has shown.
+    pub finer_light: Option<IllumOptions>,
+}
+
+impl Plan {
+    /// The renderer of what the plan converges to: its own, or, when its light is a coarse
+    /// stand-in, that of the model lit with the light asked for (built here).
+    pub fn final_renderer(&self) -> Result<Renderer, RenderError> {
+        match self.finer_light {
+            None => Ok(self.renderer.clone()),
+            Some(illum) => finer_renderer(&self.model, &self.renderer, illum),
+        }
+    }
+}
+
+/// `renderer`'s view of `model` lit with `illum` (the model's scene otherwise).
+fn finer_renderer(
+    model: &Model,
+    renderer: &Renderer,
+    illum: IllumOptions,
+) -> Result<Renderer, RenderError> {
+    let (finer, _) = model.update(model.scene().clone(), illum)?;
+    let view = renderer.view();
+    Renderer::new(Arc::new(finer), &view.geometry.camera, view.interp)
+}
+
+/// Steps a coarse stand-in light is shown for before the light asked for is built (in the
+/// window's 6 ms steps about one mouse event apart: a drag's next edit comes first, and the
+/// build is not started only to be cancelled).
+pub const FINER_LIGHT_AFTER_STEPS: u32 = 3;
+
+/// The light a session's coarse stand-in light stands in for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct FinerLight {
+    /// The illumination asked for.
+    illum: IllumOptions,
+    /// Steps refined with the stand-in so far.
+    steps: u32,
 }
 
 /// The model, the renderer and the refiner of one progressive view.
+///
+/// **Coarse light first** (issue 9): when an edit or an opened volume needs a large light
+/// traced from scratch, the session first shows the model lit on a coarser lattice
+/// ([`crate::render::coarse_first`]: about a third of the time on P2), refines it for
+/// [`FINER_LIGHT_AFTER_STEPS`] steps, then builds the light asked for in the next step and
+/// refines every pixel again ([`Redraw::Recolour`]). It is done only when that light's image
+/// is exact, so a converged image is still the plain render of what was asked.
 #[derive(Clone, Debug)]
 pub struct Session {
     model: Arc<Model>,
     renderer: Renderer,
     refiner: Refiner,
+    finer_light: Option<FinerLight>,
+    /// Why the light asked for could not be built (one line; the stand-in stays), until
+    /// taken.
+    failure: Option<String>,
 }
 
 impl Session {
@@ -80,7 +131,29 @@ impl Session {
             model,
             renderer,
             refiner,
+            finer_light: None,
+            failure: None,
         })
+    }
+
+    /// A session on a new model of `scene` with `illum` on `volume` within `limits`, its
+    /// light first a coarse stand-in when [`crate::render::coarse_first`] gives one (see
+    /// [`Session`]): how the window opens a volume.
+    pub fn open(
+        volume: Arc<Volume>,
+        scene: Scene,
+        illum: IllumOptions,
+        interp: Interp,
+        options: RefinerOptions,
+        limits: BuildLimits,
+    ) -> Result<Self, RenderError> {
+        let camera = scene.camera;
+        let model =
+            Model::new_coarse_first(volume, scene, illum, Arc::new(Counters::default()), limits)?;
+        let finer_light = (model.illum() != illum).then_some(FinerLight { illum, steps: 0 });
+        let mut session = Self::new(Arc::new(model), &camera, interp, options)?;
+        session.finer_light = finer_light;
+        Ok(session)
     }
 
     /// The model.
@@ -98,9 +171,51 @@ impl Session {
         &self.refiner
     }
 
-    /// Refines within `budget` (see [`Refiner::step`]).
+    /// Refines within `budget` (see [`Refiner::step`]). With a coarse stand-in light shown
+    /// for [`FINER_LIGHT_AFTER_STEPS`] steps (or already exact), the light asked for is built
+    /// first and every pixel refined again; a build that a newer edit cancels leaves the
+    /// stand-in, to be built in a later step; one that fails leaves it for good, with the
+    /// reason for [`Self::take_failure`]. Done only when the image of the light asked for is
+    /// exact.
     pub fn step(&mut self, budget: Budget) -> StepProgress {
-        self.refiner.step(&self.renderer, budget)
+        if let Some(finer) = self.finer_light
+            && (finer.steps >= FINER_LIGHT_AFTER_STEPS || self.refiner.is_done())
+        {
+            match finer_renderer(&self.model, &self.renderer, finer.illum) {
+                Ok(renderer) => {
+                    self.refiner.redraw(&Redraw::Recolour, &renderer);
+                    self.model = Arc::clone(renderer.model());
+                    self.renderer = renderer;
+                    self.finer_light = None;
+                }
+                Err(RenderError::Cancelled) => {}
+                Err(e) => {
+                    self.failure = Some(e.to_string().replace('\n', " "));
+                    self.finer_light = None;
+                }
+            }
+        }
+        let mut progress = self.refiner.step(&self.renderer, budget);
+        if let Some(finer) = self.finer_light.as_mut() {
+            finer.steps += 1;
+            progress.done = false;
+        }
+        progress
+    }
+
+    /// Every pixel traced with the light asked for: the image is exact.
+    pub fn is_done(&self) -> bool {
+        self.finer_light.is_none() && self.refiner.is_done()
+    }
+
+    /// Is the light shown a coarse stand-in for the one asked for?
+    pub fn shows_coarse_light(&self) -> bool {
+        self.finer_light.is_some()
+    }
+
+    /// Why the light asked for could not be built, once (the coarse stand-in stays shown).
+    pub fn take_failure(&mut self) -> Option<String> {
+        self.failure.take()
     }
 
     /// Steps until every pixel is traced.
@@ -130,13 +245,25 @@ impl Session {
     ) -> Result<Plan, RenderError> {
         let camera = scene.camera;
         let change = Change::between(self.model.scene(), &scene);
-        let same_illum = illum == self.model.illum();
-        let (model, rebuilt) = if change.is_none() && same_illum {
-            (Arc::clone(&self.model), Rebuilt::default())
+        // A coarse stand-in for `illum` stays one: the update asks for its options (kept
+        // when the light's key holds, lit coarse again when it does not).
+        let standing_in = self.finer_light.is_some_and(|f| f.illum == illum);
+        let asked = if standing_in {
+            self.model.illum()
         } else {
-            let (m, r) = self.model.update(scene, illum)?;
+            illum
+        };
+        let (model, rebuilt) = if change.is_none() && asked == self.model.illum() {
+            (Arc::clone(&self.model), Rebuilt::default())
+        } else if standing_in {
+            let (m, r) = self.model.update(scene, asked)?;
+            (Arc::new(m), r)
+        } else {
+            let (m, r) = self.model.update_coarse_first(scene, illum)?;
             (Arc::new(m), r)
         };
+        let finer_light = (model.illum() != illum).then_some(illum);
+        let same_illum = model.illum() == self.model.illum();
         let renderer = Renderer::new(Arc::clone(&model), &camera, interp)?;
         let mut redraws = Vec::new();
         // The view: against the camera and interpolation on screen.
@@ -168,6 +295,7 @@ impl Session {
             renderer,
             rebuilt,
             redraws,
+            finer_light,
         })
     }
 
@@ -178,6 +306,17 @@ impl Session {
         }
         self.model = plan.model;
         self.renderer = plan.renderer;
+        self.set_finer_light(plan.finer_light, plan.rebuilt.light);
+    }
+
+    /// The light the model stands in for: a stand-in kept goes on counting its steps, a new
+    /// one (`relit`) starts again.
+    fn set_finer_light(&mut self, illum: Option<IllumOptions>, relit: bool) {
+        let steps = match self.finer_light {
+            Some(f) if Some(f.illum) == illum && !relit => f.steps,
+            _ => 0,
+        };
+        self.finer_light = illum.map(|illum| FinerLight { illum, steps });
     }
 
     /// Shows `plan`'s model and view rendered from scratch, for comparison: a fresh refiner
@@ -191,6 +330,7 @@ impl Session {
         )?;
         self.model = plan.model;
         self.renderer = plan.renderer;
+        self.finer_light = plan.finer_light.map(|illum| FinerLight { illum, steps: 0 });
         Ok(())
     }
 

@@ -11,6 +11,7 @@
 
 pub mod budget;
 mod light;
+pub use light::{COARSE_FIRST_MAX_POINTS, COARSE_FIRST_MIN_POINTS, coarse_first};
 pub mod pick;
 pub mod screen;
 pub mod update;
@@ -347,6 +348,31 @@ impl Model {
         counters: Arc<Counters>,
         limits: BuildLimits,
     ) -> Result<Self, RenderError> {
+        Self::new_lit(volume, scene, illum, counters, limits, false)
+    }
+
+    /// [`Self::new_within`], its light lit with [`coarse_first`]'s coarser options when it
+    /// gives some (the model's [`Self::illum`] says which): what a session shows first while
+    /// the light of `illum` is built. The memory budget is checked for `illum`'s model.
+    pub fn new_coarse_first(
+        volume: Arc<Volume>,
+        scene: Scene,
+        illum: IllumOptions,
+        counters: Arc<Counters>,
+        limits: BuildLimits,
+    ) -> Result<Self, RenderError> {
+        Self::new_lit(volume, scene, illum, counters, limits, true)
+    }
+
+    /// [`Self::new_within`], lit coarse first when `coarse` says so.
+    fn new_lit(
+        volume: Arc<Volume>,
+        scene: Scene,
+        illum: IllumOptions,
+        counters: Arc<Counters>,
+        limits: BuildLimits,
+        coarse: bool,
+    ) -> Result<Self, RenderError> {
         illum.validate()?;
         check_windows(&scene)?;
         if volume.voxel_count() == 0 {
@@ -358,10 +384,14 @@ impl Model {
         limits.check_cancelled()?;
         let probe = probe_block(&scene, &volume);
         let grid = DensityGrid::build(&volume, &scene, &materials, probe)?;
+        let lit = coarse
+            .then(|| coarse_first(illum, volume.dims))
+            .flatten()
+            .unwrap_or(illum);
         Self::assemble(
             volume,
             scene,
-            illum,
+            lit,
             data_labels,
             materials,
             GridSource::New(Box::new(grid)),

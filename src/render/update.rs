@@ -34,6 +34,28 @@ impl Model {
         scene: Scene,
         illum: IllumOptions,
     ) -> Result<(Self, Rebuilt), RenderError> {
+        self.update_lit(scene, illum, false)
+    }
+
+    /// [`Self::update`], except that a light traced from scratch (no field kept, retraced or
+    /// handed on) is lit with [`super::coarse_first`]'s coarser options when it gives some
+    /// (the new model's [`Self::illum`] says which): what a session shows first while the
+    /// light of `illum` is built. The memory budget is checked for `illum`'s model.
+    pub fn update_coarse_first(
+        &self,
+        scene: Scene,
+        illum: IllumOptions,
+    ) -> Result<(Self, Rebuilt), RenderError> {
+        self.update_lit(scene, illum, true)
+    }
+
+    /// [`Self::update`], lit coarse first when `coarse` says so.
+    fn update_lit(
+        &self,
+        scene: Scene,
+        illum: IllumOptions,
+        coarse: bool,
+    ) -> Result<(Self, Rebuilt), RenderError> {
         illum.validate()?;
         super::check_windows(&scene)?;
         let change = Change::between(&self.scene, &scene);
@@ -76,6 +98,13 @@ impl Model {
                 Reuse::Nothing,
             ),
             Light::Build(reuse) => (None, reuse),
+        };
+        let coarser = (coarse && light.is_none() && reuse.holds_nothing())
+            .then(|| super::coarse_first(illum, self.volume.dims))
+            .flatten();
+        let (illum, reuse) = match coarser {
+            Some(c) => (c, Reuse::Nothing),
+            None => (illum, reuse),
         };
         let grid = new_grid.map_or_else(
             || GridSource::Shared(Arc::clone(&self.grid)),
