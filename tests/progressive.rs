@@ -566,6 +566,53 @@ fn restart_after_partial_work_converges_to_the_new_image() {
 }
 
 #[test]
+fn after_a_restart_or_a_translation_the_raster_replaces_the_old_picture_at_once() {
+    let white = Pattern {
+        overlays: vec![([-1000, -1000, 1000, 1000], [1.0; 3])],
+        ..Pattern::default()
+    };
+    let new = Pattern {
+        freq: 0.3,
+        ..Pattern::default()
+    };
+    // The pixels still showing the old all-white picture.
+    let whites = |r: &Refiner| r.display().iter().filter(|&&p| p == [255; 3]).count();
+    for translate in [false, true] {
+        let a = Synth::new(37, 29, white.clone());
+        let b = Synth::new(37, 29, new.clone());
+        let mut r = Refiner::with_options(&a, fixed(4, true)).unwrap();
+        converge(&mut r, &a, Budget::Rays(u64::MAX));
+        let fresh = if translate {
+            r.translate(-20, 0, &b);
+            20 * 29
+        } else {
+            r.restart(&b);
+            37 * 29
+        };
+        assert_eq!(r.untraced(), fresh);
+        // The raster's pixels (at most ⌈37/4⌉ · ⌈29/4⌉ = 80), then one more ray: the raster
+        // pass has ended, the next has barely started.
+        r.step(&b, Budget::Rays(80));
+        r.step(&b, Budget::Rays(1));
+        // Every new pixel shows the new view (only its own white column x = 10 may be
+        // white, where traced), not the old picture.
+        let left = whites(&r) - if translate { 37 * 29 - fresh } else { 0 };
+        assert!(left < 29, "{left} new pixels still show the old picture");
+        converge(&mut r, &b, Budget::Rays(64));
+        if translate {
+            // The kept part is the old view moved: compare the new part only.
+            assert!(
+                (17..37).all(|x| (0..29)
+                    .all(|y| r.linear()[(y * 37 + x) as usize] == b.pattern.colour(x, y))),
+                "translated"
+            );
+        } else {
+            assert_exact(&r, &b, "restart");
+        }
+    }
+}
+
+#[test]
 fn recolour_with_an_identical_tracer_traces_every_pixel_exactly_once_more() {
     for blur in [true, false] {
         let (w, h) = (41, 27);

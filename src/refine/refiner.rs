@@ -2,7 +2,7 @@
 
 use super::clock::{Clock, SystemClock};
 use super::control::{Control, Schedule};
-use super::passes::PassGeometry;
+use super::passes::{PassGeometry, PassKind};
 use super::refresh_surface::{Refresh, RefreshSurface, VARIATION_MAX};
 use super::{Budget, PixelMask, Rect, Redraw, StepProgress, Tracer, differs_noticeably};
 use crate::memory::MemoryError;
@@ -93,6 +93,9 @@ pub struct Refiner {
     traced: Vec<[f32; 3]>,
     /// Where timed budgets, the timed schedule and the ray cost read the time.
     clock: Arc<dyn Clock>,
+    /// Pixels may have no colour of this view yet (a restart, a translation): the lattices
+    /// completed in the first iteration are shown interpolated into them.
+    previewing: bool,
 }
 
 impl Refiner {
@@ -134,6 +137,7 @@ impl Refiner {
             batch: Vec::new(),
             traced: Vec::new(),
             clock,
+            previewing: true,
         };
         refiner.begin_redraw();
         Ok(refiner)
@@ -227,6 +231,7 @@ impl Refiner {
         }
         self.geometry = PassGeometry::new(self.options.spacing_px, 0, 0);
         self.begin_redraw();
+        self.previewing = true;
     }
 
     /// An unknown part of the picture changed (a colour, a visibility, a viewing absorption,
@@ -300,6 +305,7 @@ impl Refiner {
         }
         self.dirty = Rect::full(w, h);
         self.begin_redraw();
+        self.previewing = true;
     }
 
     /// Redraws for `tracer` as `redraw` says (the entry point for all four interactions).
@@ -418,7 +424,10 @@ impl Refiner {
             }
             rays += self.flush(tracer);
             match end {
-                ScanEnd::PassEnd => self.next_pass(&mut iteration_clock, paced),
+                ScanEnd::PassEnd => {
+                    self.preview_after(self.cursor.pass);
+                    self.next_pass(&mut iteration_clock, paced);
+                }
                 ScanEnd::BatchFull => {}
                 ScanEnd::Deadline => break,
             }
@@ -460,6 +469,8 @@ impl Refiner {
             self.cursor = Cursor::start_of(next);
             return;
         }
+        // Every pixel has a colour of this view once an iteration has visited them all.
+        self.previewing = false;
         let now = self.clock.now();
         self.control
             .add_time(now.saturating_sub(*iteration_clock), paced);
@@ -472,6 +483,29 @@ impl Refiner {
         self.control.skip_idle(max_variation);
         self.finish_when_cheap();
         self.cursor = Cursor::start_of(1.min(self.geometry.pass_count() - 1));
+    }
+
+    /// After pass `pass` has completed a lattice (the raster, or an edge pass before the
+    /// last), the pixels of this view that have no colour yet show that lattice interpolated
+    /// ([`RefreshSurface::preview`]: what is traced, and the final image, stay the same), so
+    /// a new view replaces the old one at once instead of pass by pass.
+    fn preview_after(&mut self, pass: u32) {
+        if !self.previewing || pass + 1 >= self.geometry.pass_count() {
+            return;
+        }
+        let spacing = match self.geometry.kind(pass) {
+            PassKind::Raster => self.geometry.spacing_px(),
+            PassKind::Edge { half_px } => half_px,
+            PassKind::Centre { .. } => return,
+        };
+        let filled = self
+            .surface
+            .preview(spacing, self.geometry.offsets_px(), self.work);
+        if filled == 0 {
+            self.previewing = false;
+        } else {
+            self.dirty = self.dirty.union(self.work);
+        }
     }
 
     /// Visits the pixels of the current pass from the cursor: interpolates or keeps those at or

@@ -1,5 +1,6 @@
 //! The refresh surface: one refresh value per pixel beside the current colours.
 
+use super::Rect;
 use crate::memory::{MemoryError, try_filled, try_zeroed_vec};
 use crate::render::display_u8;
 
@@ -188,11 +189,112 @@ impl RefreshSurface {
         self.linear[range.clone()].fill([0.0; 3]);
         self.display[range].fill([0; 3]);
     }
+
+    /// Shows every [`Refresh::Empty`] pixel of `within` the bilinear interpolation of the
+    /// complete lattice of spacing `spacing` and offsets `offsets` around it (the corners
+    /// that have a colour, weights renormalised); its refresh value stays `Empty`. Nothing
+    /// reads an `Empty` pixel's colour (a pixel's neighbours lie in earlier passes, and its
+    /// old colour decides nothing), so what is traced later and the final image are as
+    /// without it: only the picture shown meanwhile is the new view's, not the old one.
+    /// Returns how many pixels it filled.
+    pub fn preview(&mut self, spacing: u32, offsets: (u32, u32), within: Rect) -> usize {
+        let (w, h) = (self.width, self.height);
+        if spacing == 0 || w == 0 || h == 0 {
+            return 0;
+        }
+        // Along one axis: the lattice lines at or before and after `c`, and the weight of
+        // the second (0 at the border, where it would lie outside).
+        let span = |c: u32, offset: u32, n: u32| -> (u32, u32, f32) {
+            let first = offset % spacing;
+            if c < first {
+                return (first.min(n - 1), first.min(n - 1), 0.0);
+            }
+            let lo = c - (c - first) % spacing;
+            let hi = lo + spacing;
+            if hi >= n {
+                (lo, lo, 0.0)
+            } else {
+                (lo, hi, (c - lo) as f32 / spacing as f32)
+            }
+        };
+        let mut filled = 0;
+        let x_end = within.x.saturating_add(within.width).min(w);
+        let y_end = within.y.saturating_add(within.height).min(h);
+        for y in within.y..y_end {
+            let (y0, y1, fy) = span(y, offsets.1, h);
+            for x in within.x..x_end {
+                let i = self.index(x, y);
+                if self.refresh[i] != Refresh::Empty {
+                    continue;
+                }
+                let (x0, x1, fx) = span(x, offsets.0, w);
+                let corners = [
+                    (x0, y0, (1.0 - fx) * (1.0 - fy)),
+                    (x1, y0, fx * (1.0 - fy)),
+                    (x0, y1, (1.0 - fx) * fy),
+                    (x1, y1, fx * fy),
+                ];
+                let mut sum = [0.0f32; 3];
+                let mut weight = 0.0f32;
+                for (cx, cy, wt) in corners {
+                    let j = self.index(cx, cy);
+                    if wt > 0.0 && self.refresh[j] != Refresh::Empty {
+                        weight += wt;
+                        for (s, v) in sum.iter_mut().zip(self.linear[j]) {
+                            *s += wt * v;
+                        }
+                    }
+                }
+                if weight > 0.0 {
+                    self.set_colour(i, sum.map(|s| s / weight));
+                    filled += 1;
+                }
+            }
+        }
+        filled
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_preview_interpolates_the_lattice_into_empty_pixels_only() {
+        // A 5 × 3 image, lattice of spacing 2 at offsets (0, 0): x ∈ {0, 2, 4}, y ∈ {0, 2}.
+        let mut s = RefreshSurface::new(5, 3);
+        for (x, y, v) in [
+            (0, 0, 0.0),
+            (2, 0, 0.4),
+            (4, 0, 0.8),
+            (0, 2, 0.2),
+            (2, 2, 0.6),
+        ] {
+            let i = s.index(x, y);
+            s.set_colour(i, [v; 3]);
+            s.refresh[i] = Refresh::Traced(0);
+        }
+        // (4, 2) has no colour yet: the corners with one count.
+        let kept = s.index(3, 1);
+        s.set_colour(kept, [0.9; 3]);
+        s.refresh[kept] = Refresh::Interpolated(3);
+        let filled = s.preview(2, (0, 0), Rect::full(5, 3));
+        // Every Empty pixel but the lattice's own (4, 2), which has no corner of its own.
+        let at = |s: &RefreshSurface, x, y| s.linear[s.index(x, y)][0];
+        assert!((at(&s, 1, 0) - 0.2).abs() < 1e-6);
+        assert!((at(&s, 1, 1) - 0.3).abs() < 1e-6);
+        assert!((at(&s, 2, 1) - 0.5).abs() < 1e-6);
+        // (3, 2): between (2, 2) and the colourless (4, 2): (2, 2) alone.
+        assert!((at(&s, 3, 2) - 0.6).abs() < 1e-6);
+        assert_eq!(
+            at(&s, 3, 1),
+            0.9,
+            "a pixel with a refresh value keeps its colour"
+        );
+        assert_eq!(s.refresh[s.index(1, 1)], Refresh::Empty);
+        assert_eq!(s.display[s.index(1, 1)], [display_u8(0.3); 3]);
+        assert_eq!(filled, 15 - 5 - 1 - 1);
+    }
 
     #[test]
     fn refresh_values_are_compact() {
