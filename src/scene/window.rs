@@ -257,7 +257,32 @@ fn histogram_small_int<T: Copy + Into<f64> + Send + Sync>(
     type_min: f64,
     n_values: usize,
 ) -> Option<Histogram> {
-    let full = fill(values, type_min, 1.0, n_values);
+    // Every value is an integer in `type_min .. type_min + n_values`: its bin is its offset,
+    // found without the division of [`fill`] (the same counts).
+    let offset = -type_min as i64;
+    let full = values
+        .par_chunks(CHUNK)
+        .fold(
+            || vec![0_u64; n_values],
+            |mut counts, chunk| {
+                for &v in chunk {
+                    let bin = (v.into() as i64 + offset) as usize;
+                    if let Some(c) = counts.get_mut(bin) {
+                        *c += 1;
+                    }
+                }
+                counts
+            },
+        )
+        .reduce(
+            || vec![0_u64; n_values],
+            |mut a, b| {
+                for (x, y) in a.iter_mut().zip(&b) {
+                    *x += y;
+                }
+                a
+            },
+        );
     let first = full.iter().position(|&c| c > 0)?;
     let last = full.iter().rposition(|&c| c > 0)?;
     let counts = full[first..=last].to_vec();
@@ -339,6 +364,41 @@ mod tests {
         assert_eq!(h.quantile(0.5), 99.0);
         assert_eq!(h.quantile(1.0), 149.0);
         assert_eq!(h.quantile(0.0), 50.0);
+    }
+
+    #[test]
+    fn small_integers_count_as_the_general_histogram_does() {
+        // A spike, a tail and both ends of each type, over several chunks.
+        let n = 3 * CHUNK + 17;
+        let wave = |i: usize| ((i * 7919) % 2003) as i64;
+        let u16s: Vec<u16> = (0..n).map(|i| (wave(i) * 32 % 65536) as u16).collect();
+        let i16s: Vec<i16> = (0..n).map(|i| (wave(i) - 1000) as i16).collect();
+        let u8s: Vec<u8> = (0..n).map(|i| (wave(i) % 256) as u8).collect();
+        let i8s: Vec<i8> = (0..n).map(|i| (wave(i) % 256 - 128) as i8).collect();
+        let same = |a: Histogram, b: Histogram| {
+            assert_eq!(
+                (a.min, a.max, a.exact, a.total, a.bin_width),
+                (b.min, b.max, b.exact, b.total, b.bin_width)
+            );
+            assert!(a.counts == b.counts);
+        };
+        let some = |h: Option<Histogram>| h.expect("values");
+        same(
+            some(histogram(&ChannelData::U16(u16s.clone()))),
+            some(histogram_of(&u16s, true)),
+        );
+        same(
+            some(histogram(&ChannelData::I16(i16s.clone()))),
+            some(histogram_of(&i16s, true)),
+        );
+        same(
+            some(histogram(&ChannelData::U8(u8s.clone()))),
+            some(histogram_of(&u8s, true)),
+        );
+        same(
+            some(histogram(&ChannelData::I8(i8s.clone()))),
+            some(histogram_of(&i8s, true)),
+        );
     }
 
     #[test]
