@@ -279,7 +279,40 @@ pub struct SfpApp {
     pub(crate) exit_error: Arc<Mutex<Option<String>>>,
     /// The window title last sent.
     pub(crate) title: String,
+    /// The window's own time per frame over the last second, for the status bar.
+    pub(crate) frame_times: FrameTimes,
     pub(crate) ctx: egui::Context,
+}
+
+/// The window's own time per frame (eframe's `cpu_usage`: the app's logic, its widgets and
+/// the painting, not the wait for the next frame) over the last second: what the status bar
+/// shows, so a frame that keeps the window from answering at 60 Hz (16 ms) is seen.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct FrameTimes {
+    /// `(time s, frame ms)`, oldest first.
+    recent: std::collections::VecDeque<(f64, f32)>,
+}
+
+impl FrameTimes {
+    /// How far back the frames are kept, seconds.
+    const WINDOW_S: f64 = 1.0;
+
+    /// A frame at `now_s` took `ms`; frames older than a second are dropped.
+    pub(crate) fn record(&mut self, now_s: f64, ms: f32) {
+        self.recent.push_back((now_s, ms));
+        while self
+            .recent
+            .front()
+            .is_some_and(|&(t, _)| t < now_s - Self::WINDOW_S)
+        {
+            self.recent.pop_front();
+        }
+    }
+
+    /// The longest frame of the last second, ms.
+    pub(crate) fn max_ms(&self) -> Option<f32> {
+        self.recent.iter().map(|&(_, ms)| ms).reduce(f32::max)
+    }
 }
 
 impl SfpApp {
@@ -338,6 +371,7 @@ impl SfpApp {
             picture: None,
             carry: None,
             voxel_form: voxel::VoxelForm::default(),
+            frame_times: FrameTimes::default(),
             time_drag: None,
             time_pending: None,
             labels: None,
@@ -525,7 +559,11 @@ impl eframe::App for SfpApp {
         logic::logic(self, ctx);
     }
 
-    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+    fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
+        if let Some(cpu_s) = frame.info().cpu_usage {
+            let now = ui.input(|i| i.time);
+            self.frame_times.record(now, 1e3 * cpu_s);
+        }
         ui::app_ui(self, ui);
         logic::apply_edits(self);
     }
@@ -593,5 +631,22 @@ pub fn run(options: AppOptions) -> anyhow::Result<()> {
     match error {
         Some(message) => Err(anyhow::anyhow!(message)),
         None => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::FrameTimes;
+
+    #[test]
+    fn frame_times_keep_the_longest_frame_of_the_last_second() {
+        let mut f = FrameTimes::default();
+        assert_eq!(f.max_ms(), None);
+        f.record(0.0, 30.0);
+        f.record(0.5, 4.0);
+        assert_eq!(f.max_ms(), Some(30.0));
+        // A second after the slow frame it is forgotten.
+        f.record(1.2, 5.0);
+        assert_eq!(f.max_ms(), Some(5.0));
     }
 }

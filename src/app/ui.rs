@@ -133,8 +133,12 @@ fn status_ui(app: &SfpApp, ui: &mut egui::Ui) {
                     |d| format!("{:.0} ms", d.as_secs_f64() * 1e3),
                 )
             };
+            let frame = app
+                .frame_times
+                .max_ms()
+                .map_or_else(String::new, |f| format!(" · frames ≤ {f:.0} ms"));
             ui.label(format!(
-                "first response {} · exact after {}",
+                "first response {} · exact after {}{frame}",
                 ms(st.first_response),
                 ms(st.converged)
             ));
