@@ -26,6 +26,13 @@ use std::time::{Duration, Instant};
 /// few ms.
 pub const STEP_BUDGET: Duration = Duration::from_millis(6);
 
+/// While it refines, the worker wakes the window at most this often (20 Hz; at once for the
+/// first step after a request, the exact picture and a failure): each wake repaints the
+/// window, and under Xvfb Mesa's software GL took half of both cores repainting after every
+/// 6 ms step, so the refinement converged 4× slower than `bench perf`'s. The pixels of the
+/// steps between wakes are merged into the next frame.
+pub const PICTURE_REFRESH: Duration = Duration::from_millis(100);
+
 /// How the worker refines: the budget of one step and the refiner's options. The window uses
 /// a time budget; tests use a ray budget and a fixed schedule, so the work done does not
 /// depend on the machine's load (the clock is injected this way).
@@ -285,6 +292,7 @@ fn run(
     // A new session's image replaces the whole texture (its first pixels may equal the
     // blank surface and so never count as changed).
     let mut send_whole_image = false;
+    let mut last_wake: Option<Instant> = None;
     loop {
         // Wait when there is nothing to refine or retry; else only look.
         let idle = retry.is_none() && session.as_ref().is_none_or(Session::is_done);
@@ -354,6 +362,7 @@ fn run(
         }
         let progress = s.step(options.budget);
         let failure = s.take_failure();
+        let urgent = first_response_pending || progress.done || failure.is_some();
         let (w, h) = s.refiner().size();
         let exact = progress.done.then(|| s.image());
         {
@@ -400,7 +409,10 @@ fn run(
                 });
             }
         }
-        wake();
+        if urgent || last_wake.is_none_or(|t| t.elapsed() >= PICTURE_REFRESH) {
+            wake();
+            last_wake = Some(Instant::now());
+        }
     }
 }
 
