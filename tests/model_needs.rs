@@ -7,7 +7,7 @@ use crate::util::synthetic::{material, scene, volume};
 use glam::DVec3;
 use sfpview::illumination::{IllumMethod, IllumOptions};
 use sfpview::render::{CounterSnapshot, Counters, Model, Renderer};
-use sfpview::scene::{Absorb, Scene};
+use sfpview::scene::{Absorb, Camera, Scene};
 use sfpview::viewing::Interp;
 use sfpview::volume::{ChannelData, Volume};
 use std::sync::Arc;
@@ -266,6 +266,24 @@ fn to_u16_times_1000(v: &mut Volume) {
     }
 }
 
+/// `s`'s camera turned to the five views the comparisons render: along the axes, oblique,
+/// and grazing (a pitch just short of 90°).
+fn five_views(s: &Scene) -> impl Iterator<Item = Camera> + '_ {
+    [
+        (0.0, 0.0),
+        (90.0, 0.0),
+        (0.0, 90.0),
+        (37.0, -23.0),
+        (10.0, 89.99),
+    ]
+    .into_iter()
+    .map(|(yaw, pitch)| Camera {
+        yaw_deg: yaw,
+        pitch_deg: pitch,
+        ..s.camera
+    })
+}
+
 /// Every fast mode on every view of `scene` (several views, axis and oblique) renders the
 /// same pixels with and without empty-space skipping.
 fn assert_skipping_changes_nothing(v: &Volume, s: &Scene, what: &str) {
@@ -277,16 +295,8 @@ fn assert_skipping_changes_nothing(v: &Volume, s: &Scene, what: &str) {
     assert!(cells.count() < cells.len(), "{what}: some cells are empty");
     let plain = Arc::new(m.without_empty_space_skipping());
     let m = Arc::new(m);
-    for (yaw, pitch) in [
-        (0.0, 0.0),
-        (90.0, 0.0),
-        (0.0, 90.0),
-        (37.0, -23.0),
-        (10.0, 89.99),
-    ] {
-        let mut camera = s.camera;
-        camera.yaw_deg = yaw;
-        camera.pitch_deg = pitch;
+    for camera in five_views(s) {
+        let (yaw, pitch) = (camera.yaw_deg, camera.pitch_deg);
         for interp in [
             Interp::Template,
             Interp::Nearest,
@@ -455,16 +465,8 @@ fn the_specialised_walks_change_no_pixel() {
                 m.materials().mean_group.is_none_or(|g| g == 0),
                 "{what}: T̄ of it"
             );
-            for (yaw, pitch) in [
-                (0.0, 0.0),
-                (90.0, 0.0),
-                (0.0, 90.0),
-                (37.0, -23.0),
-                (10.0, 89.99),
-            ] {
-                let mut camera = s.camera;
-                camera.yaw_deg = yaw;
-                camera.pitch_deg = pitch;
+            for camera in five_views(&s) {
+                let (yaw, pitch) = (camera.yaw_deg, camera.pitch_deg);
                 let renderer =
                     Renderer::new(Arc::clone(&m), &camera, Interp::Bilinear).expect("renderer");
                 let special = renderer.render_image().expect("fits").rgb;

@@ -26,7 +26,7 @@ use std::time::{Duration, Instant};
 /// few ms.
 pub const STEP_BUDGET: Duration = Duration::from_millis(6);
 
-/// While it refines, the worker wakes the window at most this often (20 Hz; at once for the
+/// While it refines, the worker wakes the window at most this often (10 Hz; at once for the
 /// first step after a request, the exact picture and a failure): each wake repaints the
 /// window, and under Xvfb Mesa's software GL took half of both cores repainting after every
 /// 6 ms step, so the refinement converged 4× slower than `bench perf`'s. The pixels of the

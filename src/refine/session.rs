@@ -150,9 +150,9 @@ impl Session {
         let camera = scene.camera;
         let model =
             Model::new_coarse_first(volume, scene, illum, Arc::new(Counters::default()), limits)?;
-        let finer_light = (model.illum() != illum).then_some(FinerLight { illum, steps: 0 });
+        let finer_light = (model.illum() != illum).then_some(illum);
         let mut session = Self::new(Arc::new(model), &camera, interp, options)?;
-        session.finer_light = finer_light;
+        session.set_finer_light(finer_light, true);
         Ok(session)
     }
 
@@ -330,7 +330,7 @@ impl Session {
         )?;
         self.model = plan.model;
         self.renderer = plan.renderer;
-        self.finer_light = plan.finer_light.map(|illum| FinerLight { illum, steps: 0 });
+        self.set_finer_light(plan.finer_light, true);
         Ok(())
     }
 

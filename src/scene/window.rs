@@ -375,30 +375,19 @@ mod tests {
         let i16s: Vec<i16> = (0..n).map(|i| (wave(i) - 1000) as i16).collect();
         let u8s: Vec<u8> = (0..n).map(|i| (wave(i) % 256) as u8).collect();
         let i8s: Vec<i8> = (0..n).map(|i| (wave(i) % 256 - 128) as i8).collect();
-        let same = |a: Histogram, b: Histogram| {
+        for (data, general) in [
+            (ChannelData::U16(u16s.clone()), histogram_of(&u16s, true)),
+            (ChannelData::I16(i16s.clone()), histogram_of(&i16s, true)),
+            (ChannelData::U8(u8s.clone()), histogram_of(&u8s, true)),
+            (ChannelData::I8(i8s.clone()), histogram_of(&i8s, true)),
+        ] {
+            let (a, b) = (histogram(&data).expect("values"), general.expect("values"));
             assert_eq!(
                 (a.min, a.max, a.exact, a.total, a.bin_width),
                 (b.min, b.max, b.exact, b.total, b.bin_width)
             );
             assert!(a.counts == b.counts);
-        };
-        let some = |h: Option<Histogram>| h.expect("values");
-        same(
-            some(histogram(&ChannelData::U16(u16s.clone()))),
-            some(histogram_of(&u16s, true)),
-        );
-        same(
-            some(histogram(&ChannelData::I16(i16s.clone()))),
-            some(histogram_of(&i16s, true)),
-        );
-        same(
-            some(histogram(&ChannelData::U8(u8s.clone()))),
-            some(histogram_of(&u8s, true)),
-        );
-        same(
-            some(histogram(&ChannelData::I8(i8s.clone()))),
-            some(histogram_of(&i8s, true)),
-        );
+        }
     }
 
     #[test]
