@@ -144,8 +144,10 @@ fn lerp_axis(q: f32, n: usize, stride: usize) -> (usize, usize, f32) {
         return (0, 0, 0.0);
     }
     let qc = q.clamp(0.0, (n - 1) as f32);
-    let i0 = (qc as usize).min(n - 2);
-    (i0 * stride, stride, qc - i0 as f32)
+    // Through `i32` (a grid axis holds fewer voxels): the conversions each way are then one
+    // instruction, and the index the same.
+    let i0 = (qc as i32).min(n as i32 - 2);
+    (i0 as usize * stride, stride, qc - i0 as f32)
 }
 
 /// The nearest index along one axis, clamped (as [`grid::nearest_axis`]).
@@ -224,7 +226,9 @@ impl<'w> PlaneSteps<'w> {
     fn uv(&self, m: usize) -> (f32, f32) {
         let [u0, v0] = self.uv0;
         let [du, dv] = self.duv;
-        (u0 + m as f32 * du, v0 + m as f32 * dv)
+        // `m` through `u32` (a walk has fewer planes): one conversion instruction.
+        let m = m as u32 as f32;
+        (u0 + m * du, v0 + m * dv)
     }
 
     /// The bilinear cell of plane `k` at `(u, v)`: [`lerp_axis`] along `a` and `b`, and the
