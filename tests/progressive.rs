@@ -1,7 +1,9 @@
 //! Successive adaptive refinement with synthetic tracers: exact convergence for every edit and
 //! budget, budgets respected, the work each edit causes counted. See: issue 4.
 
-use sfpview::refine::refiner::{MIN_TIMED_BATCH, PIPELINE_MIN_RAYS, PIPELINE_PARTS};
+use sfpview::refine::refiner::{
+    LAST_ITERATION_TILE_PX, MIN_TIMED_BATCH, PIPELINE_MIN_RAYS, PIPELINE_PARTS,
+};
 use sfpview::refine::{
     Budget, Clock, ManualClock, PixelMask, Rect, Refiner, RefinerOptions, Refresh, Schedule,
     StepProgress, Tracer,
@@ -1087,6 +1089,82 @@ fn the_last_iteration_traces_every_pass_in_one_call() {
     assert_eq!(tracer.rays() - before_rays, p.rays);
     assert_exact(&r, &tracer, "a = −1");
     assert_eq!(tracer.rays(), 45 * 31, "each pixel once");
+}
+
+#[test]
+fn the_last_iteration_traces_what_is_left_tile_by_tile() {
+    // 100 × 70: several tiles each way, the last ones cut by the image's edges.
+    let (w, h) = (100, 70);
+    let tracer = Synth::new(w, h, Pattern::default());
+    let options = RefinerOptions {
+        spacing_px: 8,
+        // a = 120 (most pixels interpolated), then −1.
+        schedule: Schedule::Fixed { a0: 120, da: 128 },
+        blur_prevention: true,
+    };
+    let mut r = Refiner::with_options(&tracer, options).unwrap();
+    while r.step(&tracer, Budget::Rays(1)).iteration == 0 {}
+    assert_eq!(r.step(&tracer, Budget::Rays(0)).threshold, -1);
+    let start = tracer
+        .log
+        .lock()
+        .unwrap_or_else(PoisonError::into_inner)
+        .len();
+    converge(&mut r, &tracer, Budget::Rays(7));
+    assert_exact(&r, &tracer, "a = −1");
+    assert_eq!(tracer.rays(), u64::from(w * h), "each pixel once");
+    // The pixels left, in the order traced: tile after tile (row-major over the region they
+    // span), never back to a tile done.
+    let log = tracer.log.lock().unwrap_or_else(PoisonError::into_inner)[start..].to_vec();
+    assert!(log.len() > 1000, "{} pixels left", log.len());
+    let x0 = log.iter().map(|p| p.0).min().unwrap();
+    let y0 = log.iter().map(|p| p.1).min().unwrap();
+    let tile = |&(x, y): &(u32, u32)| {
+        (
+            (y - y0) / LAST_ITERATION_TILE_PX,
+            (x - x0) / LAST_ITERATION_TILE_PX,
+        )
+    };
+    let tiles: Vec<_> = log.iter().map(tile).collect();
+    assert!(tiles.windows(2).all(|t| t[0] <= t[1]), "tiles out of order");
+    assert!(tiles.last().unwrap() > &(1, 1), "several tiles each way");
+}
+
+#[test]
+fn a_retrace_traces_every_pixel_in_one_iteration_and_tunes_nothing() {
+    // Each ray costs 1 µs of the injected clock: the whole view takes 3.6 ms, well under
+    // the 40 ms target, so an iteration that tuned the schedule would lower a₀.
+    let (w, h) = (60, 60);
+    let (clock, dynamic) = manual_clock();
+    let per_ray = Duration::from_micros(1);
+    let old = Synth::new(w, h, Pattern::default()).charging(&clock, per_ray);
+    let new = Synth::new(
+        w,
+        h,
+        Pattern {
+            gain: 1.2,
+            ..Pattern::default()
+        },
+    )
+    .charging(&clock, per_ray);
+    let options = RefinerOptions {
+        schedule: Schedule::Timed {
+            a0: 24,
+            da: 8,
+            target: Duration::from_millis(40),
+        },
+        ..fixed(8, true)
+    };
+    let mut r = Refiner::with_clock(&old, options, dynamic).unwrap();
+    converge(&mut r, &old, Budget::Rays(u64::MAX));
+    let tuned = r.a0_da();
+    r.retrace(&new);
+    let first = r.step(&new, Budget::Micros(500));
+    assert_eq!((first.iteration, first.threshold), (0, -1), "{first:?}");
+    converge(&mut r, &new, Budget::Micros(500));
+    assert_exact(&r, &new, "retrace");
+    assert_eq!(new.rays(), u64::from(w * h), "each pixel once");
+    assert_eq!(r.a0_da(), tuned, "the schedule was tuned");
 }
 
 #[test]

@@ -151,6 +151,14 @@ impl Control {
 }
 
 impl Control {
+    /// Makes the current iteration the last one (`a = −1`: every pixel left is traced) under
+    /// any schedule, tuning nothing by its time: the caller knows that no pixel needs to be
+    /// found first (an image already close to the answer is being made exact).
+    pub fn finish_now(&mut self) {
+        self.threshold = -1;
+        self.unpaced = true;
+    }
+
     /// Under [`Schedule::Timed`], makes the current iteration the last one (`a = −1`: every
     /// pixel left is traced) when `estimate`, the expected time to trace every pixel left,
     /// is within the target: a threshold would only split that work into more, smaller

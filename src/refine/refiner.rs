@@ -48,18 +48,33 @@ impl Default for RefinerOptions {
     }
 }
 
+/// The side of the square tiles the last iteration's passes after the raster are scanned
+/// in ([`Refiner::scan_tiles`]), pixels.
+pub const LAST_ITERATION_TILE_PX: u32 = 32;
+
 /// Where the scan stands: the next pixel to visit is the first of pass `pass` at or after
-/// row `y`, column `x` (row-major).
+/// row `y`, column `x` (row-major) — within tile `tile` of the work region when the scan
+/// goes by tiles ([`Refiner::scan_tiles`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 struct Cursor {
     pass: u32,
     y: u64,
     x: u64,
+    tile: u64,
 }
 
 impl Cursor {
     fn start_of(pass: u32) -> Self {
-        Self { pass, y: 0, x: 0 }
+        Self {
+            pass,
+            y: 0,
+            x: 0,
+            tile: 0,
+        }
+    }
+
+    fn with_tile(self, tile: u64) -> Self {
+        Self { tile, ..self }
     }
 }
 
@@ -250,6 +265,15 @@ impl Refiner {
         self.begin_redraw();
     }
 
+    /// [`Self::recolour`] for a picture already close to the new one everywhere (the light
+    /// asked for replacing its coarse stand-in): the first iteration is the last (`a = −1`),
+    /// so every pixel is traced in the last iteration's tiles ([`Self::scan_tiles`]), none
+    /// sought out first by its variation, and the schedule is not tuned by it.
+    pub fn retrace<T: Tracer + ?Sized>(&mut self, tracer: &T) {
+        self.recolour(tracer);
+        self.control.finish_now();
+    }
+
     /// A localised part changed: the pixels in `mask` (those whose rays can meet a changed
     /// voxel or a changed light value) are refined again, keeping their colours meanwhile;
     /// the others stay as they are.
@@ -410,15 +434,20 @@ impl Refiner {
                 }
                 Budget::Micros(us) => self.timed_batch(us, start),
             };
-            let end = self.scan(max_rays, deadline);
+            let by_tiles = self.control.threshold() < 0 && self.cursor.pass > 0;
+            let end = if by_tiles {
+                self.scan_tiles(max_rays, deadline)
+            } else {
+                self.scan(max_rays, deadline)
+            };
             if end == ScanEnd::PassEnd
                 && self.control.threshold() < 0
                 && self.cursor.pass + 1 < self.geometry.pass_count()
             {
                 // At a = −1 every pixel left is traced whatever its neighbours, so the passes
-                // of the iteration share batches: fewer, fuller tracer calls. The variations
-                // stored with the traced pixels are measured at flush time, in the same
-                // order, so they equal those of a flush per pass.
+                // of the iteration share batches: fewer, fuller tracer calls (the raster, then
+                // the rest by tiles). The variations stored with the traced pixels are
+                // measured at flush time in visiting order, whatever the batches.
                 self.cursor = Cursor::start_of(self.cursor.pass + 1);
                 continue;
             }
@@ -534,14 +563,24 @@ impl Refiner {
                     if let Some(d) = deadline {
                         visits = visits.wrapping_add(1);
                         if visits.is_multiple_of(DEADLINE_CHECK_VISITS) && self.clock.now() >= d {
-                            self.cursor = Cursor { pass, y, x };
+                            self.cursor = Cursor {
+                                pass,
+                                y,
+                                x,
+                                tile: 0,
+                            };
                             return ScanEnd::Deadline;
                         }
                     }
                     self.visit(x as u32, row, pass);
                     x += u64::from(step);
                     if self.batch.len() >= max_rays {
-                        self.cursor = Cursor { pass, y, x };
+                        self.cursor = Cursor {
+                            pass,
+                            y,
+                            x,
+                            tile: 0,
+                        };
                         return ScanEnd::BatchFull;
                     }
                 }
@@ -552,6 +591,77 @@ impl Refiner {
             pass,
             y: y_end,
             x: 0,
+            tile: 0,
+        };
+        ScanEnd::PassEnd
+    }
+
+    /// [`Self::scan`] at `a = −1` for the passes after the raster: the work region in square
+    /// tiles of [`LAST_ITERATION_TILE_PX`] (row-major), each tile's passes in order, until
+    /// `max_rays` are collected, every tile is done ([`ScanEnd::PassEnd`], with the cursor on
+    /// the last pass), or `deadline` passes.
+    ///
+    /// Every pixel left is traced at `a = −1`, so neighbours need not be visited first. A
+    /// batch then holds neighbouring pixels of every pass, which the tracer takes in Morton
+    /// order: neighbouring rays read the same voxels, as in a whole image, where the rays of
+    /// one sparse pass across the view each load their own. (On a 512×512×64 stack at 768²,
+    /// the last iteration after a turn traced its rays 1.3× as fast.) A traced pixel's
+    /// variation is measured when it is stored, from the neighbours stored by then.
+    fn scan_tiles(&mut self, max_rays: usize, deadline: Option<Duration>) -> ScanEnd {
+        let work = self.work;
+        let (ox, oy) = self.geometry.offsets_px();
+        let last_pass = self.geometry.pass_count() - 1;
+        let side = u64::from(LAST_ITERATION_TILE_PX);
+        let tiles_x = u64::from(work.width).div_ceil(side);
+        let tiles = tiles_x * u64::from(work.height).div_ceil(side);
+        let x_end = u64::from(work.x) + u64::from(work.width);
+        let y_end = u64::from(work.y) + u64::from(work.height);
+        let mut c = self.cursor;
+        let mut visits = 0u32;
+        while c.tile < tiles {
+            let x0 = u64::from(work.x) + c.tile % tiles_x * side;
+            let y0 = u64::from(work.y) + c.tile / tiles_x * side;
+            let (x1, y1) = ((x0 + side).min(x_end), (y0 + side).min(y_end));
+            while c.pass <= last_pass {
+                let pass = c.pass;
+                let (row_phase, row_step) = self.geometry.row_phase_step(pass);
+                let mut y = PassGeometry::first_at_or_after(c.y.max(y0), oy, row_phase, row_step);
+                while y < y1 {
+                    if let Some((phase, step)) = self.geometry.column_phase_step(pass, y as u32) {
+                        let start_x = if y == c.y { c.x.max(x0) } else { x0 };
+                        let mut x = PassGeometry::first_at_or_after(start_x, ox, phase, step);
+                        while x < x1 {
+                            if let Some(d) = deadline {
+                                visits = visits.wrapping_add(1);
+                                if visits.is_multiple_of(DEADLINE_CHECK_VISITS)
+                                    && self.clock.now() >= d
+                                {
+                                    self.cursor = Cursor { pass, y, x, ..c };
+                                    return ScanEnd::Deadline;
+                                }
+                            }
+                            self.visit(x as u32, y as u32, pass);
+                            x += u64::from(step);
+                            if self.batch.len() >= max_rays {
+                                self.cursor = Cursor { pass, y, x, ..c };
+                                return ScanEnd::BatchFull;
+                            }
+                        }
+                    }
+                    y += u64::from(row_step);
+                }
+                c = Cursor {
+                    pass: pass + 1,
+                    ..Cursor::start_of(0)
+                }
+                .with_tile(c.tile);
+            }
+            c = Cursor::start_of(1.min(last_pass)).with_tile(c.tile + 1);
+        }
+        self.cursor = Cursor {
+            pass: last_pass,
+            y: y_end,
+            ..Cursor::start_of(0)
         };
         ScanEnd::PassEnd
     }
