@@ -604,8 +604,9 @@ impl Refiner {
     /// Every pixel left is traced at `a = −1`, so neighbours need not be visited first. A
     /// batch then holds neighbouring pixels of every pass, which the tracer takes in Morton
     /// order: neighbouring rays read the same voxels, as in a whole image, where the rays of
-    /// one sparse pass across the view each load their own. (On a 512×512×64 stack at 768²,
-    /// the last iteration after a turn traced its rays 1.3× as fast.) A traced pixel's
+    /// one sparse pass across the view each load their own. (`bench perf` of a 512×512×64×2
+    /// stack at 768², alternated runs: a light edit converged in 506–547 ms against 598–652,
+    /// a window edit in 508–518 against 600–670.) A traced pixel's
     /// variation is measured when it is stored, from the neighbours stored by then.
     fn scan_tiles(&mut self, max_rays: usize, deadline: Option<Duration>) -> ScanEnd {
         let work = self.work;
