@@ -1,9 +1,7 @@
 //! Successive adaptive refinement with synthetic tracers: exact convergence for every edit and
 //! budget, budgets respected, the work each edit causes counted. See: issue 4.
 
-use sfpview::refine::refiner::{
-    LAST_ITERATION_TILE_PX, MIN_TIMED_BATCH, PIPELINE_MIN_RAYS, PIPELINE_PARTS,
-};
+use sfpview::refine::refiner::{MIN_TIMED_BATCH, PIPELINE_MIN_RAYS, PIPELINE_PARTS, TILE_PX};
 use sfpview::refine::{
     Budget, Clock, ManualClock, PixelMask, Rect, Refiner, RefinerOptions, Refresh, Schedule,
     StepProgress, Tracer,
@@ -1119,12 +1117,7 @@ fn the_last_iteration_traces_what_is_left_tile_by_tile() {
     assert!(log.len() > 1000, "{} pixels left", log.len());
     let x0 = log.iter().map(|p| p.0).min().unwrap();
     let y0 = log.iter().map(|p| p.1).min().unwrap();
-    let tile = |&(x, y): &(u32, u32)| {
-        (
-            (y - y0) / LAST_ITERATION_TILE_PX,
-            (x - x0) / LAST_ITERATION_TILE_PX,
-        )
-    };
+    let tile = |&(x, y): &(u32, u32)| ((y - y0) / TILE_PX, (x - x0) / TILE_PX);
     let tiles: Vec<_> = log.iter().map(tile).collect();
     assert!(tiles.windows(2).all(|t| t[0] <= t[1]), "tiles out of order");
     assert!(tiles.last().unwrap() > &(1, 1), "several tiles each way");

@@ -48,13 +48,11 @@ impl Default for RefinerOptions {
     }
 }
 
-/// The side of the square tiles the last iteration's passes after the raster are scanned
-/// in ([`Refiner::scan_tiles`]), pixels.
-pub const LAST_ITERATION_TILE_PX: u32 = 32;
+/// The side of the square tiles a pass is scanned in ([`Refiner::scan`]), pixels.
+pub const TILE_PX: u32 = 32;
 
 /// Where the scan stands: the next pixel to visit is the first of pass `pass` at or after
-/// row `y`, column `x` (row-major) — within tile `tile` of the work region when the scan
-/// goes by tiles ([`Refiner::scan_tiles`]).
+/// row `y`, column `x` (row-major) within tile `tile` of the work region ([`Refiner::scan`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 struct Cursor {
     pass: u32,
@@ -267,7 +265,7 @@ impl Refiner {
 
     /// [`Self::recolour`] for a picture already close to the new one everywhere (the light
     /// asked for replacing its coarse stand-in): the first iteration is the last (`a = −1`),
-    /// so every pixel is traced in the last iteration's tiles ([`Self::scan_tiles`]), none
+    /// so every pixel is traced in the last iteration's tiles ([`Self::scan`]), none
     /// sought out first by its variation, and the schedule is not tuned by it.
     pub fn retrace<T: Tracer + ?Sized>(&mut self, tracer: &T) {
         self.recolour(tracer);
@@ -434,12 +432,7 @@ impl Refiner {
                 }
                 Budget::Micros(us) => self.timed_batch(us, start),
             };
-            let by_tiles = self.control.threshold() < 0 && self.cursor.pass > 0;
-            let end = if by_tiles {
-                self.scan_tiles(max_rays, deadline)
-            } else {
-                self.scan(max_rays, deadline)
-            };
+            let end = self.scan(max_rays, deadline);
             if end == ScanEnd::PassEnd
                 && self.control.threshold() < 0
                 && self.cursor.pass + 1 < self.geometry.pass_count()
@@ -539,80 +532,31 @@ impl Refiner {
 
     /// Visits the pixels of the current pass from the cursor: interpolates or keeps those at or
     /// below the threshold and collects those above it, until `max_rays` are collected, the
-    /// pass ends, or `deadline` passes.
-    fn scan(&mut self, max_rays: usize, deadline: Option<Duration>) -> ScanEnd {
-        let pass = self.cursor.pass;
-        let (ox, oy) = self.geometry.offsets_px();
-        let (row_phase, row_step) = self.geometry.row_phase_step(pass);
-        let work = self.work;
-        let x_end = u64::from(work.x) + u64::from(work.width);
-        let y_end = u64::from(work.y) + u64::from(work.height);
-        let start_y = self.cursor.y.max(u64::from(work.y));
-        let mut y = PassGeometry::first_at_or_after(start_y, oy, row_phase, row_step);
-        let mut visits = 0u32;
-        while y < y_end {
-            let row = y as u32;
-            if let Some((phase, step)) = self.geometry.column_phase_step(pass, row) {
-                let start_x = if y == self.cursor.y {
-                    self.cursor.x.max(u64::from(work.x))
-                } else {
-                    u64::from(work.x)
-                };
-                let mut x = PassGeometry::first_at_or_after(start_x, ox, phase, step);
-                while x < x_end {
-                    if let Some(d) = deadline {
-                        visits = visits.wrapping_add(1);
-                        if visits.is_multiple_of(DEADLINE_CHECK_VISITS) && self.clock.now() >= d {
-                            self.cursor = Cursor {
-                                pass,
-                                y,
-                                x,
-                                tile: 0,
-                            };
-                            return ScanEnd::Deadline;
-                        }
-                    }
-                    self.visit(x as u32, row, pass);
-                    x += u64::from(step);
-                    if self.batch.len() >= max_rays {
-                        self.cursor = Cursor {
-                            pass,
-                            y,
-                            x,
-                            tile: 0,
-                        };
-                        return ScanEnd::BatchFull;
-                    }
-                }
-            }
-            y += u64::from(row_step);
-        }
-        self.cursor = Cursor {
-            pass,
-            y: y_end,
-            x: 0,
-            tile: 0,
-        };
-        ScanEnd::PassEnd
-    }
-
-    /// [`Self::scan`] at `a = −1` for the passes after the raster: the work region in square
-    /// tiles of [`LAST_ITERATION_TILE_PX`] (row-major), each tile's passes in order, until
-    /// `max_rays` are collected, every tile is done ([`ScanEnd::PassEnd`], with the cursor on
-    /// the last pass), or `deadline` passes.
+    /// pass ends, or `deadline` passes. At `a = −1` after the raster it visits every pass left
+    /// instead ([`ScanEnd::PassEnd`] then leaves the cursor on the last pass).
     ///
-    /// Every pixel left is traced at `a = −1`, so neighbours need not be visited first. A
-    /// batch then holds neighbouring pixels of every pass, which the tracer takes in Morton
-    /// order: neighbouring rays read the same voxels, as in a whole image, where the rays of
-    /// one sparse pass across the view each load their own. (`bench perf` of a 512×512×64×2
-    /// stack at 768², alternated runs: a light edit converged in 506–547 ms against 598–652,
-    /// a window edit in 508–518 against 600–670.) A traced pixel's
-    /// variation is measured when it is stored, from the neighbours stored by then.
-    fn scan_tiles(&mut self, max_rays: usize, deadline: Option<Duration>) -> ScanEnd {
+    /// The work region is scanned in square tiles of [`TILE_PX`] (row-major), each row-major.
+    /// Pixels of one pass never depend on one another, so within a pass this order decides
+    /// and stores exactly what a row-major scan of the whole region would (and measured no
+    /// faster: the pixels one pass traces lie apart anyway). At `a = −1` every pixel left is
+    /// traced, so neighbours need not be visited first: each tile's passes are visited in
+    /// turn, and a batch holds neighbouring pixels of every pass, which the tracer takes in
+    /// Morton order — neighbouring rays read the same voxels, as in a whole image, where the
+    /// rays of one sparse pass across the view each load their own. (`bench perf` of a 512×512×64×2 stack at 768², alternated runs: a
+    /// light edit converged in 506–547 ms against 598–652, a window edit in 508–518 against
+    /// 600–670.) A traced pixel's variation is measured when it is stored, from the
+    /// neighbours stored by then.
+    fn scan(&mut self, max_rays: usize, deadline: Option<Duration>) -> ScanEnd {
+        let every_pass = self.control.threshold() < 0 && self.cursor.pass > 0;
         let work = self.work;
         let (ox, oy) = self.geometry.offsets_px();
-        let last_pass = self.geometry.pass_count() - 1;
-        let side = u64::from(LAST_ITERATION_TILE_PX);
+        let last_pass = if every_pass {
+            self.geometry.pass_count() - 1
+        } else {
+            self.cursor.pass
+        };
+        let first_pass = if every_pass { 1 } else { self.cursor.pass };
+        let side = u64::from(TILE_PX);
         let tiles_x = u64::from(work.width).div_ceil(side);
         let tiles = tiles_x * u64::from(work.height).div_ceil(side);
         let x_end = u64::from(work.x) + u64::from(work.width);
@@ -651,18 +595,13 @@ impl Refiner {
                     }
                     y += u64::from(row_step);
                 }
-                c = Cursor {
-                    pass: pass + 1,
-                    ..Cursor::start_of(0)
-                }
-                .with_tile(c.tile);
+                c = Cursor::start_of(pass + 1).with_tile(c.tile);
             }
-            c = Cursor::start_of(1.min(last_pass)).with_tile(c.tile + 1);
+            c = Cursor::start_of(first_pass).with_tile(c.tile + 1);
         }
         self.cursor = Cursor {
-            pass: last_pass,
             y: y_end,
-            ..Cursor::start_of(0)
+            ..Cursor::start_of(last_pass)
         };
         ScanEnd::PassEnd
     }
