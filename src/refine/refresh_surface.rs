@@ -3,6 +3,7 @@
 use super::Rect;
 use crate::memory::{MemoryError, try_filled, try_zeroed_vec};
 use crate::render::display_u8;
+use rayon::prelude::*;
 
 /// The largest variation: also the variation of a pixel that has no known neighbour (or lies on
 /// the raster), which is therefore always traced.
@@ -217,41 +218,94 @@ impl RefreshSurface {
                 (lo, hi, (c - lo) as f32 / spacing as f32)
             }
         };
-        let mut filled = 0;
         let x_end = within.x.saturating_add(within.width).min(w);
         let y_end = within.y.saturating_add(within.height).min(h);
-        for y in within.y..y_end {
-            let (y0, y1, fy) = span(y, offsets.1, h);
-            for x in within.x..x_end {
-                let i = self.index(x, y);
-                if self.refresh[i] != Refresh::Empty {
-                    continue;
-                }
+        if within.x >= x_end || within.y >= y_end {
+            return 0;
+        }
+        // The columns' spans once (a division each), not at every pixel.
+        let columns: Vec<(usize, usize, f32)> = (within.x..x_end)
+            .map(|x| {
                 let (x0, x1, fx) = span(x, offsets.0, w);
-                let corners = [
-                    (x0, y0, (1.0 - fx) * (1.0 - fy)),
-                    (x1, y0, fx * (1.0 - fy)),
-                    (x0, y1, (1.0 - fx) * fy),
-                    (x1, y1, fx * fy),
-                ];
-                let mut sum = [0.0f32; 3];
-                let mut weight = 0.0f32;
-                for (cx, cy, wt) in corners {
-                    let j = self.index(cx, cy);
-                    if wt > 0.0 && self.refresh[j] != Refresh::Empty {
-                        weight += wt;
-                        for (s, v) in sum.iter_mut().zip(self.linear[j]) {
-                            *s += wt * v;
-                        }
-                    }
-                }
-                if weight > 0.0 {
-                    self.set_colour(i, sum.map(|s| s / weight));
-                    filled += 1;
+                (x0 as usize, x1 as usize, fx)
+            })
+            .collect();
+        // The rows the corners lie on, copied: each pixel's colour where it has one. Nothing
+        // this call writes is read (it writes only `Empty` pixels, whose colour no corner
+        // takes), so the rows can then be filled in parallel from the copy.
+        let (wu, hu) = (w as usize, h as usize);
+        let mut slot = vec![usize::MAX; hu];
+        let mut rows = Vec::new();
+        for y in within.y..y_end {
+            let (y0, y1, _) = span(y, offsets.1, h);
+            for r in [y0 as usize, y1 as usize] {
+                if slot[r] == usize::MAX {
+                    slot[r] = rows.len();
+                    rows.push(r);
                 }
             }
         }
-        filled
+        let corners: Vec<Option<[f32; 3]>> = rows
+            .iter()
+            .flat_map(|&r| {
+                let row = r * wu..(r + 1) * wu;
+                let known = self.refresh[row.clone()]
+                    .iter()
+                    .map(|&r| r != Refresh::Empty);
+                known
+                    .zip(&self.linear[row])
+                    .map(|(known, &rgb)| known.then_some(rgb))
+            })
+            .collect();
+        let Self {
+            refresh,
+            linear,
+            display,
+            ..
+        } = self;
+        linear
+            .par_chunks_mut(wu)
+            .zip(display.par_chunks_mut(wu))
+            .zip(refresh.par_chunks(wu))
+            .enumerate()
+            .skip(within.y as usize)
+            .take((y_end - within.y) as usize)
+            .map(|(y, ((linear, display), refresh))| {
+                let (y0, y1, fy) = span(y as u32, offsets.1, h);
+                let lower = &corners[slot[y0 as usize] * wu..][..wu];
+                let upper = &corners[slot[y1 as usize] * wu..][..wu];
+                let mut filled = 0;
+                for (k, &(x0, x1, fx)) in columns.iter().enumerate() {
+                    let x = within.x as usize + k;
+                    if refresh[x] != Refresh::Empty {
+                        continue;
+                    }
+                    let around = [
+                        (lower[x0], (1.0 - fx) * (1.0 - fy)),
+                        (lower[x1], fx * (1.0 - fy)),
+                        (upper[x0], (1.0 - fx) * fy),
+                        (upper[x1], fx * fy),
+                    ];
+                    let mut sum = [0.0f32; 3];
+                    let mut weight = 0.0f32;
+                    for (corner, wt) in around {
+                        if let Some(rgb) = corner.filter(|_| wt > 0.0) {
+                            weight += wt;
+                            for (s, v) in sum.iter_mut().zip(rgb) {
+                                *s += wt * v;
+                            }
+                        }
+                    }
+                    if weight > 0.0 {
+                        let rgb = sum.map(|s| s / weight);
+                        linear[x] = rgb;
+                        display[x] = rgb.map(display_u8);
+                        filled += 1;
+                    }
+                }
+                filled
+            })
+            .sum()
     }
 }
 
