@@ -1124,6 +1124,31 @@ fn the_last_iteration_traces_what_is_left_tile_by_tile() {
 }
 
 #[test]
+fn the_picture_is_whole_once_an_iteration_has_visited_every_pixel() {
+    let tracer = Synth::new(40, 30, Pattern::default());
+    let mut r = Refiner::with_options(&tracer, fixed(8, true)).unwrap();
+    assert!(
+        !r.has_whole_picture(),
+        "a new refiner shows nothing of its view"
+    );
+    loop {
+        let p = r.step(&tracer, Budget::Rays(5));
+        assert_eq!(r.has_whole_picture(), p.iteration > 0 || p.done, "{p:?}");
+        if p.iteration > 0 || p.done {
+            break;
+        }
+    }
+    r.recolour(&tracer);
+    assert!(r.has_whole_picture(), "a recolour keeps the picture");
+    r.translate(3, 0, &tracer);
+    assert!(!r.has_whole_picture(), "a translation uncovers pixels");
+    converge(&mut r, &tracer, Budget::Rays(u64::MAX));
+    assert!(r.has_whole_picture());
+    r.restart(&tracer);
+    assert!(!r.has_whole_picture(), "a restart shows the old view");
+}
+
+#[test]
 fn a_retrace_traces_every_pixel_in_one_iteration_and_tunes_nothing() {
     // Each ray costs 1 µs of the injected clock: the whole view takes 3.6 ms, well under
     // the 40 ms target, so an iteration that tuned the schedule would lower a₀.

@@ -194,6 +194,13 @@ impl Refiner {
         out
     }
 
+    /// Does every pixel show a colour of the current view (traced or interpolated from its
+    /// neighbours, not a preview nor the last view's)? False from a restart or a translation
+    /// until the first iteration after it has visited every pixel.
+    pub fn has_whole_picture(&self) -> bool {
+        !self.previewing
+    }
+
     /// The refresh surface (refresh values beside the colours).
     pub fn surface(&self) -> &RefreshSurface {
         &self.surface

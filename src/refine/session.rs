@@ -183,9 +183,15 @@ impl Session {
         {
             match finer_renderer(&self.model, &self.renderer, finer.illum) {
                 Ok(renderer) => {
-                    // The stand-in's picture is close to the answer everywhere (0.2 % on a
-                    // 512×512×64 stack): every pixel is traced again at once.
-                    self.refiner.retrace(&renderer);
+                    // Once the stand-in's picture is whole it is close to the answer
+                    // everywhere (0.2 % on a 512×512×64 stack): every pixel is traced again at
+                    // once. Before that (a volume just opened) the pixels that matter most are
+                    // sought first.
+                    if self.refiner.has_whole_picture() {
+                        self.refiner.retrace(&renderer);
+                    } else {
+                        self.refiner.redraw(&Redraw::Recolour, &renderer);
+                    }
                     self.model = Arc::clone(renderer.model());
                     self.renderer = renderer;
                     self.finer_light = None;
