@@ -299,7 +299,8 @@ fn a_large_light_is_shown_coarse_first_and_every_edit_converges_to_the_full_rend
     s.commit(plan);
     assert!(!s.step(few_rays).done);
 
-    // A turn while the stand-in shows keeps it (no light traced) and its count of steps.
+    // A turn while the stand-in shows keeps it (no light traced) and its count of steps,
+    // until the turned view's picture is whole: the stand-in's first iteration answers it.
     sc.camera.yaw_deg += 10.0;
     let plan = s.plan(sc.clone(), asked, interp).expect("plan");
     assert!(!plan.rebuilt.light);
@@ -309,7 +310,17 @@ fn a_large_light_is_shown_coarse_first_and_every_edit_converges_to_the_full_rend
         assert!(!s.step(few_rays).done);
         assert!(s.shows_coarse_light(), "step {step}");
     }
-    // The next step builds the light asked for and refines every pixel again.
+    let mut waited = 0;
+    while !s.refiner().has_whole_picture() {
+        assert!(!s.step(few_rays).done);
+        assert!(
+            s.shows_coarse_light(),
+            "the stand-in stays until the picture is whole"
+        );
+        waited += 1;
+    }
+    assert!(waited > 0, "the turned picture was whole at once");
+    // The next step builds the light asked for and traces every pixel again.
     assert!(!s.step(few_rays).done);
     assert!(!s.shows_coarse_light());
     assert_eq!(s.model().illum(), asked);

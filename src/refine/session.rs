@@ -90,9 +90,13 @@ struct FinerLight {
 /// **Coarse light first** (issue 9): when an edit or an opened volume needs a large light
 /// traced from scratch, the session first shows the model lit on a coarser lattice
 /// ([`crate::render::coarse_first`]: about a third of the time on P2), refines it for
-/// [`FINER_LIGHT_AFTER_STEPS`] steps, then builds the light asked for in the next step and
-/// refines every pixel again ([`Redraw::Recolour`]). It is done only when that light's image
-/// is exact, so a converged image is still the plain render of what was asked.
+/// [`FINER_LIGHT_AFTER_STEPS`] steps and until its picture is whole (every pixel has a
+/// colour of the view: [`Refiner::has_whole_picture`]), then builds the light asked for in
+/// the next step and traces every pixel again ([`Refiner::retrace`]). The stand-in's whole
+/// picture is close to the answer everywhere (0.2 % on a 512×512×64 stack at 768²), so an
+/// opened volume answers with the stand-in's first iteration, before the full light is built.
+/// It is done only when that light's image is exact, so a converged image is still the plain
+/// render of what was asked.
 #[derive(Clone, Debug)]
 pub struct Session {
     model: Arc<Model>,
@@ -172,26 +176,19 @@ impl Session {
     }
 
     /// Refines within `budget` (see [`Refiner::step`]). With a coarse stand-in light shown
-    /// for [`FINER_LIGHT_AFTER_STEPS`] steps (or already exact), the light asked for is built
-    /// first and every pixel refined again; a build that a newer edit cancels leaves the
+    /// for [`FINER_LIGHT_AFTER_STEPS`] steps and its picture whole (or already exact), the
+    /// light asked for is built first and every pixel traced again; a build that a newer edit cancels leaves the
     /// stand-in, to be built in a later step; one that fails leaves it for good, with the
     /// reason for [`Self::take_failure`]. Done only when the image of the light asked for is
     /// exact.
     pub fn step(&mut self, budget: Budget) -> StepProgress {
         if let Some(finer) = self.finer_light
-            && (finer.steps >= FINER_LIGHT_AFTER_STEPS || self.refiner.is_done())
+            && ((finer.steps >= FINER_LIGHT_AFTER_STEPS && self.refiner.has_whole_picture())
+                || self.refiner.is_done())
         {
             match finer_renderer(&self.model, &self.renderer, finer.illum) {
                 Ok(renderer) => {
-                    // Once the stand-in's picture is whole it is close to the answer
-                    // everywhere (0.2 % on a 512×512×64 stack): every pixel is traced again at
-                    // once. Before that (a volume just opened) the pixels that matter most are
-                    // sought first.
-                    if self.refiner.has_whole_picture() {
-                        self.refiner.retrace(&renderer);
-                    } else {
-                        self.refiner.redraw(&Redraw::Recolour, &renderer);
-                    }
+                    self.refiner.retrace(&renderer);
                     self.model = Arc::clone(renderer.model());
                     self.renderer = renderer;
                     self.finer_light = None;
