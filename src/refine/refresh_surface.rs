@@ -223,38 +223,43 @@ impl RefreshSurface {
         if within.x >= x_end || within.y >= y_end {
             return 0;
         }
-        // The columns' spans once (a division each), not at every pixel.
-        let columns: Vec<(usize, usize, f32)> = (within.x..x_end)
-            .map(|x| {
-                let (x0, x1, fx) = span(x, offsets.0, w);
-                (x0 as usize, x1 as usize, fx)
-            })
-            .collect();
-        // The rows the corners lie on, copied: each pixel's colour where it has one. Nothing
-        // this call writes is read (it writes only `Empty` pixels, whose colour no corner
-        // takes), so the rows can then be filled in parallel from the copy.
-        let (wu, hu) = (w as usize, h as usize);
-        let mut slot = vec![usize::MAX; hu];
-        let mut rows = Vec::new();
-        for y in within.y..y_end {
-            let (y0, y1, _) = span(y, offsets.1, h);
-            for r in [y0 as usize, y1 as usize] {
-                if slot[r] == usize::MAX {
-                    slot[r] = rows.len();
-                    rows.push(r);
-                }
-            }
-        }
-        let corners: Vec<Option<[f32; 3]>> = rows
+        // The lattice lines the corners lie on (`slots[c]`: the place of line `c` among
+        // `lines`) along one axis, for the coordinates `from..to`.
+        let lattice = |from: u32, to: u32, offset: u32, n: u32| {
+            let mut slots = vec![usize::MAX; n as usize];
+            let mut lines = Vec::new();
+            let spans: Vec<(usize, usize, f32)> = (from..to)
+                .map(|c| {
+                    let (lo, hi, f) = span(c, offset, n);
+                    let [lo, hi] = [lo, hi].map(|l| {
+                        let l = l as usize;
+                        if slots[l] == usize::MAX {
+                            slots[l] = lines.len();
+                            lines.push(l);
+                        }
+                        slots[l]
+                    });
+                    (lo, hi, f)
+                })
+                .collect();
+            (spans, lines)
+        };
+        // Spans computed once a line (a division each), not at every pixel.
+        let (columns, column_lines) = lattice(within.x, x_end, offsets.0, w);
+        let (rows, row_lines) = lattice(within.y, y_end, offsets.1, h);
+        // The colours at the lattice points, copied (`None`: no colour). Nothing this call
+        // writes is read (it writes only `Empty` pixels, which no corner takes), so the rows
+        // can then be filled in parallel from the copy.
+        let wu = w as usize;
+        let stride = column_lines.len();
+        let (refresh, linear) = (&self.refresh, &self.linear);
+        let corners: Vec<Option<[f32; 3]>> = row_lines
             .iter()
             .flat_map(|&r| {
-                let row = r * wu..(r + 1) * wu;
-                let known = self.refresh[row.clone()]
-                    .iter()
-                    .map(|&r| r != Refresh::Empty);
-                known
-                    .zip(&self.linear[row])
-                    .map(|(known, &rgb)| known.then_some(rgb))
+                column_lines.iter().map(move |&c| {
+                    let i = r * wu + c;
+                    (refresh[i] != Refresh::Empty).then_some(linear[i])
+                })
             })
             .collect();
         let Self {
@@ -267,13 +272,12 @@ impl RefreshSurface {
             .par_chunks_mut(wu)
             .zip(display.par_chunks_mut(wu))
             .zip(refresh.par_chunks(wu))
-            .enumerate()
             .skip(within.y as usize)
             .take((y_end - within.y) as usize)
-            .map(|(y, ((linear, display), refresh))| {
-                let (y0, y1, fy) = span(y as u32, offsets.1, h);
-                let lower = &corners[slot[y0 as usize] * wu..][..wu];
-                let upper = &corners[slot[y1 as usize] * wu..][..wu];
+            .zip(&rows)
+            .map(|(((linear, display), refresh), &(y0, y1, fy))| {
+                let lower = &corners[y0 * stride..][..stride];
+                let upper = &corners[y1 * stride..][..stride];
                 let mut filled = 0;
                 for (k, &(x0, x1, fx)) in columns.iter().enumerate() {
                     let x = within.x as usize + k;
