@@ -61,7 +61,8 @@ pub struct Control {
     iteration: u32,
     threshold: i16,
     elapsed: Duration,
-    /// True when part of the current iteration ran without a time budget.
+    /// True when the current iteration tunes nothing: part of it ran without a time budget,
+    /// or it was made the last at once ([`Control::finish_now`]).
     unpaced: bool,
 }
 

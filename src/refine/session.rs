@@ -177,9 +177,9 @@ impl Session {
 
     /// Refines within `budget` (see [`Refiner::step`]). With a coarse stand-in light shown
     /// for [`FINER_LIGHT_AFTER_STEPS`] steps and its picture whole (or already exact), the
-    /// light asked for is built first and every pixel traced again; a build that a newer edit cancels leaves the
-    /// stand-in, to be built in a later step; one that fails leaves it for good, with the
-    /// reason for [`Self::take_failure`]. Done only when the image of the light asked for is
+    /// light asked for is built first and every pixel traced again; a build that a newer
+    /// edit cancels leaves the stand-in, to be built in a later step; one that fails leaves
+    /// it for good, with the reason for [`Self::take_failure`]. Done only when the image of the light asked for is
     /// exact.
     pub fn step(&mut self, budget: Budget) -> StepProgress {
         if let Some(finer) = self.finer_light
