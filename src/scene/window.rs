@@ -197,17 +197,29 @@ fn fill<T: Copy + Into<f64> + Send + Sync>(
     n_bins: usize,
 ) -> Vec<u64> {
     let last = n_bins - 1;
+    count_bins(values, n_bins, |v| {
+        let v: f64 = v.into();
+        // `as usize` saturates: values at or below `min` land in bin 0.
+        v.is_finite()
+            .then(|| (((v - min) / bin_width) as usize).min(last))
+    })
+}
+
+/// Counts of `n_bins` bins, each value in the bin `bin` gives (none, or one past the last:
+/// not counted), in parallel chunks.
+fn count_bins<T: Copy + Send + Sync>(
+    values: &[T],
+    n_bins: usize,
+    bin: impl Fn(T) -> Option<usize> + Sync,
+) -> Vec<u64> {
     values
         .par_chunks(CHUNK)
         .fold(
             || vec![0_u64; n_bins],
             |mut counts, chunk| {
                 for &v in chunk {
-                    let v: f64 = v.into();
-                    if v.is_finite() {
-                        // `as usize` saturates: values at or below `min` land in bin 0.
-                        let bin = (((v - min) / bin_width) as usize).min(last);
-                        counts[bin] += 1;
+                    if let Some(c) = bin(v).and_then(|b| counts.get_mut(b)) {
+                        *c += 1;
                     }
                 }
                 counts
@@ -260,29 +272,9 @@ fn histogram_small_int<T: Copy + Into<f64> + Send + Sync>(
     // Every value is an integer in `type_min .. type_min + n_values`: its bin is its offset,
     // found without the division of [`fill`] (the same counts).
     let offset = -type_min as i64;
-    let full = values
-        .par_chunks(CHUNK)
-        .fold(
-            || vec![0_u64; n_values],
-            |mut counts, chunk| {
-                for &v in chunk {
-                    let bin = (v.into() as i64 + offset) as usize;
-                    if let Some(c) = counts.get_mut(bin) {
-                        *c += 1;
-                    }
-                }
-                counts
-            },
-        )
-        .reduce(
-            || vec![0_u64; n_values],
-            |mut a, b| {
-                for (x, y) in a.iter_mut().zip(&b) {
-                    *x += y;
-                }
-                a
-            },
-        );
+    let full = count_bins(values, n_values, |v| {
+        usize::try_from(v.into() as i64 + offset).ok()
+    });
     let first = full.iter().position(|&c| c > 0)?;
     let last = full.iter().rposition(|&c| c > 0)?;
     let counts = full[first..=last].to_vec();
