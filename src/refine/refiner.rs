@@ -549,10 +549,10 @@ impl Refiner {
     /// traced, so neighbours need not be visited first: each tile's passes are visited in
     /// turn, and a batch holds neighbouring pixels of every pass, which the tracer takes in
     /// Morton order — neighbouring rays read the same voxels, as in a whole image, where the
-    /// rays of one sparse pass across the view each load their own. (`bench perf` of a 512×512×64×2 stack at 768², alternated runs: a
-    /// light edit converged in 506–547 ms against 598–652, a window edit in 508–518 against
-    /// 600–670.) A traced pixel's variation is measured when it is stored, from the
-    /// neighbours stored by then.
+    /// rays of one sparse pass across the view each load their own. (`bench perf` of a
+    /// 512×512×64×2 stack at 768², alternated runs: a light edit converged in 506–547 ms
+    /// against 598–652, a window edit in 508–518 against 600–670.) A traced pixel's variation
+    /// is measured when it is stored, from the neighbours stored by then.
     fn scan(&mut self, max_rays: usize, deadline: Option<Duration>) -> ScanEnd {
         let every_pass = self.control.threshold() < 0 && self.cursor.pass > 0;
         let work = self.work;

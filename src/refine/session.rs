@@ -179,8 +179,8 @@ impl Session {
     /// for [`FINER_LIGHT_AFTER_STEPS`] steps and its picture whole (or already exact), the
     /// light asked for is built first and every pixel traced again; a build that a newer
     /// edit cancels leaves the stand-in, to be built in a later step; one that fails leaves
-    /// it for good, with the reason for [`Self::take_failure`]. Done only when the image of the light asked for is
-    /// exact.
+    /// it for good, with the reason for [`Self::take_failure`]. Done only when the image of
+    /// the light asked for is exact.
     pub fn step(&mut self, budget: Budget) -> StepProgress {
         if let Some(finer) = self.finer_light
             && ((finer.steps >= FINER_LIGHT_AFTER_STEPS && self.refiner.has_whole_picture())
