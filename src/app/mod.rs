@@ -284,6 +284,10 @@ pub struct SfpApp {
     pub(crate) ctx: egui::Context,
 }
 
+/// How soon the window repaints when the worker wakes it. Not zero: egui paints two frames
+/// for a request without delay, one for a delayed request.
+const WORKER_REPAINT_DELAY: std::time::Duration = std::time::Duration::from_millis(1);
+
 /// The window's own time per frame (eframe's `cpu_usage`: the app's logic, its widgets and
 /// the painting, not the wait for the next frame) over the last second: what the status bar
 /// shows, so a frame that keeps the window from answering at 60 Hz (16 ms) is seen.
@@ -333,7 +337,10 @@ impl SfpApp {
         let (wake_ctx, wake_notifier) = (ctx.clone(), Arc::clone(&notifier));
         let worker = Worker::spawn(options.worker, move || {
             wake_notifier.notify();
-            wake_ctx.request_repaint();
+            // One frame per wake: `request_repaint` paints two (egui's settling frame), and
+            // under a software GL each frame of the whole window costs what the refiner
+            // would have spent on rays; the worker wakes again for whatever is new.
+            wake_ctx.request_repaint_after(WORKER_REPAINT_DELAY);
         })?;
         let mut app = Self {
             doc: None,

@@ -293,6 +293,8 @@ fn run(
     // blank surface and so never count as changed).
     let mut send_whole_image = false;
     let mut last_wake: Option<Instant> = None;
+    // The size and rectangle of the pixels changed since the UI was last woken.
+    let mut unsent: Option<((u32, u32), Rect)> = None;
     loop {
         // Wait when there is nothing to refine or retry; else only look.
         let idle = retry.is_none() && session.as_ref().is_none_or(Session::is_done);
@@ -363,25 +365,34 @@ fn run(
         let progress = s.step(options.budget);
         let failure = s.take_failure();
         let urgent = first_response_pending || progress.done || failure.is_some();
+        let wakes = urgent || last_wake.is_none_or(|t| t.elapsed() >= PICTURE_REFRESH);
         let (w, h) = s.refiner().size();
         let exact = progress.done.then(|| s.image());
+        unsent = Some(match unsent.take() {
+            _ if send_whole_image => ((w, h), Rect::full(w, h)),
+            Some((size, old)) if size == (w, h) => (size, old.union(progress.dirty)),
+            Some(_) => ((w, h), Rect::full(w, h)),
+            None => ((w, h), progress.dirty),
+        });
+        send_whole_image = false;
         {
             let mut out = lock(shared);
-            // Merge with pixels the UI has not taken yet.
-            let rect = match out.frame.take() {
-                _ if send_whole_image => Rect::full(w, h),
-                Some(old) if old.size == (w, h) => old.rect.union(progress.dirty),
-                Some(_) => Rect::full(w, h),
-                None => progress.dirty,
-            }
-            .clipped(w, h);
-            send_whole_image = false;
-            if !rect.is_empty() {
-                out.frame = Some(FrameUpdate {
-                    size: (w, h),
-                    rect,
-                    rgba: s.refiner().rgba8(rect),
-                });
+            // The pixels changed since the last wake, merged with those the UI has not
+            // taken yet (packed only when the UI is woken to take them).
+            if wakes && let Some((size, changed)) = unsent.take() {
+                let rect = match out.frame.take() {
+                    Some(old) if old.size == size => old.rect.union(changed),
+                    Some(_) => Rect::full(w, h),
+                    None => changed,
+                }
+                .clipped(w, h);
+                if !rect.is_empty() {
+                    out.frame = Some(FrameUpdate {
+                        size: (w, h),
+                        rect,
+                        rgba: s.refiner().rgba8(rect),
+                    });
+                }
             }
             if let (Some(image), Some(state)) = (exact, out.status.shown.clone()) {
                 out.exact = Some(Arc::new(Exact { state, image }));
@@ -409,7 +420,7 @@ fn run(
                 });
             }
         }
-        if urgent || last_wake.is_none_or(|t| t.elapsed() >= PICTURE_REFRESH) {
+        if wakes {
             wake();
             last_wake = Some(Instant::now());
         }
