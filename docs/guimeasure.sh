@@ -13,8 +13,11 @@ scene=$(mktemp --suffix=.json)
 echo '{"camera": {"width": 768, "height": 768, "yaw": 20, "pitch": -55, "zoom": 1}}' > "$scene"
 "$sfpview" "$stack" --scene "$scene" >/dev/null 2>&1 &
 pid=$!
-sleep 8
+sleep 2
 win=$(xdotool search --name sfpview | head -1)
+# Tall enough that the 768² picture is shown at its own pixels (the status bar: view 768 × 768).
+xdotool windowsize "$win" 1280 840
+sleep 6
 eval "$(xdotool getwindowgeometry --shell "$win")"
 # The root window, cropped to the window (an `xwd -id` of the GL window reads black here).
 shot() { xwd -root -silent | convert xwd:- -crop "${WIDTH}x${HEIGHT}+${X}+${Y}" +repage "$1"; }

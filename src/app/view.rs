@@ -33,6 +33,8 @@ pub struct ImageMap {
     pub rect: Rect,
     /// Render pixels per point.
     pub px_per_point: f64,
+    /// One render pixel per physical pixel, at whole physical pixels.
+    pub one_to_one: bool,
 }
 
 impl ImageMap {
@@ -55,16 +57,49 @@ impl ImageMap {
     }
 }
 
-/// Where `camera`'s image of `width × height` render pixels sits in `panel`: fitted, centred,
-/// its aspect kept.
-pub fn image_map(panel: Rect, width: u32, height: u32) -> ImageMap {
+/// Where `camera`'s image of `width × height` render pixels sits in `panel` on a screen of
+/// `ppp` physical pixels per point: centred, its aspect kept; one render pixel per physical
+/// pixel (at whole pixels) when it fits, as the render that follows the panel does (within
+/// the half pixel of its rounding), else scaled down to fit. Never magnified: a fixed-size
+/// picture smaller than the panel is shown at its own pixels, not blurred up.
+pub fn image_map(panel: Rect, width: u32, height: u32, ppp: f32) -> ImageMap {
+    let ppp = if ppp.is_finite() && ppp > 0.0 {
+        ppp
+    } else {
+        1.0
+    };
     let (tw, th) = (width.max(1) as f32, height.max(1) as f32);
+    let fits = tw <= panel.width() * ppp + 0.5 && th <= panel.height() * ppp + 0.5;
+    if fits {
+        let size = Vec2::new(tw, th) / ppp;
+        let min = ((panel.center() - size * 0.5) * ppp).round() / ppp;
+        return ImageMap {
+            rect: Rect::from_min_size(min, size),
+            px_per_point: f64::from(ppp),
+            one_to_one: true,
+        };
+    }
     let scale = (panel.width() / tw).min(panel.height() / th).max(1e-6);
     let rect = Rect::from_center_size(panel.center(), Vec2::new(tw, th) * scale);
     ImageMap {
         rect,
         px_per_point: 1.0 / f64::from(scale),
+        one_to_one: false,
     }
+}
+
+/// The parts of `panel` around `picture` (inside it): the strips left and right of it, above
+/// and below it; empty ones left out.
+fn margins(panel: Rect, picture: Rect) -> impl Iterator<Item = Rect> {
+    let p = picture.intersect(panel);
+    [
+        Rect::from_min_max(panel.min, Pos2::new(p.min.x, panel.max.y)),
+        Rect::from_min_max(Pos2::new(p.max.x, panel.min.y), panel.max),
+        Rect::from_min_max(Pos2::new(p.min.x, panel.min.y), Pos2::new(p.max.x, p.min.y)),
+        Rect::from_min_max(Pos2::new(p.min.x, p.max.y), Pos2::new(p.max.x, panel.max.y)),
+    ]
+    .into_iter()
+    .filter(|r| r.width() > 0.0 && r.height() > 0.0)
 }
 
 /// The screen positions of the probe's ends on `map` (b absent for a point probe).
@@ -94,8 +129,8 @@ pub fn handle_at(doc: &Document, map: &ImageMap, pos: Pos2) -> Option<ProbeEnd> 
 pub fn image_ui(app: &mut SfpApp, ui: &mut egui::Ui) {
     let available = ui.available_size();
     let (rect, response) = ui.allocate_exact_size(available, Sense::click_and_drag());
-    ui.painter().rect_filled(rect, 0.0, Color32::BLACK);
     let Some(doc) = &app.doc else {
+        ui.painter().rect_filled(rect, 0.0, Color32::BLACK);
         ui.put(
             rect,
             egui::Label::new(if app.is_loading() {
@@ -118,12 +153,24 @@ pub fn image_ui(app: &mut SfpApp, ui: &mut egui::Ui) {
             });
         }
     }
-    let map = image_map(rect, camera.width, camera.height);
+    let map = image_map(
+        rect,
+        camera.width,
+        camera.height,
+        ui.ctx().pixels_per_point(),
+    );
     app.picture = Some(map);
+    app.texture.set_one_to_one(map.one_to_one);
     if let Some(texture) = app.texture.handle() {
+        // Black only around the picture: a software GL pays for every pixel painted.
+        for margin in margins(rect, map.rect) {
+            ui.painter().rect_filled(margin, 0.0, Color32::BLACK);
+        }
         let uv = Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0));
         ui.painter()
             .image(texture.id(), map.rect, uv, Color32::WHITE);
+    } else {
+        ui.painter().rect_filled(rect, 0.0, Color32::BLACK);
     }
     let painter = ui.painter_at(rect);
     overlays(doc, &map, app.settings.overlays, &painter);
@@ -436,11 +483,33 @@ mod tests {
     #[test]
     fn the_image_map_round_trips_and_fits() {
         let panel = Rect::from_min_size(Pos2::new(100.0, 20.0), Vec2::new(400.0, 300.0));
-        let map = image_map(panel, 800, 300);
+        let map = image_map(panel, 800, 300, 1.0);
         assert!((map.rect.width() - 400.0).abs() < 1e-3);
         assert!((map.px_per_point - 2.0).abs() < 1e-9);
+        assert!(!map.one_to_one);
         let p = map.to_screen((123.0, 45.0));
         let (x, y) = map.to_pixel(p);
         assert!((x - 123.0).abs() < 1e-3 && (y - 45.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn a_picture_that_fits_is_shown_at_its_own_pixels_on_whole_pixels() {
+        let panel = Rect::from_min_size(Pos2::new(100.25, 20.0), Vec2::new(400.5, 301.0));
+        for ppp in [1.0f32, 1.5, 2.0] {
+            // The render that follows the panel (its physical size rounded), and a smaller
+            // fixed-size picture: neither is scaled, and each sits on whole physical pixels.
+            let follow = ((400.5 * ppp).round() as u32, (301.0 * ppp).round() as u32);
+            for (w, h) in [follow, (123, 77)] {
+                let map = image_map(panel, w, h, ppp);
+                assert!(map.one_to_one, "{w}×{h} at {ppp}");
+                assert!((map.px_per_point - f64::from(ppp)).abs() < 1e-12);
+                assert!((map.rect.width() * ppp - w as f32).abs() < 1e-3);
+                let min = map.rect.min.to_vec2() * ppp;
+                assert!((min - min.round()).length() < 1e-3, "{min:?}");
+                assert!((map.rect.center() - panel.center()).length() <= 1.0 / ppp);
+            }
+        }
+        // One pixel more than the panel holds: scaled down.
+        assert!(!image_map(panel, 402, 100, 1.0).one_to_one);
     }
 }
