@@ -11,6 +11,9 @@
 //!
 //! Stages (each the median of `--runs` runs, at least 3): `load`, `model`, `open_usable`,
 //! `full_render`, `full_render_rate` (M channel-samples/s per thread in that render),
+//! `memory_bandwidth` (GB/s of a parallel read of 256 MiB) and `bandwidth_rate` (the
+//! channel-samples/s per thread that bandwidth feeds if no sample reuses another's bytes:
+//! [`super::bandwidth`]),
 //! `table_full_render`, `rotate_usable`, `rotate_converged`, `light_usable`,
 //! `light_converged`, `window_usable`, `window_converged`, `probe_converged`, `peak_rss_mb`.
 //! `peak_rss_mb` is measured apart, over a window-like sequence of edits ([`window_peak_mb`]).
@@ -186,6 +189,7 @@ impl Row {
             "ms" => "ms",
             "MB" => "MB",
             RATE_UNIT => RATE_UNIT,
+            BANDWIDTH_UNIT => BANDWIDTH_UNIT,
             _ => return None,
         };
         Some(Self {
@@ -198,12 +202,14 @@ impl Row {
 }
 
 /// Every stage, in the CSV's order.
-pub const STAGES: [&str; 14] = [
+pub const STAGES: [&str; 16] = [
     "load",
     "model",
     "open_usable",
     "full_render",
     "full_render_rate",
+    "memory_bandwidth",
+    "bandwidth_rate",
     "table_full_render",
     "rotate_usable",
     "rotate_converged",
@@ -218,6 +224,9 @@ pub const STAGES: [&str; 14] = [
 /// The unit of `full_render_rate`: millions of channel-samples (a density sample of one
 /// channel) per second per rayon thread, in the plain render of a new view.
 const RATE_UNIT: &str = "M/s/core";
+
+/// The unit of `memory_bandwidth`: 10⁹ bytes per second.
+const BANDWIDTH_UNIT: &str = "GB/s";
 
 /// Is `stage` a rate, whose target is a least value (the others' are a most)?
 fn is_rate(stage: &str) -> bool {
@@ -753,6 +762,23 @@ fn renders(
         let cores = rayon::current_num_threads().max(1) as f64;
         let rate = samples as f64 * channels / (took_ms * 1e-3) / cores / 1e6;
         st.push("full_render_rate", rate, RATE_UNIT);
+    }
+    if st.want(&["memory_bandwidth", "bandwidth_rate"]) {
+        let gb_per_s = super::bandwidth::read_gb_per_s(ctx.runs)?;
+        st.push("memory_bandwidth", gb_per_s, BANDWIDTH_UNIT);
+        let volume = model.volume();
+        let raw_bytes = volume
+            .channels
+            .first()
+            .map_or(1, |c| c.data.sample_type().bytes());
+        let bytes = super::bandwidth::bytes_per_channel_sample(
+            ctx.interp,
+            raw_bytes,
+            volume.channels.len(),
+        );
+        let threads = rayon::current_num_threads();
+        let fed = super::bandwidth::fed_rate(gb_per_s, bytes, threads);
+        st.push("bandwidth_rate", fed, RATE_UNIT);
     }
     if st.want(&["table_full_render"]) {
         let mut with_table = scene.clone();

@@ -1,5 +1,6 @@
 //! The command line (SPEC §6): argument parsing and the subcommands.
 
+pub mod bandwidth;
 pub mod bench;
 pub mod bench_perf;
 pub mod bench_refine;
