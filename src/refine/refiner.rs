@@ -634,17 +634,20 @@ impl Refiner {
             }
             return;
         }
-        // ρ = ∞: measure the variation of the neighbours again.
+        // ρ = ∞: measure the variation of the neighbours again (their mean only for a pixel
+        // that takes it).
         let offsets = self.geometry.neighbour_offsets(pass);
-        let variation = self.surface.variation(x, y, &offsets);
-        let mean = self.surface.interpolate(x, y, &offsets);
-        match (variation, mean) {
-            (Some(v), Some(rgb)) if i16::from(v) <= a => {
-                self.assign(x, y, rgb, Refresh::Interpolated(v));
+        match self.surface.variation(x, y, &offsets) {
+            Some(v) if i16::from(v) <= a => {
+                // A variation means a neighbour inside the image, so a mean.
+                match self.surface.interpolate(x, y, &offsets) {
+                    Some(rgb) => self.assign(x, y, rgb, Refresh::Interpolated(v)),
+                    None => self.batch.push([x, y]),
+                }
             }
             // Above the threshold, or no neighbour inside the image (nothing to interpolate
             // from): traced.
-            (Some(_) | None, _) => self.batch.push([x, y]),
+            Some(_) | None => self.batch.push([x, y]),
         }
     }
 
