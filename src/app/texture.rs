@@ -48,12 +48,9 @@ impl ImageTexture {
         let handle = match &mut self.handle {
             Some(h) if h.size() == size => h,
             slot => {
-                self.image = Some(ColorImage::filled(size, Color32::BLACK));
-                slot.insert(ctx.load_texture(
-                    "sfpview-render",
-                    ColorImage::filled(size, Color32::BLACK),
-                    options,
-                ))
+                let blank = ColorImage::filled(size, Color32::BLACK);
+                self.image = Some(blank.clone());
+                slot.insert(ctx.load_texture("sfpview-render", blank, options))
             }
         };
         let part = ColorImage::from_rgba_unmultiplied(part_size, &frame.rgba);

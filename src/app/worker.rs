@@ -368,31 +368,21 @@ fn run(
         let wakes = urgent || last_wake.is_none_or(|t| t.elapsed() >= PICTURE_REFRESH);
         let (w, h) = s.refiner().size();
         let exact = progress.done.then(|| s.image());
+        let changed = if send_whole_image {
+            Rect::full(w, h)
+        } else {
+            progress.dirty
+        };
         unsent = Some(match unsent.take() {
-            _ if send_whole_image => ((w, h), Rect::full(w, h)),
-            Some((size, old)) if size == (w, h) => (size, old.union(progress.dirty)),
+            Some((size, old)) if size == (w, h) => (size, old.union(changed)),
             Some(_) => ((w, h), Rect::full(w, h)),
-            None => ((w, h), progress.dirty),
+            None => ((w, h), changed),
         });
         send_whole_image = false;
         {
             let mut out = lock(shared);
-            // The pixels changed since the last wake, merged with those the UI has not
-            // taken yet (packed only when the UI is woken to take them).
-            if wakes && let Some((size, changed)) = unsent.take() {
-                let rect = match out.frame.take() {
-                    Some(old) if old.size == size => old.rect.union(changed),
-                    Some(_) => Rect::full(w, h),
-                    None => changed,
-                }
-                .clipped(w, h);
-                if !rect.is_empty() {
-                    out.frame = Some(FrameUpdate {
-                        size: (w, h),
-                        rect,
-                        rgba: s.refiner().rgba8(rect),
-                    });
-                }
+            if wakes && let Some(unsent) = unsent.take() {
+                leave_frame(&mut out, s, unsent);
             }
             if let (Some(image), Some(state)) = (exact, out.status.shown.clone()) {
                 out.exact = Some(Arc::new(Exact { state, image }));
@@ -424,6 +414,24 @@ fn run(
             wake();
             last_wake = Some(Instant::now());
         }
+    }
+}
+
+/// Leaves for the UI the pixels of `session`'s picture changed since the UI was last woken
+/// (`(size, rectangle)`), merged with those it has not taken yet, packed as RGBA.
+fn leave_frame(out: &mut Shared, session: &Session, ((w, h), changed): ((u32, u32), Rect)) {
+    let rect = match out.frame.take() {
+        Some(old) if old.size == (w, h) => old.rect.union(changed),
+        Some(_) => Rect::full(w, h),
+        None => changed,
+    }
+    .clipped(w, h);
+    if !rect.is_empty() {
+        out.frame = Some(FrameUpdate {
+            size: (w, h),
+            rect,
+            rgba: session.refiner().rgba8(rect),
+        });
     }
 }
 
