@@ -373,11 +373,7 @@ fn run(
         } else {
             progress.dirty
         };
-        unsent = Some(match unsent.take() {
-            Some((size, old)) if size == (w, h) => (size, old.union(changed)),
-            Some(_) => ((w, h), Rect::full(w, h)),
-            None => ((w, h), changed),
-        });
+        unsent = Some(((w, h), merged(unsent.take(), (w, h), changed)));
         send_whole_image = false;
         {
             let mut out = lock(shared);
@@ -420,18 +416,24 @@ fn run(
 /// Leaves for the UI the pixels of `session`'s picture changed since the UI was last woken
 /// (`(size, rectangle)`), merged with those it has not taken yet, packed as RGBA.
 fn leave_frame(out: &mut Shared, session: &Session, ((w, h), changed): ((u32, u32), Rect)) {
-    let rect = match out.frame.take() {
-        Some(old) if old.size == (w, h) => old.rect.union(changed),
-        Some(_) => Rect::full(w, h),
-        None => changed,
-    }
-    .clipped(w, h);
+    let old = out.frame.take().map(|f| (f.size, f.rect));
+    let rect = merged(old, (w, h), changed).clipped(w, h);
     if !rect.is_empty() {
         out.frame = Some(FrameUpdate {
             size: (w, h),
             rect,
             rgba: session.refiner().rgba8(rect),
         });
+    }
+}
+
+/// The rectangle `changed` of a `size` image merged with `old` (a rectangle of an image of
+/// its size, if any): their union, or the whole image when the sizes differ.
+fn merged(old: Option<((u32, u32), Rect)>, size: (u32, u32), changed: Rect) -> Rect {
+    match old {
+        Some((s, rect)) if s == size => rect.union(changed),
+        Some(_) => Rect::full(size.0, size.1),
+        None => changed,
     }
 }
 

@@ -108,8 +108,7 @@ impl RefreshSurface {
     /// Sets the colour of pixel `i` and its display value.
     #[inline]
     pub fn set_colour(&mut self, i: usize, rgb: [f32; 3]) {
-        self.linear[i] = rgb;
-        self.display[i] = rgb.map(display_u8);
+        store_colour(&mut self.linear[i], &mut self.display[i], rgb);
     }
 
     /// The variation `v` of the known neighbours of `(x, y)` at `offsets`: the largest
@@ -301,9 +300,7 @@ impl RefreshSurface {
                         }
                     }
                     if weight > 0.0 {
-                        let rgb = sum.map(|s| s / weight);
-                        linear[x] = rgb;
-                        display[x] = rgb.map(display_u8);
+                        store_colour(&mut linear[x], &mut display[x], sum.map(|s| s / weight));
                         filled += 1;
                     }
                 }
@@ -311,6 +308,13 @@ impl RefreshSurface {
             })
             .sum()
     }
+}
+
+/// A pixel's colour `rgb` into its linear value and its display value (kept in step).
+#[inline]
+fn store_colour(linear: &mut [f32; 3], display: &mut [u8; 3], rgb: [f32; 3]) {
+    *linear = rgb;
+    *display = rgb.map(display_u8);
 }
 
 #[cfg(test)]
