@@ -731,7 +731,8 @@ fn open_usable(
     Ok(median(times))
 }
 
-/// The plain render of a new view (light cached), without and with the table.
+/// The plain render of a new view (light cached), without and with the table, and beside
+/// its samples per second what the memory's bandwidth would feed (in the CSV's order).
 fn renders(
     st: &mut Stages<'_>,
     model: &Arc<Model>,
