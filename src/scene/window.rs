@@ -205,6 +205,59 @@ fn fill<T: Copy + Into<f64> + Send + Sync>(
     })
 }
 
+/// Values counted a chunk at a time into `u32` counts by [`count_offsets`] (fewer than 2³²).
+const SMALL_CHUNK: usize = 1 << 22;
+
+/// The counts of `values` per offset `bin(v)` in `0..n` (a power of two; an offset past
+/// it wraps, which the small integer types never give), in parallel chunks. A chunk counts
+/// into four interleaved tables, so runs of one value (a stack's background) do not wait on
+/// their own count's last increment, then adds them up.
+fn count_offsets<T: Copy + Send + Sync>(
+    values: &[T],
+    n: usize,
+    bin: impl Fn(T) -> usize + Sync,
+) -> Vec<u64> {
+    debug_assert!(n.is_power_of_two());
+    let mask = n - 1;
+    let count_chunk = |total: &mut Vec<u64>, chunk: &[T]| {
+        let mut four = vec![0_u32; 4 * n];
+        let (t0, rest) = four.split_at_mut(n);
+        let (t1, rest) = rest.split_at_mut(n);
+        let (t2, t3) = rest.split_at_mut(n);
+        let mut quads = chunk.chunks_exact(4);
+        for q in &mut quads {
+            t0[bin(q[0]) & mask] += 1;
+            t1[bin(q[1]) & mask] += 1;
+            t2[bin(q[2]) & mask] += 1;
+            t3[bin(q[3]) & mask] += 1;
+        }
+        for &v in quads.remainder() {
+            t0[bin(v) & mask] += 1;
+        }
+        for (i, c) in total.iter_mut().enumerate() {
+            *c += u64::from(t0[i]) + u64::from(t1[i]) + u64::from(t2[i]) + u64::from(t3[i]);
+        }
+    };
+    values
+        .par_chunks(SMALL_CHUNK)
+        .fold(
+            || vec![0_u64; n],
+            |mut total, chunk| {
+                count_chunk(&mut total, chunk);
+                total
+            },
+        )
+        .reduce(
+            || vec![0_u64; n],
+            |mut a, b| {
+                for (x, y) in a.iter_mut().zip(&b) {
+                    *x += y;
+                }
+                a
+            },
+        )
+}
+
 /// Counts of `n_bins` bins, each value in the bin `bin` gives (none, or one past the last:
 /// not counted), in parallel chunks.
 fn count_bins<T: Copy + Send + Sync>(
@@ -264,7 +317,7 @@ fn histogram_of<T: Copy + Into<f64> + Send + Sync>(
 
 /// Histogram of 8- or 16-bit integers in one pass: one bin per possible value (`value −
 /// type_min`), then trimmed to the occupied range.
-fn histogram_small_int<T: Copy + Into<f64> + Send + Sync>(
+fn histogram_small_int<T: Copy + Into<i64> + Send + Sync>(
     values: &[T],
     type_min: f64,
     n_values: usize,
@@ -272,9 +325,7 @@ fn histogram_small_int<T: Copy + Into<f64> + Send + Sync>(
     // Every value is an integer in `type_min .. type_min + n_values`: its bin is its offset,
     // found without the division of [`fill`] (the same counts).
     let offset = -type_min as i64;
-    let full = count_bins(values, n_values, |v| {
-        usize::try_from(v.into() as i64 + offset).ok()
-    });
+    let full = count_offsets(values, n_values, |v| (v.into() + offset) as usize);
     let first = full.iter().position(|&c| c > 0)?;
     let last = full.iter().rposition(|&c| c > 0)?;
     let counts = full[first..=last].to_vec();
@@ -345,6 +396,56 @@ pub fn default_window(data: &ChannelData) -> [f64; 2] {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn small_integers_are_counted_as_one_by_one_would() {
+        // Runs of one value (a background), a spread, both ends of each type, and lengths that
+        // leave every remainder of the four tables.
+        let pattern = |i: usize| -> i64 {
+            match i % 11 {
+                0..=5 => 3,
+                6 => -1,
+                7 => 0,
+                8 => i64::MAX,
+                9 => i64::MIN,
+                _ => (i * 37 % 251) as i64,
+            }
+        };
+        for len in [1usize, 2, 3, 4, 5, 1000, 4097] {
+            let naive = |values: Vec<i64>| {
+                let mut counts = std::collections::BTreeMap::new();
+                for v in values {
+                    *counts.entry(v).or_insert(0u64) += 1;
+                }
+                counts
+            };
+            let of = |h: Histogram| {
+                (0..h.counts.len())
+                    .filter(|&b| h.counts[b] > 0)
+                    .map(|b| ((h.min + b as f64) as i64, h.counts[b]))
+                    .collect::<std::collections::BTreeMap<_, _>>()
+            };
+            let u8s: Vec<u8> = (0..len).map(|i| pattern(i).clamp(0, 255) as u8).collect();
+            let u16s: Vec<u16> = (0..len)
+                .map(|i| pattern(i).clamp(0, 65535) as u16)
+                .collect();
+            let i8s: Vec<i8> = (0..len)
+                .map(|i| pattern(i).clamp(-128, 127) as i8)
+                .collect();
+            let i16s: Vec<i16> = (0..len)
+                .map(|i| pattern(i).clamp(-32768, 32767) as i16)
+                .collect();
+            let expect_u8 = naive(u8s.iter().map(|&v| i64::from(v)).collect());
+            let expect_u16 = naive(u16s.iter().map(|&v| i64::from(v)).collect());
+            let expect_i8 = naive(i8s.iter().map(|&v| i64::from(v)).collect());
+            let expect_i16 = naive(i16s.iter().map(|&v| i64::from(v)).collect());
+            let h = |d: ChannelData| histogram(&d).expect("values");
+            assert_eq!(of(h(ChannelData::U8(u8s))), expect_u8, "u8, {len}");
+            assert_eq!(of(h(ChannelData::U16(u16s))), expect_u16, "u16, {len}");
+            assert_eq!(of(h(ChannelData::I8(i8s))), expect_i8, "i8, {len}");
+            assert_eq!(of(h(ChannelData::I16(i16s))), expect_i16, "i16, {len}");
+        }
+    }
 
     #[test]
     fn exact_bins_and_quantiles_for_integers() {
