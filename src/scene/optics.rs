@@ -68,10 +68,11 @@ pub struct DensityStats {
     pub front_um: Vec<f64>,
 }
 
-/// One image row's part of [`density_stats`]: per channel its columns, the sums of
+/// One image row's part of [`density_stats`]: per channel its columns (channel `c`'s at
+/// `c·nx …`), the sums of
 /// `ρ_b · front_a` (`[a][b]`) and of `ρ_b`.
 struct RowStats {
-    columns: Vec<Vec<f64>>,
+    columns: Vec<f64>,
     front: Vec<Vec<f64>>,
     mass: Vec<f64>,
 }
@@ -87,38 +88,54 @@ pub fn density_stats(
     let [nx, ny, nz] = volume.dims;
     let n = channels.len().min(windows.len());
     let dz_um = volume.spacing_um()[2];
+    // One voxel `i` of the row with some density into the sums, in `z` order (per channel
+    // `c` its row of densities, and of columns so far, at `c·nx …`).
+    let add_voxel =
+        |i: usize, rho: &[f64], prefix: &mut [f64], front: &mut [Vec<f64>], mass: &mut [f64]| {
+            for (a, front_a) in front.iter_mut().enumerate() {
+                let in_front = prefix[a * nx + i] + 0.5 * rho[a * nx + i] * dz_um;
+                for (b, f) in front_a.iter_mut().enumerate() {
+                    *f += rho[b * nx + i] * in_front;
+                }
+            }
+            for (c, m) in mass.iter_mut().enumerate() {
+                let r = rho[c * nx + i];
+                *m += r;
+                prefix[c * nx + i] += r * dz_um;
+            }
+        };
     let row = |j: usize| -> RowStats {
-        let mut rho = vec![vec![0.0; nx]; n];
-        let mut prefix = vec![vec![0.0; nx]; n];
+        let mut rho = vec![0.0; n * nx];
+        let mut prefix = vec![0.0; n * nx];
+        let mut held = vec![0u64; nx.div_ceil(64)];
         let mut front = vec![vec![0.0; n]; n];
         let mut mass = vec![0.0; n];
         for k in 0..nz {
             let start = volume.index(0, j, k);
             for (c, (&channel, &[lo, hi])) in channels.iter().zip(windows).enumerate() {
                 let scale = if hi > lo { 1.0 / (hi - lo) } else { 0.0 };
-                let out = &mut rho[c];
                 if let Some(ch) = volume.channels.get(channel) {
-                    ch.data.for_each_f64_in(start..start + nx, |i, v| {
-                        // `clamp` keeps NaN: a NaN raw value counts as `lo` (density 0).
-                        let r = ((v - lo) * scale).clamp(0.0, 1.0);
-                        out[i - start] = if r.is_nan() { 0.0 } else { r };
-                    });
+                    ch.data
+                        .window_into(start, lo, scale, &mut rho[c * nx..(c + 1) * nx]);
                 }
             }
-            for i in 0..nx {
-                // Nothing to add where no channel has density (most of a sparse stack).
-                if rho.iter().all(|r| r[i] == 0.0) {
-                    continue;
-                }
-                for a in 0..n {
-                    let in_front = prefix[a][i] + 0.5 * rho[a][i] * dz_um;
-                    for b in 0..n {
-                        front[a][b] += rho[b][i] * in_front;
+            // Nothing to add where no channel has density (most of a sparse stack): the
+            // voxels with some, 64 a word, visited in order.
+            for (w, held) in held.iter_mut().enumerate() {
+                *held = 0;
+                for c in 0..n {
+                    let part = &rho[c * nx + 64 * w..c * nx + (64 * w + 64).min(nx)];
+                    for (b, &r) in part.iter().enumerate() {
+                        *held |= u64::from(r != 0.0) << b;
                     }
                 }
-                for c in 0..n {
-                    mass[c] += rho[c][i];
-                    prefix[c][i] += rho[c][i] * dz_um;
+            }
+            for (w, &word) in held.iter().enumerate() {
+                let mut bits = word;
+                while bits != 0 {
+                    let i = 64 * w + bits.trailing_zeros() as usize;
+                    bits &= bits - 1;
+                    add_voxel(i, &rho, &mut prefix, &mut front, &mut mass);
                 }
             }
         }
@@ -133,7 +150,7 @@ pub fn density_stats(
         .map(|a| {
             let dense_column_um = rows
                 .iter()
-                .flat_map(|r| r.columns[a].iter().copied())
+                .flat_map(|r| r.columns[a * nx..(a + 1) * nx].iter().copied())
                 .fold(0.0, f64::max);
             let front_um = (0..n)
                 .map(|b| {
@@ -226,6 +243,102 @@ mod tests {
             };
             assert!((radiance - 1.0).abs() < 1e-6, "τ {tau}: {radiance}");
         }
+    }
+
+    /// [`density_stats`] written out voxel by voxel in the order it sums them (rows `j`,
+    /// then `z`, then `x`, every voxel visited), one channel's window `[0, 1000]`; indexed as
+    /// the module's formula reads.
+    #[expect(
+        clippy::needless_range_loop,
+        reason = "the sums as the formula reads them"
+    )]
+    fn stats_voxel_by_voxel(v: &Volume) -> Vec<DensityStats> {
+        let [nx, ny, nz] = v.dims;
+        let n = v.channels.len();
+        let dz = v.spacing_um()[2];
+        let rho = |c: usize, i: usize, j: usize, k: usize| {
+            let mut r = 0.0;
+            v.channels[c]
+                .data
+                .for_each_f64_in(v.index(i, j, k)..v.index(i, j, k) + 1, |_, x| {
+                    r = ((x - 0.0) * (1.0 / 1000.0)).clamp(0.0, 1.0);
+                });
+            r
+        };
+        let mut columns = vec![vec![0.0f64; nx * ny]; n];
+        let mut front = vec![vec![0.0; n]; n];
+        let mut mass = vec![0.0; n];
+        let mut rows = Vec::new();
+        for j in 0..ny {
+            let (mut f, mut m) = (vec![vec![0.0; n]; n], vec![0.0; n]);
+            let mut prefix = vec![vec![0.0; nx]; n];
+            for k in 0..nz {
+                for i in 0..nx {
+                    for a in 0..n {
+                        let in_front = prefix[a][i] + 0.5 * rho(a, i, j, k) * dz;
+                        for b in 0..n {
+                            f[a][b] += rho(b, i, j, k) * in_front;
+                        }
+                    }
+                    for c in 0..n {
+                        m[c] += rho(c, i, j, k);
+                        prefix[c][i] += rho(c, i, j, k) * dz;
+                    }
+                }
+            }
+            for c in 0..n {
+                columns[c][j * nx..(j + 1) * nx].copy_from_slice(&prefix[c]);
+            }
+            rows.push((f, m));
+        }
+        for (f, m) in &rows {
+            for a in 0..n {
+                mass[a] += m[a];
+                for b in 0..n {
+                    front[a][b] += f[a][b];
+                }
+            }
+        }
+        (0..n)
+            .map(|a| DensityStats {
+                dense_column_um: columns[a].iter().copied().fold(0.0, f64::max),
+                front_um: (0..n)
+                    .map(|b| {
+                        let m: f64 = rows.iter().map(|r| r.1[b]).sum();
+                        let f: f64 = rows.iter().map(|r| r.0[a][b]).sum();
+                        if m > 0.0 { f / m } else { 0.0 }
+                    })
+                    .collect(),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_voxels_with_density_are_summed_as_every_voxel_in_order_would_be() {
+        // Rows of 150 voxels (two whole words and a part), sparse densities in three
+        // channels that overlap in places: the word-at-a-time visit of the voxels with some
+        // density gives the very sums of visiting every voxel.
+        let dims = [150, 3, 5];
+        let len = 150 * 3 * 5;
+        let channel = |seed: usize| -> Channel {
+            let data = (0..len)
+                .map(|i| {
+                    let h = (i * 2654435761 + seed * 40503) % 1009;
+                    if h < 200 { (h * 7 % 1400) as u16 } else { 0 }
+                })
+                .collect();
+            Channel {
+                name: None,
+                kind: ChannelKind::Grey,
+                data: ChannelData::U16(data),
+            }
+        };
+        let mut v = volume(dims, vec![0; len], [0.3, 0.3, 1.7]);
+        v.channels = vec![channel(1), channel(2), channel(3)];
+        let windows = [[0.0, 1000.0]; 3];
+        let fast = density_stats(&v, &[0, 1, 2], &windows);
+        assert_eq!(fast, stats_voxel_by_voxel(&v));
+        assert!(fast.iter().all(|s| s.dense_column_um > 0.0), "{fast:?}");
     }
 
     #[test]

@@ -123,6 +123,33 @@ impl ChannelData {
         self.for_each_f64_in(0..self.len(), f);
     }
 
+    /// The samples `start..start + out.len()` through a window: `out[i] = clamp((v − lo)·scale,
+    /// 0, 1)` in `f64`, a NaN (raw or from the window) as 0 (SPEC §2: NaN reads as `lo`). A
+    /// range past the channel leaves `out` as it is.
+    pub fn window_into(&self, start: usize, lo: f64, scale: f64, out: &mut [f64]) {
+        macro_rules! each {
+            ($v:expr) => {
+                if let Some(part) = $v.get(start..start + out.len()) {
+                    for (o, &x) in out.iter_mut().zip(part) {
+                        // `clamp` keeps NaN, which the select then reads as 0.
+                        let r = ((f64::from(x) - lo) * scale).clamp(0.0, 1.0);
+                        *o = if r.is_nan() { 0.0 } else { r };
+                    }
+                }
+            };
+        }
+        match self {
+            Self::U8(v) => each!(v),
+            Self::U16(v) => each!(v),
+            Self::U32(v) => each!(v),
+            Self::I8(v) => each!(v),
+            Self::I16(v) => each!(v),
+            Self::I32(v) => each!(v),
+            Self::F32(v) => each!(v),
+            Self::F64(v) => each!(v),
+        }
+    }
+
     /// [`Self::for_each_f64`] over the samples `range` only (indices stay absolute): for
     /// callers that split a channel into chunks to work on in parallel.
     pub fn for_each_f64_in(&self, range: std::ops::Range<usize>, mut f: impl FnMut(usize, f64)) {
