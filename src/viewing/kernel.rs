@@ -179,7 +179,10 @@ fn weight(sigma: f32, delta: f32, e: f32) -> f32 {
 }
 
 /// A plane walk in the kernel's terms, shared by the general and the specialised walks: the
-/// in-plane axes' sizes and strides, the plane axis' stride, `(u, v)` in `f32`.
+/// in-plane axes' sizes and strides, the plane axis' stride, `(u, v)` in `f32` (what
+/// `nearest` and `template` round) and in fixed point (where `bilinear` reads its cells: an
+/// integer multiply-add a sample, a clamp only near the box's faces, and nearer the `f64`
+/// position than `f32` is).
 struct PlaneSteps<'w> {
     walk: &'w PlaneWalk,
     /// Sizes of the in-plane axes `a`, `b`.
@@ -189,6 +192,62 @@ struct PlaneSteps<'w> {
     uv0: [f32; 2],
     duv: [f32; 2],
     delta_full: f32,
+    /// `(u, v)` at the first plane and their growth per plane in fixed point (see
+    /// [`FIXED_ONE`]), what the bilinear cells are read from.
+    q0: [i64; 2],
+    dq: [i64; 2],
+    /// Per in-plane axis `(n − 1)` in fixed point (0 for a one-voxel axis): a coordinate
+    /// below it and not negative needs no clamp.
+    inner: [u64; 2],
+}
+
+/// One voxel in the fixed point of a bilinear walk's in-plane coordinates: 32 bits of
+/// fraction. A sample's position is `q₀ + m·q̇` exactly, so a walk stepped one plane at a
+/// time and one computed at any plane read the same cells and weights; rounding `q̇` to
+/// `2⁻³²` moves a sample by under `m·2⁻³³` voxel.
+const FIXED_BITS: u32 = 32;
+
+/// `2^FIXED_BITS`.
+const FIXED_ONE: f64 = (1u64 << FIXED_BITS) as f64;
+
+/// A coordinate in fixed point (saturating far outside any grid).
+fn to_fixed(q: f64) -> i64 {
+    (q * FIXED_ONE).round() as i64
+}
+
+/// [`lerp_fixed`], the same values with fewer instructions for a coordinate inside
+/// `[0, inner)` (`inner` = `(n − 1)` in fixed point: no clamp, the lower index its integer
+/// part, the weight its fraction), the common case inside the box.
+#[inline(always)]
+fn lerp_fixed_inner(q: i64, n: usize, stride: usize, inner: u64) -> (usize, usize, i64) {
+    // One unsigned comparison for both ends (a negative `q` wraps above `inner`).
+    if (q as u64) < inner {
+        let fraction = q & ((1i64 << FIXED_BITS) - 1);
+        return ((q >> FIXED_BITS) as usize * stride, stride, fraction);
+    }
+    lerp_fixed(q, n, stride)
+}
+
+/// One axis of a bilinear cell from a fixed-point coordinate `q` (as [`lerp_axis`]: clamped
+/// to `[0, n − 1]`, the lower index at most `n − 2`): the lower index times `stride`, the step
+/// to the upper one (0 at a one-voxel axis) and the upper weight in fixed point (see
+/// [`fixed_weight`]).
+#[inline(always)]
+fn lerp_fixed(q: i64, n: usize, stride: usize) -> (usize, usize, i64) {
+    if n < 2 {
+        return (0, 0, 0);
+    }
+    // `max` then `min`, as `clamp` but without its check of the bounds' order.
+    let qc = q.max(0).min(((n - 1) as i64) << FIXED_BITS);
+    let i0 = (qc >> FIXED_BITS).min(n as i64 - 2);
+    (i0 as usize * stride, stride, qc - (i0 << FIXED_BITS))
+}
+
+/// A weight in fixed point (at most one voxel) as `f32`: converted only where a sample
+/// reads its cell, not for the empty ones.
+#[inline(always)]
+fn fixed_weight(f: i64) -> f32 {
+    f as f32 * (1.0 / FIXED_ONE as f32)
 }
 
 impl<'w> PlaneSteps<'w> {
@@ -202,6 +261,9 @@ impl<'w> PlaneSteps<'w> {
             uv0: walk.uv_first.map(|x| x as f32),
             duv: walk.duv.map(|x| x as f32),
             delta_full: walk.delta_um as f32,
+            q0: walk.uv_first.map(to_fixed),
+            dq: walk.duv.map(to_fixed),
+            inner: [dims[a], dims[b]].map(|n| (n.max(1) as u64 - 1) << FIXED_BITS),
         }
     }
 
@@ -231,15 +293,32 @@ impl<'w> PlaneSteps<'w> {
         (u0 + m * du, v0 + m * dv)
     }
 
-    /// The bilinear cell of plane `k` at `(u, v)`: [`lerp_axis`] along `a` and `b`, and the
-    /// linear index of its lower corner.
+    /// The in-plane coordinates of sample `m` in fixed point.
     #[inline(always)]
-    fn bilinear(&self, k: usize, u: f32, v: f32) -> ([(usize, usize, f32); 2], usize) {
+    fn q(&self, m: usize) -> [i64; 2] {
+        let m = m as i64;
+        [self.q0[0] + m * self.dq[0], self.q0[1] + m * self.dq[1]]
+    }
+
+    /// The bilinear cell of sample `m` (on its plane): [`lerp_fixed`] along `a` and `b`, and
+    /// the linear index of its lower corner.
+    #[inline(always)]
+    fn bilinear(&self, m: usize) -> ([(usize, usize, i64); 2], usize) {
         let [na, nb] = self.n;
         let [sa, sb, sp] = self.s;
-        let (a0, da, fa) = lerp_axis(u, na, sa);
-        let (b0, db, fb) = lerp_axis(v, nb, sb);
-        ([(a0, da, fa), (b0, db, fb)], k * sp + a0 + b0)
+        let [qa, qb] = self.q(m);
+        let [ia, ib] = self.inner;
+        let (a0, da, fa) = lerp_fixed_inner(qa, na, sa, ia);
+        let (b0, db, fb) = lerp_fixed_inner(qb, nb, sb, ib);
+        ([(a0, da, fa), (b0, db, fb)], self.plane(m) * sp + a0 + b0)
+    }
+
+    /// The in-plane coordinates of sample `m` as the bilinear cells read them, in `f32`.
+    #[inline(always)]
+    fn uv_of_cell(&self, m: usize) -> (f32, f32) {
+        let [qa, qb] = self.q(m);
+        let at = |q: i64| (q as f64 / FIXED_ONE) as f32;
+        (at(qa), at(qb))
     }
 }
 
@@ -363,8 +442,7 @@ impl<'a, T: Raw> Kernel<'a, T> {
     fn prefetch_ahead(&self, steps: &PlaneSteps<'_>, m: usize) {
         if self.prefetch && m + PREFETCH_PLANES < steps.walk.count {
             let ahead = m + PREFETCH_PLANES;
-            let (u, v) = steps.uv(ahead);
-            let ([(_, da, _), (_, db, _)], i00) = steps.bilinear(steps.plane(ahead), u, v);
+            let ([(_, da, _), (_, db, _)], i00) = steps.bilinear(ahead);
             self.prefetch_cell(&[i00, i00 + da, i00 + db, i00 + da + db]);
         }
     }
@@ -638,7 +716,11 @@ impl<'a, T: Raw> Kernel<'a, T> {
             samples += 1;
             self.prefetch_ahead(&steps, m);
             let stop = if interp == Interp::Bilinear {
-                let ([(a0, da, fa), (b0, db, fb)], i00) = steps.bilinear(k, u, v);
+                // Where the cell is read from (the fixed point's position, for its label and
+                // a reduced light lattice).
+                let (u, v) = steps.uv_of_cell(m);
+                let ([(a0, da, fa), (b0, db, fb)], i00) = steps.bilinear(m);
+                let (fa, fb) = (fixed_weight(fa), fixed_weight(fb));
                 let clear = !self.occupied(i00);
                 if clear && self.probe.is_none() {
                     continue;
@@ -739,7 +821,9 @@ impl<'a, T: Raw> Kernel<'a, T> {
     /// sharing one light field on the voxels and one emission group, no labels and no probe:
     /// the same samples and the same arithmetic in the same order (so the same bits), with the
     /// channels in fixed-size arrays the compiler keeps in registers. `None` (nothing done)
-    /// for any other scene.
+    /// for any other scene. Never inlined: compiled apart from the general walk, its loop
+    /// keeps its state in registers.
+    #[inline(never)]
     fn march_bilinear_plain<const G: usize>(
         &self,
         walk: &PlaneWalk,
@@ -761,13 +845,13 @@ impl<'a, T: Raw> Kernel<'a, T> {
             if delta <= 0.0 {
                 continue;
             }
-            let (u, v) = steps.uv(m);
             samples += 1;
             self.prefetch_ahead(&steps, m);
-            let ([(_, da, fa), (_, db, fb)], i00) = steps.bilinear(steps.plane(m), u, v);
+            let ([(_, da, fa), (_, db, fb)], i00) = steps.bilinear(m);
             if !self.occupied(i00) {
                 continue;
             }
+            let (fa, fb) = (fixed_weight(fa), fixed_weight(fb));
             let Corners { idx, w } = bilinear_corners(i00, (da, fa), (db, fb));
             // As `grey_at`, then `segment`'s shared path.
             let mut rho = [0.0f32; G];
@@ -979,5 +1063,59 @@ impl<'a, T: Raw> Kernel<'a, T> {
         }
         result.rgb = rgb.map(|x| x * ctx.exposure);
         result
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Coordinates around every place the clamp and the index change: the faces, each voxel
+    /// centre and its neighbours in fixed point, and far outside.
+    fn coordinates(n: usize) -> Vec<i64> {
+        let one = 1i64 << FIXED_BITS;
+        let mut q = vec![i64::MIN / 4, -5 * one, -1, 0, 1, i64::MAX / 4];
+        for i in 0..=n as i64 {
+            for d in [-one / 2, -3, -1, 0, 1, 3, one / 3] {
+                q.push(i * one + d);
+            }
+        }
+        q
+    }
+
+    #[test]
+    fn the_inner_fast_path_reads_the_clamped_cell() {
+        for n in [1usize, 2, 3, 7, 512] {
+            let inner = (n.max(1) as u64 - 1) << FIXED_BITS;
+            for q in coordinates(n) {
+                assert_eq!(
+                    lerp_fixed_inner(q, n, 5, inner),
+                    lerp_fixed(q, n, 5),
+                    "n {n}, q {q}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_fixed_point_cell_is_the_float_cell() {
+        // The same lower index (away from an index change, where the two roundings may part)
+        // and the same weight to f32 rounding of a coordinate below 512.
+        for n in [1usize, 2, 3, 7, 512] {
+            for q in coordinates(n) {
+                let x = q as f64 / FIXED_ONE;
+                if (x - x.round()).abs() < 1e-4 && x > 0.5 && x < n as f64 - 1.5 {
+                    continue;
+                }
+                let (i_fixed, step_fixed, f_fixed) = lerp_fixed(q, n, 5);
+                let (i_float, step_float, f_float) = lerp_axis(x as f32, n, 5);
+                assert_eq!((i_fixed, step_fixed), (i_float, step_float), "n {n}, q {x}");
+                assert!(
+                    (fixed_weight(f_fixed) - f_float).abs() < 1e-4,
+                    "n {n}, q {x}: {} against {f_float}",
+                    fixed_weight(f_fixed)
+                );
+            }
+        }
     }
 }
