@@ -20,7 +20,7 @@ pub use crate::model::{CounterSnapshot, Counters};
 
 use crate::error::{IllumError, RenderError};
 use crate::illumination::{IllumMethod, IllumOptions, LightFields, back};
-use crate::memory::{try_collect, try_vec_with, try_zeroed_vec};
+use crate::memory::{MemoryError, try_collect, try_vec_with, try_zeroed_vec};
 use crate::model::grid::RawKind;
 use crate::model::{ClearCells, Coeffs, DensityGrid, IndexBox, ProbeBlock, VolumeBox};
 use crate::scene::material::{self, MaterialList};
@@ -581,6 +581,46 @@ fn morton([x, y]: [u32; 2]) -> u64 {
     spread(x) | (spread(y) << 1)
 }
 
+/// The bits of a Morton key `code` taken apart: the even ones `x`, the odd ones `y`
+/// ([`morton`]'s inverse, for keys of 32-bit halves).
+fn morton_xy(code: u64) -> [u32; 2] {
+    /// Packs the even bits of `v` into the low 32.
+    fn compact(v: u64) -> u32 {
+        let mut v = v & 0x5555_5555_5555_5555;
+        v = (v | (v >> 1)) & 0x3333_3333_3333_3333;
+        v = (v | (v >> 2)) & 0x0F0F_0F0F_0F0F_0F0F;
+        v = (v | (v >> 4)) & 0x00FF_00FF_00FF_00FF;
+        v = (v | (v >> 8)) & 0x0000_FFFF_0000_FFFF;
+        ((v | (v >> 16)) & 0xFFFF_FFFF) as u32
+    }
+    [compact(code), compact(code >> 1)]
+}
+
+/// The side of the squares [`morton_pixels`] lists a square at a time (a power of two).
+const MORTON_SQUARE: u32 = 64;
+
+/// Every pixel of a `width × height` image in Morton order, the order [`morton`] keys sort
+/// them in, listed without sorting: a pixel's key is its square's key above its offset's in
+/// the square, so the squares of [`MORTON_SQUARE`]² in Morton order, each by one table of its
+/// offsets in Morton order, give it (pixels outside the image left out).
+fn morton_pixels(width: u32, height: u32) -> Result<Vec<[u32; 2]>, MemoryError> {
+    let side = MORTON_SQUARE;
+    let offsets: Vec<[u32; 2]> = (0..u64::from(side * side)).map(morton_xy).collect();
+    let squares = u64::from(width.max(height).div_ceil(side).next_power_of_two());
+    let inside = |&[x, y]: &[u32; 2]| x < width && y < height;
+    let corners = (0..squares * squares)
+        .map(|key| morton_xy(key).map(|c| c * side))
+        .filter(inside);
+    let pixels = corners
+        .flat_map(|[sx, sy]| offsets.iter().map(move |&[dx, dy]| [sx + dx, sy + dy]))
+        .filter(inside);
+    try_collect(
+        width as usize * height as usize,
+        pixels,
+        "the image's pixel list",
+    )
+}
+
 /// Batches of fewer pixels are sorted into Morton order on the calling thread.
 const PARALLEL_SORT_PX: usize = 1 << 14;
 
@@ -694,15 +734,16 @@ impl Renderer {
                 slots: out.len(),
             });
         }
-        self.render_pixels_into(pixels, out)
+        self.render_pixels_into(pixels, out, false)
     }
 
     /// [`Self::render_pixels`] without the length check: renders `pixels[k]` into `out[k]`
-    /// for every `k` both slices have.
+    /// for every `k` both slices have; `in_order` when `pixels` are in Morton order already.
     fn render_pixels_into(
         &self,
         pixels: &[[u32; 2]],
         out: &mut [[f32; 3]],
+        in_order: bool,
     ) -> Result<(), RenderError> {
         let ctx = self.context()?;
         // Prefetching ahead pays off only for sparse batches (see `Kernel::with_prefetch`):
@@ -717,9 +758,10 @@ impl Renderer {
                         .with_specialised(self.view.specialised)
                 }) {
                     Some(kernel) => {
-                        return self.trace_all(&ctx, pixels, out, |ray, scratch, fast| {
+                        let trace = |ray: &Ray, scratch: &mut Scratch, fast: &mut FastState| {
                             kernel.trace(ray, fast, scratch)
-                        });
+                        };
+                        return self.trace_all(&ctx, pixels, out, in_order, trace);
                     }
                     None => debug_assert!(false, "the grid is not read as {}", stringify!($t)),
                 }
@@ -732,7 +774,9 @@ impl Renderer {
                 RawKind::F32 => fast!(f32),
             }
         }
-        self.trace_all(&ctx, pixels, out, |ray, scratch, _| ctx.trace(ray, scratch))
+        self.trace_all(&ctx, pixels, out, in_order, |ray, scratch, _| {
+            ctx.trace(ray, scratch)
+        })
     }
 
     /// Traces `pixels[k]` into `out[k]` with `trace`, in parallel chunks, counting rays and
@@ -740,14 +784,20 @@ impl Renderer {
     /// neighbouring rays read neighbouring voxels, so a chunk's rays share the cache lines
     /// they load (tracing in that order took a third of the time of row order on a
     /// 512×512×64 stack). Each value still depends only on its pixel. The order and the
-    /// traced values (24 bytes a pixel) are allocated fallibly.
+    /// traced values (24 bytes a pixel) are allocated fallibly. Pixels `in_order` (Morton
+    /// order already: a whole image, [`morton_pixels`]) are traced as they come.
     fn trace_all(
         &self,
         ctx: &ViewContext<'_>,
         pixels: &[[u32; 2]],
         out: &mut [[f32; 3]],
+        in_order: bool,
         trace: impl Fn(&Ray, &mut Scratch, &mut FastState) -> RayResult + Sync,
     ) -> Result<(), RenderError> {
+        if in_order {
+            self.trace_in_order(ctx, pixels, out, trace);
+            return Ok(());
+        }
         let n = pixels.len();
         // Each pixel's Morton key above its index, sorted as plain integers: the key is
         // computed once a pixel, not at every comparison.
@@ -809,10 +859,14 @@ impl Renderer {
     pub fn render_image(&self) -> Result<Image, RenderError> {
         let (w, h) = self.size();
         let n = w as usize * h as usize;
-        let raster = (0..h).flat_map(|y| (0..w).map(move |x| [x, y]));
-        let pixels = try_collect(n, raster, "the image's pixel list")?;
+        // Listed in the order the tracer takes them: no sort.
+        let pixels = morton_pixels(w, h)?;
+        let mut traced = try_zeroed_vec::<[f32; 3]>(n, "the rendered pixels")?;
+        self.render_pixels_into(&pixels, &mut traced, true)?;
         let mut rgb = try_zeroed_vec::<[f32; 3]>(n, "the image")?;
-        self.render_pixels_into(&pixels, &mut rgb)?;
+        for (&[x, y], c) in pixels.iter().zip(traced) {
+            rgb[y as usize * w as usize + x as usize] = c;
+        }
         Ok(Image {
             width: w,
             height: h,
@@ -823,7 +877,27 @@ impl Renderer {
 
 #[cfg(test)]
 mod tests {
-    use super::display_u8;
+    use super::{display_u8, morton, morton_pixels, morton_xy};
+
+    #[test]
+    fn a_whole_image_is_listed_in_the_order_its_keys_sort() {
+        for (w, h) in [(1, 1), (3, 5), (64, 64), (65, 130), (200, 7), (7, 300)] {
+            let mut sorted: Vec<[u32; 2]> =
+                (0..h).flat_map(|y| (0..w).map(move |x| [x, y])).collect();
+            sorted.sort_by_key(|&p| morton(p));
+            assert_eq!(morton_pixels(w, h).expect("small"), sorted, "{w} × {h}");
+        }
+        for p in [
+            [0, 0],
+            [1, 0],
+            [0, 1],
+            [12345, 678],
+            [16383, 16383],
+            [u32::MAX, 7],
+        ] {
+            assert_eq!(morton_xy(morton(p)), p);
+        }
+    }
 
     #[test]
     fn display_equals_f32_round_of_the_clamped_value() {
