@@ -69,6 +69,23 @@ pub enum ChannelData {
     F64(Vec<f64>),
 }
 
+/// `$each!(v)` with `v` bound to the samples of `$data` (a [`ChannelData`]) as a slice of
+/// their stored type: one arm per type, each compiled for its own.
+macro_rules! with_samples {
+    ($data:expr, $each:ident) => {
+        match $data {
+            ChannelData::U8(v) => $each!(v),
+            ChannelData::U16(v) => $each!(v),
+            ChannelData::U32(v) => $each!(v),
+            ChannelData::I8(v) => $each!(v),
+            ChannelData::I16(v) => $each!(v),
+            ChannelData::I32(v) => $each!(v),
+            ChannelData::F32(v) => $each!(v),
+            ChannelData::F64(v) => $each!(v),
+        }
+    };
+}
+
 impl ChannelData {
     /// The stored sample type.
     pub fn sample_type(&self) -> SampleType {
@@ -138,16 +155,7 @@ impl ChannelData {
                 }
             };
         }
-        match self {
-            Self::U8(v) => each!(v),
-            Self::U16(v) => each!(v),
-            Self::U32(v) => each!(v),
-            Self::I8(v) => each!(v),
-            Self::I16(v) => each!(v),
-            Self::I32(v) => each!(v),
-            Self::F32(v) => each!(v),
-            Self::F64(v) => each!(v),
-        }
+        with_samples!(self, each)
     }
 
     /// [`Self::for_each_f64`] over the samples `range` only (indices stay absolute): for
@@ -163,16 +171,7 @@ impl ChannelData {
                 }
             };
         }
-        match self {
-            Self::U8(v) => each!(v),
-            Self::U16(v) => each!(v),
-            Self::U32(v) => each!(v),
-            Self::I8(v) => each!(v),
-            Self::I16(v) => each!(v),
-            Self::I32(v) => each!(v),
-            Self::F32(v) => each!(v),
-            Self::F64(v) => each!(v),
-        }
+        with_samples!(self, each)
     }
 }
 
