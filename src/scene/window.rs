@@ -238,13 +238,24 @@ fn count_offsets<T: Copy + Send + Sync>(
             *c += u64::from(t0[i]) + u64::from(t1[i]) + u64::from(t2[i]) + u64::from(t3[i]);
         }
     };
+    counted_in_chunks(values, SMALL_CHUNK, n, count_chunk)
+}
+
+/// `n` counts of `values`, `count` adding each chunk of `chunk` values to a thread's counts,
+/// the threads' counts then summed.
+fn counted_in_chunks<T: Sync>(
+    values: &[T],
+    chunk: usize,
+    n: usize,
+    count: impl Fn(&mut Vec<u64>, &[T]) + Sync,
+) -> Vec<u64> {
     values
-        .par_chunks(SMALL_CHUNK)
+        .par_chunks(chunk)
         .fold(
             || vec![0_u64; n],
-            |mut total, chunk| {
-                count_chunk(&mut total, chunk);
-                total
+            |mut counts, part| {
+                count(&mut counts, part);
+                counts
             },
         )
         .reduce(
@@ -265,28 +276,13 @@ fn count_bins<T: Copy + Send + Sync>(
     n_bins: usize,
     bin: impl Fn(T) -> Option<usize> + Sync,
 ) -> Vec<u64> {
-    values
-        .par_chunks(CHUNK)
-        .fold(
-            || vec![0_u64; n_bins],
-            |mut counts, chunk| {
-                for &v in chunk {
-                    if let Some(c) = bin(v).and_then(|b| counts.get_mut(b)) {
-                        *c += 1;
-                    }
-                }
-                counts
-            },
-        )
-        .reduce(
-            || vec![0_u64; n_bins],
-            |mut a, b| {
-                for (x, y) in a.iter_mut().zip(&b) {
-                    *x += y;
-                }
-                a
-            },
-        )
+    counted_in_chunks(values, CHUNK, n_bins, |counts, chunk| {
+        for &v in chunk {
+            if let Some(c) = bin(v).and_then(|b| counts.get_mut(b)) {
+                *c += 1;
+            }
+        }
+    })
 }
 
 fn histogram_of<T: Copy + Into<f64> + Send + Sync>(
