@@ -53,6 +53,7 @@ fn options() -> RefinerOptions {
         spacing_px: 8,
         schedule: Schedule::Fixed { a0: 24, da: 8 },
         blur_prevention: true,
+        sweep_after_first: false,
     }
 }
 

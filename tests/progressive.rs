@@ -161,6 +161,7 @@ fn timed(target: Duration) -> RefinerOptions {
             da: 8,
             target,
         },
+        sweep_after_first: false,
         ..RefinerOptions::default()
     }
 }
@@ -177,6 +178,7 @@ fn fixed(spacing_px: u32, blur_prevention: bool) -> RefinerOptions {
         spacing_px,
         schedule: Schedule::Fixed { a0: 24, da: 8 },
         blur_prevention,
+        sweep_after_first: false,
     }
 }
 
@@ -353,6 +355,7 @@ fn a_view_converged_in_one_unbounded_step_does_not_steer_the_next_views_refineme
             da: 1,
             target: Duration::from_millis(1),
         },
+        sweep_after_first: false,
         ..RefinerOptions::default()
     };
     let budget = Budget::Micros(100);
@@ -861,6 +864,7 @@ fn random_edit_sequences_converge_to_the_last_tracers_image() {
                 }
             },
             blur_prevention: rng.below(2) == 0,
+            sweep_after_first: rng.below(2) == 0,
         };
         let mut pattern = Pattern::default();
         let mut tracer = synth(w, h, &pattern);
@@ -1059,6 +1063,7 @@ fn the_last_iteration_traces_every_pass_in_one_call() {
         // a = 1, then −1.
         schedule: Schedule::Fixed { a0: 1, da: 2 },
         blur_prevention: true,
+        sweep_after_first: false,
     };
     let mut r = Refiner::with_options(&tracer, options).unwrap();
     while r.step(&tracer, Budget::Rays(1)).iteration == 0 {}
@@ -1099,6 +1104,7 @@ fn the_last_iteration_traces_what_is_left_tile_by_tile() {
         // a = 120 (most pixels interpolated), then −1.
         schedule: Schedule::Fixed { a0: 120, da: 128 },
         blur_prevention: true,
+        sweep_after_first: false,
     };
     let mut r = Refiner::with_options(&tracer, options).unwrap();
     while r.step(&tracer, Budget::Rays(1)).iteration == 0 {}
@@ -1121,6 +1127,53 @@ fn the_last_iteration_traces_what_is_left_tile_by_tile() {
     let tiles: Vec<_> = log.iter().map(tile).collect();
     assert!(tiles.windows(2).all(|t| t[0] <= t[1]), "tiles out of order");
     assert!(tiles.last().unwrap() > &(1, 1), "several tiles each way");
+}
+
+#[test]
+fn with_the_sweep_the_iteration_after_the_first_response_is_the_last() {
+    // a₀ = 24, Δa = 8: without the sweep the iterations run at 24, 16, 8, 0, then −1; with it
+    // the one after the first response traces every pixel left, tile by tile, and the image
+    // is the same.
+    let (w, h) = (100, 70);
+    let mut thresholds = Vec::new();
+    for sweep in [false, true] {
+        let tracer = Synth::new(w, h, Pattern::default());
+        let options = RefinerOptions {
+            sweep_after_first: sweep,
+            ..fixed(8, true)
+        };
+        let mut r = Refiner::with_options(&tracer, options).unwrap();
+        let steps = converge(&mut r, &tracer, Budget::Rays(50));
+        assert_exact(&r, &tracer, &format!("sweep={sweep}"));
+        assert_eq!(tracer.rays(), u64::from(w * h), "each pixel once");
+        let mut seen: Vec<(u32, i16)> = steps.iter().map(|p| (p.iteration, p.threshold)).collect();
+        seen.dedup();
+        thresholds.push(seen);
+    }
+    assert_eq!(thresholds[0], [(0, 24), (1, 16), (2, 8), (3, 0), (4, -1)]);
+    assert_eq!(thresholds[1], [(0, 24), (1, -1)]);
+    // An edit starts again from a₀, and sweeps again after its first response.
+    let tracer = Synth::new(w, h, Pattern::default());
+    let options = RefinerOptions {
+        sweep_after_first: true,
+        ..fixed(8, true)
+    };
+    let mut r = Refiner::with_options(&tracer, options).unwrap();
+    converge(&mut r, &tracer, Budget::Rays(50));
+    let turned = Synth::new(
+        w,
+        h,
+        Pattern {
+            pan: (5, 2),
+            ..Pattern::default()
+        },
+    );
+    r.restart(&turned);
+    let steps = converge(&mut r, &turned, Budget::Rays(50));
+    assert_exact(&r, &turned, "after the edit");
+    let mut seen: Vec<(u32, i16)> = steps.iter().map(|p| (p.iteration, p.threshold)).collect();
+    seen.dedup();
+    assert_eq!(seen, [(0, 24), (1, -1)]);
 }
 
 #[test]

@@ -107,6 +107,7 @@ fn fixed(spacing_px: u32, blur_prevention: bool) -> RefinerOptions {
         spacing_px,
         schedule: Schedule::Fixed { a0: 24, da: 8 },
         blur_prevention,
+        sweep_after_first: false,
     }
 }
 

@@ -9,13 +9,17 @@
 //! `step`, not the pauses between calls) is scaled to the whole view — multiplied by
 //! `view pixels / pixels of the work region` — and compared with the target:
 //! * after the first response, when it took more than 5/4 of the target `a₀` rises by
-//!   `max(1, a₀/4)` (fewer rays next time), when it took less than 4/5 of it `a₀` falls by
-//!   as much; `a₀` stays in `1..=254`. The new `a₀` applies from the next edit on.
+//!   `max(1, a₀/4)` (fewer rays next time), up to [`A0_TUNED_MAX`], when it took less than
+//!   4/5 of it `a₀` falls by as much; `a₀` stays in `1..=254`. The new `a₀` applies from the
+//!   next edit on.
 //! * after each later iteration, `Δa` falls by `max(1, Δa/4)` when the iteration was slower
 //!   than 5/4 of the target and rises by as much when faster than 4/5; `Δa` stays in `1..=128`
 //!   and applies from the next iteration on.
 //! * whenever tracing every pixel left is expected to take no longer than the target (see
 //!   [`Control::finish_if_within`]), the current iteration becomes the last (`a = −1`).
+//!   The refiner also makes the iteration after the first response the last under any
+//!   schedule unless told not to ([`super::RefinerOptions::sweep_after_first`]): `Δa` then
+//!   never applies.
 //! * an iteration that ran, even in part, in a step without a time budget (a ray budget:
 //!   a test, a bench converging a view before timing an edit, a full render) tunes nothing:
 //!   its time is not paced by a frame, and it would leave the next edit a schedule tuned by
@@ -28,6 +32,15 @@ use std::time::Duration;
 /// The highest `a₀`: below the variation of pixels without known neighbours (255), so that
 /// those are always traced in the first response.
 pub const A0_MAX: u8 = 254;
+
+/// The highest `a₀` a slow first response raises it to (a start above it is kept). The
+/// first response cannot take less than the raster and the scan of every pixel, so on a
+/// large view it stays slow whatever `a₀`, and `a₀` would rise to [`A0_MAX`]: then only the
+/// raster is traced and the rest interpolated across every edge. On a 512×512×64×2 stack
+/// at 768², sixteen successive 10° turns: with `a₀` free it reached 254 by the eleventh, and
+/// a first image within 1.5 % of the exact one took 150–290 ms instead of 20–80; with this
+/// bound the turns were as usable as with `a₀` held at 30.
+pub const A0_TUNED_MAX: u8 = 64;
 
 /// The largest `Δa`.
 pub const DA_MAX: u8 = 128;
@@ -130,7 +143,7 @@ impl Control {
             if self.iteration == 0 {
                 let step = (self.a0 / 4).max(1);
                 if slow {
-                    self.a0 = self.a0.saturating_add(step).min(A0_MAX);
+                    self.a0 = self.a0.max(self.a0.saturating_add(step).min(A0_TUNED_MAX));
                 } else if fast {
                     self.a0 = self.a0.saturating_sub(step).max(1);
                 }
@@ -252,6 +265,35 @@ mod tests {
         });
         c.end_iteration(1, 1);
         assert_eq!(c.a0_da(), (1, 1));
+    }
+
+    #[test]
+    fn a_slow_first_response_raises_a0_no_higher_than_the_bound() {
+        let target = Duration::from_millis(10);
+        let slow = |c: &mut Control| {
+            c.add_time(Duration::from_secs(1), true);
+            c.end_iteration(100, 100);
+            c.restart();
+        };
+        let mut c = Control::new(Schedule::Timed {
+            a0: 24,
+            da: 8,
+            target,
+        });
+        let mut seen = vec![c.a0_da().0];
+        for _ in 0..8 {
+            slow(&mut c);
+            seen.push(c.a0_da().0);
+        }
+        assert_eq!(seen, vec![24, 30, 37, 46, 57, 64, 64, 64, 64]);
+        // A start above the bound is kept, not lowered by a slow response.
+        let mut high = Control::new(Schedule::Timed {
+            a0: 100,
+            da: 8,
+            target,
+        });
+        slow(&mut high);
+        assert_eq!(high.a0_da().0, 100);
     }
 
     #[test]

@@ -36,6 +36,15 @@ pub struct RefinerOptions {
     /// Blur prevention: a re-traced or re-interpolated pixel within 1.5 % (Eq. 1) of its old
     /// colour does not broadcast. Without it every change broadcasts.
     pub blur_prevention: bool,
+    /// After the first response to an edit (iteration 0, at `a = a₀`), every pixel left is
+    /// traced in one last iteration (`a = −1`) by tiles, instead of in iterations of a
+    /// falling `a` first. Those would trace the pixels of highest variation first, but
+    /// scattered over the view, where a ray costs about twice what it costs among its
+    /// neighbours: on a 512×512×64×2 stack at 768² the 170 000 rays a 10° turn traced before
+    /// its last iteration took 530 ms in the refiner's batches and 305 ms in one call in
+    /// Morton order, and a turn converged in 0.7–0.8× the time with this on, first usable
+    /// image as soon. Without it the iterations follow the paper (`a` falls by `Δa`).
+    pub sweep_after_first: bool,
 }
 
 impl Default for RefinerOptions {
@@ -44,6 +53,7 @@ impl Default for RefinerOptions {
             spacing_px: 8,
             schedule: Schedule::default(),
             blur_prevention: true,
+            sweep_after_first: true,
         }
     }
 }
@@ -505,11 +515,15 @@ impl Refiner {
             .add_time(now.saturating_sub(*iteration_clock), paced);
         *iteration_clock = now;
         let (w, h) = self.size();
+        let first_response = self.control.iteration() == 0;
         self.control
             .end_iteration(Rect::full(w, h).area(), self.work.area());
         let (work, max_variation) = self.untraced_bounds(self.work);
         self.work = work;
         self.control.skip_idle(max_variation);
+        if first_response && self.options.sweep_after_first {
+            self.control.finish_now();
+        }
         self.finish_when_cheap();
         self.cursor = Cursor::start_of(1.min(self.geometry.pass_count() - 1));
     }
