@@ -42,7 +42,7 @@ pub struct RefinerOptions {
     /// scattered over the view, where a ray costs about twice what it costs among its
     /// neighbours: on a 512×512×64×2 stack at 768² the 170 000 rays a 10° turn traced before
     /// its last iteration took 530 ms in the refiner's batches and 305 ms in one call in
-    /// Morton order, and a turn converged in 0.7–0.8× the time with this on, first usable
+    /// Morton order, and a turn converged in 0.7–0.9× the time with this on, first usable
     /// image as soon. Without it the iterations follow the paper (`a` falls by `Δa`).
     pub sweep_after_first: bool,
 }
