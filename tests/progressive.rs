@@ -1177,6 +1177,42 @@ fn with_the_sweep_the_iteration_after_the_first_response_is_the_last() {
 }
 
 #[test]
+fn a_first_response_before_the_sweep_leaves_the_finest_passes_to_it() {
+    let (w, h) = (100, 70);
+    for sweep in [false, true] {
+        let tracer = Synth::new(w, h, Pattern::default());
+        let options = RefinerOptions {
+            sweep_after_first: sweep,
+            ..fixed(8, true)
+        };
+        let mut r = Refiner::with_options(&tracer, options).unwrap();
+        while r.step(&tracer, Budget::Rays(1)).iteration == 0 {}
+        // Spacing 8: passes 0..=6, the last two of half-spacing 1.
+        let geometry = r.geometry();
+        let finest = tracer
+            .take_log()
+            .iter()
+            .filter(|&&(x, y)| geometry.pass_of(x, y) >= 5)
+            .count();
+        if sweep {
+            assert_eq!(
+                finest, 0,
+                "the first response traced a pixel of the finest passes"
+            );
+        } else {
+            assert!(finest > 0, "the pattern should have finest pixels to trace");
+        }
+        converge(&mut r, &tracer, Budget::Rays(50));
+        assert_exact(&r, &tracer, &format!("sweep={sweep}"));
+        assert_eq!(
+            tracer.rays(),
+            u64::from(w * h),
+            "each pixel once (sweep={sweep})"
+        );
+    }
+}
+
+#[test]
 fn the_picture_is_whole_once_an_iteration_has_visited_every_pixel() {
     let tracer = Synth::new(40, 30, Pattern::default());
     let mut r = Refiner::with_options(&tracer, fixed(8, true)).unwrap();

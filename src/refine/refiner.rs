@@ -36,8 +36,9 @@ pub struct RefinerOptions {
     /// Blur prevention: a re-traced or re-interpolated pixel within 1.5 % (Eq. 1) of its old
     /// colour does not broadcast. Without it every change broadcasts.
     pub blur_prevention: bool,
-    /// After the first response to an edit (iteration 0, at `a = a₀`), every pixel left is
-    /// traced in one last iteration (`a = −1`) by tiles, instead of in iterations of a
+    /// After the first response to an edit (iteration 0, at `a = a₀`, which then stops
+    /// before the passes of half-spacing 1, `Refiner::iteration_passes`), every pixel left
+    /// is traced in one last iteration (`a = −1`) by tiles, instead of in iterations of a
     /// falling `a` first. Those would trace the pixels of highest variation first, but
     /// scattered over the view, where a ray costs about twice what it costs among its
     /// neighbours: on a 512×512×64×2 stack at 768² the 170 000 rays a 10° turn traced before
@@ -205,8 +206,9 @@ impl Refiner {
     }
 
     /// Does every pixel show a colour of the current view (traced or interpolated from its
-    /// neighbours, not a preview nor the last view's)? False from a restart or a translation
-    /// until the first iteration after it has visited every pixel.
+    /// neighbours, or, where a first response left the finest passes to the sweep, the
+    /// lattice of spacing 2 interpolated; not a coarser preview nor the last view's)? False
+    /// from a restart or a translation until the first iteration after it has ended.
     pub fn has_whole_picture(&self) -> bool {
         !self.previewing
     }
@@ -504,11 +506,12 @@ impl Refiner {
     /// then).
     fn next_pass(&mut self, iteration_clock: &mut Duration, paced: bool) {
         let next = self.cursor.pass + 1;
-        if next < self.geometry.pass_count() {
+        if next < self.iteration_passes() {
             self.cursor = Cursor::start_of(next);
             return;
         }
-        // Every pixel has a colour of this view once an iteration has visited them all.
+        // Every pixel has a colour of this view once an iteration has ended (one that left
+        // the finest passes to the sweep has shown the lattice of spacing 2 in them).
         self.previewing = false;
         let now = self.clock.now();
         self.control
@@ -526,6 +529,26 @@ impl Refiner {
         }
         self.finish_when_cheap();
         self.cursor = Cursor::start_of(1.min(self.geometry.pass_count() - 1));
+    }
+
+    /// How many passes the current iteration visits: all of them, but a first response that
+    /// a sweep follows ([`RefinerOptions::sweep_after_first`]) stops before the two passes of
+    /// half-spacing 1 (at least the raster is visited). The sweep traces those pixels anyway,
+    /// in neighbouring order; meanwhile they keep what they show (after a restart or a
+    /// translation, the lattice of spacing 2 interpolated). On
+    /// a 512×512×64×2 stack at 768², 10° turns alternated in one process: converged in
+    /// 409–565 ms against 501–632, first usable image alike (48–82 against 66–80 ms); on the
+    /// bundled sample at 512², 139–171 against 159–171 ms.
+    fn iteration_passes(&self) -> u32 {
+        let all = self.geometry.pass_count();
+        if self.options.sweep_after_first
+            && self.control.iteration() == 0
+            && self.control.threshold() >= 0
+        {
+            all.saturating_sub(2).max(1)
+        } else {
+            all
+        }
     }
 
     /// After pass `pass` has completed a lattice (the raster, or an edge pass before the
