@@ -1129,36 +1129,41 @@ fn the_last_iteration_traces_what_is_left_tile_by_tile() {
     assert!(tiles.last().unwrap() > &(1, 1), "several tiles each way");
 }
 
+/// `fixed(8, true)` with the sweep after the first response on or off.
+fn swept(sweep: bool) -> RefinerOptions {
+    RefinerOptions {
+        sweep_after_first: sweep,
+        ..fixed(8, true)
+    }
+}
+
+/// The `(iteration, threshold)` the steps went through, in order, each once.
+fn thresholds(steps: &[StepProgress]) -> Vec<(u32, i16)> {
+    let mut seen: Vec<(u32, i16)> = steps.iter().map(|p| (p.iteration, p.threshold)).collect();
+    seen.dedup();
+    seen
+}
+
 #[test]
 fn with_the_sweep_the_iteration_after_the_first_response_is_the_last() {
     // a₀ = 24, Δa = 8: without the sweep the iterations run at 24, 16, 8, 0, then −1; with it
     // the one after the first response traces every pixel left, tile by tile, and the image
     // is the same.
     let (w, h) = (100, 70);
-    let mut thresholds = Vec::new();
+    let mut seen = Vec::new();
     for sweep in [false, true] {
         let tracer = Synth::new(w, h, Pattern::default());
-        let options = RefinerOptions {
-            sweep_after_first: sweep,
-            ..fixed(8, true)
-        };
-        let mut r = Refiner::with_options(&tracer, options).unwrap();
+        let mut r = Refiner::with_options(&tracer, swept(sweep)).unwrap();
         let steps = converge(&mut r, &tracer, Budget::Rays(50));
         assert_exact(&r, &tracer, &format!("sweep={sweep}"));
         assert_eq!(tracer.rays(), u64::from(w * h), "each pixel once");
-        let mut seen: Vec<(u32, i16)> = steps.iter().map(|p| (p.iteration, p.threshold)).collect();
-        seen.dedup();
-        thresholds.push(seen);
+        seen.push(thresholds(&steps));
     }
-    assert_eq!(thresholds[0], [(0, 24), (1, 16), (2, 8), (3, 0), (4, -1)]);
-    assert_eq!(thresholds[1], [(0, 24), (1, -1)]);
+    assert_eq!(seen[0], [(0, 24), (1, 16), (2, 8), (3, 0), (4, -1)]);
+    assert_eq!(seen[1], [(0, 24), (1, -1)]);
     // An edit starts again from a₀, and sweeps again after its first response.
     let tracer = Synth::new(w, h, Pattern::default());
-    let options = RefinerOptions {
-        sweep_after_first: true,
-        ..fixed(8, true)
-    };
-    let mut r = Refiner::with_options(&tracer, options).unwrap();
+    let mut r = Refiner::with_options(&tracer, swept(true)).unwrap();
     converge(&mut r, &tracer, Budget::Rays(50));
     let turned = Synth::new(
         w,
@@ -1171,9 +1176,7 @@ fn with_the_sweep_the_iteration_after_the_first_response_is_the_last() {
     r.restart(&turned);
     let steps = converge(&mut r, &turned, Budget::Rays(50));
     assert_exact(&r, &turned, "after the edit");
-    let mut seen: Vec<(u32, i16)> = steps.iter().map(|p| (p.iteration, p.threshold)).collect();
-    seen.dedup();
-    assert_eq!(seen, [(0, 24), (1, -1)]);
+    assert_eq!(thresholds(&steps), [(0, 24), (1, -1)]);
 }
 
 #[test]
@@ -1181,11 +1184,7 @@ fn a_first_response_before_the_sweep_leaves_the_finest_passes_to_it() {
     let (w, h) = (100, 70);
     for sweep in [false, true] {
         let tracer = Synth::new(w, h, Pattern::default());
-        let options = RefinerOptions {
-            sweep_after_first: sweep,
-            ..fixed(8, true)
-        };
-        let mut r = Refiner::with_options(&tracer, options).unwrap();
+        let mut r = Refiner::with_options(&tracer, swept(sweep)).unwrap();
         while r.step(&tracer, Budget::Rays(1)).iteration == 0 {}
         // Spacing 8: passes 0..=6, the last two of half-spacing 1.
         let geometry = r.geometry();

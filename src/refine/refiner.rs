@@ -518,13 +518,13 @@ impl Refiner {
             .add_time(now.saturating_sub(*iteration_clock), paced);
         *iteration_clock = now;
         let (w, h) = self.size();
-        let first_response = self.control.iteration() == 0;
+        let sweep_next = self.is_first_response_before_sweep();
         self.control
             .end_iteration(Rect::full(w, h).area(), self.work.area());
         let (work, max_variation) = self.untraced_bounds(self.work);
         self.work = work;
         self.control.skip_idle(max_variation);
-        if first_response && self.options.sweep_after_first {
+        if sweep_next {
             self.control.finish_now();
         }
         self.finish_when_cheap();
@@ -541,14 +541,20 @@ impl Refiner {
     /// bundled sample at 512², 139–171 against 159–171 ms.
     fn iteration_passes(&self) -> u32 {
         let all = self.geometry.pass_count();
-        if self.options.sweep_after_first
-            && self.control.iteration() == 0
-            && self.control.threshold() >= 0
-        {
+        if self.is_first_response_before_sweep() {
             all.saturating_sub(2).max(1)
         } else {
             all
         }
+    }
+
+    /// Is the current iteration a first response (iteration 0, `a ≥ 0`) that the sweep of
+    /// [`RefinerOptions::sweep_after_first`] follows? (A first response at `a = −1` is the
+    /// sweep itself.)
+    fn is_first_response_before_sweep(&self) -> bool {
+        self.options.sweep_after_first
+            && self.control.iteration() == 0
+            && self.control.threshold() >= 0
     }
 
     /// After pass `pass` has completed a lattice (the raster, or an edge pass before the
