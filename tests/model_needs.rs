@@ -407,6 +407,77 @@ fn skipping_empty_space_changes_no_pixel_of_labels() {
 }
 
 #[test]
+fn the_specialised_walk_of_more_than_64_planes_changes_no_pixel_and_no_count() {
+    // Walks of up to 150 planes (the specialised walk reads its cells' occupancy 64 samples
+    // at a time): gappy noise, so occupied and empty samples alternate across the ends of
+    // the 64-sample chunks, and a second channel that absorbs strongly where x > 100, so
+    // that rays stop in a later chunk.
+    let c0 = |i: usize, j: usize, k: usize| {
+        if (i * 7 + j * 3 + k) % 5 < 2 {
+            2.0 + (i % 13) as f32
+        } else {
+            0.0
+        }
+    };
+    let c1 = |i: usize, j: usize, k: usize| {
+        if i > 100 && (j + k).is_multiple_of(3) {
+            9.0
+        } else {
+            0.0
+        }
+    };
+    let v = volume([150, 9, 7], [0.5, 0.5, 0.5], &[&c0, &c1]);
+    let mut s = scene(
+        vec![
+            material([1.0, 0.5, 0.2], 0.7, 0.3, 0.4),
+            material([0.2, 0.6, 1.0], 0.7, 3.0, 0.4),
+        ],
+        DVec3::new(0.4, -0.3, 1.0),
+    );
+    for ch in &mut s.channels {
+        ch.window = [1.0, 9.0];
+    }
+    // Zoomed so that the box's 4.5 × 3.5 µm end fills most of the view along x.
+    s.camera.width = 24;
+    s.camera.height = 20;
+    s.camera.zoom = 14.0;
+    let m = Arc::new(model(&v, &s, IllumMethod::Template));
+    assert_eq!(m.light().expect("light").fields.len(), 1, "one light field");
+    assert_eq!(m.materials().emission.len(), 1, "one emission group");
+    let samples = || m.counters().snapshot().samples;
+    for (yaw, pitch) in [(90.0, 0.0), (-90.0, 0.0), (80.0, 7.0), (-97.0, -4.0)] {
+        let camera = Camera {
+            yaw_deg: yaw,
+            pitch_deg: pitch,
+            ..s.camera
+        };
+        let renderer = Renderer::new(Arc::clone(&m), &camera, Interp::Bilinear).expect("renderer");
+        let before = samples();
+        let special = renderer.render_image().expect("fits").rgb;
+        let between = samples();
+        let general = renderer
+            .with_general_walks()
+            .render_image()
+            .expect("fits")
+            .rgb;
+        let (special_n, general_n) = (between - before, samples() - between);
+        assert_eq!(
+            special, general,
+            "pixels differ at yaw {yaw}, pitch {pitch}"
+        );
+        assert_eq!(
+            special_n, general_n,
+            "samples differ at yaw {yaw}, pitch {pitch}"
+        );
+        // About 200 rays cross the box along x: walks of more than 64 planes.
+        assert!(
+            special_n > 64 * 100,
+            "yaw {yaw}, pitch {pitch}: {special_n} samples"
+        );
+    }
+}
+
+#[test]
 fn the_specialised_walks_change_no_pixel() {
     // One to four channels, f32 (NaN, ±∞, negative values) and u16, sharing one light field
     // and one emission group (absorption by material; alike for emission, so T̄ of the

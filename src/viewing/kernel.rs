@@ -817,12 +817,51 @@ impl<'a, T: Raw> Kernel<'a, T> {
         }
     }
 
+    /// The occupancy of the cells samples `start..end` of a walk read (at most 64): bit `j`
+    /// set when sample `start + j`'s cell can meet a density. Without branches on the
+    /// bits, so the loads overlap and no guess about an empty cell is ever wrong.
+    #[inline(always)]
+    fn occupancy(&self, steps: &PlaneSteps<'_>, start: usize, end: usize) -> u64 {
+        debug_assert!(end - start <= 64);
+        let Some(cells) = self.cells else {
+            return u64::MAX >> (64 - (end - start));
+        };
+        let mut mask = 0u64;
+        for m in start..end {
+            let (_, i00) = steps.bilinear(m);
+            mask |= u64::from(cells.occupied(i00)) << (m - start);
+        }
+        mask
+    }
+
+    /// Prefetches the voxels of the cell sample `m` reads (its grey values and the light).
+    #[inline(always)]
+    fn prefetch_sample(&self, steps: &PlaneSteps<'_>, m: usize) {
+        let ([(_, da, _), (_, db, _)], i00) = steps.bilinear(m);
+        for g in &self.grey {
+            prefetch(g.values, i00);
+            prefetch(g.values, i00 + da + db);
+        }
+        for field in &self.light {
+            prefetch(field, i00);
+            prefetch(field, i00 + da + db);
+        }
+    }
+
     /// The bilinear walk of [`Self::march_planes`] for the common scene, `G` grey channels
     /// sharing one light field on the voxels and one emission group, no labels and no probe:
     /// the same samples and the same arithmetic in the same order (so the same bits), with the
     /// channels in fixed-size arrays the compiler keeps in registers. `None` (nothing done)
     /// for any other scene. Never inlined: compiled apart from the general walk, its loop
     /// keeps its state in registers.
+    ///
+    /// It walks in two phases, 64 samples at a time: first the occupancy bit of every
+    /// sample's cell into a mask ([`Self::occupancy`], no branch on a bit), then only the
+    /// occupied samples, in order. In one loop the branch on each bit was often mispredicted
+    /// (P2's background noise makes 29 % of the samples occupied, scattered along the ray);
+    /// in two, a full render of P2's view took 0.86× the time (medians of 10 renders
+    /// alternated in one process). The prefetch for sparse batches asks only for cells that
+    /// will be read: the occupied sample two on.
     #[inline(never)]
     fn march_bilinear_plain<const G: usize>(
         &self,
@@ -839,63 +878,90 @@ impl<'a, T: Raw> Kernel<'a, T> {
         let grey: &[GreyView<'a, T>; G] = self.grey.as_slice().try_into().ok()?;
         let coef: &[(f32, [f32; 3]); G] = shared.grey.as_slice().try_into().ok()?;
         let steps = PlaneSteps::new(walk, self.grid.dims, self.strides);
-        let mut samples = 0;
-        for m in 0..walk.count {
-            let delta = steps.delta(m);
-            if delta <= 0.0 {
-                continue;
+        let count = walk.count;
+        // The samples of `0..upto` that have a segment (only the end planes may not).
+        let counted = |upto: usize| {
+            let mut n = upto as u64;
+            if upto > 0 && steps.delta(0) <= 0.0 {
+                n -= 1;
             }
-            samples += 1;
-            self.prefetch_ahead(&steps, m);
-            let ([(_, da, fa), (_, db, fb)], i00) = steps.bilinear(m);
-            if !self.occupied(i00) {
-                continue;
+            if count > 1 && upto == count && steps.delta(count - 1) <= 0.0 {
+                n -= 1;
             }
-            let (fa, fb) = (fixed_weight(fa), fixed_weight(fb));
-            let Corners { idx, w } = bilinear_corners(i00, (da, fa), (db, fb));
-            // As `grey_at`, then `segment`'s shared path.
-            let mut rho = [0.0f32; G];
-            let mut any = false;
-            for (r, gv) in rho.iter_mut().zip(grey) {
-                let mut x = 0.0;
+            n
+        };
+        let mut start = 0;
+        while start < count {
+            let end = (start + 64).min(count);
+            let mut bits = self.occupancy(&steps, start, end);
+            if self.prefetch {
+                let mut ahead = bits;
+                for _ in 0..2 {
+                    if ahead != 0 {
+                        self.prefetch_sample(&steps, start + ahead.trailing_zeros() as usize);
+                        ahead &= ahead - 1;
+                    }
+                }
+            }
+            while bits != 0 {
+                let m = start + bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                if self.prefetch {
+                    let next = bits & bits.wrapping_sub(1);
+                    if next != 0 {
+                        self.prefetch_sample(&steps, start + next.trailing_zeros() as usize);
+                    }
+                }
+                let delta = steps.delta(m);
+                if delta <= 0.0 {
+                    continue;
+                }
+                let ([(_, da, fa), (_, db, fb)], i00) = steps.bilinear(m);
+                let (fa, fb) = (fixed_weight(fa), fixed_weight(fb));
+                let Corners { idx, w } = bilinear_corners(i00, (da, fa), (db, fb));
+                let mut light = 0.0;
                 for n in 0..4 {
-                    x += w[n] * gv.at(idx[n]);
+                    light += w[n] * f32::from(field[idx[n]]);
                 }
-                *r = gv.density(x);
-                any |= *r > 0.0;
-            }
-            if !any {
-                continue;
-            }
-            let mut sigma = 0.0;
-            let mut em = [0.0f32; 3];
-            for (&r, &(alpha, rgb)) in rho.iter().zip(coef) {
-                sigma += alpha * r;
-                for (e, c) in em.iter_mut().zip(rgb) {
-                    *e += c * r;
+                let mut rho = [0.0f32; G];
+                let mut any = false;
+                for (r, gv) in rho.iter_mut().zip(grey) {
+                    let mut x = 0.0;
+                    for n in 0..4 {
+                        x += w[n] * gv.at(idx[n]);
+                    }
+                    *r = gv.density(x);
+                    any |= *r > 0.0;
+                }
+                if !any {
+                    continue;
+                }
+                let mut sigma = 0.0;
+                let mut em = [0.0f32; 3];
+                for (&r, &(alpha, rgb)) in rho.iter().zip(coef) {
+                    sigma += alpha * r;
+                    for (e, c) in em.iter_mut().zip(rgb) {
+                        *e += c * r;
+                    }
+                }
+                let e = (-sigma * delta).exp();
+                if em != [0.0; 3] {
+                    let a = light * scale * st.t[0] * weight(sigma, delta, e);
+                    for (r, e) in st.rad.iter_mut().zip(em) {
+                        *r += e * a;
+                    }
+                }
+                if sigma > 0.0 {
+                    st.t[0] *= e;
+                    if self.can_stop(st) {
+                        st.spent = true;
+                        return Some(counted(m + 1));
+                    }
                 }
             }
-            let e = (-sigma * delta).exp();
-            if em != [0.0; 3] {
-                let mut x = 0.0;
-                for n in 0..4 {
-                    x += w[n] * f32::from(field[idx[n]]);
-                }
-                let l = x * scale;
-                let a = l * st.t[0] * weight(sigma, delta, e);
-                for (r, e) in st.rad.iter_mut().zip(em) {
-                    *r += e * a;
-                }
-            }
-            if sigma > 0.0 {
-                st.t[0] *= e;
-                if self.can_stop(st) {
-                    st.spent = true;
-                    break;
-                }
-            }
+            start = end;
         }
-        Some(samples)
+        Some(counted(count))
     }
 
     /// March `ray` over `span` in equal DDA steps of one finest voxel, trilinear samples at
