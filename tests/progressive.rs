@@ -1186,12 +1186,14 @@ fn a_first_response_before_the_sweep_leaves_the_finest_passes_to_it() {
         let tracer = Synth::new(w, h, Pattern::default());
         let mut r = Refiner::with_options(&tracer, swept(sweep)).unwrap();
         while r.step(&tracer, Budget::Rays(1)).iteration == 0 {}
-        // Spacing 8: passes 0..=6, the last two of half-spacing 1.
+        // Spacing 8: passes 0..=6, the last four of half-spacings 2 and 1 (two halvings).
         let geometry = r.geometry();
+        let first_swept = geometry.pass_count() - 2 * sfpview::refine::refiner::SWEPT_HALVINGS;
+        assert_eq!(first_swept, 3);
         let finest = tracer
             .take_log()
             .iter()
-            .filter(|&&(x, y)| geometry.pass_of(x, y) >= 5)
+            .filter(|&&(x, y)| geometry.pass_of(x, y) >= first_swept)
             .count();
         if sweep {
             assert_eq!(

@@ -62,6 +62,16 @@ impl Default for RefinerOptions {
 /// The side of the square tiles a pass is scanned in ([`Refiner::scan`]), pixels.
 pub const TILE_PX: u32 = 32;
 
+/// The halvings of the lattice (two passes each: half-spacings 2 and 1) that a first response
+/// leaves to the sweep that follows it (see [`Refiner::iteration_passes`]): their pixels,
+/// scattered over the view, cost about twice as much traced in the first response as by the
+/// sweep's tiles. 10° turns of a 512×512×64×2 stack at 768², `bench perf` alternated four
+/// times: converged in 306–350 ms leaving two halvings against 338–465 leaving one, the
+/// first usable image alike (54–64 against 50–70 ms); on the bundled sample at 512²,
+/// 60–102 against 88–118 ms. Leaving three (the first response the raster alone) took the
+/// first usable image to 94–137 ms.
+pub const SWEPT_HALVINGS: u32 = 2;
+
 /// Where the scan stands: the next pixel to visit is the first of pass `pass` at or after
 /// row `y`, column `x` (row-major) within tile `tile` of the work region ([`Refiner::scan`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -207,7 +217,7 @@ impl Refiner {
 
     /// Does every pixel show a colour of the current view (traced or interpolated from its
     /// neighbours, or, where a first response left the finest passes to the sweep, the
-    /// lattice of spacing 2 interpolated; not a coarser preview nor the last view's)? False
+    /// lattice of spacing 4 interpolated; not a coarser preview nor the last view's)? False
     /// from a restart or a translation until the first iteration after it has ended.
     pub fn has_whole_picture(&self) -> bool {
         !self.previewing
@@ -511,7 +521,7 @@ impl Refiner {
             return;
         }
         // Every pixel has a colour of this view once an iteration has ended (one that left
-        // the finest passes to the sweep has shown the lattice of spacing 2 in them).
+        // the finest passes to the sweep has shown the lattice of spacing 4 in them).
         self.previewing = false;
         let now = self.clock.now();
         self.control
@@ -532,17 +542,14 @@ impl Refiner {
     }
 
     /// How many passes the current iteration visits: all of them, but a first response that
-    /// a sweep follows ([`RefinerOptions::sweep_after_first`]) stops before the two passes of
-    /// half-spacing 1 (at least the raster is visited). The sweep traces those pixels anyway,
-    /// in neighbouring order; meanwhile they keep what they show (after a restart or a
-    /// translation, the lattice of spacing 2 interpolated). On
-    /// a 512×512×64×2 stack at 768², 10° turns alternated in one process: converged in
-    /// 409–565 ms against 501–632, first usable image alike (48–82 against 66–80 ms); on the
-    /// bundled sample at 512², 139–171 against 159–171 ms.
+    /// a sweep follows ([`RefinerOptions::sweep_after_first`]) stops before the passes of
+    /// the last [`SWEPT_HALVINGS`] halvings (at least the raster is visited). The sweep
+    /// traces those pixels anyway, in neighbouring order; meanwhile they keep what they show
+    /// (after a restart or a translation, the lattice of spacing 4 interpolated).
     fn iteration_passes(&self) -> u32 {
         let all = self.geometry.pass_count();
         if self.is_first_response_before_sweep() {
-            all.saturating_sub(2).max(1)
+            all.saturating_sub(2 * SWEPT_HALVINGS).max(1)
         } else {
             all
         }
