@@ -37,9 +37,9 @@ pub struct RefinerOptions {
     /// colour does not broadcast. Without it every change broadcasts.
     pub blur_prevention: bool,
     /// After the first response to an edit (iteration 0, at `a = a₀`, which then stops
-    /// before the passes of half-spacing 1, `Refiner::iteration_passes`), every pixel left
-    /// is traced in one last iteration (`a = −1`) by tiles, instead of in iterations of a
-    /// falling `a` first. Those would trace the pixels of highest variation first, but
+    /// before the passes of the last [`SWEPT_HALVINGS`] halvings,
+    /// `Refiner::iteration_passes`), every pixel left is traced in one last iteration
+    /// (`a = −1`) by tiles, instead of in iterations of a falling `a` first. Those would trace the pixels of highest variation first, but
     /// scattered over the view, where a ray costs about twice what it costs among its
     /// neighbours: on a 512×512×64×2 stack at 768² the 170 000 rays a 10° turn traced before
     /// its last iteration took 530 ms in the refiner's batches and 305 ms in one call in
@@ -545,7 +545,8 @@ impl Refiner {
     /// a sweep follows ([`RefinerOptions::sweep_after_first`]) stops before the passes of
     /// the last [`SWEPT_HALVINGS`] halvings (at least the raster is visited). The sweep
     /// traces those pixels anyway, in neighbouring order; meanwhile they keep what they show
-    /// (after a restart or a translation, the lattice of spacing 4 interpolated).
+    /// (after a restart or a translation, with the raster of spacing 8, the lattice of
+    /// spacing 4 interpolated).
     fn iteration_passes(&self) -> u32 {
         let all = self.geometry.pass_count();
         if self.is_first_response_before_sweep() {

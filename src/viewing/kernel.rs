@@ -419,17 +419,22 @@ impl<'a, T: Raw> Kernel<'a, T> {
     /// voxels a sample a few steps on reads, unless its cell (at `corners[0]`) is empty.
     #[inline(always)]
     fn prefetch_cell(&self, corners: &[usize]) {
-        if !corners.first().is_some_and(|&i| self.occupied(i)) {
-            return;
+        if corners.first().is_some_and(|&i| self.occupied(i)) {
+            self.prefetch_voxels(corners);
         }
+    }
+
+    /// Prefetches the grey values and the light (on the voxel lattice) at `voxels`.
+    #[inline(always)]
+    fn prefetch_voxels(&self, voxels: &[usize]) {
         for g in &self.grey {
-            for &i in corners {
+            for &i in voxels {
                 prefetch(g.values, i);
             }
         }
         if self.light_reduce == 1 {
             for field in &self.light {
-                for &i in corners {
+                for &i in voxels {
                     prefetch(field, i);
                 }
             }
@@ -834,18 +839,12 @@ impl<'a, T: Raw> Kernel<'a, T> {
         mask
     }
 
-    /// Prefetches the voxels of the cell sample `m` reads (its grey values and the light).
+    /// Prefetches the voxels of the cell sample `m` reads (its grey values and the light): its
+    /// lower and upper corners, whose lines hold the other two but at a line's end.
     #[inline(always)]
     fn prefetch_sample(&self, steps: &PlaneSteps<'_>, m: usize) {
         let ([(_, da, _), (_, db, _)], i00) = steps.bilinear(m);
-        for g in &self.grey {
-            prefetch(g.values, i00);
-            prefetch(g.values, i00 + da + db);
-        }
-        for field in &self.light {
-            prefetch(field, i00);
-            prefetch(field, i00 + da + db);
-        }
+        self.prefetch_voxels(&[i00, i00 + da + db]);
     }
 
     /// The bilinear walk of [`Self::march_planes`] for the common scene, `G` grey channels
