@@ -6,6 +6,7 @@
 use crate::util::synthetic::{material, scene, volume};
 use glam::DVec3;
 use sfpview::illumination::{IllumMethod, IllumOptions};
+use sfpview::model::CellShape;
 use sfpview::render::{CounterSnapshot, Counters, Model, Renderer};
 use sfpview::scene::{Absorb, Camera, Scene};
 use sfpview::viewing::Interp;
@@ -292,7 +293,19 @@ fn assert_skipping_changes_nothing(v: &Volume, s: &Scene, what: &str) {
         .grid()
         .view_cells()
         .expect("a fresh model has its cell map");
-    assert!(cells.count() < cells.len(), "{what}: some cells are empty");
+    for shape in [
+        CellShape::Voxel,
+        CellShape::Square(0),
+        CellShape::Square(1),
+        CellShape::Square(2),
+        CellShape::Cube,
+    ] {
+        let map = cells.map(shape);
+        assert!(
+            map.count() < cells.len(),
+            "{what}: some {shape:?} cells are empty"
+        );
+    }
     let plain = Arc::new(m.without_empty_space_skipping());
     let m = Arc::new(m);
     for camera in five_views(s) {

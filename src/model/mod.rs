@@ -17,4 +17,4 @@ pub use coeffs::Coeffs;
 pub use counters::{CounterSnapshot, Counters};
 pub use grid::{DensityGrid, DensitySample, ProbeBlock};
 pub use space::VolumeBox;
-pub use view_cells::ViewCells;
+pub use view_cells::{CellMap, CellShape, ViewCells};

@@ -2,12 +2,14 @@
 //! sample in it can meet anything the grid holds.
 //!
 //! A *cell* is named by its lower corner voxel and stored at that voxel's linear index (x
-//! fastest, as the grid): the cell of voxel `(i, j, k)` spans the voxels `(i..=i+1,
-//! j..=j+1, k..=k+1)`. Every sample of the fast kernels ([`crate::viewing`]) reads only
-//! voxels of the cell named by the linear index it starts from: a bilinear sample of plane
-//! `k` the four voxels from `(a₀, b₀)` in that plane, a trilinear one the eight from
-//! `(x₀, y₀, z₀)`, a nearest or template one the voxel itself. A cell is **occupied** when one
-//! of those voxels is; a voxel is occupied when
+//! fastest, as the grid). It holds the voxels a sample that starts from that corner reads,
+//! and its shape is the sample's ([`CellShape`]):
+//! * a **voxel** for a nearest or template sample: the voxel itself;
+//! * a **square** in a plane perpendicular to axis `p` for a bilinear sample of a plane walk
+//!   along `p`: the four voxels from `(a₀, b₀)` on the two other axes;
+//! * a **cube** for a trilinear sample: the eight voxels from `(x₀, y₀, z₀)`.
+//!
+//! A cell is **occupied** when one of its voxels is; a voxel is occupied when
 //! * a stored grey slot can give it a density above 0 as the kernels compute it (in `f32`,
 //!   weights ≥ 0 that sum to 1 within a few ε): its value read `v` is not below the window's
 //!   low end `lo` by a margin, `v < lo − 10⁻⁶·max(|v|, |lo|)` (or `v = 0 ≤ lo`) — then any
@@ -20,18 +22,15 @@
 //! (the next row, column or slab), which can only mark more cells occupied.
 //!
 //! So where a cell is not occupied every grey density is 0 and there is no label: the sample
-//! adds nothing, and skipping it changes no image. Two bits a voxel while it is made, one
-//! kept.
+//! adds nothing, and skipping it changes no image. The voxels' bits are made with the grid;
+//! a map of squares or cubes is made from them the first time a kernel asks for it, so a
+//! view holds the maps of the shapes it samples and no others. A bilinear sample's square is
+//! tighter than the cube around it: on P2's view (`sfpview bench perf`) 26 % of the samples
+//! fall in occupied squares, 29 % in occupied cubes, 21 % meet a density.
 
 use crate::memory::{MemoryError, try_zeroed_vec};
 use rayon::prelude::*;
-
-/// The occupied cells of a grid, one bit per cell at its lower corner's linear index.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct ViewCells {
-    bits: Vec<u64>,
-    voxels: usize,
-}
+use std::sync::{Mutex, OnceLock, PoisonError};
 
 /// The relative margin below a window's low end that makes a value surely windowed to 0.
 const MARGIN: f32 = 1e-6;
@@ -108,50 +107,37 @@ pub fn mark_at_least<T: Copy + PartialOrd>(values: &[T], t: T, start: usize, wor
     }
 }
 
-impl ViewCells {
-    /// The occupied cells of a grid of `dims` voxels whose occupied voxels `mark` sets, a
-    /// word of 64 voxels (linear index `64·w …`) at a time (see the module notes). Its maps
-    /// are allocated fallibly.
-    pub fn new(
-        dims: [usize; 3],
-        mark: impl Fn(usize, &mut u64) + Sync,
-    ) -> Result<Self, MemoryError> {
-        let [nx, ny, nz] = dims;
-        let voxels = nx * ny * nz;
-        let words = voxels.div_ceil(64);
-        let mut voxel_bits = try_zeroed_vec::<u64>(words, "the occupied-voxel map")?;
-        voxel_bits
-            .par_iter_mut()
-            .enumerate()
-            .for_each(|(w, word)| mark(w, word));
-        // A cell is occupied when one of its eight voxels is: the voxel bits at the offsets
-        // 0, 1, sy, sy + 1, sz, … from its corner, OR-ed a word at a time.
-        let (sy, sz) = (nx, nx * ny);
-        let offsets = [0, 1, sy, sy + 1, sz, sz + 1, sy + sz, sy + sz + 1];
-        let window = |bit: usize| -> u64 {
-            let (w, s) = (bit / 64, bit % 64);
-            let lo = voxel_bits.get(w).copied().unwrap_or(0);
-            if s == 0 {
-                return lo;
-            }
-            let hi = voxel_bits.get(w + 1).copied().unwrap_or(0);
-            (lo >> s) | (hi << (64 - s))
-        };
-        let mut bits = try_zeroed_vec::<u64>(words, "the occupied-cell map")?;
-        bits.par_iter_mut().enumerate().for_each(|(w, word)| {
-            *word = offsets.iter().fold(0, |acc, &o| acc | window(w * 64 + o));
-        });
-        // Bits past the last voxel stay clear.
-        if voxels % 64 != 0
-            && let Some(last) = bits.last_mut()
-        {
-            *last &= (1u64 << (voxels % 64)) - 1;
-        }
-        Ok(Self { bits, voxels })
-    }
+/// The shape of the cells a kernel's samples read (see the module notes).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CellShape {
+    /// One voxel (nearest, template).
+    Voxel,
+    /// The four voxels of a square perpendicular to the axis (bilinear on a plane walk).
+    Square(usize),
+    /// The eight voxels of a cube (trilinear).
+    Cube,
+}
 
-    /// Is the cell whose lower corner is voxel `index` (linear) occupied? Cells past the grid
-    /// count as occupied.
+/// The occupied voxels of a grid and the maps of occupied cells made from them, one bit per
+/// cell at its lower corner's linear index.
+#[derive(Clone, Debug)]
+pub struct ViewCells {
+    dims: [usize; 3],
+    voxels: Vec<u64>,
+    /// The squares perpendicular to x, y and z, made when first asked for.
+    squares: [OnceLock<Vec<u64>>; 3],
+    cubes: OnceLock<Vec<u64>>,
+}
+
+/// One map of occupied cells.
+#[derive(Clone, Copy, Debug)]
+pub struct CellMap<'a> {
+    bits: &'a [u64],
+}
+
+impl CellMap<'_> {
+    /// Is the cell whose lower corner is voxel `index` (linear) occupied? Cells past the map
+    /// count as occupied (an empty map, one that could not be made, skips nothing).
     #[inline(always)]
     pub fn occupied(&self, index: usize) -> bool {
         match self.bits.get(index / 64) {
@@ -164,15 +150,126 @@ impl ViewCells {
     pub fn count(&self) -> usize {
         self.bits.iter().map(|w| w.count_ones() as usize).sum()
     }
+}
+
+/// Grids of fewer words than this make their maps on one thread.
+const PARALLEL_WORDS: usize = 1 << 16;
+
+impl ViewCells {
+    /// The occupied voxels of a grid of `dims` voxels, which `mark` sets a word of 64 voxels
+    /// (linear index `64·w …`) at a time (see the module notes). Its map is allocated
+    /// fallibly.
+    pub fn new(
+        dims: [usize; 3],
+        mark: impl Fn(usize, &mut u64) + Sync,
+    ) -> Result<Self, MemoryError> {
+        let voxels = dims.iter().product::<usize>();
+        let mut bits = try_zeroed_vec::<u64>(voxels.div_ceil(64), "the occupied-voxel map")?;
+        bits.par_iter_mut()
+            .enumerate()
+            .for_each(|(w, word)| mark(w, word));
+        clear_past_the_end(&mut bits, voxels);
+        Ok(Self {
+            dims,
+            voxels: bits,
+            squares: Default::default(),
+            cubes: OnceLock::new(),
+        })
+    }
+
+    /// The map of the occupied cells of `shape`, made from the voxels' bits the first time it
+    /// is asked for. Where its memory cannot be had the map is empty: every cell occupied.
+    pub fn map(&self, shape: CellShape) -> CellMap<'_> {
+        let [nx, ny, _] = self.dims;
+        let strides = [1, nx, nx * ny];
+        let bits = match shape {
+            CellShape::Voxel => &self.voxels,
+            CellShape::Square(p) => self.squares[p].get_or_init(|| {
+                let [a, b] = match p {
+                    0 => [1, 2],
+                    1 => [0, 2],
+                    _ => [0, 1],
+                };
+                let (sa, sb) = (strides[a], strides[b]);
+                self.union_of(&[0, sa, sb, sa + sb])
+            }),
+            CellShape::Cube => self.cubes.get_or_init(|| {
+                let [_, sy, sz] = strides;
+                self.union_of(&[0, 1, sy, sy + 1, sz, sz + 1, sy + sz, sy + sz + 1])
+            }),
+        };
+        CellMap { bits }
+    }
+
+    /// The cells occupied when one of the voxels at `offsets` from their corner is: the
+    /// voxels' bits at those offsets OR-ed a word at a time (empty without the memory). On
+    /// scoped threads of its own, not the rayon pool: it is made inside a render's ray loop,
+    /// where a pool task waiting on it could be handed another ray chunk that waits on it
+    /// too.
+    fn union_of(&self, offsets: &[usize]) -> Vec<u64> {
+        let voxel_bits = &self.voxels;
+        let window = |bit: usize| -> u64 {
+            let (w, s) = (bit / 64, bit % 64);
+            let lo = voxel_bits.get(w).copied().unwrap_or(0);
+            if s == 0 {
+                return lo;
+            }
+            let hi = voxel_bits.get(w + 1).copied().unwrap_or(0);
+            (lo >> s) | (hi << (64 - s))
+        };
+        let fill = |first: usize, words: &mut [u64]| {
+            for (w, word) in words.iter_mut().enumerate() {
+                let bit = (first + w) * 64;
+                *word = offsets.iter().fold(0, |acc, &o| acc | window(bit + o));
+            }
+        };
+        let Ok(mut bits) = try_zeroed_vec::<u64>(voxel_bits.len(), "an occupied-cell map") else {
+            return Vec::new();
+        };
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        if bits.len() < PARALLEL_WORDS || threads < 2 {
+            fill(0, &mut bits);
+        } else {
+            // Parts taken from a queue by this thread and the others: a thread the system
+            // refuses (an address-space limit) leaves its parts to those that run.
+            let part = bits.len().div_ceil(4 * threads);
+            let parts = Mutex::new(bits.chunks_mut(part).enumerate().collect::<Vec<_>>());
+            let work = || {
+                loop {
+                    let next = parts.lock().unwrap_or_else(PoisonError::into_inner).pop();
+                    let Some((i, words)) = next else { break };
+                    fill(i * part, words);
+                }
+            };
+            std::thread::scope(|scope| {
+                for _ in 1..threads {
+                    // Refused: this thread does its parts.
+                    let _ = std::thread::Builder::new().spawn_scoped(scope, work);
+                }
+                work();
+            });
+        }
+        clear_past_the_end(&mut bits, self.len());
+        bits
+    }
 
     /// The number of cells (voxels).
     pub fn len(&self) -> usize {
-        self.voxels
+        self.dims.iter().product()
     }
 
     /// True for a grid without voxels.
     pub fn is_empty(&self) -> bool {
-        self.voxels == 0
+        self.len() == 0
+    }
+}
+
+/// Clears the bits past the last of `voxels` in the last word.
+fn clear_past_the_end(bits: &mut [u64], voxels: usize) {
+    if !voxels.is_multiple_of(64)
+        && let Some(last) = bits.last_mut()
+    {
+        *last &= (1u64 << (voxels % 64)) - 1;
     }
 }
 
@@ -236,34 +333,99 @@ mod tests {
         }
     }
 
-    #[test]
-    fn a_cell_is_occupied_when_one_of_its_eight_voxels_is() {
-        // One occupied voxel at (2, 1, 1) of a 4 × 3 × 3 grid: the cells with lower corners
-        // (1..=2, 0..=1, 0..=1) hold it.
-        let dims = [4, 3, 3];
-        let at = |i: usize, j: usize, k: usize| i + 4 * (j + 3 * k);
-        let cells = ViewCells::new(dims, |w, word| {
+    /// The maps of a 4 × 3 × 3 grid with one occupied voxel, at (2, 1, 1).
+    fn one_voxel() -> ViewCells {
+        ViewCells::new([4, 3, 3], |w, word| {
             let v = at(2, 1, 1);
             if v / 64 == w {
                 *word |= 1 << (v % 64);
             }
         })
-        .expect("small");
-        for k in 0..3 {
-            for j in 0..3 {
-                for i in 0..4 {
-                    let holds = (1..=2).contains(&i) && j <= 1 && k <= 1;
-                    if holds {
-                        assert!(cells.occupied(at(i, j, k)), "({i}, {j}, {k})");
+        .expect("small")
+    }
+
+    fn at(i: usize, j: usize, k: usize) -> usize {
+        i + 4 * (j + 3 * k)
+    }
+
+    /// Every cell of the 4 × 3 × 3 grid.
+    fn every_cell() -> impl Iterator<Item = (usize, usize, usize)> {
+        (0..3).flat_map(|k| (0..3).flat_map(move |j| (0..4).map(move |i| (i, j, k))))
+    }
+
+    #[test]
+    fn a_cube_is_occupied_when_one_of_its_eight_voxels_is() {
+        let cells = one_voxel();
+        let cubes = cells.map(CellShape::Cube);
+        // The cubes with lower corners (1..=2, 0..=1, 0..=1) hold it.
+        for (i, j, k) in every_cell() {
+            if (1..=2).contains(&i) && j <= 1 && k <= 1 {
+                assert!(cubes.occupied(at(i, j, k)), "({i}, {j}, {k})");
+            }
+        }
+        // Cubes that do not reach it and are not on a face's wrap-around stay clear.
+        assert!(!cubes.occupied(at(0, 0, 0)));
+        assert!(!cubes.occupied(at(0, 2, 2)));
+        assert!(!cubes.occupied(at(3, 2, 2)));
+        assert_eq!(cells.len(), 36);
+        assert!(cubes.count() >= 8);
+    }
+
+    #[test]
+    fn a_square_is_occupied_when_one_of_its_four_voxels_in_its_plane_is() {
+        let cells = one_voxel();
+        for p in 0..3 {
+            let squares = cells.map(CellShape::Square(p));
+            for (i, j, k) in every_cell() {
+                let c = [i, j, k];
+                // In the voxel's plane, the squares from one step below it on the two other
+                // axes; outside it, none (the wrap-around at a face aside: x = 3 reaches the
+                // next row).
+                let reaches = (0..3).all(|a| {
+                    if a == p {
+                        c[a] == [2, 1, 1][a]
+                    } else {
+                        c[a] + 1 >= [2, 1, 1][a] && c[a] <= [2, 1, 1][a]
                     }
+                });
+                if reaches {
+                    assert!(squares.occupied(at(i, j, k)), "axis {p}: ({i}, {j}, {k})");
+                } else if i < 3 {
+                    assert!(!squares.occupied(at(i, j, k)), "axis {p}: ({i}, {j}, {k})");
                 }
             }
         }
-        // Cells that do not reach it and are not on a face's wrap-around stay clear.
-        assert!(!cells.occupied(at(0, 0, 0)));
-        assert!(!cells.occupied(at(0, 2, 2)));
-        assert!(!cells.occupied(at(3, 2, 2)));
-        assert_eq!(cells.len(), 36);
-        assert!(cells.count() >= 8);
+        // The voxel map is the voxel.
+        let voxels = cells.map(CellShape::Voxel);
+        for (i, j, k) in every_cell() {
+            assert_eq!(voxels.occupied(at(i, j, k)), (i, j, k) == (2, 1, 1));
+        }
+    }
+
+    #[test]
+    fn a_map_made_on_threads_is_the_one_made_on_one() {
+        // More words than PARALLEL_WORDS: scattered voxels, the maps against a direct test.
+        let dims = [67, 129, 500];
+        let voxels = dims.iter().product::<usize>();
+        assert!(voxels / 64 > PARALLEL_WORDS);
+        let occupied = |v: usize| v.wrapping_mul(2_654_435_761).is_multiple_of(97);
+        let cells = ViewCells::new(dims, |w, word| {
+            for b in 0..64 {
+                if w * 64 + b < voxels && occupied(w * 64 + b) {
+                    *word |= 1 << b;
+                }
+            }
+        })
+        .expect("small");
+        let (sy, sz) = (dims[0], dims[0] * dims[1]);
+        let square = cells.map(CellShape::Square(1));
+        let cube = cells.map(CellShape::Cube);
+        for v in (0..voxels).step_by(7) {
+            let any =
+                |offsets: &[usize]| offsets.iter().any(|&o| v + o < voxels && occupied(v + o));
+            assert_eq!(square.occupied(v), any(&[0, 1, sz, sz + 1]), "square {v}");
+            let corners = [0, 1, sy, sy + 1, sz, sz + 1, sy + sz, sy + sz + 1];
+            assert_eq!(cube.occupied(v), any(&corners), "cube {v}");
+        }
     }
 }

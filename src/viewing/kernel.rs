@@ -16,7 +16,7 @@ use super::planes::PlaneWalk;
 use super::template_cache::TemplateCache;
 use super::{Interp, RayResult, ViewContext, table};
 use crate::model::grid::{GreyView, Raw};
-use crate::model::{DensityGrid, ProbeBlock, ViewCells};
+use crate::model::{CellMap, CellShape, DensityGrid, ProbeBlock, ViewCells};
 use crate::prefetch::prefetch;
 use crate::scene::Ray;
 use crate::scene::camera::box_interval;
@@ -165,6 +165,13 @@ fn in_index_order(p: usize, k: f32, u: f32, v: f32) -> [f32; 3] {
         1 => [u, k, v],
         _ => [u, v, k],
     }
+}
+
+/// Can a sample in the cell whose lower corner is voxel `index` (linear) meet a grey density
+/// or a label, by `map`? (Always, without a map.)
+#[inline(always)]
+fn occupied(map: Option<CellMap<'_>>, index: usize) -> bool {
+    map.is_none_or(|c| c.occupied(index))
 }
 
 /// `(1 − e^{−σΔ})/σ` given `e = e^{−σΔ}`: exact for small `σΔ` by its series, `Δ` at σ = 0.
@@ -416,10 +423,11 @@ impl<'a, T: Raw> Kernel<'a, T> {
     }
 
     /// Prefetches the grey values and the light (on the voxel lattice) at `corners`, the
-    /// voxels a sample a few steps on reads, unless its cell (at `corners[0]`) is empty.
+    /// voxels a sample a few steps on reads, unless its cell (at `corners[0]`) is empty in
+    /// `map`.
     #[inline(always)]
-    fn prefetch_cell(&self, corners: &[usize]) {
-        if corners.first().is_some_and(|&i| self.occupied(i)) {
+    fn prefetch_cell(&self, map: Option<CellMap<'_>>, corners: &[usize]) {
+        if corners.first().is_some_and(|&i| occupied(map, i)) {
             self.prefetch_voxels(corners);
         }
     }
@@ -444,19 +452,17 @@ impl<'a, T: Raw> Kernel<'a, T> {
     /// Prefetches the cell sample `m + PREFETCH_PLANES` of a plane walk reads (when the
     /// kernel prefetches and the walk goes that far).
     #[inline(always)]
-    fn prefetch_ahead(&self, steps: &PlaneSteps<'_>, m: usize) {
+    fn prefetch_ahead(&self, map: Option<CellMap<'_>>, steps: &PlaneSteps<'_>, m: usize) {
         if self.prefetch && m + PREFETCH_PLANES < steps.walk.count {
             let ahead = m + PREFETCH_PLANES;
             let ([(_, da, _), (_, db, _)], i00) = steps.bilinear(ahead);
-            self.prefetch_cell(&[i00, i00 + da, i00 + db, i00 + da + db]);
+            self.prefetch_cell(map, &[i00, i00 + da, i00 + db, i00 + da + db]);
         }
     }
 
-    /// Can a sample in the cell whose lower corner is voxel `index` (linear) meet a grey
-    /// density or a label? (Always, without a map.)
-    #[inline(always)]
-    fn occupied(&self, index: usize) -> bool {
-        self.cells.is_none_or(|c| c.occupied(index))
+    /// The map of the occupied cells of `shape` (none without a map: nothing skipped).
+    fn cell_map(&self, shape: CellShape) -> Option<CellMap<'a>> {
+        self.cells.map(|c| c.map(shape))
     }
 
     /// `T̄` of `st` (1 when the scene does not need it).
@@ -697,6 +703,11 @@ impl<'a, T: Raw> Kernel<'a, T> {
         let [na, nb] = steps.n;
         let [sa, sb, sp] = steps.s;
         let interp = self.ctx.interp;
+        let map = self.cell_map(if interp == Interp::Bilinear {
+            CellShape::Square(p)
+        } else {
+            CellShape::Voxel
+        });
         let mut template = std::mem::take(&mut st.template);
         let offsets: &[[isize; 2]] = if interp == Interp::Template {
             template.get(walk.duv, walk.count)
@@ -719,14 +730,14 @@ impl<'a, T: Raw> Kernel<'a, T> {
             // them (a write by a variable axis then a whole read stalls store forwarding).
             let q = |u: f32, v: f32| in_index_order(p, k as f32, u, v);
             samples += 1;
-            self.prefetch_ahead(&steps, m);
+            self.prefetch_ahead(map, &steps, m);
             let stop = if interp == Interp::Bilinear {
                 // Where the cell is read from (the fixed point's position, for its label and
                 // a reduced light lattice).
                 let (u, v) = steps.uv_of_cell(m);
                 let ([(a0, da, fa), (b0, db, fb)], i00) = steps.bilinear(m);
                 let (fa, fb) = (fixed_weight(fa), fixed_weight(fb));
-                let clear = !self.occupied(i00);
+                let clear = !occupied(map, i00);
                 if clear && self.probe.is_none() {
                     continue;
                 }
@@ -769,7 +780,7 @@ impl<'a, T: Raw> Kernel<'a, T> {
                     None => (nearest(u, na), nearest(v, nb)),
                 };
                 let idx = k * sp + ia * sa + ib * sb;
-                let clear = !self.occupied(idx);
+                let clear = !occupied(map, idx);
                 if clear && self.probe.is_none() {
                     continue;
                 }
@@ -826,9 +837,14 @@ impl<'a, T: Raw> Kernel<'a, T> {
     /// set when sample `start + j`'s cell can meet a density. Without branches on the
     /// bits, so the loads overlap and no guess about an empty cell is ever wrong.
     #[inline(always)]
-    fn occupancy(&self, steps: &PlaneSteps<'_>, start: usize, end: usize) -> u64 {
+    fn occupancy(
+        map: Option<CellMap<'_>>,
+        steps: &PlaneSteps<'_>,
+        start: usize,
+        end: usize,
+    ) -> u64 {
         debug_assert!(end - start <= 64);
-        let Some(cells) = self.cells else {
+        let Some(cells) = map else {
             return u64::MAX >> (64 - (end - start));
         };
         let mut mask = 0u64;
@@ -877,6 +893,7 @@ impl<'a, T: Raw> Kernel<'a, T> {
         let grey: &[GreyView<'a, T>; G] = self.grey.as_slice().try_into().ok()?;
         let coef: &[(f32, [f32; 3]); G] = shared.grey.as_slice().try_into().ok()?;
         let steps = PlaneSteps::new(walk, self.grid.dims, self.strides);
+        let map = self.cell_map(CellShape::Square(walk.axis));
         let count = walk.count;
         // The samples of `0..upto` that have a segment (only the end planes may not).
         let counted = |upto: usize| {
@@ -892,7 +909,7 @@ impl<'a, T: Raw> Kernel<'a, T> {
         let mut start = 0;
         while start < count {
             let end = (start + 64).min(count);
-            let mut bits = self.occupancy(&steps, start, end);
+            let mut bits = Self::occupancy(map, &steps, start, end);
             if self.prefetch {
                 let mut ahead = bits;
                 for _ in 0..2 {
@@ -983,6 +1000,7 @@ impl<'a, T: Raw> Kernel<'a, T> {
         let [nx, ny, nz] = g.dims;
         let [_, sy, sz] = self.strides;
         let delta = delta as f32;
+        let map = self.cell_map(CellShape::Cube);
         for i in 0..n {
             let q: [f32; 3] = std::array::from_fn(|a| q0[a] + i as f32 * dq[a]);
             if self.prefetch && i + (PREFETCH_PLANES as u64) < n {
@@ -993,13 +1011,13 @@ impl<'a, T: Raw> Kernel<'a, T> {
                 let (z0, dz, _) = lerp_axis(q0[2] + ahead * dq[2], nz, sz);
                 let i000 = x0 + y0 + z0;
                 let [r0, r1, r2, r3] = [i000, i000 + dy, i000 + dz, i000 + dy + dz];
-                self.prefetch_cell(&[r0, r0 + dx, r1, r1 + dx, r2, r2 + dx, r3, r3 + dx]);
+                self.prefetch_cell(map, &[r0, r0 + dx, r1, r1 + dx, r2, r2 + dx, r3, r3 + dx]);
             }
             let (x0, dx, fx) = lerp_axis(q[0], nx, 1);
             let (y0, dy, fy) = lerp_axis(q[1], ny, sy);
             let (z0, dz, fz) = lerp_axis(q[2], nz, sz);
             let i000 = x0 + y0 + z0;
-            let clear = !self.occupied(i000);
+            let clear = !occupied(map, i000);
             if clear && self.probe.is_none() {
                 continue;
             }
