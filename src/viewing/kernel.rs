@@ -871,9 +871,10 @@ impl<'a, T: Raw> Kernel<'a, T> {
     /// keeps its state in registers.
     ///
     /// It walks in two phases, 64 samples at a time: first the occupancy bit of every
-    /// sample's cell into a mask ([`Self::occupancy`], no branch on a bit), then only the
-    /// occupied samples, in order. In one loop the branch on each bit was often mispredicted
-    /// (P2's background noise makes 29 % of the samples occupied, scattered along the ray);
+    /// sample's cell (the square of four voxels it reads in its plane, [`CellShape::Square`])
+    /// into a mask ([`Self::occupancy`], no branch on a bit), then only the occupied samples,
+    /// in order. In one loop the branch on each bit was often mispredicted (P2's background
+    /// noise makes 26 % of the samples occupied, scattered along the ray);
     /// in two, a full render of P2's view took 0.86× the time (medians of 10 renders
     /// alternated in one process). The prefetch for sparse batches asks only for cells that
     /// will be read: the occupied sample two on.
