@@ -179,6 +179,8 @@ impl ViewCells {
 
     /// The map of the occupied cells of `shape`, made from the voxels' bits the first time it
     /// is asked for. Where its memory cannot be had the map is empty: every cell occupied.
+    /// (Asked for once a ray: inlined, the map once made costs a load and a branch.)
+    #[inline]
     pub fn map(&self, shape: CellShape) -> CellMap<'_> {
         let [nx, ny, _] = self.dims;
         let strides = [1, nx, nx * ny];
