@@ -29,6 +29,7 @@
 //! fall in occupied squares, 29 % in occupied cubes, 21 % meet a density.
 
 use crate::memory::{MemoryError, try_zeroed_vec};
+use crate::volume::grid;
 use rayon::prelude::*;
 use std::sync::{Mutex, OnceLock, PoisonError};
 
@@ -187,11 +188,7 @@ impl ViewCells {
         let bits = match shape {
             CellShape::Voxel => &self.voxels,
             CellShape::Square(p) => self.squares[p].get_or_init(|| {
-                let [a, b] = match p {
-                    0 => [1, 2],
-                    1 => [0, 2],
-                    _ => [0, 1],
-                };
+                let [a, b] = grid::other_axes(p);
                 let (sa, sb) = (strides[a], strides[b]);
                 self.union_of(&[0, sa, sb, sa + sb])
             }),

@@ -16,6 +16,7 @@
 
 use crate::model::VolumeBox;
 use crate::scene::Ray;
+use crate::volume::grid;
 
 /// One view ray's walk over the voxel-centre planes perpendicular to its principal axis.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -72,11 +73,7 @@ impl PlaneWalk {
         if qdot[p] == 0.0 || !qdot[p].is_finite() {
             return None;
         }
-        let in_plane = match p {
-            0 => [1, 2],
-            1 => [0, 2],
-            _ => [0, 1],
-        };
+        let in_plane = grid::other_axes(p);
         let delta_um = 1.0 / qdot[p].abs();
         let n_p = dims[p] as isize;
         // The planes whose segments [k − ½, k + ½] hold q_p(t_in) and q_p(t_out).

@@ -31,6 +31,16 @@ pub fn inside_box(q: [f64; 3], dims: [usize; 3]) -> bool {
     (0..3).all(|a| q[a] >= -0.5 && q[a] <= dims[a] as f64 - 0.5)
 }
 
+/// The two axes other than `p`, ascending: the in-plane axes of planes perpendicular to `p`.
+#[inline]
+pub fn other_axes(p: usize) -> [usize; 2] {
+    match p {
+        0 => [1, 2],
+        1 => [0, 2],
+        _ => [0, 1],
+    }
+}
+
 /// One axis of a clamped linear interpolation: the two lattice indices and the weight of the
 /// upper one. `q` is clamped to `[0, n − 1]` first (clamp to the edge voxels).
 #[inline]
