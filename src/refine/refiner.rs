@@ -39,12 +39,13 @@ pub struct RefinerOptions {
     /// After the first response to an edit (iteration 0, at `a = a₀`, which then stops
     /// before the passes of the last [`SWEPT_HALVINGS`] halvings,
     /// `Refiner::iteration_passes`), every pixel left is traced in one last iteration
-    /// (`a = −1`) by tiles, instead of in iterations of a falling `a` first. Those would trace the pixels of highest variation first, but
-    /// scattered over the view, where a ray costs about twice what it costs among its
-    /// neighbours: on a 512×512×64×2 stack at 768² the 170 000 rays a 10° turn traced before
-    /// its last iteration took 530 ms in the refiner's batches and 305 ms in one call in
-    /// Morton order, and a turn converged in 0.7–0.9× the time with this on, first usable
-    /// image as soon. Without it the iterations follow the paper (`a` falls by `Δa`).
+    /// (`a = −1`) by tiles, instead of in iterations of a falling `a` first. Those would
+    /// trace the pixels of highest variation first, but scattered over the view, where a ray
+    /// costs about twice what it costs among its neighbours: on a 512×512×64×2 stack at 768²
+    /// the 170 000 rays a 10° turn traced before its last iteration took 530 ms in the
+    /// refiner's batches and 305 ms in one call in Morton order, and a turn converged in
+    /// 0.7–0.9× the time with this on, first usable image as soon. Without it the iterations
+    /// follow the paper (`a` falls by `Δa`).
     pub sweep_after_first: bool,
 }
 
