@@ -612,6 +612,9 @@ pub fn run(options: AppOptions) -> anyhow::Result<()> {
         viewport,
         // A screenshot run must not take the last session's window or view.
         persist_window: !headless_job,
+        // No dithering: the picture is 8-bit already, and a software GL pays for the noise at
+        // every pixel of every frame (a quarter of its time in a turn, under Xvfb's Mesa).
+        dithering: false,
         ..Default::default()
     };
     let exit_error: Arc<Mutex<Option<String>>> = Arc::new(Mutex::new(None));
