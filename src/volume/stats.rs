@@ -81,12 +81,29 @@ fn int_partial<T: Copy + Ord + Into<i64>>(v: &[T]) -> Partial {
     // Three simple passes over a chunk that stays in cache: each vectorises on its own.
     let lo = v.iter().copied().fold(first, Ord::min);
     let hi = v.iter().copied().fold(first, Ord::max);
-    let sum: i64 = v.iter().map(|&x| x.into()).sum();
+    let sum = int_sum(v);
     p.min = lo.into() as f64;
     p.max = hi.into() as f64;
     p.isum = i128::from(sum);
     p.count = v.len() as u64;
     p
+}
+
+/// The exact sum of a chunk (at most [`CHUNK`] values). Values of 8 and 16 bits add in `i32`
+/// over blocks of 2¹⁵ (at most 2¹⁵ · 65 535 < 2³¹ in magnitude), which vectorises four or
+/// eight lanes wide; added in `i64` one by one, the widening took two values a step
+/// (P3's load spent 60 % of its statistics there).
+fn int_sum<T: Copy + Into<i64>>(v: &[T]) -> i64 {
+    if size_of::<T>() <= 2 {
+        v.chunks(1 << 15)
+            .map(|block| {
+                let s: i32 = block.iter().map(|&x| x.into() as i32).sum();
+                i64::from(s)
+            })
+            .sum()
+    } else {
+        v.iter().map(|&x| x.into()).sum()
+    }
 }
 
 /// Float chunk: NaN skipped, compensated sum.
@@ -284,16 +301,22 @@ fn few_distinct_in(data: &ChannelData) -> bool {
 /// of them are equal.
 fn neighbour_counts<T: Copy + Eq + Default>(v: &[T], row_len: usize) -> (u64, u64) {
     let zero = T::default();
+    // Counted in `u16` over blocks of 2¹⁵ pairs: eight lanes to a 128-bit vector, where `u32`
+    // counters held four.
+    const BLOCK: usize = 1 << 15;
     let (mut foreground, mut equal) = (0u64, 0u64);
     for row in v.chunks(row_len.max(1)) {
-        let (mut f, mut e) = (0u32, 0u32);
-        for (&x, &next) in row.iter().zip(&row[1..]) {
-            let labelled = x != zero;
-            f += u32::from(labelled);
-            e += u32::from(labelled & (next == x));
+        let pairs = row.len() - 1;
+        for (left, right) in row[..pairs].chunks(BLOCK).zip(row[1..].chunks(BLOCK)) {
+            let (mut f, mut e) = (0u16, 0u16);
+            for (&x, &next) in left.iter().zip(right) {
+                let labelled = x != zero;
+                f += u16::from(labelled);
+                e += u16::from(labelled & (next == x));
+            }
+            foreground += u64::from(f);
+            equal += u64::from(e);
         }
-        foreground += u64::from(f);
-        equal += u64::from(e);
     }
     (foreground, equal)
 }
@@ -401,6 +424,49 @@ mod tests {
         );
         let big = ChannelData::U32(vec![u32::MAX; 300_000]);
         assert_eq!(channel_stats(&big).mean, Some(f64::from(u32::MAX)));
+    }
+
+    #[test]
+    fn narrow_sums_are_exact_at_the_extremes() {
+        // Whole chunks of the largest magnitudes, and a chunk's ragged end.
+        fn check<T: Copy + Into<i64>>(v: &[T]) {
+            let naive: i64 = v.iter().map(|&x| x.into()).sum();
+            assert_eq!(int_sum(v), naive);
+        }
+        check(&vec![u16::MAX; CHUNK]);
+        check(&vec![i16::MIN; CHUNK]);
+        check(&vec![i16::MAX; CHUNK - 7]);
+        check(&vec![u8::MAX; CHUNK]);
+        check(&vec![i8::MIN; 40_001]);
+        let mixed: Vec<i16> = (0..CHUNK)
+            .map(|i| (i * 7919 % 65_536) as u16 as i16)
+            .collect();
+        check(&mixed);
+        check::<u16>(&[]);
+        let s = channel_stats(&ChannelData::U16(vec![u16::MAX; 3 * CHUNK + 5]));
+        assert_eq!(s.mean, Some(65_535.0));
+    }
+
+    #[test]
+    fn neighbour_counts_match_a_direct_count_over_long_rows() {
+        // Rows longer than a counting block, a ragged last row, runs of labels and zeros.
+        let v: Vec<u16> = (0..3 * 70_001 + 123)
+            .map(|i: usize| if i % 97 < 40 { 0 } else { (i / 13 % 5) as u16 })
+            .collect();
+        for row_len in [1, 2, 1024, 70_001] {
+            let (mut f, mut e) = (0u64, 0u64);
+            for row in v.chunks(row_len) {
+                for w in row.windows(2) {
+                    f += u64::from(w[0] != 0);
+                    e += u64::from(w[0] != 0 && w[1] == w[0]);
+                }
+            }
+            assert_eq!(neighbour_counts(&v, row_len), (f, e), "rows of {row_len}");
+        }
+        assert_eq!(
+            neighbour_counts(&vec![7u8; 40_000], 40_000),
+            (39_999, 39_999)
+        );
     }
 
     #[test]
