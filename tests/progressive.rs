@@ -1366,3 +1366,91 @@ fn translate_recomputes_the_interpolated_pixels_near_the_border_only() {
     converge(&mut r, &moved, Budget::Rays(17));
     assert_exact(&r, &moved, "translated");
 }
+
+#[test]
+fn an_edge_pass_shows_its_finished_tiles_before_it_ends_and_as_its_end_does() {
+    // 5 × 4 tiles. After a restart, step one ray at a time through the first edge pass
+    // (pass 2 at spacing 8: the lattice of spacing 4) and watch the pixels of no colour.
+    let (w, h) = (5 * TILE_PX, 4 * TILE_PX);
+    let old = Synth::new(w, h, Pattern::default());
+    let new = Synth::new(
+        w,
+        h,
+        Pattern {
+            freq: 0.3,
+            ..Pattern::default()
+        },
+    );
+    let mut r = Refiner::with_options(&old, fixed(8, true)).unwrap();
+    converge(&mut r, &old, Budget::Rays(u64::MAX));
+    r.restart(&new);
+    let mut p = r.step(&new, Budget::Rays(1));
+    while p.pass < 2 {
+        p = r.step(&new, Budget::Rays(1));
+    }
+    let empty = |r: &Refiner, i: usize| r.surface().refresh[i] == Refresh::Empty;
+    let before = r.display().to_vec();
+    // The colour each pixel of no colour took during the pass, when it changed.
+    let mut during: Vec<Option<[u8; 3]>> = vec![None; before.len()];
+    while p.pass == 2 {
+        for (i, (now, was)) in r.display().iter().zip(&before).enumerate() {
+            if empty(&r, i) && now != was {
+                during[i] = Some(*now);
+            }
+        }
+        p = r.step(&new, Budget::Rays(1));
+    }
+    assert!(p.pass > 2 && p.iteration == 0, "{p:?}");
+    // Shown before the pass ended: at least the three rows of tiles above the last one.
+    let early = during.iter().flatten().count();
+    assert!(
+        early >= (w * 3 * TILE_PX) as usize / 2,
+        "{early} pixels shown before the pass ended"
+    );
+    // Each shows the lattice of spacing 4 interpolated from all its corners (those with a
+    // colour, weights renormalised), and showed it when it first changed: a preview comes
+    // once, complete, not from a tile's corners before its neighbours were scanned.
+    let (wu, refresh, linear) = (w as usize, &r.surface().refresh, r.linear());
+    let span = |c: u32, n: u32| {
+        let lo = c - c % 4;
+        if lo + 4 >= n {
+            (lo, lo, 0.0)
+        } else {
+            (lo, lo + 4, (c - lo) as f32 / 4.0)
+        }
+    };
+    let mut checked = 0;
+    for y in 0..h {
+        for x in 0..w {
+            let i = y as usize * wu + x as usize;
+            if refresh[i] != Refresh::Empty {
+                continue;
+            }
+            let ((x0, x1, fx), (y0, y1, fy)) = (span(x, w), span(y, h));
+            let (mut sum, mut weight) = ([0.0f32; 3], 0.0f32);
+            for (cx, cy, wt) in [
+                (x0, y0, (1.0 - fx) * (1.0 - fy)),
+                (x1, y0, fx * (1.0 - fy)),
+                (x0, y1, (1.0 - fx) * fy),
+                (x1, y1, fx * fy),
+            ] {
+                let c = cy as usize * wu + cx as usize;
+                if wt > 0.0 && refresh[c] != Refresh::Empty {
+                    weight += wt;
+                    for (s, v) in sum.iter_mut().zip(linear[c]) {
+                        *s += wt * v;
+                    }
+                }
+            }
+            let want = sum.map(|s| display_u8(s / weight));
+            assert_eq!(r.display()[i], want, "pixel ({x}, {y})");
+            if let Some(shown) = during[i] {
+                assert_eq!(shown, want, "pixel ({x}, {y}) as first shown");
+            }
+            checked += 1;
+        }
+    }
+    assert!(checked > early / 2, "{checked} pixels of no colour checked");
+    converge(&mut r, &new, Budget::Rays(64));
+    assert_exact(&r, &new, "after the previews");
+}

@@ -131,6 +131,9 @@ pub struct Refiner {
     /// Pixels may have no colour of this view yet (a restart, a translation): the lattices
     /// completed in the first iteration are shown interpolated into them.
     previewing: bool,
+    /// The pass being previewed, how many of its tiles are ([`Self::preview_tiles`]) and
+    /// how many pixels that filled.
+    preview_mark: (u32, u64, usize),
 }
 
 impl Refiner {
@@ -173,6 +176,7 @@ impl Refiner {
             traced: Vec::new(),
             clock,
             previewing: true,
+            preview_mark: (0, 0, 0),
         };
         refiner.begin_redraw();
         Ok(refiner)
@@ -385,6 +389,7 @@ impl Refiner {
         self.control.restart();
         self.finish_when_cheap();
         self.cursor = Cursor::start_of(0);
+        self.preview_mark = (0, 0, 0);
     }
 
     /// The expected time to trace every pixel left, at the mean ray cost of the current
@@ -475,6 +480,9 @@ impl Refiner {
                 continue;
             }
             rays += self.flush(tracer);
+            if end != ScanEnd::PassEnd {
+                self.preview_scanned();
+            }
             match end {
                 ScanEnd::PassEnd => {
                     self.preview_after(self.cursor.pass);
@@ -569,24 +577,96 @@ impl Refiner {
     /// After pass `pass` has completed a lattice (the raster, or an edge pass before the
     /// last), the pixels of this view that have no colour yet show that lattice interpolated
     /// ([`RefreshSurface::preview`]: what is traced, and the final image, stay the same), so
-    /// a new view replaces the old one at once instead of pass by pass.
+    /// a new view replaces the old one at once instead of pass by pass. The tiles
+    /// [`Self::preview_scanned`] showed while the pass was scanned are not done again.
     fn preview_after(&mut self, pass: u32) {
-        if !self.previewing || pass + 1 >= self.geometry.pass_count() {
+        let Some(spacing) = self.preview_spacing(pass) else {
             return;
-        }
-        let spacing = match self.geometry.kind(pass) {
-            PassKind::Raster => self.geometry.spacing_px(),
-            PassKind::Edge { half_px } => half_px,
-            PassKind::Centre { .. } => return,
         };
-        let filled = self
-            .surface
-            .preview(spacing, self.geometry.offsets_px(), self.work);
+        let filled = self.preview_tiles(pass, spacing, u64::MAX);
         if filled == 0 {
             self.previewing = false;
-        } else {
-            self.dirty = self.dirty.union(self.work);
         }
+    }
+
+    /// While a lattice pass of the first iteration is scanned, shows the tiles whose
+    /// neighbours it has all finished (every corner of their pixels is then final) with that
+    /// lattice interpolated into their pixels of no colour, as [`Self::preview_after`] shows
+    /// the rest once the pass ends: the same pixels, each shown once, but the picture
+    /// sharpens tile row by tile row instead of all at once at the pass's end (P3's turn:
+    /// 1.9 % from the exact image through the whole edge pass of spacing 4, then 1.05 % once
+    /// it ended).
+    fn preview_scanned(&mut self) {
+        let pass = self.cursor.pass;
+        let Some(spacing) = self.preview_spacing(pass) else {
+            return;
+        };
+        // A tile's corners lie within one spacing (≤ a tile) of it: in the tiles around it,
+        // of which the scan finishes last the one right below and right of it.
+        let tiles_x = u64::from(self.work.width).div_ceil(u64::from(TILE_PX));
+        let upto = self.cursor.tile.saturating_sub(tiles_x + 1);
+        self.preview_tiles(pass, spacing, upto);
+    }
+
+    /// The lattice spacing the picture is previewed with after `pass`, if it is: the raster's
+    /// or an edge pass's before the last, while previewing.
+    fn preview_spacing(&self, pass: u32) -> Option<u32> {
+        if !self.previewing || pass + 1 >= self.geometry.pass_count() {
+            return None;
+        }
+        match self.geometry.kind(pass) {
+            PassKind::Raster => Some(self.geometry.spacing_px()),
+            PassKind::Edge { half_px } => Some(half_px),
+            PassKind::Centre { .. } => None,
+        }
+    }
+
+    /// Previews the work region's tiles of `pass` from the last one previewed up to `upto`
+    /// (exclusive, clamped to the region) with the lattice of `spacing`. Returns how many
+    /// pixels the previews of this pass have filled so far.
+    fn preview_tiles(&mut self, pass: u32, spacing: u32, upto: u64) -> usize {
+        let (from, mut filled) = match self.preview_mark {
+            (p, tiles, filled) if p == pass => (tiles, filled),
+            _ => (0, 0),
+        };
+        let work = self.work;
+        let side = u64::from(TILE_PX);
+        let tiles_x = u64::from(work.width).div_ceil(side);
+        let to = upto.min(tiles_x * u64::from(work.height).div_ceil(side));
+        if to > from {
+            // One rectangle for each row of tiles the range lies in.
+            for row in from / tiles_x..=(to - 1) / tiles_x {
+                let first = if row == from / tiles_x {
+                    from % tiles_x
+                } else {
+                    0
+                };
+                let end = if row == (to - 1) / tiles_x {
+                    (to - 1) % tiles_x + 1
+                } else {
+                    tiles_x
+                };
+                let x0 = u64::from(work.x) + first * side;
+                let y0 = u64::from(work.y) + row * side;
+                let x1 = (u64::from(work.x) + end * side).min(u64::from(work.x + work.width));
+                let y1 = (y0 + side).min(u64::from(work.y + work.height));
+                let rect = Rect {
+                    x: x0 as u32,
+                    y: y0 as u32,
+                    width: (x1 - x0) as u32,
+                    height: (y1 - y0) as u32,
+                };
+                let n = self
+                    .surface
+                    .preview(spacing, self.geometry.offsets_px(), rect);
+                if n > 0 {
+                    self.dirty = self.dirty.union(rect);
+                }
+                filled += n;
+            }
+        }
+        self.preview_mark = (pass, to.max(from), filled);
+        filled
     }
 
     /// Visits the pixels of the current pass from the cursor: interpolates or keeps those at or
