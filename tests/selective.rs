@@ -253,3 +253,68 @@ fn template_and_layer_light_are_close_to_back_sampling_on_the_sample() {
         );
     }
 }
+
+#[test]
+fn light_edits_on_a_reduced_lattice_reuse_the_block_means_and_equal_a_rebuild() {
+    let volume = Arc::new(sfpview::sample::bundled());
+    let scene = sfpview::scene::defaults::default_scene(&volume);
+    let illum = IllumOptions {
+        method: IllumMethod::Template,
+        rho: 1,
+        light_reduce: sfpview::model::sigma_means::KEEP_MIN_REDUCE,
+    };
+    let same_light = |model: &Model, what: &str| {
+        let fresh = Model::new(
+            Arc::clone(&volume),
+            model.scene().clone(),
+            model.illum(),
+            Arc::default(),
+        )
+        .expect("fresh model");
+        let (a, b) = (
+            &model.light().unwrap().fields,
+            &fresh.light().unwrap().fields,
+        );
+        assert_eq!(a.len(), b.len(), "{what}");
+        for (a, b) in a.iter().zip(b) {
+            assert!(a.values == b.values, "{what}: light differs from a rebuild");
+        }
+    };
+    let mut model =
+        Model::new(Arc::clone(&volume), scene.clone(), illum, Arc::default()).expect("model");
+    assert_eq!(
+        model.grid().sigma_means.kept_reduce(),
+        Some(illum.light_reduce),
+        "kept by the build"
+    );
+    for step in 0..3 {
+        let mut lit = model.scene().clone();
+        lit.light.direction = DVec3::new(0.3 * step as f64 - 0.4, 0.5, 1.0).normalize_or_zero();
+        let (edited, rebuilt) = model.update(lit, illum).expect("light edit");
+        assert!(rebuilt.light && !rebuilt.grid);
+        assert!(
+            Arc::ptr_eq(edited.grid(), model.grid()),
+            "the grid, and the means it keeps, are shared"
+        );
+        same_light(&edited, &format!("light edit {step}"));
+        model = edited;
+    }
+    // Another absorption on the same grid: its own means, then the light edit reads them.
+    let mut absorbing = model.scene().clone();
+    let ex = absorbing.channels[0].material.absorb_ex.get(0);
+    absorbing.channels[0].material.absorb_ex = sfpview::scene::Absorb::Scalar(2.0 * ex + 0.01);
+    let (edited, _) = model.update(absorbing, illum).expect("absorption edit");
+    same_light(&edited, "absorption edit");
+    let mut lit = edited.scene().clone();
+    lit.light.direction = DVec3::new(0.1, -0.6, 1.0).normalize_or_zero();
+    same_light(
+        &edited.update(lit, illum).expect("light edit").0,
+        "light after absorption",
+    );
+    // A window edit makes a new grid, which makes its means again.
+    let mut windowed = model.scene().clone();
+    windowed.channels[1].window[1] *= 0.8;
+    let (edited, rebuilt) = model.update(windowed, illum).expect("window edit");
+    assert!(rebuilt.grid && !Arc::ptr_eq(edited.grid(), model.grid()));
+    same_light(&edited, "window edit");
+}

@@ -13,6 +13,7 @@ use super::sigma::SigmaSource;
 use crate::error::IllumError;
 use crate::model::IndexBox;
 use glam::DVec3;
+use std::sync::Arc;
 
 /// σ^ex (1/µm) at each voxel centre, x fastest then y then z (the volume's order).
 #[derive(Clone, Copy, Debug)]
@@ -394,7 +395,7 @@ impl<S: SigmaSource> LatticeRead for OnVoxels<'_, S> {
 /// point together, computed only inside `window` (R³ fewer values than the voxels).
 pub(crate) struct LatticeSigma {
     fields: usize,
-    values: Vec<f32>,
+    values: Arc<Vec<f32>>,
     /// Signed strides and offset from canonical `(U, V, t)` of the frame it was made for to
     /// the window's point index.
     offset: i64,
@@ -404,70 +405,30 @@ pub(crate) struct LatticeSigma {
 impl LatticeSigma {
     /// The block means of `sigma` (reduction `reduce`) over `window` (real lattice
     /// coordinates, clamped to the lattice), to be read in the canonical coordinates of
-    /// `frame`. Lattice z-layers in parallel; each point's block summed in z, y, x order, so
-    /// every window holding a point gives it the same bits.
+    /// `frame`.
     pub(crate) fn new<S: SigmaSource>(
         sigma: &S,
         frame: &LightFrame,
         reduce: u32,
         window: IndexBox,
     ) -> Self {
-        use rayon::prelude::*;
-        let f_n = sigma.fields();
-        let vdims = sigma.dims();
-        let r = reduce.max(1) as usize;
-        let lattice = LightLattice::new(vdims, reduce).dims;
-        let window = window.clamped(lattice);
+        let values = Arc::new(block_means(sigma, reduce, window));
+        Self::from_means(values, sigma.fields(), sigma.dims(), frame, reduce, window)
+    }
+
+    /// The block means `values` that [`block_means`] made of a σ source of `fields` fields on
+    /// `vdims` voxels for `reduce` and `window`, to be read in the canonical coordinates of
+    /// `frame` (the means do not depend on it: a light of another direction reads the same).
+    pub(crate) fn from_means(
+        values: Arc<Vec<f32>>,
+        fields: usize,
+        vdims: [usize; 3],
+        frame: &LightFrame,
+        reduce: u32,
+        window: IndexBox,
+    ) -> Self {
+        let window = window.clamped(LightLattice::new(vdims, reduce).dims);
         let dims = [0, 1, 2].map(|a| window.hi[a].saturating_sub(window.lo[a]));
-        let layer = dims[0] * dims[1] * f_n;
-        let mut values = vec![0f32; layer * dims[2]];
-        if layer > 0 {
-            values
-                .par_chunks_mut(layer)
-                .enumerate()
-                .for_each(|(kz, out)| {
-                    let mut sums = vec![0f64; dims[0] * f_n];
-                    let x0 = window.lo[0] * r;
-                    let x1 = (window.hi[0] * r).min(vdims[0]);
-                    let len = x1.saturating_sub(x0);
-                    // One voxel row's σ, field-major (`sigma_run`: bit for bit `sigma`).
-                    let mut run = vec![0f64; len * f_n];
-                    let z_lattice = window.lo[2] + kz;
-                    let zs = z_lattice * r..((z_lattice + 1) * r).min(vdims[2]);
-                    for jy in 0..dims[1] {
-                        let y_lattice = window.lo[1] + jy;
-                        let ys = y_lattice * r..((y_lattice + 1) * r).min(vdims[1]);
-                        sums.iter_mut().for_each(|x| *x = 0.0);
-                        // Every voxel of the row of blocks, z then y then x: each block's
-                        // voxels are added in that order.
-                        for z in zs.clone() {
-                            for y in ys.clone() {
-                                let row = (z * vdims[1] + y) * vdims[0];
-                                sigma.sigma_run(row + x0, len, [x0, y, z], &mut run);
-                                for (f, field) in run.chunks_exact(len.max(1)).enumerate() {
-                                    // Each block's voxels of the row in x order, the sum held
-                                    // in a register (the same additions in the same order).
-                                    for (ix, block) in field.chunks(r).enumerate() {
-                                        let sum = &mut sums[ix * f_n + f];
-                                        *sum = block.iter().fold(*sum, |acc, &v| acc + v);
-                                    }
-                                }
-                            }
-                        }
-                        let zn = zs.len();
-                        let yn = ys.len();
-                        for ix in 0..dims[0] {
-                            let x_lattice = window.lo[0] + ix;
-                            let xn = ((x_lattice + 1) * r).min(vdims[0]) - x_lattice * r;
-                            let count = (zn * yn * xn) as f64;
-                            let at = (jy * dims[0] + ix) * f_n;
-                            for f in 0..f_n {
-                                out[at + f] = (sums[ix * f_n + f] / count) as f32;
-                            }
-                        }
-                    }
-                });
-        }
         // Canonical (U, V, t) → window index: real = m − 1 − c on a flipped axis.
         let window_stride = [1i64, dims[0] as i64, (dims[0] * dims[1]) as i64];
         let mut offset = 0i64;
@@ -484,12 +445,76 @@ impl LatticeSigma {
             }
         }
         Self {
-            fields: f_n,
+            fields,
             values,
             offset,
             strides,
         }
     }
+}
+
+/// The block means of `sigma` (reduction `reduce`, `R > 1`) over `window` (real lattice
+/// coordinates, clamped to the lattice), in the window's real order, all fields of a point
+/// together. Lattice z-layers in parallel; each point's block summed in z, y, x order, so
+/// every window holding a point gives it the same bits.
+pub(crate) fn block_means<S: SigmaSource>(sigma: &S, reduce: u32, window: IndexBox) -> Vec<f32> {
+    use rayon::prelude::*;
+    let f_n = sigma.fields();
+    let vdims = sigma.dims();
+    let r = reduce.max(1) as usize;
+    let lattice = LightLattice::new(vdims, reduce).dims;
+    let window = window.clamped(lattice);
+    let dims = [0, 1, 2].map(|a| window.hi[a].saturating_sub(window.lo[a]));
+    let layer = dims[0] * dims[1] * f_n;
+    let mut values = vec![0f32; layer * dims[2]];
+    if layer > 0 {
+        values
+            .par_chunks_mut(layer)
+            .enumerate()
+            .for_each(|(kz, out)| {
+                let mut sums = vec![0f64; dims[0] * f_n];
+                let x0 = window.lo[0] * r;
+                let x1 = (window.hi[0] * r).min(vdims[0]);
+                let len = x1.saturating_sub(x0);
+                // One voxel row's σ, field-major (`sigma_run`: bit for bit `sigma`).
+                let mut run = vec![0f64; len * f_n];
+                let z_lattice = window.lo[2] + kz;
+                let zs = z_lattice * r..((z_lattice + 1) * r).min(vdims[2]);
+                for jy in 0..dims[1] {
+                    let y_lattice = window.lo[1] + jy;
+                    let ys = y_lattice * r..((y_lattice + 1) * r).min(vdims[1]);
+                    sums.iter_mut().for_each(|x| *x = 0.0);
+                    // Every voxel of the row of blocks, z then y then x: each block's
+                    // voxels are added in that order.
+                    for z in zs.clone() {
+                        for y in ys.clone() {
+                            let row = (z * vdims[1] + y) * vdims[0];
+                            sigma.sigma_run(row + x0, len, [x0, y, z], &mut run);
+                            for (f, field) in run.chunks_exact(len.max(1)).enumerate() {
+                                // Each block's voxels of the row in x order, the sum held
+                                // in a register (the same additions in the same order).
+                                for (ix, block) in field.chunks(r).enumerate() {
+                                    let sum = &mut sums[ix * f_n + f];
+                                    *sum = block.iter().fold(*sum, |acc, &v| acc + v);
+                                }
+                            }
+                        }
+                    }
+                    let zn = zs.len();
+                    let yn = ys.len();
+                    for ix in 0..dims[0] {
+                        let x_lattice = window.lo[0] + ix;
+                        let xn = ((x_lattice + 1) * r).min(vdims[0]) - x_lattice * r;
+                        let count = (zn * yn * xn) as f64;
+                        let at = (jy * dims[0] + ix) * f_n;
+                        for f in 0..f_n {
+                            out[at + f] = (sums[ix * f_n + f] / count) as f32;
+                        }
+                    }
+                }
+            });
+    }
+    values
 }
 
 impl LatticeRead for LatticeSigma {

@@ -15,7 +15,7 @@ pub mod template;
 
 use crate::error::IllumError;
 use crate::memory::{MemoryError, try_collect, try_zeroed_vec};
-use crate::model::{Coeffs, Counters, DensityGrid, IndexBox};
+use crate::model::{Coeffs, Counters, DensityGrid, IndexBox, SigmaMeans};
 use crate::volume::grid;
 use glam::DVec3;
 use lattice::SigmaGrid;
@@ -544,9 +544,12 @@ pub struct LightFields {
     pub template: Option<Arc<TemplateState>>,
 }
 
-/// Template rays over a σ source: every field at once.
+/// Template rays over a σ source: every field at once, a reduced lattice's block means
+/// kept with the grid (`means`, for `coeffs`' absorption).
 struct TemplateRays<'a> {
     illuminator: &'a TemplateIlluminator,
+    means: &'a SigmaMeans,
+    coeffs: &'a Coeffs,
     l0: f32,
     counters: &'a Counters,
 }
@@ -555,8 +558,13 @@ impl GridSigmaFn for TemplateRays<'_> {
     type Output = Result<Vec<LightField>, MemoryError>;
 
     fn call<S: SigmaSource>(self, sigma: &S) -> Self::Output {
-        self.illuminator
-            .illuminate_fields(sigma, self.l0, self.counters)
+        self.illuminator.illuminate_fields_kept(
+            sigma,
+            self.means,
+            self.coeffs,
+            self.l0,
+            self.counters,
+        )
     }
 }
 
@@ -631,6 +639,8 @@ impl LightFields {
                 )?;
                 let rays = TemplateRays {
                     illuminator: &illuminator,
+                    means: &grid.sigma_means,
+                    coeffs,
                     l0: l0 as f32,
                     counters,
                 };

@@ -47,11 +47,13 @@ pub mod paths;
 pub mod selective;
 
 use crate::error::IllumError;
-use crate::illumination::lattice::{LatticeRead, LatticeSigma, LightFrame, OnVoxels, SigmaGrid};
+use crate::illumination::lattice::{
+    LatticeRead, LatticeSigma, LightFrame, OnVoxels, SigmaGrid, block_means,
+};
 use crate::illumination::sigma::SigmaSource;
 use crate::illumination::{IllumOptions, LightField, LightLattice, quantise};
 use crate::memory::{MemoryError, try_collect, try_vec_with};
-use crate::model::{Counters, IndexBox};
+use crate::model::{Coeffs, Counters, IndexBox, SigmaMeans};
 use glam::DVec3;
 pub use paths::{EntryExit, TemplatePath, hit_offsets};
 use rayon::prelude::*;
@@ -223,6 +225,36 @@ impl TemplateIlluminator {
             let sig = LatticeSigma::new(sigma, &self.frame, self.reduce, whole);
             self.illuminate_on(&sig, l0, counters)
         }
+    }
+
+    /// [`Self::illuminate_fields`] on a reduced lattice reading the block means `means`
+    /// keeps for `coeffs`' absorption on this grid (made of `sigma` when it has none for
+    /// them): the same fields, bit for bit, without reading every voxel again when only the
+    /// light changed. On the voxels (`R = 1`) σ is read where the rays pass, as there.
+    pub fn illuminate_fields_kept<S: SigmaSource>(
+        &self,
+        sigma: &S,
+        means: &SigmaMeans,
+        coeffs: &Coeffs,
+        l0: f32,
+        counters: &Counters,
+    ) -> Result<Vec<LightField>, MemoryError> {
+        if self.reduce <= 1 {
+            return self.illuminate_on(&OnVoxels(sigma), l0, counters);
+        }
+        let whole = IndexBox::new([0; 3], self.frame.dims);
+        let values = means.get_or_make(self.reduce, coeffs, || {
+            block_means(sigma, self.reduce, whole)
+        });
+        let sig = LatticeSigma::from_means(
+            values,
+            sigma.fields(),
+            sigma.dims(),
+            &self.frame,
+            self.reduce,
+            whole,
+        );
+        self.illuminate_on(&sig, l0, counters)
     }
 
     /// [`Self::illuminate_fields`] reading σ on the lattice from `sig`.

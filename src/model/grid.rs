@@ -349,6 +349,9 @@ pub struct DensityGrid {
     /// apart): `None` while stale after [`Self::rewindow`], until
     /// [`Self::rebuild_view_cells`]. The kernels skip the others.
     view_cells: Option<Arc<ViewCells>>,
+    /// The σ^ex block means a coarse light was last lit from on this grid (empty in a clone,
+    /// which is made to be changed).
+    pub sigma_means: super::SigmaMeans,
 }
 
 /// Label material indices are stored as `u16`; more label materials than this are refused.
@@ -416,6 +419,7 @@ impl DensityGrid {
             probe_material,
             probe: probe_material.and(probe),
             view_cells: None,
+            sigma_means: super::SigmaMeans::default(),
         };
         // Labels: nearest neighbour, so one material index per voxel suffices.
         if let Some(c) = materials.label_channel
@@ -500,6 +504,7 @@ impl DensityGrid {
         };
         slot.window = window;
         self.view_cells = None;
+        self.sigma_means = super::SigmaMeans::default();
         true
     }
 

@@ -8,6 +8,7 @@ pub mod clear;
 pub mod coeffs;
 pub mod counters;
 pub mod grid;
+pub mod sigma_means;
 pub mod space;
 pub mod view_cells;
 
@@ -16,5 +17,6 @@ pub use clear::ClearCells;
 pub use coeffs::Coeffs;
 pub use counters::{CounterSnapshot, Counters};
 pub use grid::{DensityGrid, DensitySample, ProbeBlock};
+pub use sigma_means::SigmaMeans;
 pub use space::VolumeBox;
 pub use view_cells::{CellMap, CellShape, ViewCells};
