@@ -1454,3 +1454,41 @@ fn an_edge_pass_shows_its_finished_tiles_before_it_ends_and_as_its_end_does() {
     converge(&mut r, &new, Budget::Rays(64));
     assert_exact(&r, &new, "after the previews");
 }
+
+#[test]
+fn after_a_cheap_view_the_steps_of_a_dear_one_keep_near_their_budget() {
+    // The old view's rays cost 1 µs of the injected clock, the new view's 10 µs. The new
+    // raster is sized by the old cost (one step, as the first response is); after it, the
+    // batches are sized by what the raster's 4 096 rays cost, so no step runs far past its
+    // 6 ms (at a fixed weight of 1/4 a batch the second step took 18 ms).
+    let (w, h) = (512, 512);
+    let (clock, dynamic) = manual_clock();
+    let cheap = Synth::new(w, h, Pattern::default()).charging(&clock, Duration::from_micros(1));
+    let turned = Pattern {
+        freq: 0.23,
+        ..Pattern::default()
+    };
+    let dear = Synth::new(w, h, turned).charging(&clock, Duration::from_micros(10));
+    let mut r = Refiner::with_clock(&cheap, timed(Duration::from_millis(40)), dynamic).unwrap();
+    let budget = Budget::Micros(6_000);
+    converge(&mut r, &cheap, budget);
+    r.restart(&dear);
+    let mut steps = 0;
+    loop {
+        let before = clock.now();
+        let p = r.step(&dear, budget);
+        let took = clock.now().saturating_sub(before);
+        if steps > 0 {
+            assert!(
+                took <= Duration::from_micros(9_600),
+                "step {steps}: {took:?} for {} rays",
+                p.rays
+            );
+        }
+        steps += 1;
+        if p.done {
+            break;
+        }
+    }
+    assert_exact(&r, &dear, "the dear view");
+}

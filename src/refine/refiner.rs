@@ -22,6 +22,13 @@ pub const PIPELINE_PARTS: usize = 4;
 /// ...of at least this many rays (a smaller batch is one part: tracing it is quick).
 pub const PIPELINE_MIN_RAYS: usize = 256;
 
+/// A batch of this many rays moves the measured ray cost halfway to its own: a batch weighs
+/// by its rays, so the few thousand rays that follow a new view's raster are sized by the
+/// raster's cost (16 384 rays: 89 % of the estimate), not by the last view's cheap sweep.
+/// At a fixed weight of 1/4 a batch, P3's first edge pass after a turn got 4 584 rays sized
+/// from the sweep's cost and took 43 ms of a 6 ms step.
+pub const COST_HALF_RAYS: f64 = 2048.0;
+
 /// Under [`Budget::Micros`] the clock is read every this many visited pixels.
 pub const DEADLINE_CHECK_VISITS: u32 = 1024;
 
@@ -840,7 +847,8 @@ impl Refiner {
         let spent = self.clock.now().saturating_sub(t0);
         self.edit_cost.add(spent, n as u64);
         let ns = spent.as_nanos() as f64 / n as f64;
-        self.ns_per_ray = Some(self.ns_per_ray.map_or(ns, |old| 0.75 * old + 0.25 * ns));
+        let w = n as f64 / (n as f64 + COST_HALF_RAYS);
+        self.ns_per_ray = Some(self.ns_per_ray.map_or(ns, |old| (1.0 - w) * old + w * ns));
         self.rays_total += n as u64;
         // Keep the buffers for the next batch.
         self.batch = batch;
