@@ -7,6 +7,7 @@ use sfpview::illumination::{IllumMethod, IllumOptions};
 use sfpview::render::{Counters, Model, Renderer};
 use sfpview::scene::Probe;
 use sfpview::viewing::Interp;
+use sfpview::volume::Volume;
 use std::sync::Arc;
 
 fn probe_at(a_um: [f64; 3], b_um: [f64; 3]) -> Probe {
@@ -15,6 +16,26 @@ fn probe_at(a_um: [f64; 3], b_um: [f64; 3]) -> Probe {
         b_um: Some(DVec3::from(b_um)),
         radius_um: 0.6,
         material: sfpview::scene::defaults::default_probe_material(),
+    }
+}
+
+/// `model`'s light fields equal, bit for bit, those of a model built afresh for its scene and
+/// illumination on `volume`.
+fn assert_light_as_rebuilt(volume: &Arc<Volume>, model: &Model, what: &str) {
+    let fresh = Model::new(
+        Arc::clone(volume),
+        model.scene().clone(),
+        model.illum(),
+        Arc::default(),
+    )
+    .expect("fresh model");
+    let (a, b) = (
+        &model.light().expect("the model's light").fields,
+        &fresh.light().expect("the fresh light").fields,
+    );
+    assert_eq!(a.len(), b.len(), "{what}: light fields");
+    for (a, b) in a.iter().zip(b) {
+        assert!(a.values == b.values, "{what}: light differs from a rebuild");
     }
 }
 
@@ -154,24 +175,7 @@ fn a_light_edit_after_probe_moves_equals_a_rebuild() {
         rho: 1,
         light_reduce: 1,
     };
-    let check = |model: &Model, what: &str| {
-        let fresh = Model::new(
-            Arc::clone(&volume),
-            model.scene().clone(),
-            model.illum(),
-            Arc::default(),
-        )
-        .expect("fresh model");
-        for (a, b) in model
-            .light()
-            .unwrap()
-            .fields
-            .iter()
-            .zip(&fresh.light().unwrap().fields)
-        {
-            assert!(a.values == b.values, "{what}: light differs from a rebuild");
-        }
-    };
+    let check = |model: &Model, what: &str| assert_light_as_rebuilt(&volume, model, what);
     let mut model =
         Model::new(Arc::clone(&volume), scene.clone(), illum, Arc::default()).expect("model");
     for step in 0..3 {
@@ -263,23 +267,7 @@ fn light_edits_on_a_reduced_lattice_reuse_the_block_means_and_equal_a_rebuild() 
         rho: 1,
         light_reduce: sfpview::model::sigma_means::KEEP_MIN_REDUCE,
     };
-    let same_light = |model: &Model, what: &str| {
-        let fresh = Model::new(
-            Arc::clone(&volume),
-            model.scene().clone(),
-            model.illum(),
-            Arc::default(),
-        )
-        .expect("fresh model");
-        let (a, b) = (
-            &model.light().unwrap().fields,
-            &fresh.light().unwrap().fields,
-        );
-        assert_eq!(a.len(), b.len(), "{what}");
-        for (a, b) in a.iter().zip(b) {
-            assert!(a.values == b.values, "{what}: light differs from a rebuild");
-        }
-    };
+    let same_light = |model: &Model, what: &str| assert_light_as_rebuilt(&volume, model, what);
     let mut model =
         Model::new(Arc::clone(&volume), scene.clone(), illum, Arc::default()).expect("model");
     assert_eq!(
