@@ -58,6 +58,7 @@ use glam::DVec3;
 pub use paths::{EntryExit, TemplatePath, hit_offsets};
 use rayon::prelude::*;
 pub use selective::{ChangedLight, RefreshRegion};
+use std::sync::Arc;
 use std::sync::atomic::{AtomicU16, AtomicU32, Ordering};
 
 /// Optical depth after which a ray's light counts as spent: `ln 10⁶`, i.e. `L < L0·10⁻⁶`
@@ -218,13 +219,7 @@ impl TemplateIlluminator {
         l0: f32,
         counters: &Counters,
     ) -> Result<Vec<LightField>, MemoryError> {
-        if self.reduce <= 1 {
-            self.illuminate_on(&OnVoxels(sigma), l0, counters)
-        } else {
-            let whole = IndexBox::new([0; 3], self.frame.dims);
-            let sig = LatticeSigma::new(sigma, &self.frame, self.reduce, whole);
-            self.illuminate_on(&sig, l0, counters)
-        }
+        self.illuminate_means(sigma, l0, counters, |make| Arc::new(make()))
     }
 
     /// [`Self::illuminate_fields`] on a reduced lattice reading the block means `means`
@@ -239,13 +234,25 @@ impl TemplateIlluminator {
         l0: f32,
         counters: &Counters,
     ) -> Result<Vec<LightField>, MemoryError> {
+        self.illuminate_means(sigma, l0, counters, |make| {
+            means.get_or_make(self.reduce, coeffs, make)
+        })
+    }
+
+    /// [`Self::illuminate_fields`] with the block means of a reduced lattice over the whole
+    /// lattice taken from `means`, which is handed what makes them from `sigma`.
+    fn illuminate_means<S: SigmaSource>(
+        &self,
+        sigma: &S,
+        l0: f32,
+        counters: &Counters,
+        means: impl FnOnce(&dyn Fn() -> Vec<f32>) -> Arc<Vec<f32>>,
+    ) -> Result<Vec<LightField>, MemoryError> {
         if self.reduce <= 1 {
             return self.illuminate_on(&OnVoxels(sigma), l0, counters);
         }
         let whole = IndexBox::new([0; 3], self.frame.dims);
-        let values = means.get_or_make(self.reduce, coeffs, || {
-            block_means(sigma, self.reduce, whole)
-        });
+        let values = means(&|| block_means(sigma, self.reduce, whole));
         let sig = LatticeSigma::from_means(
             values,
             sigma.fields(),
