@@ -794,6 +794,23 @@ fn the_table_starts_darker_than_the_specimen_yet_visible() {
 }
 
 #[test]
+fn the_table_checkbox_turns_on_the_table_the_shortcut_does() {
+    let mut h = sample_harness();
+    assert!(exact(h.state()), "the sample's picture is exact");
+    key(&mut h, egui::Key::T, egui::Modifiers::NONE);
+    let table = |h: &Harness<'_, SfpApp>| h.state().view_state().expect("state").scene.table;
+    let by_key = table(&h).expect("a table");
+    key(&mut h, egui::Key::T, egui::Modifiers::NONE);
+    assert!(table(&h).is_none());
+    step_until(&mut h, "the table-less picture exact again", exact);
+    press(&mut h, "Table");
+    // Its albedo from the exact picture's brightness, as the shortcut's: not the 0.3 of a
+    // window with no exact picture yet.
+    assert_eq!(table(&h), Some(by_key));
+    assert_ne!(by_key.albedo, [0.3; 3]);
+}
+
+#[test]
 fn shortcuts_reset_the_view_toggle_the_table_and_open_the_help() {
     let mut h = sample_harness();
     h.state_mut().push_edit(Edit::Zoom { factor: 2.0 });

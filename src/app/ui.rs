@@ -210,9 +210,8 @@ fn controls_ui(app: &mut SfpApp, ui: &mut egui::Ui) {
         ui.separator();
         light_ui(doc, ui, &mut edits);
         ui.separator();
-        let table = default_table_for(app);
         if let Some(doc) = &app.doc {
-            table_ui(doc, table, ui, &mut edits);
+            table_ui(doc, || default_table_for(app), ui, &mut edits);
         }
         app.edits.extend(edits);
         ui.separator();
@@ -612,8 +611,14 @@ fn light_ui(doc: &Document, ui: &mut egui::Ui, edits: &mut Vec<Edit>) {
     }
 }
 
-/// The table behind the volume.
-fn table_ui(doc: &Document, default: Table, ui: &mut egui::Ui, edits: &mut Vec<Edit>) {
+/// The table behind the volume; `default` is the table the checkbox turns on, made only then
+/// (it sorts the exact picture's brightness: about 2 ms at 768², once a frame before).
+fn table_ui(
+    doc: &Document,
+    default: impl FnOnce() -> Table,
+    ui: &mut egui::Ui,
+    edits: &mut Vec<Edit>,
+) {
     let unit = doc.unit();
     let table = doc.state.scene.table;
     let mut on = table.is_some();
@@ -625,7 +630,7 @@ fn table_ui(doc: &Document, default: Table, ui: &mut egui::Ui, edits: &mut Vec<E
         ))
         .changed()
     {
-        edits.push(Edit::Table(on.then_some(default)));
+        edits.push(Edit::Table(on.then(default)));
     }
     let Some(mut t) = table else {
         return;
