@@ -575,6 +575,12 @@ impl eframe::App for SfpApp {
         logic::apply_edits(self);
     }
 
+    /// The panels' own colour: the panels paint no background of their own (see
+    /// [`ui::app_ui`]), so the clear shows through them.
+    fn clear_color(&self, visuals: &egui::Visuals) -> [f32; 4] {
+        visuals.panel_fill.to_normalized_gamma_f32()
+    }
+
     fn save(&mut self, storage: &mut dyn eframe::Storage) {
         // A command-line screenshot run leaves the user's settings alone.
         if !self.startup.exit_when_exact {

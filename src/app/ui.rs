@@ -16,11 +16,23 @@ use egui::Color32;
 /// Default width of the side panel, points.
 const SIDE_PANEL_WIDTH: f32 = 360.0;
 
+/// A panel's frame without its fill: the window is cleared to the panels' colour (see
+/// [`SfpApp::clear_color`](eframe::App::clear_color)), and a software GL pays for every pixel
+/// painted, a third of each frame's pixels for the panels' backgrounds.
+fn unfilled(ui: &egui::Ui) -> egui::Frame {
+    egui::Frame::side_top_panel(ui.style()).fill(Color32::TRANSPARENT)
+}
+
 /// The whole window: menu bar, side panel, status bar, picture, help.
 pub fn app_ui(app: &mut SfpApp, ui: &mut egui::Ui) {
-    egui::Panel::top("menu").show(ui, |ui| menu_bar_ui(app, ui));
-    egui::Panel::bottom("status").show(ui, |ui| status_ui(app, ui));
+    egui::Panel::top("menu")
+        .frame(unfilled(ui))
+        .show(ui, |ui| menu_bar_ui(app, ui));
+    egui::Panel::bottom("status")
+        .frame(unfilled(ui))
+        .show(ui, |ui| status_ui(app, ui));
     egui::Panel::left("controls")
+        .frame(unfilled(ui))
         .resizable(true)
         .default_size(SIDE_PANEL_WIDTH)
         .size_range(260.0..=560.0)
