@@ -64,24 +64,27 @@ pub fn window_ui(
         0.0,
         color.gamma_multiply(0.18),
     );
-    // Bars, log counts.
+    // Bars, log counts: one mesh of plain quads. Side by side, they need no anti-aliased
+    // edges, and a software GL sets up a fifth of the triangles of a rectangle shape each
+    // (two for its fill, eight for its feathered outline).
     let peak = hist.counts.iter().copied().max().unwrap_or(1).max(1) as f64;
     let bar_w = rect.width() / hist.counts.len() as f32;
+    let mut bars = egui::Mesh::default();
     for (b, &count) in hist.counts.iter().enumerate() {
         if count == 0 {
             continue;
         }
         let h = ((count as f64).ln_1p() / peak.ln_1p()) as f32 * (rect.height() - 2.0);
         let x = rect.left() + b as f32 * bar_w;
-        painter.rect_filled(
+        bars.add_colored_rect(
             Rect::from_min_max(
                 Pos2::new(x, rect.bottom() - h),
                 Pos2::new(x + bar_w, rect.bottom()),
             ),
-            0.0,
             Color32::from_gray(150),
         );
     }
+    painter.add(egui::Shape::mesh(bars));
     // The handles.
     let mut new = window;
     let raw_per_point = span / f64::from(rect.width().max(1.0));
