@@ -1456,6 +1456,38 @@ fn an_edge_pass_shows_its_finished_tiles_before_it_ends_and_as_its_end_does() {
 }
 
 #[test]
+fn a_timed_step_ends_with_a_new_views_raster() {
+    // Rays of 1 µs of the injected clock and steps of 6 ms: the raster's 4 096 rays leave
+    // time in the first step after a turn, and that step ends with the raster all the same
+    // (its preview is the whole new view). Steps with a ray budget go on.
+    let (w, h) = (512, 512);
+    let (clock, dynamic) = manual_clock();
+    let view = Synth::new(w, h, Pattern::default()).charging(&clock, Duration::from_micros(1));
+    let turned = Pattern {
+        freq: 0.23,
+        ..Pattern::default()
+    };
+    let turned = Synth::new(w, h, turned).charging(&clock, Duration::from_micros(1));
+    let mut r = Refiner::with_clock(&view, timed(Duration::from_millis(40)), dynamic).unwrap();
+    let budget = Budget::Micros(6_000);
+    converge(&mut r, &view, budget);
+    r.restart(&turned);
+    let before = clock.now();
+    let p = r.step(&turned, budget);
+    assert_eq!(
+        (p.rays, p.pass),
+        (4096, 1),
+        "the raster, then the step's end"
+    );
+    assert!(clock.now().saturating_sub(before) < Duration::from_millis(5));
+    converge(&mut r, &turned, budget);
+    assert_exact(&r, &turned, "the turned view");
+    // By rays: the step goes on past the raster.
+    r.restart(&view);
+    assert_eq!(r.step(&view, Budget::Rays(5000)).rays, 5000);
+}
+
+#[test]
 fn after_a_cheap_view_the_steps_of_a_dear_one_keep_near_their_budget() {
     // The old view's rays cost 1 µs of the injected clock, the new view's 10 µs. The new
     // raster is sized by the old cost (one step, as the first response is); after it, the

@@ -492,8 +492,16 @@ impl Refiner {
             }
             match end {
                 ScanEnd::PassEnd => {
+                    let raster = self.cursor.pass == 0;
                     self.preview_after(self.cursor.pass);
                     self.next_pass(&mut iteration_clock, paced);
+                    // A timed step ends with a new view's raster, whose preview shows the
+                    // whole view: the picture answers as soon as it can. (Going on into the
+                    // next pass, P1's first step after a turn took 10 ms of its 6: the batch
+                    // sized by the last view's cheaper rays.)
+                    if raster && paced {
+                        break;
+                    }
                 }
                 ScanEnd::BatchFull => {}
                 ScanEnd::Deadline => break,
