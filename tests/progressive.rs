@@ -1488,6 +1488,33 @@ fn a_timed_step_ends_with_a_new_views_raster() {
 }
 
 #[test]
+fn a_timed_step_after_a_raster_of_one_full_batch_goes_on() {
+    // At 1024² the raster is one full batch (16 384 rays), the size of the first batch after
+    // a view whose rays cost 0.25 µs: the first step after a turn ends with it before its end
+    // is seen, and the next step goes on into the next pass rather than end at once with no
+    // ray traced.
+    let (w, h) = (1024, 1024);
+    let (clock, dynamic) = manual_clock();
+    let view = Synth::new(w, h, Pattern::default()).charging(&clock, Duration::from_nanos(250));
+    let turned = Pattern {
+        freq: 0.23,
+        ..Pattern::default()
+    };
+    let turned = Synth::new(w, h, turned).charging(&clock, Duration::from_micros(1));
+    let mut r = Refiner::with_clock(&view, timed(Duration::from_millis(40)), dynamic).unwrap();
+    let budget = Budget::Micros(6_000);
+    converge(&mut r, &view, budget);
+    r.restart(&turned);
+    assert_eq!(r.step(&turned, budget).rays, 16_384, "the raster");
+    let steps = converge(&mut r, &turned, budget);
+    assert!(
+        steps[0].rays > 0,
+        "the step after the raster traced nothing"
+    );
+    assert_exact(&r, &turned, "the turned view");
+}
+
+#[test]
 fn after_a_cheap_view_the_steps_of_a_dear_one_keep_near_their_budget() {
     // The old view's rays cost 1 µs of the injected clock, the new view's 10 µs. The new
     // raster is sized by the old cost (one step, as the first response is); after it, the

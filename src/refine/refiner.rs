@@ -498,8 +498,10 @@ impl Refiner {
                     // A timed step ends with a new view's raster, whose preview shows the
                     // whole view: the picture answers as soon as it can. (Going on into the
                     // next pass, P1's first step after a turn took 10 ms of its 6: the batch
-                    // sized by the last view's cheaper rays.)
-                    if raster && paced {
+                    // sized by the last view's cheaper rays.) Unless the step traced none of
+                    // it: a raster of one full batch (P3's, 1024²) ends the step before its
+                    // end is seen.
+                    if raster && paced && rays > 0 {
                         break;
                     }
                 }
