@@ -173,6 +173,31 @@ fn manual_clock() -> (Arc<ManualClock>, Arc<dyn Clock>) {
     (clock, dynamic)
 }
 
+/// A turn on an injected clock: a refiner converged in 6 ms steps ([`TURN_STEP`], a timed
+/// schedule of 40 ms an iteration) on a `w × h` view whose rays cost `old_ray` each, then
+/// restarted for a turned view whose rays cost `new_ray`. Returns the refiner, the clock, the
+/// first view and the turned one.
+fn turned_on_a_clock(
+    (w, h): (u32, u32),
+    old_ray: Duration,
+    new_ray: Duration,
+) -> (Refiner, Arc<ManualClock>, Synth, Synth) {
+    let (clock, dynamic) = manual_clock();
+    let view = Synth::new(w, h, Pattern::default()).charging(&clock, old_ray);
+    let pattern = Pattern {
+        freq: 0.23,
+        ..Pattern::default()
+    };
+    let turned = Synth::new(w, h, pattern).charging(&clock, new_ray);
+    let mut r = Refiner::with_clock(&view, timed(Duration::from_millis(40)), dynamic).unwrap();
+    converge(&mut r, &view, TURN_STEP);
+    r.restart(&turned);
+    (r, clock, view, turned)
+}
+
+/// The window's step budget, as [`turned_on_a_clock`] steps.
+const TURN_STEP: Budget = Budget::Micros(6_000);
+
 fn fixed(spacing_px: u32, blur_prevention: bool) -> RefinerOptions {
     RefinerOptions {
         spacing_px,
@@ -1460,18 +1485,9 @@ fn a_timed_step_ends_with_a_new_views_raster() {
     // Rays of 1 µs of the injected clock and steps of 6 ms: the raster's 4 096 rays leave
     // time in the first step after a turn, and that step ends with the raster all the same
     // (its preview is the whole new view). Steps with a ray budget go on.
-    let (w, h) = (512, 512);
-    let (clock, dynamic) = manual_clock();
-    let view = Synth::new(w, h, Pattern::default()).charging(&clock, Duration::from_micros(1));
-    let turned = Pattern {
-        freq: 0.23,
-        ..Pattern::default()
-    };
-    let turned = Synth::new(w, h, turned).charging(&clock, Duration::from_micros(1));
-    let mut r = Refiner::with_clock(&view, timed(Duration::from_millis(40)), dynamic).unwrap();
-    let budget = Budget::Micros(6_000);
-    converge(&mut r, &view, budget);
-    r.restart(&turned);
+    let us = Duration::from_micros(1);
+    let (mut r, clock, view, turned) = turned_on_a_clock((512, 512), us, us);
+    let budget = TURN_STEP;
     let before = clock.now();
     let p = r.step(&turned, budget);
     assert_eq!(
@@ -1493,18 +1509,12 @@ fn a_timed_step_after_a_raster_of_one_full_batch_goes_on() {
     // a view whose rays cost 0.25 µs: the first step after a turn ends with it before its end
     // is seen, and the next step goes on into the next pass rather than end at once with no
     // ray traced.
-    let (w, h) = (1024, 1024);
-    let (clock, dynamic) = manual_clock();
-    let view = Synth::new(w, h, Pattern::default()).charging(&clock, Duration::from_nanos(250));
-    let turned = Pattern {
-        freq: 0.23,
-        ..Pattern::default()
-    };
-    let turned = Synth::new(w, h, turned).charging(&clock, Duration::from_micros(1));
-    let mut r = Refiner::with_clock(&view, timed(Duration::from_millis(40)), dynamic).unwrap();
-    let budget = Budget::Micros(6_000);
-    converge(&mut r, &view, budget);
-    r.restart(&turned);
+    let (mut r, _, _, turned) = turned_on_a_clock(
+        (1024, 1024),
+        Duration::from_nanos(250),
+        Duration::from_micros(1),
+    );
+    let budget = TURN_STEP;
     assert_eq!(r.step(&turned, budget).rays, 16_384, "the raster");
     let steps = converge(&mut r, &turned, budget);
     assert!(
@@ -1520,18 +1530,12 @@ fn after_a_cheap_view_the_steps_of_a_dear_one_keep_near_their_budget() {
     // raster is sized by the old cost (one step, as the first response is); after it, the
     // batches are sized by what the raster's 4 096 rays cost, so no step runs far past its
     // 6 ms (at a fixed weight of 1/4 a batch the second step took 18 ms).
-    let (w, h) = (512, 512);
-    let (clock, dynamic) = manual_clock();
-    let cheap = Synth::new(w, h, Pattern::default()).charging(&clock, Duration::from_micros(1));
-    let turned = Pattern {
-        freq: 0.23,
-        ..Pattern::default()
-    };
-    let dear = Synth::new(w, h, turned).charging(&clock, Duration::from_micros(10));
-    let mut r = Refiner::with_clock(&cheap, timed(Duration::from_millis(40)), dynamic).unwrap();
-    let budget = Budget::Micros(6_000);
-    converge(&mut r, &cheap, budget);
-    r.restart(&dear);
+    let (mut r, clock, _, dear) = turned_on_a_clock(
+        (512, 512),
+        Duration::from_micros(1),
+        Duration::from_micros(10),
+    );
+    let budget = TURN_STEP;
     let mut steps = 0;
     loop {
         let before = clock.now();
