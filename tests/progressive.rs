@@ -189,7 +189,8 @@ fn turned_on_a_clock(
         ..Pattern::default()
     };
     let turned = Synth::new(w, h, pattern).charging(&clock, new_ray);
-    let mut r = Refiner::with_clock(&view, timed(Duration::from_millis(40)), dynamic).unwrap();
+    let mut r = Refiner::with_clock(&view, timed(Duration::from_millis(40)), dynamic)
+        .expect("a refiner of the view");
     converge(&mut r, &view, TURN_STEP);
     r.restart(&turned);
     (r, clock, view, turned)
