@@ -1482,6 +1482,114 @@ fn an_edge_pass_shows_its_finished_tiles_before_it_ends_and_as_its_end_does() {
 }
 
 #[test]
+fn a_centres_pass_shows_the_raster_with_its_traced_centres_before_it_ends_and_as_its_end_does() {
+    // 5 × 4 tiles, the raster of spacing 8. After a restart, step one ray at a time through
+    // the first centres pass (pass 1: the centres of the raster's squares) and watch the
+    // pixels of no colour.
+    let (w, h) = (5 * TILE_PX, 4 * TILE_PX);
+    let old = Synth::new(w, h, Pattern::default());
+    let new = Synth::new(
+        w,
+        h,
+        Pattern {
+            freq: 0.3,
+            ..Pattern::default()
+        },
+    );
+    let mut r = Refiner::with_options(&old, fixed(8, true)).unwrap();
+    converge(&mut r, &old, Budget::Rays(u64::MAX));
+    r.restart(&new);
+    let mut p = r.step(&new, Budget::Rays(1));
+    while p.pass < 1 {
+        p = r.step(&new, Budget::Rays(1));
+    }
+    let empty = |r: &Refiner, i: usize| r.surface().refresh[i] == Refresh::Empty;
+    let before = r.display().to_vec();
+    let raster_preview = r.linear().to_vec();
+    let mut during: Vec<Option<[u8; 3]>> = vec![None; before.len()];
+    while p.pass == 1 {
+        for (i, (now, was)) in r.display().iter().zip(&before).enumerate() {
+            if empty(&r, i) && now != was {
+                during[i] = Some(*now);
+            }
+        }
+        p = r.step(&new, Budget::Rays(1));
+    }
+    assert!(p.pass == 2 && p.iteration == 0, "{p:?}");
+    let early = during.iter().flatten().count();
+    assert!(early > 0, "nothing shown before the pass ended");
+    // Each pixel of no colour in a square whose centre was traced shows the linear
+    // interpolation of the triangle (two of the square's corners and its centre) it lies
+    // in, from the points with a colour (weights renormalised), and showed it when it first
+    // changed; in a square whose centre was interpolated it keeps the raster's preview.
+    let (wu, refresh, linear) = (w as usize, &r.surface().refresh, r.linear());
+    let mut checked = (0, 0);
+    for y in 0..h {
+        for x in 0..w {
+            let i = y as usize * wu + x as usize;
+            if refresh[i] != Refresh::Empty {
+                continue;
+            }
+            let (x0, y0) = (f64::from(x - x % 8), f64::from(y - y % 8));
+            let centre = (x0 + 4.0, y0 + 4.0);
+            let index = |(px, py): (f64, f64)| {
+                (px < f64::from(w) && py < f64::from(h)).then(|| py as usize * wu + px as usize)
+            };
+            if !index(centre).is_some_and(|c| refresh[c].is_traced()) {
+                assert_eq!(linear[i], raster_preview[i], "pixel ({x}, {y}) kept");
+                checked.1 += 1;
+                continue;
+            }
+            let corners = [
+                (x0, y0),
+                (x0 + 8.0, y0),
+                (x0 + 8.0, y0 + 8.0),
+                (x0, y0 + 8.0),
+            ];
+            // Barycentric weights of the pixel in each triangle (corner, next corner, centre):
+            // the one where none is negative holds it.
+            let (px, py) = (f64::from(x), f64::from(y));
+            let triangle = (0..4)
+                .map(|k| {
+                    let [a, b, c] = [corners[k], corners[(k + 1) % 4], centre];
+                    let area = (b.0 - a.0) * (c.1 - a.1) - (c.0 - a.0) * (b.1 - a.1);
+                    let wa = ((b.0 - px) * (c.1 - py) - (c.0 - px) * (b.1 - py)) / area;
+                    let wb = ((c.0 - px) * (a.1 - py) - (a.0 - px) * (c.1 - py)) / area;
+                    [(a, wa), (b, wb), (c, 1.0 - wa - wb)]
+                })
+                .find(|t| t.iter().all(|&(_, wt)| wt >= -1e-9))
+                .unwrap();
+            let (mut sum, mut weight) = ([0.0f64; 3], 0.0f64);
+            for (point, wt) in triangle {
+                if let Some(c) = index(point).filter(|&c| wt > 1e-9 && refresh[c] != Refresh::Empty)
+                {
+                    weight += wt;
+                    for (s, v) in sum.iter_mut().zip(linear[c]) {
+                        *s += wt * f64::from(v);
+                    }
+                }
+            }
+            for (got, want) in linear[i].iter().zip(sum.map(|s| s / weight)) {
+                assert!(
+                    (f64::from(*got) - want).abs() < 1e-5,
+                    "pixel ({x}, {y}): {got} against {want}"
+                );
+            }
+            if let Some(shown) = during[i] {
+                assert_eq!(shown, r.display()[i], "pixel ({x}, {y}) as first shown");
+            }
+            checked.0 += 1;
+        }
+    }
+    assert!(
+        checked.0 > early / 2 && checked.1 > 0,
+        "{checked:?} pixels checked"
+    );
+    converge(&mut r, &new, Budget::Rays(64));
+    assert_exact(&r, &new, "after the previews");
+}
+
+#[test]
 fn a_timed_step_ends_with_a_new_views_raster() {
     // Rays of 1 µs of the injected clock and steps of 6 ms: the raster's 4 096 rays leave
     // time in the first step after a turn, and that step ends with the raster all the same

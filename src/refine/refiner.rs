@@ -70,6 +70,28 @@ impl Default for RefinerOptions {
 /// The side of the square tiles a pass is scanned in ([`Refiner::scan`]), pixels.
 pub const TILE_PX: u32 = 32;
 
+/// A complete lattice of the surface that a preview interpolates (see
+/// [`RefreshSurface::preview`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Lattice {
+    /// The square lattice of this spacing (the raster, or the pixels of an edge pass and
+    /// before).
+    Square(u32),
+    /// The square lattice of this spacing with the centres of its squares (after a centres
+    /// pass).
+    Quincunx(u32),
+}
+
+impl Lattice {
+    /// How far from a pixel the points of the last pass that its preview reads can lie.
+    fn reach_px(self) -> u32 {
+        match self {
+            Self::Square(spacing) => spacing,
+            Self::Quincunx(spacing) => spacing / 2,
+        }
+    }
+}
+
 /// The halvings of the lattice (two passes each: half-spacings 2 and 1) that a first response
 /// leaves to the sweep that follows it (see [`Refiner::iteration_passes`]): their pixels,
 /// scattered over the view, cost about twice as much traced in the first response as by the
@@ -597,10 +619,10 @@ impl Refiner {
     /// a new view replaces the old one at once instead of pass by pass. The tiles
     /// [`Self::preview_scanned`] showed while the pass was scanned are not done again.
     fn preview_after(&mut self, pass: u32) {
-        let Some(spacing) = self.preview_spacing(pass) else {
+        let Some(lattice) = self.preview_lattice(pass) else {
             return;
         };
-        let filled = self.preview_tiles(pass, spacing, u64::MAX);
+        let filled = self.preview_tiles(pass, lattice, u64::MAX);
         if filled == 0 {
             self.previewing = false;
         }
@@ -615,33 +637,37 @@ impl Refiner {
     /// it ended).
     fn preview_scanned(&mut self) {
         let pass = self.cursor.pass;
-        let Some(spacing) = self.preview_spacing(pass) else {
+        let Some(lattice) = self.preview_lattice(pass) else {
             return;
         };
-        // A tile's corners lie within one spacing (≤ a tile) of it: in the tiles around it,
-        // of which the scan finishes last the one right below and right of it.
+        // The points of this pass that a tile's pixels read lie within `reach` (at most a
+        // spacing) of it: in the tiles `⌈reach/TILE_PX⌉` around it, of which the scan
+        // finishes last the one that far below and right of it.
         let tiles_x = u64::from(self.work.width).div_ceil(u64::from(TILE_PX));
-        let upto = self.cursor.tile.saturating_sub(tiles_x + 1);
-        self.preview_tiles(pass, spacing, upto);
+        let around = u64::from(lattice.reach_px().div_ceil(TILE_PX));
+        let upto = self.cursor.tile.saturating_sub(around * (tiles_x + 1));
+        self.preview_tiles(pass, lattice, upto);
     }
 
-    /// The lattice spacing the picture is previewed with after `pass`, if it is: the raster's
-    /// or an edge pass's before the last, while previewing.
-    fn preview_spacing(&self, pass: u32) -> Option<u32> {
+    /// The lattice the picture is previewed with after `pass`, if it is (while previewing,
+    /// after any pass but the last): the raster's; the raster's with the centres of its
+    /// squares after a centres pass; the square lattice of half the spacing after an edge
+    /// pass.
+    fn preview_lattice(&self, pass: u32) -> Option<Lattice> {
         if !self.previewing || pass + 1 >= self.geometry.pass_count() {
             return None;
         }
-        match self.geometry.kind(pass) {
-            PassKind::Raster => Some(self.geometry.spacing_px()),
-            PassKind::Edge { half_px } => Some(half_px),
-            PassKind::Centre { .. } => None,
-        }
+        Some(match self.geometry.kind(pass) {
+            PassKind::Raster => Lattice::Square(self.geometry.spacing_px()),
+            PassKind::Centre { half_px } => Lattice::Quincunx(2 * half_px),
+            PassKind::Edge { half_px } => Lattice::Square(half_px),
+        })
     }
 
     /// Previews the work region's tiles of `pass` from the last one previewed up to `upto`
-    /// (exclusive, clamped to the region) with the lattice of `spacing`. Returns how many
-    /// pixels the previews of this pass have filled so far.
-    fn preview_tiles(&mut self, pass: u32, spacing: u32, upto: u64) -> usize {
+    /// (exclusive, clamped to the region) with `lattice`. Returns how many pixels the
+    /// previews of this pass have filled so far.
+    fn preview_tiles(&mut self, pass: u32, lattice: Lattice, upto: u64) -> usize {
         let (from, mut filled) = match self.preview_mark {
             (p, tiles, filled) if p == pass => (tiles, filled),
             _ => (0, 0),
@@ -673,9 +699,13 @@ impl Refiner {
                     width: (x1 - x0) as u32,
                     height: (y1 - y0) as u32,
                 };
-                let n = self
-                    .surface
-                    .preview(spacing, self.geometry.offsets_px(), rect);
+                let offsets = self.geometry.offsets_px();
+                let n = match lattice {
+                    Lattice::Square(spacing) => self.surface.preview(spacing, offsets, rect),
+                    Lattice::Quincunx(spacing) => {
+                        self.surface.preview_quincunx(spacing, offsets, rect)
+                    }
+                };
                 if n > 0 {
                     self.dirty = self.dirty.union(rect);
                 }

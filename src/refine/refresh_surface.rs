@@ -310,6 +310,161 @@ impl RefreshSurface {
     }
 }
 
+impl RefreshSurface {
+    /// [`Self::preview`] from the lattice of spacing `spacing` with the centres of its squares
+    /// (a quincunx: the raster and a centres pass, a square lattice turned 45° of spacing
+    /// `spacing/√2`): every [`Refresh::Empty`] pixel of `within` shows the linear
+    /// interpolation in the triangle around it of a square's two corners and its centre
+    /// (the points that have a colour, weights renormalised). Along the squares' sides it
+    /// equals the square preview; inside them it also reads the centres, where the square
+    /// preview reads the corners alone. Only the squares whose centre was traced are filled:
+    /// one interpolated from its corners (the refiner's mean of the four) adds nothing they
+    /// do not say, and its pixels keep the square preview shown before. Returns how many
+    /// pixels it filled.
+    pub fn preview_quincunx(&mut self, spacing: u32, offsets: (u32, u32), within: Rect) -> usize {
+        let (w, h) = (self.width, self.height);
+        if spacing < 2 || w == 0 || h == 0 {
+            return 0;
+        }
+        let x_end = within.x.saturating_add(within.width).min(w);
+        let y_end = within.y.saturating_add(within.height).min(h);
+        if within.x >= x_end || within.y >= y_end {
+            return 0;
+        }
+        let d = i64::from(spacing);
+        let half = (spacing / 2) as usize;
+        // The lattice line at or before `c` (it may lie before the image).
+        let base = |c: u32, offset: u32| {
+            let first = i64::from(offset % spacing);
+            first + (i64::from(c) - first).div_euclid(d) * d
+        };
+        // The points a pixel reads lie less than a spacing before it and at most one after,
+        // on the rows of its square's sides and centre: those copied, `[r, g, b, 1]` where a
+        // pixel has a colour and zeros where it has none or lies outside the image, so that
+        // every pixel reads its three points and weighs them without a branch.
+        let x_lo = i64::from(within.x) - d;
+        let cols = (i64::from(x_end) + d - x_lo) as usize;
+        let y_lo = i64::from(within.y) - d;
+        let mut slot = vec![0usize; (i64::from(y_end) + d - y_lo) as usize];
+        let mut copied = vec![[0.0f32; 4]; cols];
+        let mut traced = vec![false; cols];
+        for y in within.y..y_end {
+            let b = base(y, offsets.1);
+            for r in [b, b + d / 2, b + d] {
+                let place = &mut slot[(r - y_lo) as usize];
+                if *place != 0 || !(0..i64::from(h)).contains(&r) {
+                    continue;
+                }
+                *place = copied.len() / cols;
+                let row = r as usize * w as usize;
+                for c in x_lo..x_lo + cols as i64 {
+                    let i = row + c.max(0) as usize;
+                    let (rgb, state) = if (0..i64::from(w)).contains(&c) {
+                        (self.linear[i], self.refresh[i])
+                    } else {
+                        ([0.0; 3], Refresh::Empty)
+                    };
+                    let [r, g, b] = rgb;
+                    copied.push(match state {
+                        Refresh::Empty => [0.0; 4],
+                        _ => [r, g, b, 1.0],
+                    });
+                    traced.push(state.is_traced());
+                }
+            }
+        }
+        // Per column of `within`: its square's lower corner among the copied columns, and `u`
+        // in spacings (computed once a column, not at every pixel: a division each).
+        let columns: Vec<(usize, f32)> = (within.x..x_end)
+            .map(|x| {
+                let x0 = base(x, offsets.0);
+                (
+                    (x0 - x_lo) as usize,
+                    (i64::from(x) - x0) as f32 / spacing as f32,
+                )
+            })
+            .collect();
+        let wu = w as usize;
+        let Self {
+            refresh,
+            linear,
+            display,
+            ..
+        } = self;
+        linear
+            .par_chunks_mut(wu)
+            .zip(display.par_chunks_mut(wu))
+            .zip(refresh.par_chunks(wu))
+            .enumerate()
+            .skip(within.y as usize)
+            .take((y_end - within.y) as usize)
+            .map(|(y, ((linear, display), refresh))| {
+                let y0 = base(y as u32, offsets.1);
+                let v = (y as i64 - y0) as f32 / spacing as f32;
+                // The copied rows of the square's lower side, centre and upper side.
+                let at = [y0, y0 + d / 2, y0 + d].map(|r| slot[(r - y_lo) as usize] * cols);
+                let rows = at.map(|i| &copied[i..][..cols]);
+                let centres = &traced[at[1]..][..cols];
+                let mut filled = 0;
+                for (k, &(c, u)) in columns.iter().enumerate() {
+                    let xi = within.x as usize + k;
+                    // A square whose centre was interpolated from its corners keeps their
+                    // preview: its centre adds nothing they do not say.
+                    if refresh[xi] != Refresh::Empty || !centres[c + half] {
+                        continue;
+                    }
+                    let mut sum = [0.0f32; 4];
+                    for ((cx, cy), wt) in quincunx_weights(u, v) {
+                        let p = rows[cy][c + cx * half];
+                        for (s, v) in sum.iter_mut().zip(p) {
+                            *s += wt * v;
+                        }
+                    }
+                    let [r, g, b, weight] = sum;
+                    if weight > 0.0 {
+                        store_colour(
+                            &mut linear[xi],
+                            &mut display[xi],
+                            [r, g, b].map(|s| s / weight),
+                        );
+                        filled += 1;
+                    }
+                }
+                filled
+            })
+            .sum()
+    }
+}
+
+/// The three points of a square of the quincunx (corners and centre in half spacings from its
+/// lower corner: `(0, 0)`, `(2, 0)`, `(1, 1)`, …) whose triangle holds `(u, v)` (in spacings,
+/// each in `[0, 1)`), with their barycentric weights.
+#[inline]
+fn quincunx_weights(u: f32, v: f32) -> [((usize, usize), f32); 3] {
+    let centre = (1, 1);
+    if v <= u && v <= 1.0 - u {
+        // Below the centre: the lower side.
+        [((0, 0), 1.0 - u - v), ((2, 0), u - v), (centre, 2.0 * v)]
+    } else if u >= v && u >= 1.0 - v {
+        // Right of it: the right side.
+        [
+            ((2, 0), u - v),
+            ((2, 2), u + v - 1.0),
+            (centre, 2.0 * (1.0 - u)),
+        ]
+    } else if v >= u && v >= 1.0 - u {
+        // Above it: the upper side.
+        [
+            ((2, 2), u + v - 1.0),
+            ((0, 2), v - u),
+            (centre, 2.0 * (1.0 - v)),
+        ]
+    } else {
+        // Left of it: the left side.
+        [((0, 2), v - u), ((0, 0), 1.0 - u - v), (centre, 2.0 * u)]
+    }
+}
+
 /// A pixel's colour `rgb` into its linear value and its display value (kept in step).
 #[inline]
 fn store_colour(linear: &mut [f32; 3], display: &mut [u8; 3], rgb: [f32; 3]) {
@@ -356,6 +511,75 @@ mod tests {
         assert_eq!(s.refresh[s.index(1, 1)], Refresh::Empty);
         assert_eq!(s.display[s.index(1, 1)], [display_u8(0.3); 3]);
         assert_eq!(filled, 15 - 5 - 1 - 1);
+    }
+
+    #[test]
+    fn a_quincunx_preview_is_linear_in_each_triangle_and_fills_only_squares_of_traced_centres() {
+        // 19 × 13, spacing 4 at offsets (3, 5): lattice lines x ∈ {3, 7, 11, 15}, y ∈ {1, 5,
+        // 9}; centres at x ≡ 1 and y ≡ 3 (mod 4). Every point a colour linear in (x, y).
+        let (w, h) = (19, 13);
+        let f = |x: u32, y: u32| {
+            let (x, y) = (x as f32, y as f32);
+            [0.01 * x + 0.02 * y, 0.5 - 0.01 * y, 0.03 * x]
+        };
+        let mut s = RefreshSurface::new(w, h);
+        for y in 0..h {
+            for x in 0..w {
+                let corner = x % 4 == 3 && y % 4 == 1;
+                let centre = x % 4 == 1 && y % 4 == 3;
+                if corner || centre {
+                    let i = s.index(x, y);
+                    s.set_colour(i, f(x, y));
+                    s.refresh[i] = Refresh::Traced(0);
+                }
+            }
+        }
+        // The square from (7, 5) to (11, 9) has an interpolated centre; (4, 2) a colour.
+        let dull = s.index(9, 7);
+        s.refresh[dull] = Refresh::Interpolated(0);
+        let kept = s.index(4, 2);
+        s.set_colour(kept, [0.9; 3]);
+        s.refresh[kept] = Refresh::Interpolated(3);
+        let filled = s.preview_quincunx(4, (3, 5), Rect::full(w, h));
+        let mut inside = 0;
+        for y in 0..h {
+            for x in 0..w {
+                let i = s.index(x, y);
+                let in_dull = (7..11).contains(&x) && (5..9).contains(&y);
+                if s.refresh[i] != Refresh::Empty {
+                    continue;
+                }
+                if in_dull {
+                    assert_eq!(s.linear[i], [0.0; 3], "({x}, {y}) of the dull square");
+                    continue;
+                }
+                // A square whose corners and centre all lie in the image: exactly linear.
+                if (3..15).contains(&x) && (1..9).contains(&y) {
+                    for (got, want) in s.linear[i].iter().zip(f(x, y)) {
+                        assert!(
+                            (got - want).abs() < 1e-6,
+                            "({x}, {y}): {got} against {want}"
+                        );
+                    }
+                    assert_eq!(s.display[i], s.linear[i].map(display_u8));
+                    inside += 1;
+                }
+            }
+        }
+        // 3 × 2 squares of 16 pixels, less their 2 points each, the dull square's and the
+        // kept pixel.
+        assert_eq!(inside, 6 * 14 - 14 - 1);
+        assert_eq!(
+            s.linear[kept], [0.9; 3],
+            "a pixel with a refresh value keeps its colour"
+        );
+        assert_eq!(s.refresh[s.index(4, 3)], Refresh::Empty);
+        // Every pixel of no colour but the dull square's and those whose triangle holds no
+        // point with a colour (before the first lattice row, left of the first centre).
+        assert!(
+            filled > inside && filled < w as usize * h as usize,
+            "{filled}"
+        );
     }
 
     #[test]
