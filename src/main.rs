@@ -5,6 +5,13 @@ use clap::Parser as _;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
+    // The shared pool's threads under their own name: otherwise they take the name of the
+    // thread that first used the pool (in the window, the loader's), and a profile or
+    // `/proc` reads the refinement's rays as the loading's. Only fails when a pool exists
+    // already, which nothing has made yet.
+    let _ = rayon::ThreadPoolBuilder::new()
+        .thread_name(|i| format!("sfpview-pool-{i}"))
+        .build_global();
     let cli = sfpview::cli::Cli::parse();
     sfpview::memory::set_override(cli.memory_limit);
     let result = match cli.command {

@@ -246,18 +246,22 @@ impl RefreshSurface {
         // Spans computed once a line (a division each), not at every pixel.
         let (columns, column_lines) = lattice(within.x, x_end, offsets.0, w);
         let (rows, row_lines) = lattice(within.y, y_end, offsets.1, h);
-        // The colours at the lattice points, copied (`None`: no colour). Nothing this call
+        // The colours at the lattice points, copied (`[r, g, b, 1]`, zeros where no colour). Nothing
         // writes is read (it writes only `Empty` pixels, which no corner takes), so the rows
         // can then be filled in parallel from the copy.
         let wu = w as usize;
         let stride = column_lines.len();
         let (refresh, linear) = (&self.refresh, &self.linear);
-        let corners: Vec<Option<[f32; 3]>> = row_lines
+        let corners: Vec<[f32; 4]> = row_lines
             .iter()
             .flat_map(|&r| {
                 column_lines.iter().map(move |&c| {
                     let i = r * wu + c;
-                    (refresh[i] != Refresh::Empty).then_some(linear[i])
+                    let [r, g, b] = linear[i];
+                    match refresh[i] {
+                        Refresh::Empty => [0.0; 4],
+                        _ => [r, g, b, 1.0],
+                    }
                 })
             })
             .collect();
@@ -289,18 +293,21 @@ impl RefreshSurface {
                         (upper[x0], (1.0 - fx) * fy),
                         (upper[x1], fx * fy),
                     ];
-                    let mut sum = [0.0f32; 3];
-                    let mut weight = 0.0f32;
+                    // A corner of no colour adds zeros (`x + 0 = x`: the sums of the corners
+                    // with one), so no corner is branched on.
+                    let mut sum = [0.0f32; 4];
                     for (corner, wt) in around {
-                        if let Some(rgb) = corner.filter(|_| wt > 0.0) {
-                            weight += wt;
-                            for (s, v) in sum.iter_mut().zip(rgb) {
-                                *s += wt * v;
-                            }
+                        for (s, v) in sum.iter_mut().zip(corner) {
+                            *s += wt * v;
                         }
                     }
+                    let [r, g, b, weight] = sum;
                     if weight > 0.0 {
-                        store_colour(&mut linear[x], &mut display[x], sum.map(|s| s / weight));
+                        store_colour(
+                            &mut linear[x],
+                            &mut display[x],
+                            [r, g, b].map(|s| s / weight),
+                        );
                         filled += 1;
                     }
                 }
