@@ -1590,6 +1590,87 @@ fn a_centres_pass_shows_the_raster_with_its_traced_centres_before_it_ends_and_as
 }
 
 #[test]
+fn an_edge_pass_previews_its_lattice_after_a_centres_pass_that_traced_no_centre() {
+    // A smooth picture (the disc and the line panned far away): no centre of the raster's
+    // squares varies enough to be traced, so the centres pass's preview fills nothing; the
+    // edge pass after it still shows the lattice of spacing 4 in the pixels of no colour.
+    // Steps of 1 µs on a clock that ticks 1 µs a reading end after one deadline check's
+    // visits, so the passes are seen in parts, as the window's timed steps see them.
+    let (w, h) = (8 * TILE_PX, 6 * TILE_PX);
+    let smooth = |freq| Pattern {
+        pan: (-1000, -1000),
+        freq,
+        ..Pattern::default()
+    };
+    let old = Synth::new(w, h, smooth(0.03));
+    let new = Synth::new(w, h, smooth(0.02));
+    let clock: Arc<dyn Clock> = Arc::new(ManualClock::ticking(Duration::from_micros(1)));
+    let mut r = Refiner::with_clock(&old, fixed(8, true), clock).unwrap();
+    converge(&mut r, &old, Budget::Rays(u64::MAX));
+    r.restart(&new);
+    let mut p = r.step(&new, Budget::Micros(1));
+    while p.pass < 3 {
+        p = r.step(&new, Budget::Micros(1));
+    }
+    assert_eq!(p.iteration, 0, "{p:?}");
+    let refresh = &r.surface().refresh;
+    let traced_centres = (0..h)
+        .flat_map(|y| (0..w).map(move |x| (x, y)))
+        .filter(|&(x, y)| x % 8 == 4 && y % 8 == 4)
+        .filter(|&(x, y)| refresh[(y * w + x) as usize].is_traced())
+        .count();
+    assert_eq!(
+        traced_centres, 0,
+        "the picture should be too smooth to trace a centre"
+    );
+    // Each pixel of no colour shows the lattice of spacing 4 interpolated from its corners.
+    let (wu, linear) = (w as usize, r.linear());
+    let span = |c: u32, n: u32| {
+        let lo = c - c % 4;
+        if lo + 4 >= n {
+            (lo, lo, 0.0)
+        } else {
+            (lo, lo + 4, (c - lo) as f32 / 4.0)
+        }
+    };
+    let mut checked = 0;
+    for y in 0..h {
+        for x in 0..w {
+            let i = y as usize * wu + x as usize;
+            if refresh[i] != Refresh::Empty {
+                continue;
+            }
+            let ((x0, x1, fx), (y0, y1, fy)) = (span(x, w), span(y, h));
+            let (mut sum, mut weight) = ([0.0f32; 3], 0.0f32);
+            for (cx, cy, wt) in [
+                (x0, y0, (1.0 - fx) * (1.0 - fy)),
+                (x1, y0, fx * (1.0 - fy)),
+                (x0, y1, (1.0 - fx) * fy),
+                (x1, y1, fx * fy),
+            ] {
+                let c = cy as usize * wu + cx as usize;
+                if wt > 0.0 && refresh[c] != Refresh::Empty {
+                    weight += wt;
+                    for (s, v) in sum.iter_mut().zip(linear[c]) {
+                        *s += wt * v;
+                    }
+                }
+            }
+            for (got, want) in linear[i].iter().zip(sum.map(|s| s / weight)) {
+                assert!(
+                    (got - want).abs() < 1e-6,
+                    "pixel ({x}, {y}): {got} against {want}"
+                );
+            }
+            checked += 1;
+        }
+    }
+    assert!(checked > 0, "no pixel of no colour checked");
+    converge(&mut r, &new, Budget::Rays(64));
+    assert_exact(&r, &new, "after the previews");
+}
+
+#[test]
 fn a_timed_step_ends_with_a_new_views_raster() {
     // Rays of 1 µs of the injected clock and steps of 6 ms: the raster's 4 096 rays leave
     // time in the first step after a turn, and that step ends with the raster all the same

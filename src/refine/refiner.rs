@@ -623,7 +623,9 @@ impl Refiner {
             return;
         };
         let filled = self.preview_tiles(pass, lattice, u64::MAX);
-        if filled == 0 {
+        // A square preview fills every pixel of no colour left: none filled, none left. (A
+        // quincunx fills only the squares of traced centres, maybe none.)
+        if filled == 0 && matches!(lattice, Lattice::Square(_)) {
             self.previewing = false;
         }
     }
