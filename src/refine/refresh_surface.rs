@@ -246,9 +246,9 @@ impl RefreshSurface {
         // Spans computed once a line (a division each), not at every pixel.
         let (columns, column_lines) = lattice(within.x, x_end, offsets.0, w);
         let (rows, row_lines) = lattice(within.y, y_end, offsets.1, h);
-        // The colours at the lattice points, copied (`[r, g, b, 1]`, zeros where no colour). Nothing
-        // writes is read (it writes only `Empty` pixels, which no corner takes), so the rows
-        // can then be filled in parallel from the copy.
+        // The colours at the lattice points, copied (`[r, g, b, 1]`, zeros where no colour).
+        // Nothing this call writes is read (it writes only `Empty` pixels, which no corner
+        // takes), so the rows can then be filled in parallel from the copy.
         let wu = w as usize;
         let stride = column_lines.len();
         let (refresh, linear) = (&self.refresh, &self.linear);
@@ -315,9 +315,7 @@ impl RefreshSurface {
             })
             .sum()
     }
-}
 
-impl RefreshSurface {
     /// [`Self::preview`] from the lattice of spacing `spacing` with the centres of its squares
     /// (a quincunx: the raster and a centres pass, a square lattice turned 45° of spacing
     /// `spacing/√2`): every [`Refresh::Empty`] pixel of `within` shows the linear
