@@ -293,21 +293,8 @@ impl RefreshSurface {
                         (upper[x0], (1.0 - fx) * fy),
                         (upper[x1], fx * fy),
                     ];
-                    // A corner of no colour adds zeros (`x + 0 = x`: the sums of the corners
-                    // with one), so no corner is branched on.
-                    let mut sum = [0.0f32; 4];
-                    for (corner, wt) in around {
-                        for (s, v) in sum.iter_mut().zip(corner) {
-                            *s += wt * v;
-                        }
-                    }
-                    let [r, g, b, weight] = sum;
-                    if weight > 0.0 {
-                        store_colour(
-                            &mut linear[x],
-                            &mut display[x],
-                            [r, g, b].map(|s| s / weight),
-                        );
+                    if let Some(rgb) = weighted_mean(around) {
+                        store_colour(&mut linear[x], &mut display[x], rgb);
                         filled += 1;
                     }
                 }
@@ -418,20 +405,11 @@ impl RefreshSurface {
                     if refresh[xi] != Refresh::Empty || !centres[c + half] {
                         continue;
                     }
-                    let mut sum = [0.0f32; 4];
-                    for ((cx, cy), wt) in quincunx_weights(u, v) {
-                        let p = rows[cy][c + cx * half];
-                        for (s, v) in sum.iter_mut().zip(p) {
-                            *s += wt * v;
-                        }
-                    }
-                    let [r, g, b, weight] = sum;
-                    if weight > 0.0 {
-                        store_colour(
-                            &mut linear[xi],
-                            &mut display[xi],
-                            [r, g, b].map(|s| s / weight),
-                        );
+                    let around = quincunx_weights(u, v)
+                        .into_iter()
+                        .map(|((cx, cy), wt)| (rows[cy][c + cx * half], wt));
+                    if let Some(rgb) = weighted_mean(around) {
+                        store_colour(&mut linear[xi], &mut display[xi], rgb);
                         filled += 1;
                     }
                 }
@@ -439,6 +417,21 @@ impl RefreshSurface {
             })
             .sum()
     }
+}
+
+/// The mean of the colours of `points` (`[r, g, b, 1]`, zeros where no colour) by their
+/// weights, unless none with a colour has weight. A point of no colour adds zeros (`x + 0 =
+/// x`: the sums of the points with one), so no point is branched on.
+#[inline]
+fn weighted_mean(points: impl IntoIterator<Item = ([f32; 4], f32)>) -> Option<[f32; 3]> {
+    let mut sum = [0.0f32; 4];
+    for (point, wt) in points {
+        for (s, v) in sum.iter_mut().zip(point) {
+            *s += wt * v;
+        }
+    }
+    let [r, g, b, weight] = sum;
+    (weight > 0.0).then(|| [r, g, b].map(|s| s / weight))
 }
 
 /// The three points of a square of the quincunx (corners and centre in half spacings from its
