@@ -1393,11 +1393,10 @@ fn translate_recomputes_the_interpolated_pixels_near_the_border_only() {
     assert_exact(&r, &moved, "translated");
 }
 
-#[test]
-fn an_edge_pass_shows_its_finished_tiles_before_it_ends_and_as_its_end_does() {
-    // 5 × 4 tiles. After a restart, step one ray at a time through the first edge pass
-    // (pass 2 at spacing 8: the lattice of spacing 4) and watch the pixels of no colour.
-    let (w, h) = (5 * TILE_PX, 4 * TILE_PX);
+/// A refiner on a `w × h` view (the raster of spacing 8, a fixed schedule) converged, then
+/// restarted for a view of finer detail and stepped one ray at a time until `pass` begins:
+/// the refiner, the new view's tracer and the last step's progress.
+fn restarted_at_pass((w, h): (u32, u32), pass: u32) -> (Refiner, Synth, StepProgress) {
     let old = Synth::new(w, h, Pattern::default());
     let new = Synth::new(
         w,
@@ -1407,25 +1406,77 @@ fn an_edge_pass_shows_its_finished_tiles_before_it_ends_and_as_its_end_does() {
             ..Pattern::default()
         },
     );
-    let mut r = Refiner::with_options(&old, fixed(8, true)).unwrap();
+    let mut r = Refiner::with_options(&old, fixed(8, true)).expect("a refiner of the view");
     converge(&mut r, &old, Budget::Rays(u64::MAX));
     r.restart(&new);
     let mut p = r.step(&new, Budget::Rays(1));
-    while p.pass < 2 {
+    while p.pass < pass {
         p = r.step(&new, Budget::Rays(1));
     }
-    let empty = |r: &Refiner, i: usize| r.surface().refresh[i] == Refresh::Empty;
+    (r, new, p)
+}
+
+/// Steps `r` one ray at a time while its steps end in `pass` (`p` the last one's progress),
+/// and returns the colour each pixel of no colour took during them, when it changed, and the
+/// progress of the step that left the pass.
+fn shown_during_pass(
+    r: &mut Refiner,
+    new: &Synth,
+    mut p: StepProgress,
+    pass: u32,
+) -> (Vec<Option<[u8; 3]>>, StepProgress) {
     let before = r.display().to_vec();
-    // The colour each pixel of no colour took during the pass, when it changed.
     let mut during: Vec<Option<[u8; 3]>> = vec![None; before.len()];
-    while p.pass == 2 {
+    while p.pass == pass {
         for (i, (now, was)) in r.display().iter().zip(&before).enumerate() {
-            if empty(&r, i) && now != was {
+            if r.surface().refresh[i] == Refresh::Empty && now != was {
                 during[i] = Some(*now);
             }
         }
-        p = r.step(&new, Budget::Rays(1));
+        p = r.step(new, Budget::Rays(1));
     }
+    (during, p)
+}
+
+/// The square lattice of `spacing` at offsets (0, 0) interpolated at `(x, y)` from the
+/// corners with a colour (weights renormalised), as a preview shows it.
+fn square_preview_at(r: &Refiner, spacing: u32, (x, y): (u32, u32)) -> [f32; 3] {
+    let (w, h) = r.size();
+    let (wu, refresh, linear) = (w as usize, &r.surface().refresh, r.linear());
+    let span = |c: u32, n: u32| {
+        let lo = c - c % spacing;
+        if lo + spacing >= n {
+            (lo, lo, 0.0)
+        } else {
+            (lo, lo + spacing, (c - lo) as f32 / spacing as f32)
+        }
+    };
+    let ((x0, x1, fx), (y0, y1, fy)) = (span(x, w), span(y, h));
+    let (mut sum, mut weight) = ([0.0f32; 3], 0.0f32);
+    for (cx, cy, wt) in [
+        (x0, y0, (1.0 - fx) * (1.0 - fy)),
+        (x1, y0, fx * (1.0 - fy)),
+        (x0, y1, (1.0 - fx) * fy),
+        (x1, y1, fx * fy),
+    ] {
+        let c = cy as usize * wu + cx as usize;
+        if wt > 0.0 && refresh[c] != Refresh::Empty {
+            weight += wt;
+            for (s, v) in sum.iter_mut().zip(linear[c]) {
+                *s += wt * v;
+            }
+        }
+    }
+    sum.map(|s| s / weight)
+}
+
+#[test]
+fn an_edge_pass_shows_its_finished_tiles_before_it_ends_and_as_its_end_does() {
+    // 5 × 4 tiles. After a restart, step one ray at a time through the first edge pass
+    // (pass 2 at spacing 8: the lattice of spacing 4) and watch the pixels of no colour.
+    let (w, h) = (5 * TILE_PX, 4 * TILE_PX);
+    let (mut r, new, p) = restarted_at_pass((w, h), 2);
+    let (during, p) = shown_during_pass(&mut r, &new, p, 2);
     assert!(p.pass > 2 && p.iteration == 0, "{p:?}");
     // Shown before the pass ended: at least the three rows of tiles above the last one.
     let early = during.iter().flatten().count();
@@ -1436,15 +1487,7 @@ fn an_edge_pass_shows_its_finished_tiles_before_it_ends_and_as_its_end_does() {
     // Each shows the lattice of spacing 4 interpolated from all its corners (those with a
     // colour, weights renormalised), and showed it when it first changed: a preview comes
     // once, complete, not from a tile's corners before its neighbours were scanned.
-    let (wu, refresh, linear) = (w as usize, &r.surface().refresh, r.linear());
-    let span = |c: u32, n: u32| {
-        let lo = c - c % 4;
-        if lo + 4 >= n {
-            (lo, lo, 0.0)
-        } else {
-            (lo, lo + 4, (c - lo) as f32 / 4.0)
-        }
-    };
+    let (wu, refresh) = (w as usize, &r.surface().refresh);
     let mut checked = 0;
     for y in 0..h {
         for x in 0..w {
@@ -1452,23 +1495,7 @@ fn an_edge_pass_shows_its_finished_tiles_before_it_ends_and_as_its_end_does() {
             if refresh[i] != Refresh::Empty {
                 continue;
             }
-            let ((x0, x1, fx), (y0, y1, fy)) = (span(x, w), span(y, h));
-            let (mut sum, mut weight) = ([0.0f32; 3], 0.0f32);
-            for (cx, cy, wt) in [
-                (x0, y0, (1.0 - fx) * (1.0 - fy)),
-                (x1, y0, fx * (1.0 - fy)),
-                (x0, y1, (1.0 - fx) * fy),
-                (x1, y1, fx * fy),
-            ] {
-                let c = cy as usize * wu + cx as usize;
-                if wt > 0.0 && refresh[c] != Refresh::Empty {
-                    weight += wt;
-                    for (s, v) in sum.iter_mut().zip(linear[c]) {
-                        *s += wt * v;
-                    }
-                }
-            }
-            let want = sum.map(|s| display_u8(s / weight));
+            let want = square_preview_at(&r, 4, (x, y)).map(display_u8);
             assert_eq!(r.display()[i], want, "pixel ({x}, {y})");
             if let Some(shown) = during[i] {
                 assert_eq!(shown, want, "pixel ({x}, {y}) as first shown");
@@ -1487,34 +1514,9 @@ fn a_centres_pass_shows_the_raster_with_its_traced_centres_before_it_ends_and_as
     // the first centres pass (pass 1: the centres of the raster's squares) and watch the
     // pixels of no colour.
     let (w, h) = (5 * TILE_PX, 4 * TILE_PX);
-    let old = Synth::new(w, h, Pattern::default());
-    let new = Synth::new(
-        w,
-        h,
-        Pattern {
-            freq: 0.3,
-            ..Pattern::default()
-        },
-    );
-    let mut r = Refiner::with_options(&old, fixed(8, true)).unwrap();
-    converge(&mut r, &old, Budget::Rays(u64::MAX));
-    r.restart(&new);
-    let mut p = r.step(&new, Budget::Rays(1));
-    while p.pass < 1 {
-        p = r.step(&new, Budget::Rays(1));
-    }
-    let empty = |r: &Refiner, i: usize| r.surface().refresh[i] == Refresh::Empty;
-    let before = r.display().to_vec();
+    let (mut r, new, p) = restarted_at_pass((w, h), 1);
     let raster_preview = r.linear().to_vec();
-    let mut during: Vec<Option<[u8; 3]>> = vec![None; before.len()];
-    while p.pass == 1 {
-        for (i, (now, was)) in r.display().iter().zip(&before).enumerate() {
-            if empty(&r, i) && now != was {
-                during[i] = Some(*now);
-            }
-        }
-        p = r.step(&new, Budget::Rays(1));
-    }
+    let (during, p) = shown_during_pass(&mut r, &new, p, 1);
     assert!(p.pass == 2 && p.iteration == 0, "{p:?}");
     let early = during.iter().flatten().count();
     assert!(early > 0, "nothing shown before the pass ended");
@@ -1625,14 +1627,6 @@ fn an_edge_pass_previews_its_lattice_after_a_centres_pass_that_traced_no_centre(
     );
     // Each pixel of no colour shows the lattice of spacing 4 interpolated from its corners.
     let (wu, linear) = (w as usize, r.linear());
-    let span = |c: u32, n: u32| {
-        let lo = c - c % 4;
-        if lo + 4 >= n {
-            (lo, lo, 0.0)
-        } else {
-            (lo, lo + 4, (c - lo) as f32 / 4.0)
-        }
-    };
     let mut checked = 0;
     for y in 0..h {
         for x in 0..w {
@@ -1640,23 +1634,7 @@ fn an_edge_pass_previews_its_lattice_after_a_centres_pass_that_traced_no_centre(
             if refresh[i] != Refresh::Empty {
                 continue;
             }
-            let ((x0, x1, fx), (y0, y1, fy)) = (span(x, w), span(y, h));
-            let (mut sum, mut weight) = ([0.0f32; 3], 0.0f32);
-            for (cx, cy, wt) in [
-                (x0, y0, (1.0 - fx) * (1.0 - fy)),
-                (x1, y0, fx * (1.0 - fy)),
-                (x0, y1, (1.0 - fx) * fy),
-                (x1, y1, fx * fy),
-            ] {
-                let c = cy as usize * wu + cx as usize;
-                if wt > 0.0 && refresh[c] != Refresh::Empty {
-                    weight += wt;
-                    for (s, v) in sum.iter_mut().zip(linear[c]) {
-                        *s += wt * v;
-                    }
-                }
-            }
-            for (got, want) in linear[i].iter().zip(sum.map(|s| s / weight)) {
+            for (got, want) in linear[i].iter().zip(square_preview_at(&r, 4, (x, y))) {
                 assert!(
                     (got - want).abs() < 1e-6,
                     "pixel ({x}, {y}): {got} against {want}"
