@@ -257,11 +257,7 @@ impl RefreshSurface {
             .flat_map(|&r| {
                 column_lines.iter().map(move |&c| {
                     let i = r * wu + c;
-                    let [r, g, b] = linear[i];
-                    match refresh[i] {
-                        Refresh::Empty => [0.0; 4],
-                        _ => [r, g, b, 1.0],
-                    }
+                    point(linear[i], refresh[i])
                 })
             })
             .collect();
@@ -356,11 +352,7 @@ impl RefreshSurface {
                     } else {
                         ([0.0; 3], Refresh::Empty)
                     };
-                    let [r, g, b] = rgb;
-                    copied.push(match state {
-                        Refresh::Empty => [0.0; 4],
-                        _ => [r, g, b, 1.0],
-                    });
+                    copied.push(point(rgb, state));
                     traced.push(state.is_traced());
                 }
             }
@@ -416,6 +408,16 @@ impl RefreshSurface {
                 filled
             })
             .sum()
+    }
+}
+
+/// A pixel of colour `rgb` and refresh value `state` as a preview's point: `[r, g, b, 1]`, or
+/// zeros when it has no colour (see [`weighted_mean`]).
+#[inline]
+fn point([r, g, b]: [f32; 3], state: Refresh) -> [f32; 4] {
+    match state {
+        Refresh::Empty => [0.0; 4],
+        _ => [r, g, b, 1.0],
     }
 }
 
