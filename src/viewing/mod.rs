@@ -22,6 +22,7 @@
 
 pub mod integrator;
 pub mod kernel;
+pub mod lanes;
 pub mod planes;
 pub mod reference;
 pub mod table;
