@@ -210,6 +210,11 @@ struct PlaneSteps<'w> {
     inner: [u64; 2],
 }
 
+/// A bilinear cell as a plane walk reads it: per in-plane axis the lower index times its
+/// stride, the step to the upper one and the upper weight in fixed point; and the linear index
+/// of its lower corner.
+type Cell = ([(usize, usize, i64); 2], usize);
+
 /// One voxel in the fixed point of a bilinear walk's in-plane coordinates: 32 bits of
 /// fraction. A sample's position is `q₀ + m·q̇` exactly, so a walk stepped one plane at a
 /// time and one computed at any plane read the same cells and weights; rounding `q̇` to
@@ -312,7 +317,7 @@ impl<'w> PlaneSteps<'w> {
     /// The bilinear cell of sample `m` (on its plane): [`lerp_fixed`] along `a` and `b`, and
     /// the linear index of its lower corner.
     #[inline(always)]
-    fn bilinear(&self, m: usize) -> ([(usize, usize, i64); 2], usize) {
+    fn bilinear(&self, m: usize) -> Cell {
         let [na, nb] = self.n;
         let [sa, sb, sp] = self.s;
         let [qa, qb] = self.q(m);
@@ -990,9 +995,17 @@ impl<'a, T: Raw> Kernel<'a, T> {
         let mut lit = [[0.0f32; LANES]; 4];
         let mut grey = [[[0.0f32; LANES]; 4]; G];
         let mut delta = [0.0f32; LANES];
-        for l in 0..LANES {
+        // The cells first, each prefetched, then their reads: the eight samples' misses
+        // overlap (0.92–0.97× the time of a full render of P2 without, medians of 24 in one
+        // process, faster in 19 of 24 pairs twice; P1, in the cache, the same).
+        let cells: [Cell; LANES] = std::array::from_fn(|l| {
+            let cell = steps.bilinear(group[l.min(group.len() - 1)]);
+            let ([(_, da, _), (_, db, _)], i00) = cell;
+            self.prefetch_voxels(&[i00, i00 + da + db]);
+            cell
+        });
+        for (l, &([(_, da, qa), (_, db, qb)], i00)) in cells.iter().enumerate() {
             let m = group[l.min(group.len() - 1)];
-            let ([(_, da, qa), (_, db, qb)], i00) = steps.bilinear(m);
             fa[l] = fixed_weight(qa);
             fb[l] = fixed_weight(qb);
             for (n, i) in [i00, i00 + da, i00 + db, i00 + da + db]
