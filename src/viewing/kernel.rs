@@ -103,6 +103,15 @@ struct Plain<'k, 'a, T, const G: usize> {
     scale: f32,
 }
 
+/// Occupied samples of a specialised walk taken together (see [`Kernel::plain_group`]): the
+/// first `len` of `m`, and their cells.
+#[derive(Clone, Copy, Debug)]
+struct Group {
+    m: [usize; LANES],
+    len: usize,
+    cells: [Cell; LANES],
+}
+
 /// A ray's running sums.
 #[derive(Clone, Debug)]
 pub struct FastState {
@@ -423,7 +432,9 @@ impl<'a, T: Raw> Kernel<'a, T> {
     /// batches: each sample would wait for memory) and costs for a whole image traced in
     /// Morton order, whose neighbouring rays find the lines in the cache and whose strided
     /// walk the hardware prefetcher follows (a full render of P2 took 0.8× the time without
-    /// it; a turn refined in the window's steps 1.0–1.04×).
+    /// it; a turn refined in the window's steps 1.0–1.04×). The general walks only: the
+    /// specialised walk prefetches each group of occupied samples just before it reads them
+    /// (see [`Self::next_group`]), which pays off in both.
     pub fn with_prefetch(mut self, on: bool) -> Self {
         self.prefetch = on;
         self
@@ -862,14 +873,6 @@ impl<'a, T: Raw> Kernel<'a, T> {
         mask
     }
 
-    /// Prefetches the voxels of the cell sample `m` reads (its grey values and the light): its
-    /// lower and upper corners, whose lines hold the other two but at a line's end.
-    #[inline(always)]
-    fn prefetch_sample(&self, steps: &PlaneSteps<'_>, m: usize) {
-        let ([(_, da, _), (_, db, _)], i00) = steps.bilinear(m);
-        self.prefetch_voxels(&[i00, i00 + da + db]);
-    }
-
     /// The bilinear walk of [`Self::march_planes`] for the common scene, `G` grey channels
     /// sharing one light field on the voxels and one emission group, no labels and no probe:
     /// the same samples and the same arithmetic in the same order (so the same bits), with the
@@ -890,8 +893,9 @@ impl<'a, T: Raw> Kernel<'a, T> {
     /// in one process, faster in 23 of the 30 pairs). What it saves is mostly the calls to
     /// `expf` (one sample at a time with [`lanes::exp`] inline is as slow as with them); the
     /// loads' waits stay (`perf annotate`: a fifth of the walk's samples on the first load of a
-    /// group's light, a tenth on the occupancy bits'). The prefetch for sparse batches asks only for cells that will be read: the
-    /// occupied sample two on.
+    /// group's light, a tenth on the occupancy bits'). Every group prefetches its cells (the
+    /// lower and upper corners, whose lines hold the other two but at a line's end) before
+    /// reading them ([`Self::next_group`]), whatever the batch.
     #[inline(never)]
     fn march_bilinear_plain<const G: usize>(
         &self,
@@ -917,37 +921,12 @@ impl<'a, T: Raw> Kernel<'a, T> {
         while start < count {
             let end = (start + 64).min(count);
             let mut bits = Self::occupancy(map, &steps, start, end);
-            if self.prefetch {
-                let mut ahead = bits;
-                for _ in 0..2 {
-                    if ahead != 0 {
-                        self.prefetch_sample(&steps, start + ahead.trailing_zeros() as usize);
-                        ahead &= ahead - 1;
-                    }
-                }
-            }
-            while bits != 0 {
-                // The next occupied samples with a segment, up to a vector of them.
-                let mut group = [0; LANES];
-                let mut n = 0;
-                while bits != 0 && n < LANES {
-                    let m = start + bits.trailing_zeros() as usize;
-                    bits &= bits - 1;
-                    if self.prefetch {
-                        let next = bits & bits.wrapping_sub(1);
-                        if next != 0 {
-                            self.prefetch_sample(&steps, start + next.trailing_zeros() as usize);
-                        }
-                    }
-                    if steps.delta(m) > 0.0 {
-                        group[n] = m;
-                        n += 1;
-                    }
-                }
-                if n == 0 {
+            loop {
+                let group = self.next_group(&steps, &mut bits, start);
+                if group.len == 0 {
                     break;
                 }
-                if let Some(m) = self.plain_group(&plain, &steps, &group[..n], st) {
+                if let Some(m) = self.plain_group(&plain, &steps, &group, st) {
                     st.spent = true;
                     return Some(counted(m + 1));
                 }
@@ -955,6 +934,34 @@ impl<'a, T: Raw> Kernel<'a, T> {
             start = end;
         }
         Some(counted(count))
+    }
+
+    /// The next occupied samples of `bits` (samples `start + j` for bit `j`) with a segment,
+    /// up to [`LANES`] of them, taken off `bits`; their cells computed and prefetched, so that
+    /// the group's misses overlap when it reads them (0.92–0.97× the time of a full render of
+    /// P2 without, medians of 24 alternated in one process, faster in 19 of 24 pairs twice; P1,
+    /// in the cache, the same). Prefetching the next group's cells before reading these
+    /// changed nothing (medians 181.8 against 181.2 ms).
+    #[inline(always)]
+    fn next_group(&self, steps: &PlaneSteps<'_>, bits: &mut u64, start: usize) -> Group {
+        let mut group = Group {
+            m: [0; LANES],
+            len: 0,
+            cells: [([(0, 0, 0); 2], 0); LANES],
+        };
+        while *bits != 0 && group.len < LANES {
+            let m = start + bits.trailing_zeros() as usize;
+            *bits &= *bits - 1;
+            if steps.delta(m) > 0.0 {
+                let cell = steps.bilinear(m);
+                let ([(_, da, _), (_, db, _)], i00) = cell;
+                self.prefetch_voxels(&[i00, i00 + da + db]);
+                group.m[group.len] = m;
+                group.cells[group.len] = cell;
+                group.len += 1;
+            }
+        }
+        group
     }
 
     /// What the specialised walk reads, when the scene is its own: `G` grey channels sharing
@@ -986,7 +993,7 @@ impl<'a, T: Raw> Kernel<'a, T> {
         &self,
         plain: &Plain<'_, 'a, T, G>,
         steps: &PlaneSteps<'_>,
-        group: &[usize],
+        group: &Group,
         st: &mut FastState,
     ) -> Option<usize> {
         // Lanes past the group repeat its last sample; their values are not used.
@@ -995,17 +1002,9 @@ impl<'a, T: Raw> Kernel<'a, T> {
         let mut lit = [[0.0f32; LANES]; 4];
         let mut grey = [[[0.0f32; LANES]; 4]; G];
         let mut delta = [0.0f32; LANES];
-        // The cells first, each prefetched, then their reads: the eight samples' misses
-        // overlap (0.92–0.97× the time of a full render of P2 without, medians of 24 in one
-        // process, faster in 19 of 24 pairs twice; P1, in the cache, the same).
-        let cells: [Cell; LANES] = std::array::from_fn(|l| {
-            let cell = steps.bilinear(group[l.min(group.len() - 1)]);
-            let ([(_, da, _), (_, db, _)], i00) = cell;
-            self.prefetch_voxels(&[i00, i00 + da + db]);
-            cell
-        });
-        for (l, &([(_, da, qa), (_, db, qb)], i00)) in cells.iter().enumerate() {
-            let m = group[l.min(group.len() - 1)];
+        for l in 0..LANES {
+            let k = l.min(group.len - 1);
+            let (m, ([(_, da, qa), (_, db, qb)], i00)) = (group.m[k], group.cells[k]);
             fa[l] = fixed_weight(qa);
             fb[l] = fixed_weight(qb);
             for (n, i) in [i00, i00 + da, i00 + db, i00 + da + db]
@@ -1054,7 +1053,7 @@ impl<'a, T: Raw> Kernel<'a, T> {
         let dims = (any & sigma.simd_gt(zero)).to_bitmask();
         let (e, a) = (e.to_array(), a.to_array());
         let em = em.map(Lanes::to_array);
-        for (l, &m) in group.iter().enumerate() {
+        for (l, &m) in group.m[..group.len].iter().enumerate() {
             if shine & (1 << l) != 0 {
                 let a = a[l] * st.t[0] * weights[l];
                 for (r, e) in st.rad.iter_mut().zip(&em) {
