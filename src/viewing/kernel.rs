@@ -104,12 +104,13 @@ struct Plain<'k, 'a, T, const G: usize> {
 }
 
 /// Occupied samples of a specialised walk taken together (see [`Kernel::plain_group`]): the
-/// first `len` of `m`, and their cells.
+/// first `len` of `m`, with their cells and segment lengths.
 #[derive(Clone, Copy, Debug)]
 struct Group {
     m: [usize; LANES],
     len: usize,
     cells: [Cell; LANES],
+    delta: [f32; LANES],
 }
 
 /// A ray's running sums.
@@ -926,7 +927,7 @@ impl<'a, T: Raw> Kernel<'a, T> {
                 if group.len == 0 {
                     break;
                 }
-                if let Some(m) = self.plain_group(&plain, &steps, &group, st) {
+                if let Some(m) = self.plain_group(&plain, &group, st) {
                     st.spent = true;
                     return Some(counted(m + 1));
                 }
@@ -948,16 +949,19 @@ impl<'a, T: Raw> Kernel<'a, T> {
             m: [0; LANES],
             len: 0,
             cells: [([(0, 0, 0); 2], 0); LANES],
+            delta: [0.0; LANES],
         };
         while *bits != 0 && group.len < LANES {
             let m = start + bits.trailing_zeros() as usize;
             *bits &= *bits - 1;
-            if steps.delta(m) > 0.0 {
+            let delta = steps.delta(m);
+            if delta > 0.0 {
                 let cell = steps.bilinear(m);
                 let ([(_, da, _), (_, db, _)], i00) = cell;
                 self.prefetch_voxels(&[i00, i00 + da + db]);
                 group.m[group.len] = m;
                 group.cells[group.len] = cell;
+                group.delta[group.len] = delta;
                 group.len += 1;
             }
         }
@@ -992,7 +996,6 @@ impl<'a, T: Raw> Kernel<'a, T> {
     fn plain_group<const G: usize>(
         &self,
         plain: &Plain<'_, 'a, T, G>,
-        steps: &PlaneSteps<'_>,
         group: &Group,
         st: &mut FastState,
     ) -> Option<usize> {
@@ -1004,7 +1007,7 @@ impl<'a, T: Raw> Kernel<'a, T> {
         let mut delta = [0.0f32; LANES];
         for l in 0..LANES {
             let k = l.min(group.len - 1);
-            let (m, ([(_, da, qa), (_, db, qb)], i00)) = (group.m[k], group.cells[k]);
+            let ([(_, da, qa), (_, db, qb)], i00) = group.cells[k];
             fa[l] = fixed_weight(qa);
             fb[l] = fixed_weight(qb);
             for (n, i) in [i00, i00 + da, i00 + db, i00 + da + db]
@@ -1016,7 +1019,7 @@ impl<'a, T: Raw> Kernel<'a, T> {
                     g[n][l] = gv.at(i);
                 }
             }
-            delta[l] = steps.delta(m);
+            delta[l] = group.delta[k];
         }
         // As `bilinear_corners`: products of weights in [0, 1].
         let (fa, fb) = (Lanes::from_array(fa), Lanes::from_array(fb));
