@@ -1438,6 +1438,17 @@ fn shown_during_pass(
     (during, p)
 }
 
+/// The pixels of `r`'s surface with no colour of their own (what a preview fills): `(x, y)`
+/// and the linear index, in row order.
+fn pixels_of_no_colour(r: &Refiner) -> Vec<(u32, u32, usize)> {
+    let (w, h) = r.size();
+    let refresh = &r.surface().refresh;
+    (0..h)
+        .flat_map(|y| (0..w).map(move |x| (x, y, y as usize * w as usize + x as usize)))
+        .filter(|&(_, _, i)| refresh[i] == Refresh::Empty)
+        .collect()
+}
+
 /// The square lattice of `spacing` at offsets (0, 0) interpolated at `(x, y)` from the
 /// corners with a colour (weights renormalised), as a preview shows it.
 fn square_preview_at(r: &Refiner, spacing: u32, (x, y): (u32, u32)) -> [f32; 3] {
@@ -1487,21 +1498,14 @@ fn an_edge_pass_shows_its_finished_tiles_before_it_ends_and_as_its_end_does() {
     // Each shows the lattice of spacing 4 interpolated from all its corners (those with a
     // colour, weights renormalised), and showed it when it first changed: a preview comes
     // once, complete, not from a tile's corners before its neighbours were scanned.
-    let (wu, refresh) = (w as usize, &r.surface().refresh);
     let mut checked = 0;
-    for y in 0..h {
-        for x in 0..w {
-            let i = y as usize * wu + x as usize;
-            if refresh[i] != Refresh::Empty {
-                continue;
-            }
-            let want = square_preview_at(&r, 4, (x, y)).map(display_u8);
-            assert_eq!(r.display()[i], want, "pixel ({x}, {y})");
-            if let Some(shown) = during[i] {
-                assert_eq!(shown, want, "pixel ({x}, {y}) as first shown");
-            }
-            checked += 1;
+    for (x, y, i) in pixels_of_no_colour(&r) {
+        let want = square_preview_at(&r, 4, (x, y)).map(display_u8);
+        assert_eq!(r.display()[i], want, "pixel ({x}, {y})");
+        if let Some(shown) = during[i] {
+            assert_eq!(shown, want, "pixel ({x}, {y}) as first shown");
         }
+        checked += 1;
     }
     assert!(checked > early / 2, "{checked} pixels of no colour checked");
     converge(&mut r, &new, Budget::Rays(64));
@@ -1526,62 +1530,55 @@ fn a_centres_pass_shows_the_raster_with_its_traced_centres_before_it_ends_and_as
     // changed; in a square whose centre was interpolated it keeps the raster's preview.
     let (wu, refresh, linear) = (w as usize, &r.surface().refresh, r.linear());
     let mut checked = (0, 0);
-    for y in 0..h {
-        for x in 0..w {
-            let i = y as usize * wu + x as usize;
-            if refresh[i] != Refresh::Empty {
-                continue;
-            }
-            let (x0, y0) = (f64::from(x - x % 8), f64::from(y - y % 8));
-            let centre = (x0 + 4.0, y0 + 4.0);
-            let index = |(px, py): (f64, f64)| {
-                (px < f64::from(w) && py < f64::from(h)).then(|| py as usize * wu + px as usize)
-            };
-            if !index(centre).is_some_and(|c| refresh[c].is_traced()) {
-                assert_eq!(linear[i], raster_preview[i], "pixel ({x}, {y}) kept");
-                checked.1 += 1;
-                continue;
-            }
-            let corners = [
-                (x0, y0),
-                (x0 + 8.0, y0),
-                (x0 + 8.0, y0 + 8.0),
-                (x0, y0 + 8.0),
-            ];
-            // Barycentric weights of the pixel in each triangle (corner, next corner, centre):
-            // the one where none is negative holds it.
-            let (px, py) = (f64::from(x), f64::from(y));
-            let triangle = (0..4)
-                .map(|k| {
-                    let [a, b, c] = [corners[k], corners[(k + 1) % 4], centre];
-                    let area = (b.0 - a.0) * (c.1 - a.1) - (c.0 - a.0) * (b.1 - a.1);
-                    let wa = ((b.0 - px) * (c.1 - py) - (c.0 - px) * (b.1 - py)) / area;
-                    let wb = ((c.0 - px) * (a.1 - py) - (a.0 - px) * (c.1 - py)) / area;
-                    [(a, wa), (b, wb), (c, 1.0 - wa - wb)]
-                })
-                .find(|t| t.iter().all(|&(_, wt)| wt >= -1e-9))
-                .unwrap();
-            let (mut sum, mut weight) = ([0.0f64; 3], 0.0f64);
-            for (point, wt) in triangle {
-                if let Some(c) = index(point).filter(|&c| wt > 1e-9 && refresh[c] != Refresh::Empty)
-                {
-                    weight += wt;
-                    for (s, v) in sum.iter_mut().zip(linear[c]) {
-                        *s += wt * f64::from(v);
-                    }
+    for (x, y, i) in pixels_of_no_colour(&r) {
+        let (x0, y0) = (f64::from(x - x % 8), f64::from(y - y % 8));
+        let centre = (x0 + 4.0, y0 + 4.0);
+        let index = |(px, py): (f64, f64)| {
+            (px < f64::from(w) && py < f64::from(h)).then(|| py as usize * wu + px as usize)
+        };
+        if !index(centre).is_some_and(|c| refresh[c].is_traced()) {
+            assert_eq!(linear[i], raster_preview[i], "pixel ({x}, {y}) kept");
+            checked.1 += 1;
+            continue;
+        }
+        let corners = [
+            (x0, y0),
+            (x0 + 8.0, y0),
+            (x0 + 8.0, y0 + 8.0),
+            (x0, y0 + 8.0),
+        ];
+        // Barycentric weights of the pixel in each triangle (corner, next corner, centre):
+        // the one where none is negative holds it.
+        let (px, py) = (f64::from(x), f64::from(y));
+        let triangle = (0..4)
+            .map(|k| {
+                let [a, b, c] = [corners[k], corners[(k + 1) % 4], centre];
+                let area = (b.0 - a.0) * (c.1 - a.1) - (c.0 - a.0) * (b.1 - a.1);
+                let wa = ((b.0 - px) * (c.1 - py) - (c.0 - px) * (b.1 - py)) / area;
+                let wb = ((c.0 - px) * (a.1 - py) - (a.0 - px) * (c.1 - py)) / area;
+                [(a, wa), (b, wb), (c, 1.0 - wa - wb)]
+            })
+            .find(|t| t.iter().all(|&(_, wt)| wt >= -1e-9))
+            .unwrap();
+        let (mut sum, mut weight) = ([0.0f64; 3], 0.0f64);
+        for (point, wt) in triangle {
+            if let Some(c) = index(point).filter(|&c| wt > 1e-9 && refresh[c] != Refresh::Empty) {
+                weight += wt;
+                for (s, v) in sum.iter_mut().zip(linear[c]) {
+                    *s += wt * f64::from(v);
                 }
             }
-            for (got, want) in linear[i].iter().zip(sum.map(|s| s / weight)) {
-                assert!(
-                    (f64::from(*got) - want).abs() < 1e-5,
-                    "pixel ({x}, {y}): {got} against {want}"
-                );
-            }
-            if let Some(shown) = during[i] {
-                assert_eq!(shown, r.display()[i], "pixel ({x}, {y}) as first shown");
-            }
-            checked.0 += 1;
         }
+        for (got, want) in linear[i].iter().zip(sum.map(|s| s / weight)) {
+            assert!(
+                (f64::from(*got) - want).abs() < 1e-5,
+                "pixel ({x}, {y}): {got} against {want}"
+            );
+        }
+        if let Some(shown) = during[i] {
+            assert_eq!(shown, r.display()[i], "pixel ({x}, {y}) as first shown");
+        }
+        checked.0 += 1;
     }
     assert!(
         checked.0 > early / 2 && checked.1 > 0,
@@ -1626,22 +1623,16 @@ fn an_edge_pass_previews_its_lattice_after_a_centres_pass_that_traced_no_centre(
         "the picture should be too smooth to trace a centre"
     );
     // Each pixel of no colour shows the lattice of spacing 4 interpolated from its corners.
-    let (wu, linear) = (w as usize, r.linear());
+    let linear = r.linear();
     let mut checked = 0;
-    for y in 0..h {
-        for x in 0..w {
-            let i = y as usize * wu + x as usize;
-            if refresh[i] != Refresh::Empty {
-                continue;
-            }
-            for (got, want) in linear[i].iter().zip(square_preview_at(&r, 4, (x, y))) {
-                assert!(
-                    (got - want).abs() < 1e-6,
-                    "pixel ({x}, {y}): {got} against {want}"
-                );
-            }
-            checked += 1;
+    for (x, y, i) in pixels_of_no_colour(&r) {
+        for (got, want) in linear[i].iter().zip(square_preview_at(&r, 4, (x, y))) {
+            assert!(
+                (got - want).abs() < 1e-6,
+                "pixel ({x}, {y}): {got} against {want}"
+            );
         }
+        checked += 1;
     }
     assert!(checked > 0, "no pixel of no colour checked");
     converge(&mut r, &new, Budget::Rays(64));
